@@ -1,0 +1,1 @@
+"""Parameter studies: sweeps, sensitivity and calibration on Dask."""

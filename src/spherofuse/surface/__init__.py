@@ -1,0 +1,1 @@
+"""Surfaces from particle frames: level-set advection and particle-based reconstruction (reads trajectories)."""

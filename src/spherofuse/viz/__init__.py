@@ -1,0 +1,1 @@
+"""Seeing the fusion: rendered frames, videos, viewer and report (reads run folders only)."""
