@@ -6,9 +6,26 @@ The package follows a one-way data flow::
 
 The solver (``scenario``, ``geometry``, ``kernels``, ``neighbors``, ``forces``, ``integrate``,
 ``simulation``) never imports the analysis side (``surface``, ``analysis``, ``viz``, ``studies``), and the
-analysis side reads trajectory files through :mod:`spherofuse.io` only.
+analysis side reads trajectory files through :mod:`spherofuse.io` only.  The names below are imported lazily,
+so ``import spherofuse.io`` does not load the solver.
 """
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__"]
+_LAZY = {
+    "Scenario": "spherofuse.scenario",
+    "Simulation": "spherofuse.simulation",
+    "run_scenario": "spherofuse.simulation",
+    "load_trajectory": "spherofuse.io.trajectory",
+    "TrajectoryReader": "spherofuse.io.trajectory",
+}
+
+__all__ = ["__version__", *_LAZY]
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'spherofuse' has no attribute {name!r}")

@@ -1,0 +1,289 @@
+"""Elastic-plastic MLS solid (paper §2.1, eq. 1-6 and algorithm 2 lines 24-30; Müller et al. 2004), corrected.
+
+For particle i with rest neighbours j (fixed at rest), rest offsets x_ij = x0_j - x0_i and weights
+w_ij = W_poly6(|x_ij|, h_i):
+
+    A_i  = sum_j x_ij x_ij^T w_ij                      (moment matrix)
+    d_ij = A_i^-1 x_ij w_ij                             (constant: the reference shape is fixed)
+    F_i  = I + sum_j (u_j - u_i) d_ij^T                 (MLS deformation gradient, "J" in the paper; exact
+                                                         for affine displacement fields)
+    E    = 1/2 (F^T F - I)                              (Green-Saint-Venant strain; errata 3 fixes eq. 1)
+    E_e  = E - E_p                                      (elastic strain)
+    S    = lambda tr(E_e) I + 2 mu E_e                  (Hooke, Lamé constants of errata 5)
+    P    = F S + k_v (det F - 1) cof F                  (first Piola stress plus the volume term of eq. 4-5,
+                                                         d det F / d F = cof F; no extra lambda)
+    f_j  = -v_i P d_ij,   f_i = -sum_j f_j              (errata 3-4: the exact gradient of
+                                                         U_i = v_i [Psi(E_e) + k_v/2 (det F - 1)^2])
+
+Plastic flow (errata 6, algorithm 2): the deviatoric elastic strain dev(E_e) is compared with the elastic
+limit gamma1; above it, E_p += alpha (|dev| - gamma1)/|dev| dev, then E_p is scaled back to norm gamma2 if
+larger (alpha = 1 is the full return of algorithm 2 line 28; alpha < 1 a creep).
+
+The forces are the exact negative gradient of a discrete energy, so they sum to zero (momentum conserved)
+and vanish under rigid motions.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ..kernels import poly6
+
+
+def lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
+    """Lamé constants (errata 5): lambda = E nu / ((1+nu)(1-2nu)), mu = E / (2(1+nu))."""
+    e, nu = float(youngs_modulus), float(poisson_ratio)
+    return e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), e / (2.0 * (1.0 + nu))
+
+
+@njit(cache=True)
+def _mls_weights(x0, h, start, index, d, wsum, min_rcond):
+    """d_ij = A_i^-1 x_ij w_ij for every rest pair; returns the indices of ill-conditioned moment matrices."""
+    n = x0.shape[0]
+    bad = np.zeros(n, np.bool_)
+    for i in range(n):
+        a = np.zeros((3, 3))
+        hi = h[i]
+        for p in range(start[i], start[i + 1]):
+            j = index[p]
+            r0 = x0[j, 0] - x0[i, 0]
+            r1 = x0[j, 1] - x0[i, 1]
+            r2 = x0[j, 2] - x0[i, 2]
+            w = poly6(math.sqrt(r0 * r0 + r1 * r1 + r2 * r2), hi)
+            wsum[i] += w
+            a[0, 0] += r0 * r0 * w
+            a[0, 1] += r0 * r1 * w
+            a[0, 2] += r0 * r2 * w
+            a[1, 1] += r1 * r1 * w
+            a[1, 2] += r1 * r2 * w
+            a[2, 2] += r2 * r2 * w
+        a[1, 0] = a[0, 1]
+        a[2, 0] = a[0, 2]
+        a[2, 1] = a[1, 2]
+        ev = np.linalg.eigvalsh(a)
+        if ev[2] <= 0.0 or ev[0] < min_rcond * ev[2]:
+            bad[i] = True
+            continue
+        ainv = np.linalg.inv(a)
+        for p in range(start[i], start[i + 1]):
+            j = index[p]
+            r0 = x0[j, 0] - x0[i, 0]
+            r1 = x0[j, 1] - x0[i, 1]
+            r2 = x0[j, 2] - x0[i, 2]
+            w = poly6(math.sqrt(r0 * r0 + r1 * r1 + r2 * r2), hi)
+            for c in range(3):
+                d[p, c] = (ainv[c, 0] * r0 + ainv[c, 1] * r1 + ainv[c, 2] * r2) * w
+    return np.nonzero(bad)[0]
+
+
+def mls_weights(x0: np.ndarray, h: np.ndarray, start: np.ndarray, index: np.ndarray, min_rcond: float = 1e-4):
+    """MLS gradient weights d_ij (M, 3) and kernel weight sums; raises if a moment matrix is singular.
+
+    Returns
+    -------
+    d : (M, 3) ndarray, bad : indices of particles whose moment matrix has eigenvalue ratio < ``min_rcond``
+    """
+    d = np.zeros((len(index), 3))
+    wsum = np.zeros(len(x0))
+    bad = _mls_weights(np.ascontiguousarray(x0, np.float64), np.ascontiguousarray(h, np.float64),
+                       start, index, d, wsum, float(min_rcond))
+    return d, bad
+
+
+def reverse_neighbourhoods(start: np.ndarray, index: np.ndarray, n: int):
+    """For each particle k, the pair slots p (and their owners i) in which k appears as a neighbour.
+
+    Returns CSR ``(rev_start, rev_pair, rev_owner)`` so the force on k can be gathered without atomics.
+    """
+    counts = np.diff(start)
+    owner = np.repeat(np.arange(n, dtype=np.int64), counts)
+    order = np.argsort(index, kind="stable").astype(np.int64)
+    rev_start = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(index, minlength=n), out=rev_start[1:])
+    return rev_start, order, owner[order]
+
+
+@njit(parallel=True, cache=True)
+def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, plastic, pv, det_f,
+               stress_norm, plastic_norm):
+    """Per particle: F, plastic update (in place on ``plastic`` (N, 9)), and v_i P_i into ``pv`` (N, 9).
+
+    Also writes det F, the Frobenius norm of the Cauchy stress P F^T / det F, and |E_p|.
+    """
+    n = x.shape[0]
+    for i in prange(n):
+        ui0 = x[i, 0] - x0[i, 0]
+        ui1 = x[i, 1] - x0[i, 1]
+        ui2 = x[i, 2] - x0[i, 2]
+        g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
+        for p in range(start[i], start[i + 1]):
+            j = index[p]
+            u0 = x[j, 0] - x0[j, 0] - ui0
+            u1 = x[j, 1] - x0[j, 1] - ui1
+            u2 = x[j, 2] - x0[j, 2] - ui2
+            d0, d1, d2 = d[p, 0], d[p, 1], d[p, 2]
+            g00 += u0 * d0
+            g01 += u0 * d1
+            g02 += u0 * d2
+            g10 += u1 * d0
+            g11 += u1 * d1
+            g12 += u1 * d2
+            g20 += u2 * d0
+            g21 += u2 * d1
+            g22 += u2 * d2
+        f00, f01, f02 = 1.0 + g00, g01, g02
+        f10, f11, f12 = g10, 1.0 + g11, g12
+        f20, f21, f22 = g20, g21, 1.0 + g22
+        # Green-Saint-Venant strain E = 1/2 (F^T F - I)  (errata 3)
+        e00 = 0.5 * (f00 * f00 + f10 * f10 + f20 * f20 - 1.0)
+        e11 = 0.5 * (f01 * f01 + f11 * f11 + f21 * f21 - 1.0)
+        e22 = 0.5 * (f02 * f02 + f12 * f12 + f22 * f22 - 1.0)
+        e01 = 0.5 * (f00 * f01 + f10 * f11 + f20 * f21)
+        e02 = 0.5 * (f00 * f02 + f10 * f12 + f20 * f22)
+        e12 = 0.5 * (f01 * f02 + f11 * f12 + f21 * f22)
+        pl = plastic[i]
+        # elastic strain, then plastic flow on its deviatoric part (algorithm 2 lines 24-30; errata 6)
+        a00 = e00 - pl[0]
+        a11 = e11 - pl[4]
+        a22 = e22 - pl[8]
+        a01 = e01 - pl[1]
+        a02 = e02 - pl[2]
+        a12 = e12 - pl[5]
+        if gamma2[i] > 0.0:
+            t3 = (a00 + a11 + a22) / 3.0
+            v00 = a00 - t3
+            v11 = a11 - t3
+            v22 = a22 - t3
+            dn = math.sqrt(v00 * v00 + v11 * v11 + v22 * v22 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12))
+            if dn > gamma1[i]:
+                s = alpha[i] * (dn - gamma1[i]) / dn
+                q00 = pl[0] + s * v00
+                q11 = pl[4] + s * v11
+                q22 = pl[8] + s * v22
+                q01 = pl[1] + s * a01
+                q02 = pl[2] + s * a02
+                q12 = pl[5] + s * a12
+                qn = math.sqrt(q00 * q00 + q11 * q11 + q22 * q22 + 2.0 * (q01 * q01 + q02 * q02 + q12 * q12))
+                if qn > gamma2[i]:
+                    sc = gamma2[i] / qn
+                    q00 *= sc
+                    q11 *= sc
+                    q22 *= sc
+                    q01 *= sc
+                    q02 *= sc
+                    q12 *= sc
+                pl[0] = q00
+                pl[4] = q11
+                pl[8] = q22
+                pl[1] = q01
+                pl[3] = q01
+                pl[2] = q02
+                pl[6] = q02
+                pl[5] = q12
+                pl[7] = q12
+                a00 = e00 - q00
+                a11 = e11 - q11
+                a22 = e22 - q22
+                a01 = e01 - q01
+                a02 = e02 - q02
+                a12 = e12 - q12
+        plastic_norm[i] = math.sqrt(pl[0] ** 2 + pl[4] ** 2 + pl[8] ** 2 + 2.0 * (pl[1] ** 2 + pl[2] ** 2
+                                                                                  + pl[5] ** 2))
+        # second Piola-Kirchhoff stress S = lambda tr(E_e) I + 2 mu E_e
+        tr = a00 + a11 + a22
+        la = lam[i]
+        m2 = 2.0 * mu[i]
+        s00 = la * tr + m2 * a00
+        s11 = la * tr + m2 * a11
+        s22 = la * tr + m2 * a22
+        s01 = m2 * a01
+        s02 = m2 * a02
+        s12 = m2 * a12
+        # cofactor matrix of F and det F (volume term, eq. 4-5)
+        c00 = f11 * f22 - f12 * f21
+        c01 = f12 * f20 - f10 * f22
+        c02 = f10 * f21 - f11 * f20
+        c10 = f02 * f21 - f01 * f22
+        c11 = f00 * f22 - f02 * f20
+        c12 = f01 * f20 - f00 * f21
+        c20 = f01 * f12 - f02 * f11
+        c21 = f02 * f10 - f00 * f12
+        c22 = f00 * f11 - f01 * f10
+        jac = f00 * c00 + f01 * c01 + f02 * c02
+        det_f[i] = jac
+        kvol = kv[i] * (jac - 1.0)
+        # P = F S + k_v (J - 1) cof F
+        p00 = f00 * s00 + f01 * s01 + f02 * s02 + kvol * c00
+        p01 = f00 * s01 + f01 * s11 + f02 * s12 + kvol * c01
+        p02 = f00 * s02 + f01 * s12 + f02 * s22 + kvol * c02
+        p10 = f10 * s00 + f11 * s01 + f12 * s02 + kvol * c10
+        p11 = f10 * s01 + f11 * s11 + f12 * s12 + kvol * c11
+        p12 = f10 * s02 + f11 * s12 + f12 * s22 + kvol * c12
+        p20 = f20 * s00 + f21 * s01 + f22 * s02 + kvol * c20
+        p21 = f20 * s01 + f21 * s11 + f22 * s12 + kvol * c21
+        p22 = f20 * s02 + f21 * s12 + f22 * s22 + kvol * c22
+        vi = vol[i]
+        out = pv[i]
+        out[0] = vi * p00
+        out[1] = vi * p01
+        out[2] = vi * p02
+        out[3] = vi * p10
+        out[4] = vi * p11
+        out[5] = vi * p12
+        out[6] = vi * p20
+        out[7] = vi * p21
+        out[8] = vi * p22
+        # Cauchy stress sigma = P F^T / J, Frobenius norm
+        inv_j = 1.0 / jac if jac != 0.0 else 0.0
+        acc = 0.0
+        for r in range(3):
+            pr0 = p00 if r == 0 else (p10 if r == 1 else p20)
+            pr1 = p01 if r == 0 else (p11 if r == 1 else p21)
+            pr2 = p02 if r == 0 else (p12 if r == 1 else p22)
+            t0 = pr0 * f00 + pr1 * f01 + pr2 * f02
+            t1 = pr0 * f10 + pr1 * f11 + pr2 * f12
+            t2 = pr0 * f20 + pr1 * f21 + pr2 * f22
+            acc += t0 * t0 + t1 * t1 + t2 * t2
+        stress_norm[i] = math.sqrt(acc) * abs(inv_j)
+
+
+@njit(parallel=True, cache=True)
+def mls_forces(start, index, d, rev_start, rev_pair, rev_owner, pv, force):
+    """Gather the elastic-plastic forces: f_k = sum_j v_k P_k d_kj - sum_{i: k in N(i)} v_i P_i d_ik (adds)."""
+    n = force.shape[0]
+    for k in prange(n):
+        a = pv[k]
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for p in range(start[k], start[k + 1]):
+            d0, d1, d2 = d[p, 0], d[p, 1], d[p, 2]
+            s0 += d0
+            s1 += d1
+            s2 += d2
+        f0 = a[0] * s0 + a[1] * s1 + a[2] * s2
+        f1 = a[3] * s0 + a[4] * s1 + a[5] * s2
+        f2 = a[6] * s0 + a[7] * s1 + a[8] * s2
+        for q in range(rev_start[k], rev_start[k + 1]):
+            p = rev_pair[q]
+            b = pv[rev_owner[q]]
+            d0, d1, d2 = d[p, 0], d[p, 1], d[p, 2]
+            f0 -= b[0] * d0 + b[1] * d1 + b[2] * d2
+            f1 -= b[3] * d0 + b[4] * d1 + b[5] * d2
+            f2 -= b[6] * d0 + b[7] * d1 + b[8] * d2
+        force[k, 0] += f0
+        force[k, 1] += f1
+        force[k, 2] += f2
+
+
+def elastic_energy(det_f: np.ndarray, green: np.ndarray, vol, lam, mu, kv) -> float:
+    """Sum_i v_i [mu E:E + lambda/2 tr(E)^2 + k_v/2 (det F - 1)^2] for (N, 3, 3) elastic strains (tests)."""
+    tr = np.trace(green, axis1=1, axis2=2)
+    psi = mu * np.einsum("nij,nij->n", green, green) + 0.5 * lam * tr**2 + 0.5 * kv * (det_f - 1.0) ** 2
+    return float(np.sum(vol * psi))
+
+
+__all__ = ["lame", "mls_weights", "reverse_neighbourhoods", "mls_stress", "mls_forces", "elastic_energy"]

@@ -1,0 +1,97 @@
+"""SPH smoothing kernels (paper eq. 10, 15, 17; errata 7), each normalised to integrate to 1 over its support.
+
+Scalar Numba functions of the distance ``r`` and support radius ``h``; vectorised wrappers for NumPy callers.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, vectorize
+
+POLY6_NORM = 315.0 / (64.0 * math.pi)
+SPIKY_NORM = 15.0 / math.pi
+VISC_NORM = 15.0 / (2.0 * math.pi)
+
+
+@njit(cache=True, inline="always")
+def poly6(r: float, h: float) -> float:
+    """Poly6 kernel, eq. (10): W = 315/(64 pi h^9) (h^2 - r^2)^3 for r <= h, else 0."""
+    if r >= h:
+        return 0.0
+    q = h * h - r * r
+    return POLY6_NORM / h**9 * q * q * q
+
+
+@njit(cache=True, inline="always")
+def spiky(r: float, h: float) -> float:
+    """Spiky kernel, eq. (15): W = 15/(pi h^6) (h - r)^3 for r <= h."""
+    if r >= h:
+        return 0.0
+    q = h - r
+    return SPIKY_NORM / h**6 * q * q * q
+
+
+@njit(cache=True, inline="always")
+def spiky_grad_scalar(r: float, h: float) -> float:
+    """dW_spiky/dr = -45/(pi h^6) (h - r)^2 (errata 7); the gradient is this times r_hat."""
+    if r >= h:
+        return 0.0
+    q = h - r
+    return -3.0 * SPIKY_NORM / h**6 * q * q
+
+
+@njit(cache=True, inline="always")
+def viscosity(r: float, h: float) -> float:
+    """Viscosity kernel, eq. (17): 15/(2 pi h^3) (-r^3/(2h^3) + r^2/h^2 + h/(2r) - 1) for 0 < r <= h."""
+    if r >= h or r <= 0.0:
+        return 0.0
+    return VISC_NORM / h**3 * (-(r**3) / (2.0 * h**3) + r * r / (h * h) + h / (2.0 * r) - 1.0)
+
+
+@njit(cache=True, inline="always")
+def viscosity_laplacian(r: float, h: float) -> float:
+    """Laplacian of the viscosity kernel: 45/(pi h^6) (h - r) (errata 7)."""
+    if r >= h:
+        return 0.0
+    return 3.0 * SPIKY_NORM / h**6 * (h - r)
+
+
+@vectorize(["float64(float64, float64)"], cache=True)
+def poly6_v(r, h):
+    """Vectorised :func:`poly6`."""
+    return poly6(r, h)
+
+
+@vectorize(["float64(float64, float64)"], cache=True)
+def spiky_v(r, h):
+    """Vectorised :func:`spiky`."""
+    return spiky(r, h)
+
+
+@vectorize(["float64(float64, float64)"], cache=True)
+def spiky_grad_v(r, h):
+    """Vectorised :func:`spiky_grad_scalar`."""
+    return spiky_grad_scalar(r, h)
+
+
+@vectorize(["float64(float64, float64)"], cache=True)
+def viscosity_v(r, h):
+    """Vectorised :func:`viscosity`."""
+    return viscosity(r, h)
+
+
+@vectorize(["float64(float64, float64)"], cache=True)
+def viscosity_laplacian_v(r, h):
+    """Vectorised :func:`viscosity_laplacian`."""
+    return viscosity_laplacian(r, h)
+
+
+def radial_integral(kernel, h: float, n: int = 20001) -> float:
+    """4 pi int_0^h W(r) r^2 dr by Simpson's rule (a quadrature check of normalisation)."""
+    from scipy.integrate import simpson
+
+    r = np.linspace(0.0, h, n)
+    w = kernel(r, np.full_like(r, h))
+    return float(4.0 * np.pi * simpson(w * r * r, x=r))

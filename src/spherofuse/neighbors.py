@@ -1,0 +1,185 @@
+"""Neighbour search: a uniform-grid cell list in Numba and a Verlet pair list with a skin.
+
+The cell list bins particles into cubic cells at least as large as the search radius (counting sort), then
+each particle scans the 27 surrounding cells in parallel: O(N) per build, no O(N^2) loop anywhere.  The result
+is a full CSR neighbour list (each pair appears in both particles' rows), so force loops can gather without
+atomics and stay deterministic.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True)
+def _bin_particles(x, lo, cell, dims):
+    n = x.shape[0]
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    cid = np.empty(n, np.int64)
+    cxyz = np.empty((n, 3), np.int64)
+    for i in range(n):
+        cx = min(max(int((x[i, 0] - lo[0]) / cell), 0), nx - 1)
+        cy = min(max(int((x[i, 1] - lo[1]) / cell), 0), ny - 1)
+        cz = min(max(int((x[i, 2] - lo[2]) / cell), 0), nz - 1)
+        cxyz[i, 0] = cx
+        cxyz[i, 1] = cy
+        cxyz[i, 2] = cz
+        cid[i] = (cx * ny + cy) * nz + cz
+    ncell = nx * ny * nz
+    start = np.zeros(ncell + 1, np.int64)
+    for i in range(n):
+        start[cid[i] + 1] += 1
+    for c in range(ncell):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, np.int64)
+    for i in range(n):  # stable counting sort: deterministic order
+        c = cid[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return cxyz, start, order
+
+
+@njit(parallel=True, cache=True)
+def _scan(x, group, cross_only, cxyz, start, order, dims, r2, counts, out_start, out_index, fill):
+    """Count (fill=False) or write (fill=True) the neighbours of every particle."""
+    n = x.shape[0]
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    for i in prange(n):
+        c = 0
+        base = out_start[i] if fill else 0
+        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+        gi = group[i]
+        for ax in range(max(cxyz[i, 0] - 1, 0), min(cxyz[i, 0] + 2, nx)):
+            for ay in range(max(cxyz[i, 1] - 1, 0), min(cxyz[i, 1] + 2, ny)):
+                for az in range(max(cxyz[i, 2] - 1, 0), min(cxyz[i, 2] + 2, nz)):
+                    cell_index = (ax * ny + ay) * nz + az
+                    for k in range(start[cell_index], start[cell_index + 1]):
+                        j = order[k]
+                        if j == i:
+                            continue
+                        if cross_only and group[j] == gi:
+                            continue
+                        d0 = x[j, 0] - xi0
+                        d1 = x[j, 1] - xi1
+                        d2 = x[j, 2] - xi2
+                        if d0 * d0 + d1 * d1 + d2 * d2 < r2:
+                            if fill:
+                                out_index[base + c] = j
+                            c += 1
+        if not fill:
+            counts[i] = c
+
+
+@njit(parallel=True, cache=True)
+def _sort_rows(start, index):
+    for i in prange(start.shape[0] - 1):
+        index[start[i]:start[i + 1]].sort()
+
+
+def neighbour_list(x: np.ndarray, radius: float, group: np.ndarray | None = None, cross_only: bool = False,
+                   max_cells_per_particle: int = 8):
+    """All pairs closer than ``radius`` by a uniform-grid cell list.
+
+    Parameters
+    ----------
+    x : (N, 3) float64 positions
+    radius : search radius
+    group : (N,) int labels (spheroid ids); with ``cross_only`` only pairs of different groups are kept
+    max_cells_per_particle : the cell size grows beyond ``radius`` when the bounding box would otherwise need
+        more than this many cells per particle (sparse layouts), keeping memory linear in N
+
+    Returns
+    -------
+    start : (N + 1,) int64 and index : (M,) int64, the neighbours of i being ``index[start[i]:start[i+1]]``
+        in increasing order (every pair appears in both rows).
+    """
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    n = x.shape[0]
+    if group is None:
+        group = np.zeros(n, np.int64)
+    group = np.ascontiguousarray(group, dtype=np.int64)
+    if n == 0:
+        return np.zeros(1, np.int64), np.zeros(0, np.int64)
+    lo = x.min(axis=0) - 1e-9
+    extent = np.maximum(x.max(axis=0) - lo, 1e-12)
+    cell = float(radius)
+    budget = max(max_cells_per_particle * n, 27)
+    if np.prod(np.ceil(extent / cell)) > budget:
+        cell = max(cell, float((np.prod(extent) / budget) ** (1.0 / 3.0)) * 1.01)
+    dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
+    while int(np.prod(dims)) > budget:  # guard for very flat boxes
+        cell *= 1.25
+        dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
+    cxyz, cstart, order = _bin_particles(x, lo, cell, dims)
+    counts = np.zeros(n, np.int64)
+    dummy = np.zeros(1, np.int64)
+    r2 = float(radius) ** 2
+    _scan(x, group, cross_only, cxyz, cstart, order, dims, r2, counts, np.zeros(n + 1, np.int64), dummy, False)
+    start = np.zeros(n + 1, np.int64)
+    np.cumsum(counts, out=start[1:])
+    index = np.empty(int(start[-1]), np.int64)
+    _scan(x, group, cross_only, cxyz, cstart, order, dims, r2, counts, start, index, True)
+    _sort_rows(start, index)
+    return start, index
+
+
+@njit(parallel=True, cache=True)
+def max_displacement_sq(x, x_ref):
+    """Largest squared displacement since ``x_ref`` (decides when the Verlet list is rebuilt)."""
+    n = x.shape[0]
+    best = np.zeros(n)
+    for i in prange(n):
+        d0 = x[i, 0] - x_ref[i, 0]
+        d1 = x[i, 1] - x_ref[i, 1]
+        d2 = x[i, 2] - x_ref[i, 2]
+        best[i] = d0 * d0 + d1 * d1 + d2 * d2
+    return best.max() if n else 0.0
+
+
+class VerletList:
+    """Pairs within ``cutoff + skin``, rebuilt only when some particle has moved more than ``skin / 2``.
+
+    Any pair closer than ``cutoff`` at the current positions is guaranteed to be in the list (triangle
+    inequality), so forces with that cutoff computed from the list are exact.
+    """
+
+    def __init__(self, cutoff: float, skin: float, group: np.ndarray, cross_only: bool = True):
+        self.cutoff = float(cutoff)
+        self.skin = float(skin)
+        self.group = np.ascontiguousarray(group, dtype=np.int64)
+        self.cross_only = cross_only
+        self.start = np.zeros(len(group) + 1, np.int64)
+        self.index = np.zeros(0, np.int64)
+        self.x_ref = None
+        self.builds = 0
+
+    def update(self, x: np.ndarray) -> bool:
+        """Rebuild if needed; return True when the list was rebuilt."""
+        if self.x_ref is not None and max_displacement_sq(x, self.x_ref) < (0.5 * self.skin) ** 2:
+            return False
+        self.start, self.index = neighbour_list(x, self.cutoff + self.skin, self.group, self.cross_only)
+        self.x_ref = x.copy()
+        self.builds += 1
+        return True
+
+
+def brute_force_pairs(x: np.ndarray, radius: float, group=None, cross_only=False) -> set[tuple[int, int]]:
+    """Reference O(N^2) pair set (tests only)."""
+    d = np.sqrt(((x[:, None, :] - x[None, :, :]) ** 2).sum(-1))
+    i, j = np.nonzero(d < radius)
+    keep = i != j
+    if cross_only and group is not None:
+        keep &= np.asarray(group)[i] != np.asarray(group)[j]
+    return {(int(a), int(b)) for a, b in zip(i[keep], j[keep], strict=True)}
+
+
+def csr_pairs(start: np.ndarray, index: np.ndarray) -> set[tuple[int, int]]:
+    """The pair set held by a CSR neighbour list (tests only)."""
+    counts = np.diff(start)
+    rows = np.repeat(np.arange(len(counts)), counts)
+    return {(int(a), int(b)) for a, b in zip(rows, index, strict=True)}
+
+
+__all__ = ["neighbour_list", "VerletList", "max_displacement_sq", "brute_force_pairs", "csr_pairs"]

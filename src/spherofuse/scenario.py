@@ -1,0 +1,383 @@
+"""Scenario files (TOML): what to simulate, validated against a schema with documented defaults and units.
+
+A scenario names spheroids (centre, radius, particle count, material), materials (model and parameters),
+interactions between spheroids, the medium, the solver settings, optional physical units and a random seed.
+:func:`Scenario.from_toml` validates a file; every invalid input raises :class:`~spherofuse.errors.InputError`
+with a one-line message naming the key and the allowed values.  The resolved scenario (every default filled in)
+is written beside results by :meth:`Scenario.to_toml`.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+import os
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from .errors import InputError
+from .schema import Key, resolve_table
+
+MIN_PARTICLES = 20  # the MLS neighbourhoods need the 15 nearest neighbours (errata 8) and a full-rank moment matrix
+
+TOP_KEYS = {
+    "name": Key("str", "scenario", "", "Name of the scenario, shown in logs and reports."),
+    "description": Key("str", "", "", "Free text describing the scenario."),
+    "seed": Key("int", 1, "", "Random seed: sampling jitter and any random layout derive from it.", lo=0),
+}
+
+SOLVER_KEYS = {
+    "dt": Key("float", 0.01, "time", "Time step of the semi-implicit Euler integrator (paper §2.3: 0.01).",
+              lo=0.0, lo_open=True),
+    "frames": Key("int", 500, "", "Number of output frames written after the initial one.", lo=1),
+    "steps_per_frame": Key("int", 10, "", "Integration steps between two output frames.", lo=1),
+    "neighbor_skin": Key("float", 0.25, "1", "Verlet skin of the inter-spheroid pair list, as a fraction of the "
+                         "interaction cutoff; the list is rebuilt when a particle has moved half of it.",
+                         lo=0.0, lo_open=True, hi=2.0),
+    "precision": Key("str", "float32", "", "Floating-point type of the stored frames (computation is float64).",
+                     choices=("float32", "float64")),
+    "fields": Key("str_list", ["density", "stress_norm", "plastic_strain", "volume_ratio"], "",
+                  "Per-particle fields stored with every frame.",
+                  choices=("density", "stress_norm", "plastic_strain", "volume_ratio")),
+    "max_kinetic_energy": Key("float_or_auto", "auto", "energy",
+                              "Stop as unstable when the kinetic energy exceeds this; auto = Young's modulus x "
+                              "total volume (the energy of a unit strain everywhere).", lo=0.0, lo_open=True),
+}
+
+MEDIUM_KEYS = {
+    "damping": Key("float", 0.01, "1", "Velocity damping: fraction of each particle's velocity removed per step "
+                   "(paper §2.3: 0.01; equivalent rate -ln(1-d)/dt).", lo=0.0, hi=1.0, hi_open=True),
+}
+
+UNITS_KEYS = {
+    "length_um": Key("float", None, "µm", "Micrometres per simulation length unit.", lo=0.0, lo_open=True),
+    "time_h": Key("float", None, "h", "Hours per simulation time unit.", lo=0.0, lo_open=True),
+    "stress_pa": Key("float", None, "Pa", "Pascals per simulation stress unit.", lo=0.0, lo_open=True),
+}
+
+SAMPLING_KEYS = {
+    "support_scale": Key("float", 1.2, "1", "Support radius h_i = support_scale x the distance to the 15th nearest "
+                         "neighbour at rest (errata 8). 1 is the paper's rule literally, which gives the 15th "
+                         "neighbour zero poly6 weight; 1.2 keeps all 15 weighted.", lo=1.0, hi=2.0),
+    "jitter": Key("float", 0.0, "1", "Random displacement of each sampled particle, as a fraction of the lattice "
+                  "spacing (seeded); 0 gives the exact deterministic lattice.", lo=0.0, hi=0.3),
+}
+
+MATERIAL_KEYS = {
+    "model": Key("str", "solid", "", "Continuum model: 'solid' (paper §2.1, MLS elastic-plastic with volume "
+                 "conservation).", choices=("solid",)),
+    "youngs_modulus": Key("float", 1.0, "stress", "Young's modulus E (paper table 1: 0.5-3.5).",
+                          lo=0.0, lo_open=True),
+    "poisson_ratio": Key("float", 0.45, "1", "Poisson ratio nu (paper table 1: 0.35-0.49; errata 5).",
+                         lo=-1.0, hi=0.5, lo_open=True, hi_open=True),
+    "volume_constant": Key("float", 1.4, "stress", "Volume constant k_v of the volume-conservation energy "
+                           "k_v/2 (det F - 1)^2 per unit volume (paper eq. 4; table 1: 0.1-2).", lo=0.0),
+    "elastic_limit": Key("float", 0.02, "1", "Elastic limit gamma1: deviatoric elastic strain norm above which "
+                         "plastic flow starts (algorithm 2, line 27).", lo=0.0),
+    "plastic_limit": Key("float", 0.1, "1", "Plastic limit gamma2: largest norm of the plastic strain "
+                         "(algorithm 2, line 29; table 1: 0-0.9).", lo=0.0),
+    "creep_time": Key("float", 0.0, "time", "Time constant of plastic flow; 0 applies the full return of "
+                      "algorithm 2 line 28 every step, tau > 0 the fraction 1 - exp(-dt/tau).", lo=0.0),
+    "rest_density": Key("float", 1.0, "mass/length^3", "Rest density rho0; particle masses sum to rho0 x "
+                        "spheroid volume (paper table 1: 0.1-2.5).", lo=0.0, lo_open=True),
+}
+
+SPHEROID_KEYS = {
+    "name": Key("str", "", "", "Optional label (default: spheroid<i>)."),
+    "centre": Key("vec3", None, "length", "Centre of the spheroid."),
+    "radius": Key("float", None, "length", "Radius of the spheroid.", lo=0.0, lo_open=True),
+    "particles": Key("int", 100, "", f"Number of SPH particles (at least {MIN_PARTICLES}; paper: about 100).",
+                     lo=MIN_PARTICLES),
+    "material": Key("str", None, "", "Name of a table under [materials]."),
+}
+
+PULL_KEYS = {
+    "enabled": Key("bool", True, "", "Pull every particle toward the centre of mass of each other spheroid "
+                   "(paper assumption vi), with the reaction on that spheroid, so momentum is conserved."),
+    "strength": Key("float", 0.03, "length^3/(mass time^2)", "Coupling G of the softened pull "
+                    "f_i = G m_i M_B (c_B - x_i) / (|c_B - x_i|^2 + s^2)^(3/2).", lo=0.0),
+    "softening": Key("float", 1.0, "length", "Softening length s (keeps the pull finite as centres meet).",
+                     lo=0.0, lo_open=True),
+}
+
+LJ_KEYS = {
+    "enabled": Key("bool", True, "", "Lennard-Jones forces between particles of different spheroids (eq. 9)."),
+    "epsilon": Key("float", 0.001, "energy", "Well depth epsilon (the repulsive core stiffens with epsilon: "
+                    "larger values need a smaller dt).", lo=0.0),
+    "sigma": Key("float_or_auto", "auto", "length", "Zero crossing sigma, V(sigma) = 0 (errata 1; the minimum is "
+                 "at 2^(1/6) sigma); auto = median rest nearest-neighbour spacing / 2^(1/6).",
+                 lo=0.0, lo_open=True),
+    "cutoff": Key("float", 2.5, "sigma", "Cutoff radius in units of sigma; the potential is shifted to zero "
+                  "there.", lo=1.0, lo_open=True, hi=5.0),
+}
+
+COLLISION_KEYS = {
+    "enabled": Key("bool", False, "", "Elastic collisions between approaching particles of different spheroids "
+                   "(eq. 12, corrected: errata 2)."),
+    "distance": Key("float_or_auto", "auto", "length", "Contact distance; auto = median rest nearest-neighbour "
+                    "spacing.", lo=0.0, lo_open=True),
+}
+
+SECTIONS = {
+    "solver": SOLVER_KEYS,
+    "medium": MEDIUM_KEYS,
+    "sampling": SAMPLING_KEYS,
+    "interactions.pull": PULL_KEYS,
+    "interactions.lennard_jones": LJ_KEYS,
+    "interactions.collisions": COLLISION_KEYS,
+}
+
+
+def default_dict() -> dict:
+    """The default scenario: two equal solid spheroids (about 100 particles each) a small gap apart."""
+    return {
+        "name": "doublet",
+        "description": "Default doublet: two equal solid spheroids fusing (paper figure 7 parameters).",
+        "materials": {"cells": {"model": "solid", "youngs_modulus": 1.0, "poisson_ratio": 0.45,
+                                "volume_constant": 1.4, "plastic_limit": 0.1}},
+        "spheroids": [
+            {"centre": [-1.05, 0.0, 0.0], "radius": 1.0, "particles": 100, "material": "cells"},
+            {"centre": [1.05, 0.0, 0.0], "radius": 1.0, "particles": 100, "material": "cells"},
+        ],
+    }
+
+
+class Scenario:
+    """A validated scenario: a nested dict with every default filled in.
+
+    Build one with :meth:`from_toml`, :meth:`from_dict` or :meth:`default`; derive variants with
+    :meth:`with_overrides`.  ``Scenario.data`` is the resolved dict (treat it as read-only).
+    """
+
+    def __init__(self, data: dict):
+        self.data = data
+
+    # ---- construction -------------------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, raw: dict) -> Scenario:
+        """Validate a plain dict (as parsed from TOML) and fill in defaults."""
+        return cls(resolve(raw))
+
+    @classmethod
+    def from_toml(cls, path: str | os.PathLike) -> Scenario:
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise InputError(f"scenario: {path} does not exist") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputError(f"scenario: cannot read {path} ({exc})") from None
+        return cls.from_toml_string(text, source=str(path))
+
+    @classmethod
+    def from_toml_string(cls, text: str, source: str = "scenario") -> Scenario:
+        try:
+            raw = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise InputError(f"{source}: not valid TOML ({exc})") from None
+        return cls.from_dict(raw)
+
+    @classmethod
+    def default(cls) -> Scenario:
+        return cls.from_dict(default_dict())
+
+    # ---- access ------------------------------------------------------------------------------------
+    def __getitem__(self, key):
+        return self.data[key]
+
+    @property
+    def seed(self) -> int:
+        return self.data["seed"]
+
+    @property
+    def solver(self) -> dict:
+        return self.data["solver"]
+
+    @property
+    def materials(self) -> dict:
+        return self.data["materials"]
+
+    @property
+    def spheroids(self) -> list[dict]:
+        return self.data["spheroids"]
+
+    @property
+    def interactions(self) -> dict:
+        return self.data["interactions"]
+
+    @property
+    def medium(self) -> dict:
+        return self.data["medium"]
+
+    @property
+    def units(self) -> dict:
+        """``{"system": "simulation"}`` or ``{"system": "physical", "length_um", "time_h", "stress_pa"}``."""
+        u = self.data.get("units")
+        return {"system": "physical", **u} if u else {"system": "simulation"}
+
+    def get(self, path: str) -> Any:
+        """Value at a dotted path such as ``materials.cells.youngs_modulus`` or ``spheroids.0.radius``."""
+        node: Any = self.data
+        for part in path.split("."):
+            if isinstance(node, list):
+                if not part.isdigit() or int(part) >= len(node):
+                    raise InputError(f"{path}: no such parameter; valid: {', '.join(self.parameter_paths())}")
+                node = node[int(part)]
+            elif isinstance(node, dict) and part in node:
+                node = node[part]
+            else:
+                raise InputError(f"{path}: no such parameter; valid: {', '.join(self.parameter_paths())}")
+        return node
+
+    def parameter_paths(self) -> list[str]:
+        """Every dotted path holding a scalar or vector value (what a study may vary)."""
+        out: list[str] = []
+
+        def walk(prefix, node):
+            if isinstance(node, dict):
+                for k, v in node.items():
+                    walk(f"{prefix}.{k}" if prefix else k, v)
+            elif isinstance(node, list) and node and isinstance(node[0], dict):
+                for i, v in enumerate(node):
+                    walk(f"{prefix}.{i}", v)
+            else:
+                out.append(prefix)
+
+        walk("", self.data)
+        return out
+
+    def with_overrides(self, overrides: dict[str, Any]) -> Scenario:
+        """A new validated scenario with dotted-path values replaced (unknown paths are errors)."""
+        raw = copy.deepcopy(self.data)
+        valid = set(self.parameter_paths())
+        for path, value in overrides.items():
+            if path not in valid:
+                raise InputError(f"{path}: no such parameter; valid: {', '.join(sorted(valid))}")
+            parts = path.split(".")
+            node: Any = raw
+            for part in parts[:-1]:
+                node = node[int(part)] if isinstance(node, list) else node[part]
+            last = parts[-1]
+            if isinstance(node, list):
+                node[int(last)] = value
+            else:
+                node[last] = value
+        return Scenario.from_dict(raw)
+
+    def to_dict(self) -> dict:
+        return copy.deepcopy(self.data)
+
+    def to_toml(self) -> str:
+        return to_toml(self.data)
+
+    def digest(self) -> str:
+        """A stable hash of the resolved scenario (keys sorted), e.g. to key study points."""
+        return hashlib.sha256(json.dumps(self.data, sort_keys=True).encode()).hexdigest()[:16]
+
+    def __repr__(self) -> str:
+        return f"Scenario(name={self.data['name']!r}, spheroids={len(self.spheroids)})"
+
+
+def resolve(raw: dict) -> dict:
+    """Validate ``raw`` and return the resolved scenario dict (see :class:`Scenario`)."""
+    if not isinstance(raw, dict):
+        raise InputError("scenario: expected a TOML table at the top level")
+    top_allowed = list(TOP_KEYS) + ["solver", "medium", "sampling", "units", "materials", "spheroids",
+                                    "interactions"]
+    for name in raw:
+        if name not in top_allowed:
+            raise InputError(f"{name}: unknown key; allowed top-level keys: {', '.join(top_allowed)}")
+    out = resolve_table("", {k: v for k, v in raw.items() if k in TOP_KEYS}, TOP_KEYS)
+    for section in ("solver", "medium", "sampling"):
+        out[section] = resolve_table(section, raw.get(section), SECTIONS[section])
+    if raw.get("units") is not None:
+        out["units"] = resolve_table("units", raw["units"], UNITS_KEYS)
+
+    mats = raw.get("materials")
+    if not isinstance(mats, dict) or not mats:
+        raise InputError("materials: at least one material table is required, e.g. [materials.cells]")
+    out["materials"] = {}
+    for name, table in mats.items():
+        out["materials"][name] = resolve_table(f"materials.{name}", table, MATERIAL_KEYS)
+
+    sph = raw.get("spheroids")
+    if not isinstance(sph, list) or not sph:
+        raise InputError("spheroids: at least one [[spheroids]] table is required (centre, radius, material)")
+    out["spheroids"] = []
+    for i, table in enumerate(sph):
+        s = resolve_table(f"spheroids.{i}", table, SPHEROID_KEYS)
+        if s["material"] not in out["materials"]:
+            raise InputError(f"spheroids.{i}.material: unknown material {s['material']!r}; "
+                             f"defined: {', '.join(out['materials'])}")
+        if not s["name"]:
+            s["name"] = f"spheroid{i}"
+        out["spheroids"].append(s)
+    _check_overlap(out["spheroids"])
+
+    inter = raw.get("interactions", {})
+    if not isinstance(inter, dict):
+        raise InputError("interactions: expected a table with pull, lennard_jones, collisions")
+    allowed = ("pull", "lennard_jones", "collisions")
+    for name in inter:
+        if name not in allowed:
+            raise InputError(f"interactions.{name}: unknown interaction; allowed: {', '.join(allowed)}")
+    out["interactions"] = {name: resolve_table(f"interactions.{name}", inter.get(name),
+                                               SECTIONS[f"interactions.{name}"]) for name in allowed}
+    return out
+
+
+def _check_overlap(spheroids: list[dict]) -> None:
+    for i in range(len(spheroids)):
+        for j in range(i):
+            a, b = spheroids[i], spheroids[j]
+            d = math.dist(a["centre"], b["centre"])
+            if d < a["radius"] + b["radius"]:
+                raise InputError(f"spheroids.{i}.centre: spheroid {i} overlaps spheroid {j} (centre distance "
+                                 f"{d:g} < sum of radii {a['radius'] + b['radius']:g}); move them apart")
+
+
+# ---- TOML writing ---------------------------------------------------------------------------------------
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def to_toml(data: dict) -> str:
+    """Serialise a resolved scenario dict to TOML text (tables, arrays of tables, scalars, lists)."""
+    lines: list[str] = []
+
+    def scalars(table: dict):
+        for k, v in table.items():
+            if not isinstance(v, dict) and not (isinstance(v, list) and v and isinstance(v[0], dict)):
+                lines.append(f"{k} = {_toml_value(v)}")
+
+    def tables(prefix: str, table: dict):
+        for k, v in table.items():
+            name = f"{prefix}.{k}" if prefix else k
+            if isinstance(v, dict):
+                lines.append("")
+                lines.append(f"[{name}]")
+                scalars(v)
+                tables(name, v)
+            elif isinstance(v, list) and v and isinstance(v[0], dict):
+                for item in v:
+                    lines.append("")
+                    lines.append(f"[[{name}]]")
+                    scalars(item)
+                    tables(name, item)
+
+    scalars(data)
+    tables("", data)
+    return "\n".join(lines).lstrip("\n") + "\n"

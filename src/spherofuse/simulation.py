@@ -1,0 +1,402 @@
+"""The simulation: initial state from a scenario, stepping, and the run folder it writes.
+
+Typical use from a notebook::
+
+    from spherofuse import Scenario, Simulation, load_trajectory
+    sim = Simulation(Scenario.from_toml("examples/doublet.toml"))
+    sim.step(100)                     # advance 100 steps, inspect sim.x, sim.v, sim.metrics()
+    sim.run(out="runs/doublet")       # or write a whole run folder
+    traj = load_trajectory("runs/doublet")
+
+The per-step work (algorithm 1) goes through the Numba kernels of :mod:`spherofuse.forces`,
+:mod:`spherofuse.neighbors` and :mod:`spherofuse.integrate` only, the module boundary behind which another
+backend (e.g. a GPU one) can be placed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import datetime as _dt
+import itertools
+import math
+import os
+import platform
+import subprocess
+import sys
+import time as _time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from . import __version__
+from .errors import InputError, SimulationUnstable
+from .forces.density import sph_density
+from .forces.elastic import lame, mls_forces, mls_stress, mls_weights, reverse_neighbourhoods
+from .forces.pairwise import elastic_collisions, lennard_jones_forces
+from .forces.pull import centres_of_mass, pull_forces
+from .geometry import nearest_spacing, rest_neighbourhoods, sample_sphere, support_radii
+from .integrate import kinetic_energy, update_positions, update_velocities
+from .io.files import prepare_output_dir
+from .io.trajectory import TrajectoryWriter
+from .neighbors import VerletList, neighbour_list
+from .scenario import Scenario
+
+#: Below this many particles the kernels run on one thread: thread wake-up costs more than it saves.
+PARALLEL_MIN_PARTICLES = 4000
+
+
+def git_commit() -> str:
+    """The commit of the source tree this package runs from ("unknown" outside a git checkout)."""
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=5)
+        if out.returncode != 0:
+            return "unknown"
+        commit = out.stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+        return commit + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+class Simulation:
+    """State and stepping of one scenario.
+
+    Attributes
+    ----------
+    x, v : (N, 3) float64 positions and velocities (modified in place by :meth:`step`)
+    x0 : (N, 3) rest positions; spheroid : (N,) spheroid index; m : (N,) masses; h : (N,) support radii
+    time : simulated time; steps_done : number of steps taken
+    """
+
+    def __init__(self, scenario: Scenario):
+        if not isinstance(scenario, Scenario):
+            raise TypeError("Simulation expects a Scenario (use Scenario.from_toml or Scenario.from_dict)")
+        self.scenario = scenario
+        sc = scenario
+        rng = np.random.default_rng(sc.seed)
+        jitter = sc["sampling"]["jitter"]
+        pos, group, mass, h = [], [], [], []
+        self.spheroid_table = {"centre": [], "radius": [], "material": [], "model": [], "first": [], "last": []}
+        first = 0
+        for s_index, s in enumerate(sc.spheroids):
+            mat = sc.materials[s["material"]]
+            pts, _ = sample_sphere(s["radius"], s["particles"], jitter, rng)
+            pts = pts + np.asarray(s["centre"])
+            pos.append(pts)
+            group.append(np.full(len(pts), s_index))
+            volume = 4.0 / 3.0 * math.pi * s["radius"] ** 3
+            mass.append(np.full(len(pts), mat["rest_density"] * volume / len(pts)))
+            h.append(sc["sampling"]["support_scale"] * support_radii(pts))
+            t = self.spheroid_table
+            t["centre"].append(s["centre"])
+            t["radius"].append(s["radius"])
+            t["material"].append(s["material"])
+            t["model"].append(mat["model"])
+            t["first"].append(first)
+            t["last"].append(first + len(pts))
+            first += len(pts)
+        self.x0 = np.ascontiguousarray(np.vstack(pos))
+        self.spheroid = np.concatenate(group).astype(np.int64)
+        self.m = np.concatenate(mass)
+        self.h = np.concatenate(h)
+        self.n = len(self.x0)
+        self.n_spheroids = len(sc.spheroids)
+        self._set_materials()
+        self._build_rest_neighbourhoods()
+        self.spacing = float(np.median(np.concatenate(
+            [nearest_spacing(self.x0[self.spheroid == s]) for s in range(self.n_spheroids)])))
+        self._set_interactions()
+        self.x = self.x0.copy()
+        self.v = np.zeros_like(self.x)
+        self.force = np.zeros_like(self.x)
+        self.plastic = np.zeros((self.n, 9))
+        self.pv = np.zeros((self.n, 9))
+        self.det_f = np.ones(self.n)
+        self.stress_norm = np.zeros(self.n)
+        self.plastic_norm = np.zeros(self.n)
+        self.time = 0.0
+        self.steps_done = 0
+        self.collision_count = 0
+        self.threads = 1 if self.n < PARALLEL_MIN_PARTICLES else numba.config.NUMBA_NUM_THREADS
+        total_volume = float(np.sum(self.vol))
+        e_max = max(m["youngs_modulus"] for m in sc.materials.values())
+        ke = sc.solver["max_kinetic_energy"]
+        self.max_kinetic_energy = e_max * total_volume if ke == "auto" else float(ke)
+        self._compute_stress()  # fields of the initial frame
+
+    # ---- set-up ----------------------------------------------------------------------------------------
+    def _set_materials(self):
+        sc = self.scenario
+        n = self.n
+        self.lam = np.empty(n)
+        self.mu = np.empty(n)
+        self.kv = np.empty(n)
+        self.gamma1 = np.empty(n)
+        self.gamma2 = np.empty(n)
+        self.alpha = np.empty(n)
+        self.rho0 = np.empty(n)
+        dt = sc.solver["dt"]
+        for s_index, s in enumerate(sc.spheroids):
+            mat = sc.materials[s["material"]]
+            sel = self.spheroid == s_index
+            lam, mu = lame(mat["youngs_modulus"], mat["poisson_ratio"])
+            self.lam[sel] = lam
+            self.mu[sel] = mu
+            self.kv[sel] = mat["volume_constant"]
+            self.gamma1[sel] = mat["elastic_limit"]
+            self.gamma2[sel] = mat["plastic_limit"]
+            tau = mat["creep_time"]
+            self.alpha[sel] = 1.0 if tau == 0 else -math.expm1(-dt / tau)
+            self.rho0[sel] = mat["rest_density"]
+        self.vol = self.m / self.rho0  # rest volumes: they sum to each spheroid's volume
+
+    def _build_rest_neighbourhoods(self):
+        self.nb_start, self.nb_index = rest_neighbourhoods(self.x0, self.h, self.spheroid)
+        self.mls_d, bad = mls_weights(self.x0, self.h, self.nb_start, self.nb_index)
+        if len(bad):
+            s = int(self.spheroid[bad[0]])
+            raise InputError(f"spheroids.{s}.particles: {len(bad)} particles have degenerate MLS "
+                             "neighbourhoods; use more particles (or less sampling jitter)")
+        self.rev_start, self.rev_pair, self.rev_owner = reverse_neighbourhoods(self.nb_start, self.nb_index,
+                                                                                self.n)
+
+    def _set_interactions(self):
+        inter = self.scenario.interactions
+        lj = inter["lennard_jones"]
+        self.lj_on = lj["enabled"] and lj["epsilon"] > 0 and self.n_spheroids > 1
+        self.lj_epsilon = lj["epsilon"]
+        self.lj_sigma = self.spacing / 2 ** (1 / 6) if lj["sigma"] == "auto" else float(lj["sigma"])
+        self.lj_cut = lj["cutoff"] * self.lj_sigma
+        col = inter["collisions"]
+        self.collisions_on = col["enabled"] and self.n_spheroids > 1
+        self.contact = self.spacing if col["distance"] == "auto" else float(col["distance"])
+        pull = inter["pull"]
+        self.pull_on = pull["enabled"] and pull["strength"] > 0 and self.n_spheroids > 1
+        cutoff = max(self.lj_cut if self.lj_on else 0.0, self.contact if self.collisions_on else 0.0)
+        self.pairs = None
+        if cutoff > 0:
+            skin = self.scenario.solver["neighbor_skin"] * cutoff
+            self.pairs = VerletList(cutoff, skin, self.spheroid, cross_only=True)
+
+    # ---- stepping --------------------------------------------------------------------------------------
+    def _compute_stress(self):
+        mls_stress(self.x, self.x0, self.nb_start, self.nb_index, self.mls_d, self.vol, self.lam, self.mu,
+                   self.kv, self.gamma1, self.gamma2, self.alpha, self.plastic, self.pv, self.det_f,
+                   self.stress_norm, self.plastic_norm)
+
+    def compute_forces(self) -> np.ndarray:
+        """Total force on every particle at the current state (also updates plastic strain and stress)."""
+        f = self.force
+        f[:] = 0.0
+        self._compute_stress()
+        mls_forces(self.nb_start, self.nb_index, self.mls_d, self.rev_start, self.rev_pair, self.rev_owner,
+                   self.pv, f)
+        if self.pull_on:
+            p = self.scenario.interactions["pull"]
+            pull_forces(self.x, self.m, self.spheroid, self.n_spheroids, p["strength"], p["softening"], f)
+        if self.pairs is not None:
+            self.pairs.update(self.x)
+            if self.lj_on:
+                lennard_jones_forces(self.x, self.pairs.start, self.pairs.index, self.lj_epsilon, self.lj_sigma,
+                                     self.lj_cut, f)
+        return f
+
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` steps of algorithm 1 (semi-implicit Euler, a = F/m, velocity damping)."""
+        dt = self.scenario.solver["dt"]
+        keep = 1.0 - self.scenario.medium["damping"]
+        with self._threads():
+            for _ in range(n):
+                f = self.compute_forces()
+                update_velocities(self.v, f, self.m, dt, keep)
+                if self.collisions_on:
+                    self.collision_count += elastic_collisions(self.x, self.v, self.m, self.pairs.start,
+                                                               self.pairs.index, self.contact)
+                update_positions(self.x, self.v, dt)
+                self.steps_done += 1
+                self.time = self.steps_done * dt
+
+    @contextlib.contextmanager
+    def _threads(self):
+        previous = numba.get_num_threads()
+        numba.set_num_threads(self.threads)
+        try:
+            yield
+        finally:
+            numba.set_num_threads(previous)
+
+    # ---- observables -----------------------------------------------------------------------------------
+    def density(self) -> np.ndarray:
+        """SPH density (eq. 11) of every particle over all particles within its support radius."""
+        with self._threads():
+            start, index = neighbour_list(self.x, float(self.h.max()))
+            return sph_density(self.x, self.m, self.h, start, index)
+
+    def volume_ratio(self, s: int) -> float:
+        """Deformed over rest volume of spheroid ``s``: sum_i v_i det F_i / sum_i v_i (MLS volume)."""
+        sel = self.spheroid == s
+        return float(np.sum(self.vol[sel] * self.det_f[sel]) / np.sum(self.vol[sel]))
+
+    def fields(self) -> dict[str, np.ndarray]:
+        """Per-particle fields stored with each frame."""
+        out = {}
+        wanted = self.scenario.solver["fields"]
+        if "density" in wanted:
+            out["density"] = self.density()
+        if "stress_norm" in wanted:
+            out["stress_norm"] = self.stress_norm.copy()
+        if "plastic_strain" in wanted:
+            out["plastic_strain"] = self.plastic_norm.copy()
+        if "volume_ratio" in wanted:
+            out["volume_ratio"] = self.det_f.copy()
+        return out
+
+    def pair_columns(self) -> list[tuple[int, int]]:
+        """Spheroid pairs reported in metrics.csv: all pairs up to 5 spheroids, else initial neighbours."""
+        idx = range(self.n_spheroids)
+        pairs = list(itertools.combinations(idx, 2))
+        if self.n_spheroids <= 5:
+            return pairs
+        c = np.asarray(self.spheroid_table["centre"])
+        r = np.asarray(self.spheroid_table["radius"])
+        return [(i, j) for i, j in pairs if np.linalg.norm(c[i] - c[j]) < 1.5 * (r[i] + r[j])]
+
+    def metrics(self, density: np.ndarray | None = None) -> dict[str, float]:
+        """Engine-level quantities of the current state (one row of metrics.csv)."""
+        c, _ = centres_of_mass(self.x, self.m, self.spheroid, self.n_spheroids)
+        row = {"time": self.time}
+        for i, j in self.pair_columns():
+            row[f"com_distance_{i}_{j}"] = float(np.linalg.norm(c[i] - c[j]))
+        row["kinetic_energy"] = kinetic_energy(self.v, self.m)
+        rho = self.density() if density is None else density
+        row["mean_density"] = float(rho.mean())
+        row["max_abs_J_minus_1"] = float(np.max(np.abs(self.det_f - 1.0)))
+        if self.n_spheroids <= 5:
+            for s in range(self.n_spheroids):
+                row[f"volume_ratio_{s}"] = self.volume_ratio(s)
+        row["collisions"] = self.collision_count
+        return row
+
+    def check_stable(self, frame: int) -> None:
+        """Raise :class:`SimulationUnstable` naming the frame and the likely cause."""
+        dt = self.scenario.solver["dt"]
+        if not (np.isfinite(self.x).all() and np.isfinite(self.v).all()):
+            raise SimulationUnstable(f"frame {frame}: positions became NaN/inf; dt = {dt:g} is likely too large "
+                                     "for this stiffness (try a smaller solver.dt or more damping)")
+        if self.det_f.min() <= 0.0:
+            raise SimulationUnstable(f"frame {frame}: inverted elements (det F <= 0 at {int(np.sum(self.det_f <= 0))}"
+                                     f" particles); dt = {dt:g} too large or the volume constant too small")
+        ke = kinetic_energy(self.v, self.m)
+        if ke > self.max_kinetic_energy:
+            raise SimulationUnstable(f"frame {frame}: runaway kinetic energy {ke:.3g} > {self.max_kinetic_energy:.3g};"
+                                     f" dt = {dt:g} is likely too large for this stiffness")
+
+    # ---- the run folder --------------------------------------------------------------------------------
+    def run(self, out: str | os.PathLike, force: bool = False, progress: bool = True) -> Path:
+        """Run the scenario to the end and write a run folder (see ``docs/formats.md``).
+
+        Returns the folder.  Raises :class:`InputError` if ``out`` holds results and ``force`` is false, and
+        :class:`SimulationUnstable` (after keeping the frames written so far) if the run goes unstable.
+        """
+        return run_simulation(self, out, force=force, progress=progress)
+
+
+def _physical_columns(row: dict, units: dict) -> dict:
+    if units.get("system") != "physical":
+        return row
+    extra = {"time_h": row["time"] * units["time_h"]}
+    for key, value in row.items():
+        if key.startswith("com_distance_"):
+            extra[f"{key}_um"] = value * units["length_um"]
+    return {**row, **extra}
+
+
+def run_simulation(sim: Simulation, out, force: bool = False, progress: bool = True) -> Path:
+    """Write the run folder of ``sim``: scenario.toml, trajectory.h5, metrics.csv, run.log."""
+    from tqdm import tqdm
+
+    sc = sim.scenario
+    out = prepare_output_dir(out, force=force)
+    solver = sc.solver
+    frames, per_frame = solver["frames"], solver["steps_per_frame"]
+    units = sc.units
+    commit = git_commit()
+    (out / "scenario.toml").write_text(sc.to_toml(), encoding="utf-8")
+    log_lines = [
+        f"spherofuse {__version__} (commit {commit})",
+        f"python {platform.python_version()} numpy {np.__version__} numba {numba.__version__}"
+        f" threading {numba.threading_layer() if sim.threads > 1 else 'single thread'}",
+        f"started {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')}",
+        f"command {' '.join(sys.argv)}",
+        f"scenario {sc['name']}: {sim.n_spheroids} spheroids, {sim.n} particles, seed {sc.seed}",
+        f"frames {frames} x {per_frame} steps, dt {solver['dt']:g}, threads {sim.threads}",
+        f"lennard-jones sigma {sim.lj_sigma:.5g} cutoff {sim.lj_cut:.5g}; contact distance {sim.contact:.5g}; "
+        f"rest spacing {sim.spacing:.5g}",
+    ]
+    attrs = {
+        "spherofuse_version": __version__,
+        "git_commit": commit,
+        "seed": sc.seed,
+        "scenario_toml": sc.to_toml(),
+        "units": units,
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+    }
+    field_names = list(solver["fields"])
+    writer = TrajectoryWriter(out / "trajectory.h5", spheroid=sim.spheroid, mass=sim.m, support_radius=sim.h,
+                              rest_position=sim.x0, spheroids=sim.spheroid_table, attrs=attrs,
+                              dtype=np.dtype(solver["precision"]), fields=field_names)
+    partial = out / ".metrics.csv.partial"
+    handle = partial.open("w", newline="", encoding="utf-8")
+    table = None
+    t0 = _time.perf_counter()
+    failure = None
+    bar = tqdm(total=frames, desc=f"run {sc['name']}", unit="frame", disable=not progress, file=sys.stderr,
+               dynamic_ncols=True)
+    try:
+        for frame in range(frames + 1):
+            if frame > 0:
+                sim.step(per_frame)
+            try:
+                sim.check_stable(frame)
+            except SimulationUnstable as exc:
+                failure = exc
+                break
+            fields = sim.fields()
+            row = _physical_columns({"frame": frame, **sim.metrics(fields.get("density"))}, units)
+            if table is None:
+                table = csv.DictWriter(handle, fieldnames=list(row))
+                table.writeheader()
+            table.writerow(row)
+            handle.flush()
+            writer.append(sim.time, sim.x, sim.v, {k: fields[k] for k in field_names})
+            if frame > 0:
+                elapsed = _time.perf_counter() - t0
+                bar.update(1)
+                bar.set_postfix_str(f"t={sim.time:.3g} {sim.n * sim.steps_done / max(elapsed, 1e-9):.3g} "
+                                    "particle-steps/s")
+    finally:
+        bar.close()
+        writer.close()
+        handle.close()
+        os.replace(partial, out / "metrics.csv")
+        wall = _time.perf_counter() - t0
+        log_lines.append(f"wall time {wall:.3f} s, {sim.steps_done} steps, "
+                         f"{sim.n * sim.steps_done / max(wall, 1e-9):.4g} particle-steps/s, "
+                         f"pair-list builds {sim.pairs.builds if sim.pairs else 0}, collisions {sim.collision_count}")
+        log_lines.append(f"frames written {writer.n_frames}")
+        if failure is not None:
+            log_lines.append(f"UNSTABLE: {failure}")
+        (out / "run.log").write_text("\n".join(log_lines) + "\n", encoding="utf-8")
+    if failure is not None:
+        raise SimulationUnstable(f"{failure}; the {writer.n_frames} frames before it are kept in {out}")
+    return out
+
+
+def run_scenario(scenario: Scenario, out, force: bool = False, progress: bool = False) -> Path:
+    """Build a :class:`Simulation` for ``scenario`` and write its run folder to ``out``."""
+    return Simulation(scenario).run(out, force=force, progress=progress)
