@@ -1,0 +1,278 @@
+"""A small software renderer in Numba: z-buffered shaded sphere impostors and triangles, orthographic.
+
+No display, GPU or OpenGL is needed.  Every kernel works on a float32 colour buffer ``(H, W, 3)`` and a
+float32 depth buffer ``(H, W)`` holding the distance from the eye plane (smaller is nearer), so spheres
+and triangles hide each other correctly wherever they intersect.
+
+Shading is Blinn–Phong with one directional light in camera space (x right, y up, z toward the eye):
+``c = albedo * (ambient + (1 - ambient) * max(n.l, 0)) + specular * max(n.h, 0)^32``.
+A sphere impostor of pixel radius R centred at (sx, sy) with centre depth d has, at pixel offset
+(dx, dy)/R with q = dx² + dy² < 1, the normal (dx, -dy, sqrt(1 - q)) and depth d - sqrt(1 - q) * r_world:
+the exact ray–sphere intersection for an orthographic ray.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: Default light: from the upper left, in front (camera space, normalised in :func:`shading`).
+LIGHT = (-0.45, 0.6, 0.66)
+
+
+def shading(
+    ambient: float = 0.32, specular: float = 0.22, shininess: float = 32.0, light=LIGHT
+) -> np.ndarray:
+    """Pack shading parameters: light (3), half vector (3), ambient, specular, shininess (fixed at 32)."""
+    lgt = np.asarray(light, dtype=np.float64)
+    lgt = lgt / np.linalg.norm(lgt)
+    h = lgt + np.array([0.0, 0.0, 1.0])
+    h = h / np.linalg.norm(h)
+    return np.concatenate([lgt, h, [ambient, specular, shininess]]).astype(np.float64)
+
+
+def background(height: int, top, bottom) -> np.ndarray:
+    """Per-row colours (H, 3) float32 of a vertical gradient from ``top`` to ``bottom`` (RGB in 0..1)."""
+    t = np.linspace(0.0, 1.0, height, dtype=np.float64)[:, None]
+    rows = (1 - t) * np.asarray(top, np.float64)[None] + t * np.asarray(bottom, np.float64)[None]
+    return np.ascontiguousarray(rows, dtype=np.float32)
+
+
+def clear(colour, depth, bg=None) -> None:
+    """Reset the depth buffer to +inf.
+
+    The colour buffer is not touched: pixels whose depth is +inf are background, filled in by
+    :func:`downsample` from the per-row colours (this halves the memory traffic per frame).
+    """
+    depth.fill(np.inf)
+
+
+@njit(cache=True, inline="always")
+def _shade(nx, ny, nz, r, g, b, sh):
+    ndl = nx * sh[0] + ny * sh[1] + nz * sh[2]
+    if ndl < 0.0:
+        ndl = 0.0
+    ndh = nx * sh[3] + ny * sh[4] + nz * sh[5]
+    s = 0.0
+    if ndh > 0.5:  # ndh**32 by repeated squaring (pow is slow); < 1e-9 below 0.5
+        p = ndh * ndh
+        p *= p
+        p *= p
+        p *= p
+        p *= p
+        s = sh[7] * p
+    k = sh[6] + (1.0 - sh[6]) * ndl
+    return r * k + s, g * k + s, b * k + s
+
+
+@njit(cache=True)
+def splat_spheres(colour, depth, sx, sy, sz, rad_px, rad_world, rgb, sh):
+    """Draw spheres: pixel centres (sx, sy), centre depths sz, pixel radii, world radii, colours (n, 3)."""
+    h, w = depth.shape
+    n = sx.shape[0]
+    for k in range(n):
+        r = rad_px[k]
+        if not (r > 0.0) or not math.isfinite(sx[k]) or not math.isfinite(sy[k]):
+            continue
+        x0 = max(0, int(math.floor(sx[k] - r)))
+        x1 = min(w - 1, int(math.ceil(sx[k] + r)))
+        y0 = max(0, int(math.floor(sy[k] - r)))
+        y1 = min(h - 1, int(math.ceil(sy[k] + r)))
+        inv = 1.0 / r
+        cr, cg, cb = rgb[k, 0], rgb[k, 1], rgb[k, 2]
+        for i in range(y0, y1 + 1):
+            dy = (i + 0.5 - sy[k]) * inv
+            q0 = 1.0 - dy * dy
+            if q0 <= 0.0:
+                continue
+            hw = math.sqrt(q0) * r  # half-width of the disc on this row
+            j0 = max(x0, int(math.floor(sx[k] - hw)))
+            j1 = min(x1, int(math.ceil(sx[k] + hw)))
+            for j in range(j0, j1 + 1):
+                dx = (j + 0.5 - sx[k]) * inv
+                q = dx * dx + dy * dy
+                if q >= 1.0:
+                    continue
+                nz = math.sqrt(1.0 - q)
+                d = sz[k] - nz * rad_world[k]
+                if d >= depth[i, j]:
+                    continue
+                depth[i, j] = d
+                a, b_, c = _shade(dx, -dy, nz, cr, cg, cb, sh)
+                colour[i, j, 0] = a
+                colour[i, j, 1] = b_
+                colour[i, j, 2] = c
+
+
+@njit(cache=True)
+def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
+    """Z-buffered triangles with per-vertex normals (camera space) and colours, Gouraud-free Phong shading.
+
+    ``px, py`` are pixel coordinates, ``pz`` depths of the vertices; ``faces`` (T, 3).  Lighting is two-sided
+    (a normal facing away is flipped), so open or inward-oriented meshes still look solid.  With ``alpha`` < 1
+    the triangle colour is blended over what is there (single-layer transparency: write a separate buffer).
+    """
+    h, w = depth.shape
+    for t in range(faces.shape[0]):
+        a = faces[t, 0]
+        b = faces[t, 1]
+        c = faces[t, 2]
+        ax, ay, bx, by, cx, cy = px[a], py[a], px[b], py[b], px[c], py[c]
+        area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+        if area == 0.0 or not math.isfinite(area):
+            continue
+        x0 = max(0, int(math.floor(min(ax, bx, cx))))
+        x1 = min(w - 1, int(math.ceil(max(ax, bx, cx))))
+        y0 = max(0, int(math.floor(min(ay, by, cy))))
+        y1 = min(h - 1, int(math.ceil(max(ay, by, cy))))
+        inv = 1.0 / area
+        for i in range(y0, y1 + 1):
+            yy = i + 0.5
+            for j in range(x0, x1 + 1):
+                xx = j + 0.5
+                w0 = ((bx - xx) * (cy - yy) - (by - yy) * (cx - xx)) * inv
+                w1 = ((cx - xx) * (ay - yy) - (cy - yy) * (ax - xx)) * inv
+                w2 = 1.0 - w0 - w1
+                if w0 < 0.0 or w1 < 0.0 or w2 < 0.0:
+                    continue
+                d = w0 * pz[a] + w1 * pz[b] + w2 * pz[c]
+                if d >= depth[i, j]:
+                    continue
+                depth[i, j] = d
+                nx = w0 * nrm[a, 0] + w1 * nrm[b, 0] + w2 * nrm[c, 0]
+                ny = w0 * nrm[a, 1] + w1 * nrm[b, 1] + w2 * nrm[c, 1]
+                nz = w0 * nrm[a, 2] + w1 * nrm[b, 2] + w2 * nrm[c, 2]
+                ln = math.sqrt(nx * nx + ny * ny + nz * nz)
+                if ln > 0.0:
+                    nx /= ln
+                    ny /= ln
+                    nz /= ln
+                if nz < 0.0:
+                    nx, ny, nz = -nx, -ny, -nz
+                r = w0 * vrgb[a, 0] + w1 * vrgb[b, 0] + w2 * vrgb[c, 0]
+                g = w0 * vrgb[a, 1] + w1 * vrgb[b, 1] + w2 * vrgb[c, 1]
+                bb = w0 * vrgb[a, 2] + w1 * vrgb[b, 2] + w2 * vrgb[c, 2]
+                sr, sg, sb = _shade(nx, ny, nz, r, g, bb, sh)
+                if alpha >= 1.0:
+                    colour[i, j, 0] = sr
+                    colour[i, j, 1] = sg
+                    colour[i, j, 2] = sb
+                else:
+                    colour[i, j, 0] = alpha * sr + (1 - alpha) * colour[i, j, 0]
+                    colour[i, j, 1] = alpha * sg + (1 - alpha) * colour[i, j, 1]
+                    colour[i, j, 2] = alpha * sb + (1 - alpha) * colour[i, j, 2]
+
+
+@njit(cache=True)
+def composite_front(colour, depth, top_colour, top_depth, alpha, bg):
+    """Blend a second layer (e.g. a translucent surface) over ``colour`` where it lies in front.
+
+    Where the first layer is background (depth +inf) the blend is over the row's background colour ``bg`` and
+    the pixel takes the second layer's depth.
+    """
+    h, w = depth.shape
+    for i in range(h):
+        for j in range(w):
+            if top_depth[i, j] < depth[i, j]:
+                if depth[i, j] == np.inf:
+                    for c in range(3):
+                        colour[i, j, c] = alpha * top_colour[i, j, c] + (1 - alpha) * bg[i, c]
+                    depth[i, j] = top_depth[i, j]
+                else:
+                    for c in range(3):
+                        colour[i, j, c] = alpha * top_colour[i, j, c] + (1 - alpha) * colour[i, j, c]
+
+
+@njit(cache=True)
+def outline(colour, depth, jump, strength):
+    """Darken pixels where the depth jumps by more than ``jump`` to a neighbour (silhouettes, creases)."""
+    h, w = depth.shape
+    for i in range(h):
+        for j in range(w):
+            d = depth[i, j]
+            m = 0.0
+            for di, dj in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+                ii = i + di
+                jj = j + dj
+                if ii < 0 or jj < 0 or ii >= h or jj >= w:
+                    continue
+                e = depth[ii, jj]
+                if math.isinf(d) and math.isinf(e):
+                    continue
+                if math.isinf(d) or math.isinf(e):
+                    # background next to geometry: only the geometry pixel gets the line
+                    if math.isinf(e):
+                        m = max(m, 1.0)
+                    continue
+                if e - d > jump:
+                    m = max(m, 1.0)
+            if m > 0.0:
+                k = 1.0 - strength
+                colour[i, j, 0] *= k
+                colour[i, j, 1] *= k
+                colour[i, j, 2] *= k
+
+
+@njit(cache=True)
+def downsample(colour, depth, bg, factor, out):
+    """Box-filter ``colour`` (H*f, W*f, 3) into ``out`` (H, W, 3) uint8, clamped to [0, 1].
+
+    Samples whose depth is +inf (no geometry) take the background colour of their row, ``bg`` (H*f, 3).
+    """
+    h, w = out.shape[0], out.shape[1]
+    inv = 255.0 / (factor * factor)
+    acc = np.empty(w * 3, np.float32)
+    for i in range(h):
+        acc[:] = 0.0
+        for a in range(factor):
+            ii = i * factor + a
+            row = colour[ii]
+            drow = depth[ii]
+            b0, b1, b2 = bg[ii, 0], bg[ii, 1], bg[ii, 2]
+            for j in range(w):
+                for b in range(factor):
+                    jj = j * factor + b
+                    if drow[jj] == np.inf:
+                        acc[3 * j] += b0
+                        acc[3 * j + 1] += b1
+                        acc[3 * j + 2] += b2
+                    else:
+                        acc[3 * j] += row[jj, 0]
+                        acc[3 * j + 1] += row[jj, 1]
+                        acc[3 * j + 2] += row[jj, 2]
+        for j in range(w):
+            for c in range(3):
+                v = acc[3 * j + c] * inv
+                if v < 0.0:
+                    v = 0.0
+                elif v > 255.0:
+                    v = 255.0
+                out[i, j, c] = np.uint8(v + 0.5)
+
+
+@njit(cache=True)
+def lut_colours(values, lo, hi, table):
+    """Map values to colours with a (K, 3) table over [lo, hi]; NaN becomes grey."""
+    n = values.shape[0]
+    k = table.shape[0]
+    out = np.empty((n, 3))
+    span = hi - lo
+    for i in range(n):
+        v = values[i]
+        if not math.isfinite(v):
+            out[i, 0] = 0.6
+            out[i, 1] = 0.6
+            out[i, 2] = 0.6
+            continue
+        t = (v - lo) / span if span > 0 else 0.5
+        if t < 0.0:
+            t = 0.0
+        elif t > 1.0:
+            t = 1.0
+        idx = int(t * (k - 1) + 0.5)
+        out[i, 0] = table[idx, 0]
+        out[i, 1] = table[idx, 1]
+        out[i, 2] = table[idx, 2]
+    return out
