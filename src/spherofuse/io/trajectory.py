@@ -206,7 +206,8 @@ class TrajectoryReader:
         return Trajectory(
             time=read("frames/time"),
             positions=read("frames/positions"),
-            velocities=read("frames/velocities") if "frames/velocities" in f else np.zeros((len(sel), self.n_particles, 3)),
+            velocities=(read("frames/velocities") if "frames/velocities" in f
+                        else np.zeros((len(sel), self.n_particles, 3))),
             fields=fields,
             spheroid=self.spheroid,
             mass=self.mass,
