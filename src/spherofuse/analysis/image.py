@@ -1,0 +1,386 @@
+"""Microscope images of spheroid doublets: reading, segmentation (scikit-image), measurement, overlays.
+
+Silhouettes of simulated constructs are rendered to images (:func:`render_silhouette`) and measured by the
+same :func:`measure_image`, so in-vitro and in-silico numbers share one code path.
+
+Segmentation (bright field or fluorescence, 8/16-bit, grey or colour):
+
+1. grey values in [0, 1] (``dtype`` range), optional Gaussian smoothing (``smooth`` pixels);
+2. polarity: objects darker than the background (bright field) are inverted, decided from the image border
+   unless given;
+3. Otsu threshold, then a quadratic background surface ``B(x, y)`` fitted to the pixels away from the objects
+   (uneven illumination), a second Otsu threshold on ``image - B``;
+4. holes filled, objects smaller than ``min_area`` removed; the largest object is the doublet (a second object
+   at least ``pair_ratio`` as large and closer than its own diameter joins it: two spheroids not yet in
+   contact);
+5. the object's own level ``F(x, y)`` (a plane fitted to its interior) and the edge at half-way between
+   background and object, ``(image - B) / (F - B) = 0.5``, traced with sub-pixel marching squares.  For a
+   blurred step edge this is the true edge.
+
+No doublet is reported (not measured) when no object is large enough, when its contrast is below
+``min_contrast`` times the noise, or when it touches the image border (it would be cut).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from .outline import OutlineMeasures, measure_outline
+from .profile import DEFAULT_THRESHOLDS
+
+IMAGE_SUFFIXES = (".tif", ".tiff", ".png", ".jpg", ".jpeg")
+
+
+class NoDoublet(Exception):
+    """The image holds no measurable doublet; the message says why."""
+
+
+@dataclass
+class SegmentOptions:
+    """Segmentation settings (see the module docstring).
+
+    Attributes
+    ----------
+    polarity : ``auto``, ``dark`` (objects darker than background: bright field) or ``bright`` (fluorescence)
+    smooth : Gaussian sigma in pixels applied before thresholding and tracing (0: none)
+    flatten : fit and remove a quadratic background (uneven illumination)
+    min_area : smallest object in pixels (smaller ones are debris)
+    min_contrast : object-minus-background level over the noise SD below which no doublet is reported
+    pair_ratio : a second object this large relative to the first, and near, is the other spheroid
+    neck_tolerance : relative waist depth below which the outline has no neck (complete fusion)
+    deblur_neck : restore a cusped neck rounded by blur (see :func:`.outline._deblur_neck`)
+    """
+
+    polarity: str = "auto"
+    smooth: float = 1.0
+    flatten: bool = True
+    min_area: int = 200
+    min_contrast: float = 4.0
+    pair_ratio: float = 0.2
+    neck_tolerance: float = 0.01
+    deblur_neck: bool = True
+
+
+#: Settings for noise-free silhouettes rendered from simulations: no smoothing (nothing to denoise).
+SILHOUETTE_OPTIONS = SegmentOptions(polarity="bright", smooth=0.0, flatten=True, min_area=20, min_contrast=0.0)
+
+
+@dataclass
+class ImageResult:
+    """The measures of one image plus what is needed to draw the overlay."""
+
+    measures: OutlineMeasures
+    contours: list            # list of (M, 2) arrays (row, col)
+    pixel_size: float
+    image: np.ndarray         # grey image in [0, 1] as read (before inversion)
+    diagnostics: dict = field(default_factory=dict)
+
+
+# ----------------------------------------------------------------------------------------------- reading
+def read_image(path: str | os.PathLike, channel: int | None = None) -> np.ndarray:
+    """Read a TIFF/PNG/JPEG image (8 or 16 bit, grey or colour) as a float grey image in [0, 1].
+
+    Raises
+    ------
+    InputError
+        If the file cannot be read or is not a single 2D image.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"image: {path} does not exist or is not a file")
+    try:
+        if path.suffix.lower() in (".tif", ".tiff"):
+            import tifffile
+            arr = tifffile.imread(str(path))
+        else:
+            import imageio.v3 as iio
+            arr = iio.imread(str(path))
+    except Exception as exc:  # any decoder failure is a bad file
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"image: {path.name} could not be read ({msg[:120]})") from None
+    arr = np.asarray(arr)
+    if arr.dtype.kind == "O" or arr.size == 0:
+        raise InputError(f"image: {path.name} holds no pixel data")
+    if arr.dtype == bool:
+        arr = arr.astype(np.uint8) * 255
+    scale = float(np.iinfo(arr.dtype).max) if arr.dtype.kind in "ui" else 1.0
+    if arr.ndim == 3 and arr.shape[-1] in (3, 4):
+        arr = arr[..., :3]
+        if channel is not None:
+            if not 0 <= channel < 3:
+                raise InputError(f"--channel: {channel} out of range; allowed 0, 1, 2 for colour images")
+            arr = arr[..., channel]
+        else:
+            arr = arr.astype(np.float64) @ np.array([0.2125, 0.7154, 0.0721])
+    elif arr.ndim == 3 and arr.shape[0] == 1:
+        arr = arr[0]
+    if arr.ndim != 2 or min(arr.shape) < 8:
+        raise InputError(f"image: {path.name} has shape {arr.shape}; expected one 2D grey or colour image "
+                         "(export a single plane of a stack)")
+    img = arr.astype(np.float64) / scale
+    if not np.all(np.isfinite(img)):
+        raise InputError(f"image: {path.name} holds non-finite values")
+    return img
+
+
+def collect_images(inputs: list[str]) -> list[Path]:
+    """Expand files and folders (non-recursive; .tif .tiff .png .jpg .jpeg) into a sorted file list."""
+    files: list[Path] = []
+    for item in inputs:
+        p = Path(item)
+        if p.is_dir():
+            found = sorted(q for q in p.iterdir() if q.is_file() and q.suffix.lower() in IMAGE_SUFFIXES)
+            files.extend(found)
+        else:
+            files.append(p)
+    return files
+
+
+# ------------------------------------------------------------------------------------------ segmentation
+def _poly_design(rr: np.ndarray, cc: np.ndarray, shape, degree: int) -> np.ndarray:
+    y = rr / max(shape[0] - 1, 1) * 2 - 1
+    x = cc / max(shape[1] - 1, 1) * 2 - 1
+    cols = [np.ones_like(x)]
+    if degree >= 1:
+        cols += [x, y]
+    if degree >= 2:
+        cols += [x * x, x * y, y * y]
+    return np.column_stack(cols)
+
+
+def _fit_surface(values: np.ndarray, mask: np.ndarray, degree: int, max_samples: int = 20000) -> np.ndarray:
+    """Least-squares polynomial surface of ``values`` over ``mask`` pixels, evaluated on the whole image."""
+    rr, cc = np.nonzero(mask)
+    if len(rr) < 10:
+        return np.full(values.shape, float(np.median(values)))
+    if len(rr) > max_samples:
+        pick = np.random.default_rng(0).choice(len(rr), max_samples, replace=False)
+        rr, cc = rr[pick], cc[pick]
+    A = _poly_design(rr.astype(float), cc.astype(float), values.shape, degree)
+    z = values[rr, cc]
+    coef, *_ = np.linalg.lstsq(A, z, rcond=None)
+    resid = z - A @ coef          # one robust pass: drop outliers (debris) and refit
+    keep = np.abs(resid) <= 3.0 * (1.4826 * np.median(np.abs(resid - np.median(resid))) + 1e-12)
+    if keep.sum() > A.shape[1] * 3:
+        coef, *_ = np.linalg.lstsq(A[keep], z[keep], rcond=None)
+    R, C = np.mgrid[0:values.shape[0], 0:values.shape[1]]
+    full = _poly_design(R.ravel().astype(float), C.ravel().astype(float), values.shape, degree)
+    return (full @ coef).reshape(values.shape)
+
+
+def _otsu(values: np.ndarray) -> float:
+    from skimage.filters import threshold_otsu
+    v = values[np.isfinite(values)]
+    if v.size == 0 or np.ptp(v) == 0:
+        raise NoDoublet("no doublet found: the image is uniform")
+    return float(threshold_otsu(v))
+
+
+def segment(img: np.ndarray, opts: SegmentOptions) -> tuple[list[np.ndarray], dict]:
+    """Trace the doublet's outline(s) in a grey image; returns contours (row, col) and diagnostics.
+
+    Raises
+    ------
+    NoDoublet
+        With the reason, when no doublet can be measured.
+    """
+    from scipy import ndimage as ndi
+    from skimage import measure, morphology
+    from skimage.filters import gaussian
+
+    g = img.astype(np.float64)
+    gs = gaussian(g, opts.smooth, preserve_range=True) if opts.smooth > 0 else g.copy()
+    thr = _otsu(gs)
+    polarity = opts.polarity
+    if polarity == "auto":
+        border = np.concatenate([gs[0], gs[-1], gs[:, 0], gs[:, -1]])
+        polarity = "dark" if np.median(border) > thr else "bright"
+    if polarity == "dark":
+        gs, g = -gs, -g
+        thr = -thr
+    mask = gs > thr
+    if opts.flatten:
+        away = ~ndi.binary_dilation(mask, iterations=5)
+        if away.sum() > 0.05 * away.size:
+            B = _fit_surface(gs, away, degree=2)
+        else:
+            B = np.full(gs.shape, float(np.median(gs[~mask])) if (~mask).any() else 0.0)
+    else:
+        B = np.full(gs.shape, float(np.median(gs[~mask])) if (~mask).any() else 0.0)
+    d = gs - B
+    mask = d > _otsu(d)
+    mask = ndi.binary_fill_holes(mask)
+    labels = measure.label(mask, connectivity=2)
+    if labels.max() == 0:
+        raise NoDoublet("no doublet found: nothing stands out from the background")
+    areas = np.bincount(labels.ravel())
+    areas[0] = 0
+    order = np.argsort(areas)[::-1]
+    first = int(order[0])
+    if areas[first] < opts.min_area:
+        raise NoDoublet(f"no doublet found: the largest object has {int(areas[first])} pixels "
+                        f"(< min area {opts.min_area})")
+    chosen = [first]
+    if len(order) > 1 and areas[order[1]] >= max(opts.pair_ratio * areas[first], opts.min_area):
+        second = int(order[1])
+        dist = ndi.distance_transform_edt(labels != first)
+        gap = float(dist[labels == second].min())
+        if gap < 2.0 * np.sqrt(areas[second] / np.pi):
+            chosen.append(second)
+    obj = np.isin(labels, chosen)
+    if obj[0].any() or obj[-1].any() or obj[:, 0].any() or obj[:, -1].any():
+        raise NoDoublet("no doublet found: the object touches the image border (it would be cut)")
+    inner = ndi.binary_erosion(obj, structure=morphology.disk(3))
+    if inner.sum() < 10:
+        inner = obj
+    F = _fit_surface(d, inner, degree=1)
+    bg_region = ~ndi.binary_dilation(mask, iterations=5)
+    noise = _noise_sd(g, bg_region)
+    contrast = float(np.median((F - 0.0)[obj]))
+    if opts.min_contrast > 0 and noise > 0 and contrast < opts.min_contrast * noise:
+        raise NoDoublet(f"no doublet found: contrast {contrast:.3g} is below {opts.min_contrast} x noise "
+                        f"{noise:.3g}")
+    if not np.all(F[obj] > 0):
+        F = np.maximum(F, 0.5 * contrast)
+    norm = d / np.where(F > 1e-12, F, 1e-12)
+    region = ndi.binary_dilation(obj, iterations=4)
+    field = np.where(region, norm, 0.0)
+    field = np.pad(field, 1, constant_values=0.0)
+    contours = [c - 1.0 for c in measure.find_contours(field, 0.5)]
+    contours = [c for c in contours if len(c) >= 8 and np.allclose(c[0], c[-1])]
+    if not contours:
+        raise NoDoublet("no doublet found: no closed outline")
+    # keep the outer boundary of each chosen object (drop inner holes and traced debris)
+    out = []
+    for lab in chosen:
+        mine = [c for c in contours if _contour_label(c, labels) == lab]
+        if mine:
+            out.append(max(mine, key=_polygon_area))
+    if not out:
+        out = [max(contours, key=_polygon_area)]
+    # edge blur: for an erf edge of unit step and SD sigma the steepest slope is 1 / (sigma sqrt(2 pi))
+    from scipy.ndimage import map_coordinates
+    gy, gx = np.gradient(norm)
+    pts = np.concatenate(out).T
+    grad = np.hypot(map_coordinates(gy, pts, order=1), map_coordinates(gx, pts, order=1))
+    gmed = float(np.median(grad)) if grad.size else 0.0
+    blur = 1.0 / (np.sqrt(2 * np.pi) * gmed) if gmed > 0 else 0.0
+    return out, {"polarity": polarity, "noise_sd": noise, "contrast": contrast, "n_objects": len(chosen),
+                 "edge_blur_px": blur}
+
+
+def _noise_sd(g: np.ndarray, region: np.ndarray) -> float:
+    """Noise SD from pixel differences (robust to slow illumination gradients) in ``region``."""
+    dx = np.diff(g, axis=1)[region[:, 1:] & region[:, :-1]]
+    if dx.size < 20:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(dx - np.median(dx))) / np.sqrt(2.0))
+
+
+def _polygon_area(c: np.ndarray) -> float:
+    y, x = c[:, 0], c[:, 1]
+    return float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2.0)
+
+
+def _contour_label(c: np.ndarray, labels: np.ndarray) -> int:
+    r = np.clip(np.round(c[:, 0]).astype(int), 0, labels.shape[0] - 1)
+    q = np.clip(np.round(c[:, 1]).astype(int), 0, labels.shape[1] - 1)
+    vals = labels[r, q]
+    vals = vals[vals > 0]
+    return int(np.bincount(vals).argmax()) if vals.size else 0
+
+
+def measure_image(img: np.ndarray, pixel_size: float = 1.0, opts: SegmentOptions | None = None,
+                  thresholds=DEFAULT_THRESHOLDS) -> ImageResult:
+    """Segment and measure a doublet in a grey image (values in [0, 1]).
+
+    Raises
+    ------
+    NoDoublet
+        When no doublet can be measured.
+    """
+    opts = opts or SegmentOptions()
+    contours, diag = segment(img, opts)
+    polys_xy = [c[:, ::-1].copy() for c in contours]
+    m = measure_outline(polys_xy, pixel_size, thresholds=thresholds, neck_tolerance=opts.neck_tolerance,
+                        edge_blur_px=diag["edge_blur_px"] if opts.deblur_neck else None)
+    return ImageResult(measures=m, contours=contours, pixel_size=pixel_size, image=img, diagnostics=diag)
+
+
+# ------------------------------------------------------------------------------------------- silhouettes
+def render_silhouette(points_2d: np.ndarray, radius: float, pixel: float, margin_px: int = 6
+                      ) -> np.ndarray:
+    """Render the union of discs (projected particle balls) as an anti-aliased coverage image.
+
+    Coverage is ``clip(0.5 - d / pixel, 0, 1)`` with ``d`` the signed distance to the union of discs
+    (distance to the nearest centre minus ``radius``), so the 0.5 level is the exact outline.  Rows follow
+    the second coordinate, columns the first.
+    """
+    from scipy.spatial import cKDTree
+
+    lo = points_2d.min(axis=0) - radius - margin_px * pixel
+    hi = points_2d.max(axis=0) + radius + margin_px * pixel
+    nx = int(np.ceil((hi[0] - lo[0]) / pixel)) + 1
+    ny = int(np.ceil((hi[1] - lo[1]) / pixel)) + 1
+    if nx * ny > 40_000_000:
+        raise InputError(f"silhouette: {nx}x{ny} pixels is too many; choose a coarser silhouette pixel")
+    xs = lo[0] + pixel * np.arange(nx)
+    ys = lo[1] + pixel * np.arange(ny)
+    X, Y = np.meshgrid(xs, ys)
+    tree = cKDTree(points_2d)
+    dist, _ = tree.query(np.column_stack([X.ravel(), Y.ravel()]), k=1,
+                         distance_upper_bound=radius + pixel)
+    d = dist - radius
+    cov = np.clip(0.5 - d / pixel, 0.0, 1.0)
+    cov[~np.isfinite(dist)] = 0.0
+    return cov.reshape(ny, nx)
+
+
+# ---------------------------------------------------------------------------------------------- overlay
+def draw_overlay(result: ImageResult, path: str | os.PathLike, title: str = "", unit: str = "µm") -> None:
+    """Save a PNG showing the image, the traced outline and the measured length, width and neck."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    img = result.image
+    m = result.measures
+    geo = m.geometry
+    h, w = img.shape
+    scale = 8.0 / max(h, w)
+    fig = plt.figure(figsize=(max(w * scale, 3.0), max(h * scale, 3.0) + 0.6), dpi=max(100, int(max(h, w) / 8)))
+    ax = fig.add_axes([0, 0, 1, 0.92])
+    ax.imshow(img, cmap="gray", interpolation="nearest")
+    for c in result.contours:
+        ax.plot(c[:, 1], c[:, 0], color="#00e5ff", lw=1.2)
+    c0, u, v = geo["centroid"], geo["axis"], geo["normal"]
+    prof = geo["profile"]
+
+    def seg(s, t0, t1, color, label):
+        p0 = c0 + s * u + t0 * v
+        p1 = c0 + s * u + t1 * v
+        ax.plot([p0[0], p1[0]], [p0[1], p1[1]], color=color, lw=1.8, label=label)
+
+    s_lo, s_hi = geo["s_range"]
+    p0, p1 = c0 + s_lo * u, c0 + s_hi * u
+    ps = result.pixel_size
+    ax.plot([p0[0], p1[0]], [p0[1], p1[1]], color="#ffb000", lw=1.8, label=f"length {m.length:.4g} {unit}")
+    tmin, tmax = prof.bounds(np.array([geo["width_s"]]))
+    t_lo, t_hi = geo["t_range"]
+    seg(geo["width_s"], t_lo, t_hi, "#ff3df5", f"width {m.width:.4g} {unit}")
+    tmin, tmax = prof.bounds(np.array([geo["neck_s"]]))
+    if np.isfinite(tmin[0]):
+        seg(geo["neck_s"], tmin[0], tmax[0], "#39ff14", f"neck {m.contact:.4g} {unit}")
+    ax.set_xlim(-0.5, w - 0.5)
+    ax.set_ylim(h - 0.5, -0.5)
+    ax.axis("off")
+    ax.legend(loc="lower right", fontsize=8, framealpha=0.7)
+    fig.text(0.01, 0.95, (title + "  " if title else "") +
+             f"sin²θ={m.sin2_theta:.3f} ({m.fusion_class}), pixel {ps:g} {unit}", fontsize=8)
+    fig.savefig(path)
+    plt.close(fig)

@@ -1,0 +1,151 @@
+"""Figures: morphology time series (``spherofuse plot``; paper figures 22 and 23) and the in-vitro/in-silico
+box plots (``spherofuse compare``; figure 21).  Matplotlib with the Agg backend (no display needed)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..io.files import atomic_path
+
+
+def _plt():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _save(fig, out: Path, stem: str, formats=("png", "svg")) -> list[Path]:
+    written = []
+    for ext in formats:
+        final = out / f"{stem}.{ext}"
+        with atomic_path(final) as tmp:
+            fig.savefig(tmp, format=ext, dpi=130, bbox_inches="tight")
+        written.append(final)
+    return written
+
+
+def _series(df, names: list[str], units: str):
+    """Pick the physical (``_um``) column when present, else the simulation-unit one."""
+    out = []
+    for n in names:
+        col = n + units if units and (n + units) in df.columns else n
+        if col in df.columns and np.isfinite(df[col].astype(float)).any():
+            out.append(col)
+    return out
+
+
+def time_series(df, out: str | os.PathLike, title: str = "", formats=("png", "svg")) -> list[Path]:
+    """Draw sin^2(theta), mean density, length/width/contact and volume/area against time.
+
+    ``df`` is a morphology table (``analyze``); physical columns (``time_h``, ``_um``) are used when present.
+    Returns the files written.
+    """
+    plt = _plt()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    phys = "time_h" in df.columns
+    t = df["time_h"] if phys else df["time"]
+    tlabel = "time (h)" if phys else "time (simulation units)"
+    lu = "µm" if phys else "sim. units"
+    pairs = sorted({c[: c.index("_doublet_length")] + "_" for c in df.columns
+                    if c.startswith("pair_") and c.endswith("_doublet_length")})
+    prefixes = [""] if "doublet_length" in df.columns else pairs
+    written = []
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for p in prefixes:
+        for src, ls in (("", "-"), ("silhouette_", "--")):
+            col = p + src + "sin2_theta"
+            if col in df.columns:
+                ax.plot(t, df[col].astype(float), ls, label=(p.rstrip("_") + " " if p else "") +
+                        ("3D" if not src else "silhouette"))
+    ax.set_xlabel(tlabel)
+    ax.set_ylabel("sin²θ = (neck radius / spheroid radius)²")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title((title + ": " if title else "") + "fusion dynamics (fig. 22)")
+    ax.legend(fontsize=8)
+    written += _save(fig, out, "sin2_theta", formats)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    if "mean_density" in df.columns and np.isfinite(df["mean_density"].astype(float)).any():
+        ax.plot(t, df["mean_density"], label="mean particle density")
+    if "bulk_density" in df.columns and np.isfinite(df["bulk_density"].astype(float)).any():
+        ax.plot(t, df["bulk_density"], "--", label="mass / volume")
+    ax.set_xlabel(tlabel)
+    ax.set_ylabel("density (simulation units)")
+    ax.set_title((title + ": " if title else "") + "mean density (fig. 23)")
+    ax.legend(fontsize=8)
+    written += _save(fig, out, "mean_density", formats)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for p in prefixes:
+        for col in _series(df, [p + n for n in ("doublet_length", "doublet_width", "contact_length")],
+                           "_um" if phys else ""):
+            ax.plot(t, df[col], label=col.replace("_um", ""))
+        for col in _series(df, [p + "silhouette_" + n for n in ("doublet_length", "doublet_width",
+                                                                  "contact_length")], "_um" if phys else ""):
+            ax.plot(t, df[col], ":", label=col.replace("_um", ""))
+    ax.set_xlabel(tlabel)
+    ax.set_ylabel(f"length ({lu})")
+    ax.set_title((title + ": " if title else "") + "doublet length, width, contact")
+    ax.legend(fontsize=7)
+    written += _save(fig, out, "dimensions", formats)
+    plt.close(fig)
+
+    fig, ax1 = plt.subplots(figsize=(6, 4))
+    vcol = "volume_um3" if phys and "volume_um3" in df.columns else "volume"
+    acol = "area_um2" if phys and "area_um2" in df.columns else "area"
+    ax1.plot(t, df[vcol], color="C0", label="volume")
+    ax1.set_ylabel(f"volume ({'µm³' if phys else 'sim. units'})", color="C0")
+    ax2 = ax1.twinx()
+    ax2.plot(t, df[acol], color="C3", label="area")
+    ax2.set_ylabel(f"area ({'µm²' if phys else 'sim. units'})", color="C3")
+    ax1.set_xlabel(tlabel)
+    ax1.set_title((title + ": " if title else "") + "volume and area")
+    written += _save(fig, out, "volume_area", formats)
+    plt.close(fig)
+    return written
+
+
+def box_plots(vitro, silico, variables, out: str | os.PathLike, formats=("png", "svg")) -> list[Path]:
+    """Figure 21: per variable, box plots of in-vitro and in-silico values for each fusion type."""
+    from .profile import FUSION_CLASSES
+
+    plt = _plt()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    types = [t for t in FUSION_CLASSES if t in set(vitro["fusion_type"]) | set(silico["fusion_type"])]
+    fig, axes = plt.subplots(1, len(variables), figsize=(4.2 * len(variables), 4), squeeze=False)
+    for ax, (col, label) in zip(axes[0], variables, strict=True):
+        data, pos, colors = [], [], []
+        for k, t in enumerate(types):
+            for j, (df, c) in enumerate(((vitro, "#4c72b0"), (silico, "#dd8452"))):
+                v = df.loc[df["fusion_type"] == t, col].astype(float).to_numpy()
+                v = v[np.isfinite(v)]
+                data.append(v if len(v) else np.array([np.nan]))
+                pos.append(3 * k + j)
+                colors.append(c)
+        bp = ax.boxplot(data, positions=pos, widths=0.8, patch_artist=True, showfliers=True)
+        for patch, c in zip(bp["boxes"], colors, strict=True):
+            patch.set_facecolor(c)
+            patch.set_alpha(0.75)
+        for x, v in zip(pos, data, strict=True):
+            ax.plot(np.full(len(v), x) + np.random.default_rng(x).uniform(-0.15, 0.15, len(v)), v, ".",
+                    color="k", ms=3, alpha=0.6)
+        ax.set_xticks([3 * k + 0.5 for k in range(len(types))])
+        ax.set_xticklabels(types)
+        ax.set_title(label)
+        ax.set_ylabel("µm")
+    handles = [plt.Rectangle((0, 0), 1, 1, color="#4c72b0", alpha=0.75),
+               plt.Rectangle((0, 0), 1, 1, color="#dd8452", alpha=0.75)]
+    fig.legend(handles, ["in vitro", "in silico"], loc="upper right")
+    fig.tight_layout()
+    written = _save(fig, out, "boxplots", formats)
+    plt.close(fig)
+    return written
