@@ -157,9 +157,12 @@ class Scenario:
 
     # ---- construction -------------------------------------------------------------------------------
     @classmethod
-    def from_dict(cls, raw: dict) -> Scenario:
-        """Validate a plain dict (as parsed from TOML) and fill in defaults."""
-        return cls(resolve(raw))
+    def from_dict(cls, raw: dict, base_dir: str | os.PathLike | None = None) -> Scenario:
+        """Validate a plain dict (as parsed from TOML) and fill in defaults.
+
+        ``base_dir``: the folder relative file names (a ``[layout]`` CSV) are read from (default: the current one).
+        """
+        return cls(resolve(raw, base_dir=base_dir))
 
     @classmethod
     def from_toml(cls, path: str | os.PathLike) -> Scenario:
@@ -170,15 +173,16 @@ class Scenario:
             raise InputError(f"scenario: {path} does not exist") from None
         except (OSError, UnicodeDecodeError) as exc:
             raise InputError(f"scenario: cannot read {path} ({exc})") from None
-        return cls.from_toml_string(text, source=str(path))
+        return cls.from_toml_string(text, source=str(path), base_dir=path.parent)
 
     @classmethod
-    def from_toml_string(cls, text: str, source: str = "scenario") -> Scenario:
+    def from_toml_string(cls, text: str, source: str = "scenario",
+                         base_dir: str | os.PathLike | None = None) -> Scenario:
         try:
             raw = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
             raise InputError(f"{source}: not valid TOML ({exc})") from None
-        return cls.from_dict(raw)
+        return cls.from_dict(raw, base_dir=base_dir)
 
     @classmethod
     def default(cls) -> Scenario:
@@ -265,6 +269,11 @@ class Scenario:
                 node[int(last)] = value
             else:
                 node[last] = value
+        if "layout" in raw:  # a layout regenerates its spheroids, unless a spheroid itself is overridden
+            if any(p.startswith("spheroids.") for p in overrides):
+                del raw["layout"]
+            else:
+                raw.pop("spheroids", None)
         return Scenario.from_dict(raw)
 
     def to_dict(self) -> dict:
@@ -281,12 +290,17 @@ class Scenario:
         return f"Scenario(name={self.data['name']!r}, spheroids={len(self.spheroids)})"
 
 
-def resolve(raw: dict) -> dict:
-    """Validate ``raw`` and return the resolved scenario dict (see :class:`Scenario`)."""
+def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
+    """Validate ``raw`` and return the resolved scenario dict (see :class:`Scenario`).
+
+    A ``[layout]`` table (see :mod:`spherofuse.layouts`) expands into the ``spheroids`` list; the resolved dict
+    keeps both (``[[spheroids]]`` given beside a layout must equal its expansion).  ``base_dir``: where a
+    layout's relative CSV path is read from.
+    """
     if not isinstance(raw, dict):
         raise InputError("scenario: expected a TOML table at the top level")
     top_allowed = list(TOP_KEYS) + ["solver", "medium", "sampling", "units", "materials", "spheroids",
-                                    "interactions"]
+                                    "interactions", "layout"]
     for name in raw:
         if name not in top_allowed:
             raise InputError(f"{name}: unknown key; allowed top-level keys: {', '.join(top_allowed)}")
@@ -304,8 +318,21 @@ def resolve(raw: dict) -> dict:
         out["materials"][name] = resolve_table(f"materials.{name}", table, MATERIAL_KEYS)
 
     sph = raw.get("spheroids")
+    given = None
+    length_um = out["units"]["length_um"] if "units" in out else None
+    if raw.get("layout") is not None:  # [layout] -> spheroids (spherofuse.layouts)
+        from .layouts import expand_layout
+
+        out["layout"], generated = expand_layout(raw["layout"], seed=out["seed"], length_um=length_um,
+                                                 base_dir=base_dir)
+        given, sph = sph, generated
+    elif isinstance(sph, list):  # [[spheroids]] may give cells instead of radius
+        from .layouts import spheroid_cells_to_radius
+
+        sph = [spheroid_cells_to_radius(i, t, length_um) for i, t in enumerate(sph)]
     if not isinstance(sph, list) or not sph:
-        raise InputError("spheroids: at least one [[spheroids]] table is required (centre, radius, material)")
+        raise InputError("spheroids: at least one [[spheroids]] table (centre, radius, material) or a [layout] "
+                         "table is required")
     out["spheroids"] = []
     for i, table in enumerate(sph):
         s = resolve_table(f"spheroids.{i}", table, SPHEROID_KEYS)
@@ -315,6 +342,9 @@ def resolve(raw: dict) -> dict:
         if not s["name"]:
             s["name"] = f"spheroid{i}"
         out["spheroids"].append(s)
+    if given is not None and (not isinstance(given, list) or given != out["spheroids"]):
+        raise InputError("spheroids: give [layout] or [[spheroids]], not both (a resolved scenario holds both "
+                         "only while they agree; delete the [[spheroids]] tables to regenerate them)")
     _check_overlap(out["spheroids"])
 
     inter = raw.get("interactions", {})
@@ -334,8 +364,9 @@ def _check_overlap(spheroids: list[dict]) -> None:
         for j in range(i):
             a, b = spheroids[i], spheroids[j]
             d = math.dist(a["centre"], b["centre"])
-            if d < a["radius"] + b["radius"]:
-                raise InputError(f"spheroids.{i}.centre: spheroid {i} overlaps spheroid {j} (centre distance "
+            if d < (a["radius"] + b["radius"]) * (1.0 - 1e-9):  # touching (gap 0) is allowed up to rounding
+                raise InputError(f"spheroids.{i}.centre: spheroid {i} ({a['name']}) overlaps spheroid {j} "
+                                 f"({b['name']}) (centre distance "
                                  f"{d:g} < sum of radii {a['radius'] + b['radius']:g}); move them apart")
 
 
@@ -381,3 +412,51 @@ def to_toml(data: dict) -> str:
     scalars(data)
     tables("", data)
     return "\n".join(lines).lstrip("\n") + "\n"
+
+
+# ---- reference page --------------------------------------------------------------------------------------
+TABLE_TITLES = {
+    "TOP_KEYS": "top level",
+    "SOLVER_KEYS": "[solver]",
+    "MEDIUM_KEYS": "[medium]",
+    "UNITS_KEYS": "[units] (optional: give all three to report outputs in physical units)",
+    "SAMPLING_KEYS": "[sampling]",
+    "MATERIAL_KEYS": "[materials.NAME]",
+    "SPHEROID_KEYS": "[[spheroids]]",
+    "PULL_KEYS": "[interactions.pull]",
+    "LJ_KEYS": "[interactions.lennard_jones]",
+    "COLLISION_KEYS": "[interactions.collisions]",
+}
+
+
+def reference_markdown() -> str:
+    """The scenario reference page (``docs/scenario-reference.md``), generated from the schema tables.
+
+    Every module-level ``*_KEYS`` table of this module is listed, in definition order.
+    """
+
+    def fmt(v):
+        if v is None:
+            return "required"
+        return f"`{_toml_value(v)}`"
+
+    lines = ["# Scenario file reference", "",
+             "Generated from the schema in `src/spherofuse/scenario.py` by `python -m spherofuse.scenario`;",
+             "a test checks that this page is current. Units are simulation units unless the table says",
+             "otherwise (`length`, `time`, `stress`, `mass`; `1` = dimensionless).", ""]
+    for name, table in list(globals().items()):
+        if not name.endswith("_KEYS") or not isinstance(table, dict):
+            continue
+        title = TABLE_TITLES.get(name, f"[{name[:-5].lower()}]")
+        lines += [f"## {title}", "", "| key | default | unit | allowed | meaning |", "|---|---|---|---|---|"]
+        for key, spec in table.items():
+            doc = spec.doc.replace("|", "\\|")
+            lines.append(f"| `{key}` | {fmt(spec.default)} | {spec.unit or '-'} | {spec.allowed()} | {doc} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    import sys as _sys
+
+    _sys.stdout.write(reference_markdown())
