@@ -93,5 +93,6 @@ def radial_integral(kernel, h: float, n: int = 20001) -> float:
     from scipy.integrate import simpson
 
     r = np.linspace(0.0, h, n)
-    w = kernel(r, np.full_like(r, h))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = kernel(r, np.full_like(r, h))
     return float(4.0 * np.pi * simpson(w * r * r, x=r))

@@ -47,16 +47,20 @@ class Key:
         if self.lo is not None and self.hi is not None:
             lb = "(" if self.lo_open else "["
             rb = ")" if self.hi_open else "]"
-            parts.append(f"a {self._noun()} in {lb}{self.lo:g}, {self.hi:g}{rb}")
+            parts.append(f"{self._noun()} in {lb}{self.lo:g}, {self.hi:g}{rb}")
         elif self.lo is not None:
-            parts.append(f"a {self._noun()} {'>' if self.lo_open else '>='} {self.lo:g}")
+            parts.append(f"{self._noun()} {'>' if self.lo_open else '>='} {self.lo:g}")
         elif self.hi is not None:
-            parts.append(f"a {self._noun()} {'<' if self.hi_open else '<='} {self.hi:g}")
+            parts.append(f"{self._noun()} {'<' if self.hi_open else '<='} {self.hi:g}")
         else:
-            parts.append(f"a {self._noun()}")
+            parts.append(self._noun())
         return " ".join(parts)
 
     def _noun(self) -> str:
+        noun = self._bare_noun()
+        return ("an " if noun[0] in "aeiou" else "a ") + noun
+
+    def _bare_noun(self) -> str:
         return {"float": "finite number", "float_or_auto": "finite number", "int": "integer",
                 "bool": "boolean (true/false)", "str": "string", "vec3": "list of 3 finite numbers",
                 "str_list": "list of strings"}[self.kind]

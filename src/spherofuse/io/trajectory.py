@@ -266,7 +266,8 @@ class TrajectoryWriter:
         self.n = n
         self.dtype = np.dtype(dtype)
         self.fields = tuple(fields)
-        self._file = h5py.File(path, "w", libver="latest")
+        # default (earliest) file format: no "open for write" status flag, so a killed run stays readable
+        self._file = h5py.File(path, "w")
         f = self._file
         f.attrs["format_version"] = FORMAT_VERSION
         for key, value in attrs.items():

@@ -1,0 +1,40 @@
+"""Kernel normalisation and derivatives (paper eq. 10, 15, 17; errata 7)."""
+
+import numpy as np
+import pytest
+
+from spherofuse.kernels import poly6_v, radial_integral, spiky_grad_v, spiky_v, viscosity_laplacian_v, viscosity_v
+
+
+@pytest.mark.parametrize("kernel", [poly6_v, spiky_v, viscosity_v])
+@pytest.mark.parametrize("h", [0.3, 1.0, 2.7])
+def test_kernels_integrate_to_one(kernel, h):
+    # Simpson on 20001 points: error far below 1e-6 for these polynomial kernels; the viscosity kernel's
+    # h/(2r) singularity is integrable (times r^2) and handled by the quadrature to ~1e-6.
+    assert radial_integral(kernel, h) == pytest.approx(1.0, abs=2e-6)
+
+
+def test_kernels_vanish_outside_support():
+    r = np.array([1.0, 1.5, 10.0])
+    h = np.ones(3)
+    for k in (poly6_v, spiky_v, viscosity_v, spiky_grad_v, viscosity_laplacian_v):
+        assert np.all(k(r, h) == 0.0)
+
+
+def test_spiky_gradient_is_derivative():
+    h = 0.8
+    r = np.linspace(0.05, 0.75, 50)
+    eps = 1e-6
+    numeric = (spiky_v(r + eps, np.full_like(r, h)) - spiky_v(r - eps, np.full_like(r, h))) / (2 * eps)
+    np.testing.assert_allclose(spiky_grad_v(r, np.full_like(r, h)), numeric, rtol=1e-6)
+
+
+def test_viscosity_laplacian_matches_kernel():
+    # radial Laplacian W'' + 2 W'/r by central differences of eq. (17); errata 7 gives 45/(pi h^6)(h - r)
+    h = 1.3
+    r = np.linspace(0.1, 1.2, 40)
+    e = 1e-4
+    hh = np.full_like(r, h)
+    w0, wp, wm = viscosity_v(r, hh), viscosity_v(r + e, hh), viscosity_v(r - e, hh)
+    lap = (wp - 2 * w0 + wm) / e**2 + 2.0 / r * (wp - wm) / (2 * e)
+    np.testing.assert_allclose(viscosity_laplacian_v(r, hh), lap, rtol=1e-5)

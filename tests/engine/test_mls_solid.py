@@ -1,0 +1,150 @@
+"""MLS elastic-plastic solid (paper §2.1; errata 3-6): exactness, invariances, energy, E and nu."""
+
+import numpy as np
+import pytest
+from conftest import MLSBody, random_rotation
+
+from spherofuse.forces.elastic import lame
+
+
+def test_mls_gradient_exact_for_affine_fields(ball):
+    # MLS reproduces linear fields exactly (the moment matrix is inverted exactly), including surface particles
+    rng = np.random.default_rng(0)
+    a = rng.normal(scale=0.2, size=(3, 3))
+    t = rng.normal(size=3)
+    x = ball.x0 + ball.x0 @ a.T + t
+    f = ball.gradients(x)
+    np.testing.assert_allclose(f, np.broadcast_to(np.eye(3) + a, f.shape), atol=1e-12)
+
+
+def test_no_force_under_rigid_motion(ball):
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        r = random_rotation(rng)
+        x = ball.x0 @ r.T + rng.normal(size=3) * 5
+        f = ball.forces(x)
+        # rigid motion: F = R, E = 0, det F = 1 -> zero stress; residual is round-off of O(1e-15) E * area
+        assert np.abs(f).max() < 1e-12
+        assert np.allclose(ball.det_f, 1.0, atol=1e-12)
+
+
+def test_internal_forces_sum_to_zero(ball):
+    rng = np.random.default_rng(2)
+    x = ball.x0 + rng.normal(scale=0.05, size=ball.x0.shape)
+    f = ball.forces(x)
+    scale = np.abs(f).max()
+    assert scale > 1e-3  # a real deformation gives real forces
+    np.testing.assert_allclose(f.sum(axis=0), 0.0, atol=1e-12 * len(f) * scale)
+    # angular momentum: forces from an objective energy exert no net torque
+    torque = np.cross(x, f).sum(axis=0)
+    np.testing.assert_allclose(torque, 0.0, atol=1e-11 * len(f) * scale)
+
+
+def _energy(body, x):
+    """Discrete energy sum_i v_i [mu E:E + lambda/2 tr E^2 + k_v/2 (det F - 1)^2] (no plasticity)."""
+    g = body.gradients(x)
+    e = 0.5 * (np.einsum("nki,nkj->nij", g, g) - np.eye(3))
+    tr = np.trace(e, axis1=1, axis2=2)
+    psi = body.mu * np.einsum("nij,nij->n", e, e) + 0.5 * body.lam * tr**2 + 0.5 * body.kv * (np.linalg.det(g) - 1) ** 2
+    return float(np.sum(body.vol * psi))
+
+
+def test_force_is_negative_energy_gradient(ball):
+    # f = -dU/dx checked by central differences on a few coordinates of a finite deformation
+    rng = np.random.default_rng(3)
+    x = ball.x0 + rng.normal(scale=0.08, size=ball.x0.shape)
+    f = ball.forces(x)
+    h = 1e-6
+    for i in rng.choice(ball.n, 6, replace=False):
+        for c in range(3):
+            xp, xm = x.copy(), x.copy()
+            xp[i, c] += h
+            xm[i, c] -= h
+            numeric = -(_energy(ball, xp) - _energy(ball, xm)) / (2 * h)
+            assert f[i, c] == pytest.approx(numeric, rel=1e-5, abs=1e-9)
+
+
+def _block(nx=13, ny=6, nz=6):
+    g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"), -1).reshape(-1, 3)
+    return g.astype(float)
+
+
+@pytest.mark.parametrize("youngs,poisson", [(1.0, 0.3), (2.5, 0.45), (0.8, 0.0)])
+def test_youngs_modulus_and_poisson_ratio_from_stretch(youngs, poisson):
+    """Stretch a block by 0.1 % between grips that hold only the axial coordinate, relax, measure.
+
+    The stress is the traction across the mid-plane through the interior columns (exact area a^2 per column
+    for full neighbourhoods, checked in the affine state), the strains are read off the gauge section like an
+    extensometer.  stress / axial strain must be E and -lateral / axial strain nu.  Tolerances: 3 % on E and
+    0.012 on nu: a 6 x 6 section leaves the gauge columns two spacings from the free faces, whose one-sided
+    neighbourhoods perturb the field by O(h / width) (measured: 1.8 % on E, 0.008 on nu).
+    """
+    x0 = _block()
+    nx = int(x0[:, 0].max()) + 1
+    body = MLSBody(x0, youngs=youngs, poisson=poisson, kv=0.0)
+    strain = 1e-3
+    length = nx - 1
+    left = x0[:, 0] == 0
+    right = x0[:, 0] == length
+    x = x0.copy()
+    x[:, 0] *= 1 + strain
+    centre = x0[:, 1:].mean(0)
+    x[:, 1:] = centre + (x0[:, 1:] - centre) * (1 - 0.25 * strain)  # a wrong guess of nu: relaxation finds it
+    v = np.zeros_like(x)
+    dt = 0.3
+    for _ in range(4000):
+        f = body.forces(x)
+        v = 0.97 * v + dt * f / body.m[:, None]
+        v[left | right, 0] = 0.0
+        x += dt * v
+    ny, nz = int(x0[:, 1].max()) + 1, int(x0[:, 2].max()) + 1
+    body.forces(x)  # stresses of the relaxed state
+    # interior columns: particles whose whole support (h ~ 1.7 a) lies inside the lateral faces
+    core = np.all((x0[:, 1:] >= 2) & (x0[:, 1:] <= np.array([ny, nz]) - 3), axis=1)
+    n_core_columns = len({(a, b) for a, b in x0[core, 1:]})
+    stress = -_traction_across_cut(body, x0[:, 0] > length / 2, core)[0] / n_core_columns
+    # extensometer on the gauge section: the ends near the grips strain less (one-sided MLS neighbourhoods)
+    gauge = (np.abs(x0[:, 0] - length / 2) <= 2.0) & core
+    axial = np.polyfit(x0[gauge, 0], x[gauge, 0], 1)[0] - 1.0
+    lateral = np.polyfit(x0[gauge, 1] - centre[0], x[gauge, 1] - centre[0], 1)[0] - 1.0
+    assert axial == pytest.approx(strain, rel=0.2)
+    assert stress / axial == pytest.approx(youngs, rel=0.03)
+    assert -lateral / axial == pytest.approx(poisson, abs=0.012)
+
+
+def _traction_across_cut(body, right, owners):
+    """Force that the particles left of a cut exert on those right of it, from the MLS energy terms.
+
+    Element i (energy U_i) acts on the right set with -v_i P_i sum_{j in N(i), right} d_ij if i is left, and
+    with +v_i P_i sum_{j in N(i), left} d_ij if i is right (the exact split of f = -dU/dx across the cut).
+    """
+    counts = np.diff(body.start)
+    owner = np.repeat(np.arange(body.n), counts)
+    pv = body.pv.reshape(-1, 3, 3)
+    contrib = np.einsum("pab,pb->pa", pv[owner], body.d)
+    left_to_right = (~right[owner]) & right[body.index] & owners[owner]
+    right_to_left = right[owner] & (~right[body.index]) & owners[owner]
+    return -contrib[left_to_right].sum(0) + contrib[right_to_left].sum(0)
+
+
+def test_lame_constants():
+    lam, mu = lame(2.0, 0.25)
+    assert mu == pytest.approx(0.8)
+    assert lam == pytest.approx(0.8)
+
+
+def test_plastic_flow_caps_strain_and_is_deviatoric():
+    x0 = _block(6, 6, 6)
+    body = MLSBody(x0, youngs=1.0, poisson=0.3, kv=0.0, gamma1=0.01, gamma2=0.05)
+    shear = np.eye(3)
+    shear[0, 1] = 0.2
+    x = x0 @ shear.T
+    body.forces(x)
+    p = body.plastic.reshape(-1, 3, 3)
+    norms = np.sqrt(np.einsum("nij,nij->n", p, p))
+    assert norms.max() == pytest.approx(0.05, rel=1e-9)           # plastic limit gamma2
+    np.testing.assert_allclose(np.trace(p, axis1=1, axis2=2), 0.0, atol=1e-12)  # deviatoric flow
+    # a pure dilation has no deviatoric part: no plastic flow at all
+    body2 = MLSBody(x0, youngs=1.0, poisson=0.3, kv=0.0, gamma1=0.01, gamma2=0.05)
+    body2.forces(x0 * 1.05)
+    assert np.abs(body2.plastic).max() < 1e-12

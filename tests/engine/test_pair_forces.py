@@ -1,0 +1,94 @@
+"""Lennard-Jones (eq. 9, errata 1), elastic collisions (eq. 12, errata 2) and the centre-of-mass pull."""
+
+import numpy as np
+import pytest
+
+from spherofuse.forces.pairwise import elastic_collisions, lennard_jones_forces, lj_force, lj_potential
+from spherofuse.forces.pull import pull_forces
+from spherofuse.neighbors import neighbour_list
+
+
+def test_lj_force_is_minus_derivative_of_potential():
+    eps, sigma = 0.7, 0.3
+    r = np.linspace(0.8 * sigma, 3 * sigma, 200)
+    h = 1e-7
+    numeric = -(lj_potential(r + h, eps, sigma) - lj_potential(r - h, eps, sigma)) / (2 * h)
+    np.testing.assert_allclose(lj_force(r, eps, sigma), numeric, rtol=1e-6)
+
+
+def test_lj_zero_crossing_minimum_and_depth():
+    eps, sigma = 0.25, 1.7
+    assert lj_potential(sigma, eps, sigma) == pytest.approx(0.0, abs=1e-15)       # sigma is the zero crossing
+    r_min = 2 ** (1 / 6) * sigma
+    assert lj_force(r_min, eps, sigma) == pytest.approx(0.0, abs=1e-12)            # minimum at 2^(1/6) sigma
+    assert lj_potential(r_min, eps, sigma) == pytest.approx(-eps, rel=1e-12)       # depth epsilon
+    assert lj_force(0.95 * sigma, eps, sigma) > 0 > lj_force(1.5 * sigma, eps, sigma)  # repulsive, attractive
+
+
+def test_lj_kernel_matches_analytic_pair_and_conserves_momentum():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0, 2, size=(120, 3))
+    group = (x[:, 0] > 1).astype(np.int64)
+    eps, sigma, rc = 0.01, 0.2, 0.5
+    start, index = neighbour_list(x, rc, group, cross_only=True)
+    f = np.zeros_like(x)
+    energy = lennard_jones_forces(x, start, index, eps, sigma, rc, f)
+    np.testing.assert_allclose(f.sum(0), 0.0, atol=1e-12 * np.abs(f).max())
+    # brute-force reference
+    ref = np.zeros_like(x)
+    e_ref = 0.0
+    for i in range(len(x)):
+        for j in range(len(x)):
+            if group[i] == group[j] or i == j:
+                continue
+            d = x[i] - x[j]
+            r = np.linalg.norm(d)
+            if r < rc:
+                ref[i] += lj_force(r, eps, sigma) * d / r
+                if i < j:
+                    e_ref += lj_potential(r, eps, sigma) - lj_potential(rc, eps, sigma)
+    np.testing.assert_allclose(f, ref, rtol=1e-10, atol=1e-14)
+    assert energy == pytest.approx(e_ref, rel=1e-10)
+
+
+def _two_particles(vi, vj, mi=1.0, mj=3.0):
+    x = np.array([[0.0, 0.0, 0.0], [0.1, 0.02, -0.01]])
+    v = np.array([vi, vj], dtype=float)
+    m = np.array([mi, mj])
+    start, index = neighbour_list(x, 0.5, np.array([0, 1]), cross_only=True)
+    return x, v, m, start, index
+
+
+def test_elastic_collision_conserves_momentum_and_energy():
+    x, v, m, start, index = _two_particles([1.0, 0.2, 0.0], [-0.5, 0.0, 0.3])
+    p0 = (m[:, None] * v).sum(0)
+    e0 = 0.5 * (m * (v**2).sum(1)).sum()
+    hits = elastic_collisions(x, v, m, start, index, 0.5)
+    assert hits == 1
+    np.testing.assert_allclose((m[:, None] * v).sum(0), p0, rtol=1e-14)
+    assert 0.5 * (m * (v**2).sum(1)).sum() == pytest.approx(e0, rel=1e-14)
+    # afterwards they separate along the line of centres
+    assert np.dot(v[0] - v[1], x[0] - x[1]) > 0
+
+
+def test_separating_pair_is_left_alone():
+    x, v, m, start, index = _two_particles([-1.0, 0.0, 0.0], [1.0, 0.0, 0.0])
+    v_before = v.copy()
+    assert elastic_collisions(x, v, m, start, index, 0.5) == 0
+    np.testing.assert_array_equal(v, v_before)
+
+
+def test_pull_conserves_momentum_and_attracts():
+    rng = np.random.default_rng(1)
+    x = np.vstack([rng.normal(size=(40, 3)) * 0.3 - [1, 0, 0], rng.normal(size=(60, 3)) * 0.3 + [1, 0, 0],
+                   rng.normal(size=(30, 3)) * 0.3 + [0, 2, 0]])
+    group = np.repeat([0, 1, 2], [40, 60, 30]).astype(np.int64)
+    m = rng.uniform(0.5, 1.5, len(x))
+    f = np.zeros_like(x)
+    energy = pull_forces(x, m, group, 3, 0.2, 0.5, f)
+    # exact up to round-off: sums of 130 terms of size |f| in float64
+    np.testing.assert_allclose(f.sum(0), 0.0, atol=1e-14 * len(x) * np.abs(f).max())
+    assert energy < 0
+    f0 = f[group == 0].sum(0)
+    assert f0[0] > 0  # spheroid 0 is pulled toward +x (spheroid 1) and +y (spheroid 2)
+    assert f0[1] > 0
