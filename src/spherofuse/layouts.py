@@ -589,11 +589,12 @@ def contact_length(x: np.ndarray, group: np.ndarray, a: int, b: int, spacing: fl
     """Neck (contact) length between spheroids ``a`` and ``b`` of a particle state.
 
     The axis joins the two centres of mass; the contact plane sits halfway between spheroid ``a``'s furthest
-    particle toward ``b`` and ``b``'s furthest toward ``a`` (the middle of their overlap, or of the gap).  The
-    particles of either spheroid within ``spacing`` of that plane that have a particle of the other spheroid
-    within ``reach x spacing`` are in contact; the contact length is twice the largest distance of those from
-    the axis plus one ``spacing`` (each particle stands for a cell of that width), or 0 when none touch.
-    Divided by the current width it is the errata-9 ``sin(theta)`` of §4.7.
+    particle toward ``b`` and ``b``'s furthest toward ``a`` (the middle of their overlap, or of the gap).  Pairs
+    of particles, one of each spheroid, both within ``spacing`` of that plane and at most ``reach x spacing``
+    apart, are in contact; the contact length is twice the largest distance of such a pair's midpoint from the
+    axis, plus one ``spacing`` (the engine samples a sphere with its outer particle layer half a spacing below
+    the surface), or 0 when no pair touches.  Divided by the current width it is the errata-9 ``sin(theta)`` of
+    §4.7.
     """
     from scipy.spatial import cKDTree
 
@@ -613,13 +614,12 @@ def contact_length(x: np.ndarray, group: np.ndarray, a: int, b: int, spacing: fl
     near_b = ib[np.abs(sb - plane) <= spacing]
     if len(near_a) == 0 or len(near_b) == 0:
         return 0.0
-    ta, tb = cKDTree(x[near_a]), cKDTree(x[near_b])
-    da, _ = tb.query(x[near_a], distance_upper_bound=reach * spacing)
-    db, _ = ta.query(x[near_b], distance_upper_bound=reach * spacing)
-    touching = np.concatenate([near_a[np.isfinite(da)], near_b[np.isfinite(db)]])
-    if len(touching) == 0:
+    pairs = cKDTree(x[near_a]).query_ball_tree(cKDTree(x[near_b]), reach * spacing)
+    ii = np.repeat(near_a, [len(p) for p in pairs])
+    jj = near_b[np.concatenate([np.asarray(p, int) for p in pairs])] if len(ii) else ii
+    if len(ii) == 0:
         return 0.0
-    rel = x[touching] - ca
+    rel = 0.5 * (x[ii] + x[jj]) - ca
     perp = rel - np.outer(rel @ axis, axis)
     return float(2.0 * np.linalg.norm(perp, axis=1).max() + spacing)
 
