@@ -9,6 +9,7 @@ ffmpeg (imageio-ffmpeg) in its own process, so rendering, PNG and video encoding
 
 from __future__ import annotations
 
+import contextlib
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -394,7 +395,7 @@ def render_run(
         writer = None
         video_path = out / video_name
         try:
-            with atomic_path(video_path) as vtmp:
+            with atomic_path(video_path) if video else contextlib.nullcontext(None) as vtmp:
                 if video:
                     import imageio_ffmpeg
 
@@ -435,9 +436,6 @@ def render_run(
                 if writer is not None:
                     writer.close()
                     writer = None
-                else:
-                    vtmp.touch()
-                    vtmp.unlink()
         except (OSError, RuntimeError) as exc:
             raise SpherofuseError(
                 f"render: writing into {out} failed ({exc}); partial output left there"

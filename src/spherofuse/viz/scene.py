@@ -90,15 +90,16 @@ def parse_frames(spec: str | None, n_frames: int) -> np.ndarray:
         if ":" in spec:
             parts = [int(p) if p.strip() else None for p in spec.split(":")]
             if len(parts) > 3:
-                raise ValueError
+                raise ValueError(spec)
             idx = np.arange(n_frames)[slice(*parts)]
         else:
             idx = np.array([int(p) for p in spec.split(",")], dtype=np.int64)
-            idx = np.where(idx < 0, idx + n_frames, idx)
-            if np.any((idx < 0) | (idx >= n_frames)):
-                raise InputError(f"--frames: {spec!r} names frames outside 0..{n_frames - 1}")
     except ValueError:
         raise InputError(f"--frames: {spec!r} is not START:STOP:STEP, an index or a comma list") from None
+    if ":" not in spec:
+        idx = np.where(idx < 0, idx + n_frames, idx)
+        if np.any((idx < 0) | (idx >= n_frames)):
+            raise InputError(f"--frames: {spec!r} names frames outside 0..{n_frames - 1}")
     if len(idx) == 0:
         raise InputError(f"--frames: {spec!r} selects no frame of the {n_frames} held")
     return np.asarray(idx, dtype=np.int64)
@@ -151,6 +152,7 @@ class RunData:
     Parameters
     ----------
     run_dir : folder written by ``spherofuse run`` (holds ``trajectory.h5``)
+    trajectory : read this trajectory file instead of ``RUN_DIR/trajectory.h5`` (a live snapshot of it)
 
     Raises
     ------
@@ -158,7 +160,7 @@ class RunData:
         If the folder or its trajectory is missing, unreadable, or holds no frames.
     """
 
-    def __init__(self, run_dir):
+    def __init__(self, run_dir, trajectory=None):
         from ..io import TrajectoryReader
 
         run_dir = Path(run_dir)
@@ -169,7 +171,7 @@ class RunData:
                 f"RUN_DIR: {run_dir} holds no trajectory.h5; give a folder written by `spherofuse run`"
             )
         self.run_dir = run_dir
-        self.reader = TrajectoryReader(run_dir)
+        self.reader = TrajectoryReader(Path(trajectory) if trajectory is not None else run_dir)
         if self.reader.n_frames == 0:
             self.reader.close()
             raise InputError(f"RUN_DIR: {run_dir}/trajectory.h5 holds no frames yet; nothing to show")

@@ -1,0 +1,452 @@
+"""``spherofuse view``: the interactive viewer, served on localhost.
+
+``view RUN_DIR`` serves the report's 3D view and plots from a small HTTP server on 127.0.0.1; the page polls
+the server, so a run still being written shows its new frames as they arrive.  ``view SCENARIO.toml`` starts
+``spherofuse run`` on the scenario in a child process (the viewer never imports the solver) and shows it live;
+the page lists the scenario's numeric material parameters, and "run again" starts a new run with the edited
+values (each run in its own folder ``OUT/run-<k>``, its input scenario beside it), as the authors' own program
+let them tune a material between runs.
+
+Endpoints (JSON unless noted): ``/`` (page), ``/api/data`` (everything so far), ``/api/frames?from=K``
+(frames from K on, the run's state, a signature of the tables), ``/api/tables``, ``/api/params``,
+``POST /api/rerun`` with ``{"edits": [{"material", "key", "value"}]}``.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+import re
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import tomllib
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from pathlib import Path
+from urllib.parse import parse_qs, urlparse
+
+from ..errors import InputError
+from .live import snapshot
+from .report import build_payload, info_sections, page, particles_chunk, read_tables, subtitle
+from .scene import COLORMAPS, RunData, spheroid_colours
+
+_CHUNK = 200  # most frames per /api/frames answer
+
+
+def default_run_command(scenario: Path, out: Path) -> list[str]:
+    """The child process of a live view: ``spherofuse run SCENARIO --out OUT -q``."""
+    return [sys.executable, "-m", "spherofuse", "run", str(scenario), "--out", str(out), "-q"]
+
+
+# ------------------------------------------------------------ scenario edits
+def material_params(text: str) -> list[dict]:
+    """Numeric parameters of every ``[materials.NAME]`` table of a scenario TOML."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"scenario: not valid TOML ({exc})") from None
+    out = []
+    for name, table in (doc.get("materials") or {}).items():
+        if not isinstance(table, dict):
+            continue
+        for key, value in table.items():
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                out.append({"material": name, "key": key, "value": value})
+    return out
+
+
+def edit_scenario(text: str, edits: list[dict]) -> str:
+    """Set ``materials.<material>.<key> = value`` for each edit, keeping the rest of the text as it is.
+
+    Raises
+    ------
+    InputError
+        An unknown material or key, a value that is not a finite number, or a layout this line editor does
+        not handle (the message says which).
+    """
+    known = {(p["material"], p["key"]): p["value"] for p in material_params(text)}
+    lines = text.splitlines(keepends=True)
+    for e in edits:
+        mat, key, value = str(e.get("material")), str(e.get("key")), e.get("value")
+        if (mat, key) not in known:
+            allowed = ", ".join(f"{m}.{k}" for m, k in known) or "none"
+            raise InputError(
+                f"edits: materials.{mat}.{key} is not a numeric material parameter; allowed: {allowed}"
+            )
+        if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+            raise InputError(f"edits: materials.{mat}.{key} = {value!r} is not a finite number")
+        header = re.compile(r"^\s*\[\s*materials\s*\.\s*(\"?)" + re.escape(mat) + r"\1\s*\]\s*(#.*)?$")
+        keyline = re.compile(r"^(\s*" + re.escape(key) + r"\s*=\s*)([^#\n]*?)(\s*(#.*)?)(\r?\n)?$")
+        inside, done = False, False
+        for i, line in enumerate(lines):
+            if header.match(line):
+                inside = True
+                continue
+            if inside and re.match(r"^\s*\[", line):
+                break
+            m = keyline.match(line) if inside else None
+            if m:
+                val = (
+                    repr(float(value))
+                    if isinstance(known[(mat, key)], float) or isinstance(value, float)
+                    else str(int(value))
+                )
+                lines[i] = m.group(1) + val + (m.group(3) or "") + (m.group(5) or "")
+                done = True
+                break
+        if not done:
+            raise InputError(
+                f"edits: materials.{mat}.{key} is not written as `{key} = ...` under "
+                f"[materials.{mat}] in the scenario; edit the file by hand"
+            )
+    new = "".join(lines)
+    check = {(p["material"], p["key"]): p["value"] for p in material_params(new)}
+    for e in edits:
+        if not math.isclose(float(check[(e["material"], e["key"])]), float(e["value"]), rel_tol=1e-12):
+            raise InputError(f"edits: could not set materials.{e['material']}.{e['key']}")
+    return new
+
+
+# -------------------------------------------------------------------- state
+class ViewState:
+    """What the server shows: one run folder, optionally fed by a child ``spherofuse run``."""
+
+    def __init__(
+        self,
+        run_dir: Path | None = None,
+        *,
+        scenario: Path | None = None,
+        workspace: Path | None = None,
+        run_command=default_run_command,
+    ):
+        self.lock = threading.Lock()
+        self.snap_lock = threading.Lock()
+        self.snap_dir = tempfile.TemporaryDirectory(prefix="spherofuse-view-")
+        self.snap_key = None
+        self.generation = 0
+        self.process: subprocess.Popen | None = None
+        self.run_command = run_command
+        self.scenario = scenario
+        self.workspace = workspace
+        self.scenario_text = scenario.read_text(encoding="utf-8") if scenario is not None else None
+        self.run_dir = run_dir
+        self.log_path: Path | None = None
+        if scenario is not None:
+            self.start_run(self.scenario_text)
+
+    # -- runs
+    def start_run(self, text: str) -> None:
+        with self.lock:
+            self.stop_run()
+            self.workspace.mkdir(parents=True, exist_ok=True)
+            k = 1
+            while (self.workspace / f"run-{k}").exists() or (self.workspace / f"run-{k}.input.toml").exists():
+                k += 1
+            inp = self.workspace / f"run-{k}.input.toml"
+            inp.write_text(text, encoding="utf-8")
+            self.run_dir = self.workspace / f"run-{k}"
+            self.scenario_text = text
+            self.log_path = self.workspace / f"run-{k}.view.log"
+            with open(self.log_path, "w") as log:
+                self.process = subprocess.Popen(
+                    self.run_command(inp, self.run_dir),
+                    stdout=log,
+                    stderr=subprocess.STDOUT,
+                    stdin=subprocess.DEVNULL,
+                )
+            self.generation += 1
+
+    def stop_run(self) -> None:
+        p = self.process
+        if p is not None and p.poll() is None:
+            p.terminate()
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+    def run_state(self, n_frames: int) -> str:
+        p = self.process
+        if p is None:
+            return f"{n_frames} frames"
+        rc = p.poll()
+        if rc is None:
+            return (
+                f"running: {n_frames} frames so far" if n_frames else "running: waiting for the first frame"
+            )
+        if rc == 0:
+            return f"finished: {n_frames} frames"
+        tail = ""
+        if self.log_path is not None and self.log_path.exists():
+            lines = [ln for ln in self.log_path.read_text(errors="replace").splitlines() if ln.strip()]
+            tail = lines[-1] if lines else ""
+        return f"failed (exit status {rc}) after {n_frames} frames: {tail}"
+
+    # -- data
+    def open(self) -> RunData | None:
+        """The run folder, or None while it holds no readable frame (a run just started, or being written).
+
+        A trajectory still open for writing in the run's process cannot be opened by HDF5; it is then read
+        from a snapshot (:func:`.live.snapshot`), refreshed when the file has grown.
+        """
+        if self.run_dir is None or not (self.run_dir / "trajectory.h5").exists():
+            return None
+        src = self.run_dir / "trajectory.h5"
+        try:
+            return RunData(self.run_dir)
+        except (InputError, OSError, KeyError, ValueError) as exc:
+            if "open for write" not in str(exc):
+                return None
+        with self.snap_lock:
+            try:
+                st = src.stat()
+                key = (str(src), st.st_size, st.st_mtime_ns)
+                snap = Path(self.snap_dir.name) / "trajectory.h5"
+                if key != self.snap_key:
+                    snapshot(src, snap)
+                    self.snap_key = key
+                return RunData(self.run_dir, trajectory=snap)
+            except (InputError, OSError, KeyError, ValueError):
+                self.snap_key = None
+                return None
+
+    def data(self) -> dict:
+        run = self.open()
+        if run is None:
+            return {
+                "title": self.run_dir.name if self.run_dir else "",
+                "generation": self.generation,
+                "particles": {"n": 0, "frames": [], "spheroid": [], "radius": 0.1},
+                "tables": [],
+                "colormaps": {},
+                "spheroid_colours": spheroid_colours(2).tolist(),
+            }
+        try:
+            out = build_payload(run, max_frames=10**9, max_mesh_mb=8.0)
+        finally:
+            run.close()
+        out["generation"] = self.generation
+        return out
+
+    def frames(self, start: int) -> dict:
+        run = self.open()
+        n = run.n_frames if run is not None else 0
+        chunk = None
+        try:
+            if run is not None and start < n:
+                chunk = particles_chunk(run, range(start, min(n, start + _CHUNK)))
+        except (OSError, KeyError, ValueError, InputError):
+            chunk = None  # frame being written: next poll
+        finally:
+            if run is not None:
+                run.close()
+        return {
+            "generation": self.generation,
+            "state": self.run_state(n),
+            "n_frames": n,
+            "chunk": chunk,
+            "tables_sig": self.tables_sig(),
+        }
+
+    def tables_sig(self) -> str:
+        if self.run_dir is None:
+            return ""
+        parts = []
+        for name in ("metrics.csv", "morphology.csv", "surface_metrics.csv"):
+            p = self.run_dir / name
+            if p.exists():
+                st = p.stat()
+                parts.append(f"{name}:{st.st_mtime_ns}:{st.st_size}")
+        return "|".join(parts)
+
+    def tables(self) -> dict:
+        if self.run_dir is None:
+            return {"tables": []}
+        try:
+            return {"tables": read_tables(self.run_dir)}
+        except InputError:
+            return {"tables": []}  # a table half-written by the run: next poll
+
+    def params(self) -> dict:
+        if self.scenario_text is None:
+            return {"params": []}
+        return {"params": material_params(self.scenario_text)}
+
+    def rerun(self, edits: list[dict]) -> dict:
+        if self.scenario_text is None:
+            raise InputError(
+                "rerun: this viewer shows a run folder; start it with a SCENARIO.toml to run again"
+            )
+        text = edit_scenario(self.scenario_text, edits)
+        self.start_run(text)
+        return {
+            "state": f"started {self.run_dir.name}",
+            "run_dir": str(self.run_dir),
+            "generation": self.generation,
+        }
+
+    def page(self) -> str:
+        run = self.open()
+        live = '<p>Live: <span id="sf-live-status">connecting…</span></p>' + (
+            "<details open><summary>material parameters (edit, then run again)</summary>"
+            '<div id="sf-params">…</div></details>'
+            if self.scenario_text is not None
+            else ""
+        )
+        data_html = '<script>window.SF_LIVE = {api: "/api"};</script>'
+        if run is None:
+            title = f"spherofuse view: {self.run_dir.name if self.run_dir else ''}"
+            sub = html.escape(f"waiting for frames in {self.run_dir}")
+            sections = ""
+            if self.scenario_text is not None:
+                sections = f"<section><h2>Scenario</h2><pre>{html.escape(self.scenario_text)}</pre></section>"
+        else:
+            try:
+                title = f"spherofuse view: {run.run_dir.resolve().name}"
+                sub, sections = subtitle(run), info_sections(run)
+            finally:
+                run.close()
+        return page(title=title, subtitle=sub, sections=sections, data_html=data_html, live_html=live)
+
+
+# ------------------------------------------------------------------- server
+def make_handler(state: ViewState):
+    class Handler(BaseHTTPRequestHandler):
+        server_version = "spherofuse-view"
+
+        def log_message(self, fmt, *args):  # quiet: no line per request
+            pass
+
+        def _send(self, code: int, body: bytes, ctype: str) -> None:
+            self.send_response(code)
+            self.send_header("Content-Type", ctype)
+            self.send_header("Content-Length", str(len(body)))
+            self.send_header("Cache-Control", "no-store")
+            self.end_headers()
+            self.wfile.write(body)
+
+        def _json(self, obj, code: int = 200) -> None:
+            self._send(code, json.dumps(obj, allow_nan=False).encode(), "application/json")
+
+        def do_GET(self):  # noqa: N802 (http.server's name)
+            url = urlparse(self.path)
+            q = parse_qs(url.query)
+            try:
+                if url.path in ("/", "/index.html"):
+                    self._send(200, state.page().encode(), "text/html; charset=utf-8")
+                elif url.path == "/api/data":
+                    self._json(state.data())
+                elif url.path == "/api/frames":
+                    self._json(state.frames(int(q.get("from", ["0"])[0])))
+                elif url.path == "/api/tables":
+                    self._json(state.tables())
+                elif url.path == "/api/params":
+                    self._json(state.params())
+                else:
+                    self._json({"error": f"no such page {url.path}"}, 404)
+            except InputError as exc:
+                self._json({"error": str(exc)}, 400)
+            except ValueError as exc:
+                self._json({"error": f"bad request ({exc})"}, 400)
+
+        def do_POST(self):  # noqa: N802
+            url = urlparse(self.path)
+            if url.path != "/api/rerun":
+                self._json({"error": f"no such page {url.path}"}, 404)
+                return
+            try:
+                n = int(self.headers.get("Content-Length", "0"))
+                body = json.loads(self.rfile.read(min(n, 1 << 20)) or b"{}")
+                edits = body.get("edits", [])
+                if not isinstance(edits, list):
+                    raise InputError("edits: expected a list of {material, key, value}")
+                self._json(state.rerun(edits))
+            except InputError as exc:
+                self._json({"error": str(exc)}, 400)
+            except (ValueError, AttributeError) as exc:
+                self._json({"error": f"bad request ({exc})"}, 400)
+
+    return Handler
+
+
+def make_state(target, *, out=None, force: bool = False, run_command=default_run_command) -> ViewState:
+    """Check ``target`` (a run folder or a scenario file) and build the server's state."""
+    target = Path(target)
+    if target.is_file() and target.suffix == ".toml":
+        material_params(target.read_text(encoding="utf-8"))  # refuse bad TOML before anything starts
+        workspace = Path(out) if out is not None else Path("view_runs") / target.stem
+        if workspace.exists() and any(workspace.iterdir()) and not force:
+            raise InputError(f"--out: {workspace} already holds runs; choose another folder or pass --force")
+        if workspace.exists() and force:
+            import shutil
+
+            shutil.rmtree(workspace)
+        return ViewState(scenario=target, workspace=workspace, run_command=run_command)
+    if target.is_dir():
+        RunData(target).close()  # no frames, no trajectory: one-line error
+        return ViewState(run_dir=target)
+    raise InputError(f"target: {target} is neither a run folder nor a .toml scenario file")
+
+
+def start_server(state: ViewState, port: int = 8765) -> ThreadingHTTPServer:
+    if not 0 <= port <= 65535:
+        raise InputError(f"--port: {port} is not in 0..65535")
+    try:
+        server = ThreadingHTTPServer(("127.0.0.1", port), make_handler(state))
+    except OSError as exc:
+        raise InputError(
+            f"--port: cannot listen on 127.0.0.1:{port} ({exc.strerror}); choose another or 0"
+        ) from None
+    server.daemon_threads = True
+    return server
+
+
+def serve(
+    target,
+    *,
+    out=None,
+    force: bool = False,
+    port: int = 8765,
+    open_browser: bool = False,
+    seconds: float | None = None,
+    quiet: bool = False,
+    stream=None,
+    run_command=default_run_command,
+) -> None:
+    """Serve the viewer until interrupted (or for ``seconds``)."""
+    state = make_state(target, out=out, force=force, run_command=run_command)
+    server = start_server(state, port)
+    url = f"http://127.0.0.1:{server.server_address[1]}/"
+    if not quiet and stream is not None:
+        what = f"live run of {target} in {state.run_dir}" if state.scenario is not None else str(target)
+        stream.write(f"spherofuse view: {what} at {url} (Ctrl-C stops)\n")
+        stream.flush()
+    if open_browser:
+        import webbrowser
+
+        webbrowser.open(url)
+    thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.2}, daemon=True)
+    thread.start()
+    try:
+        t0 = time.monotonic()
+        while thread.is_alive() and (seconds is None or time.monotonic() - t0 < seconds):
+            time.sleep(0.2)
+    finally:
+        server.shutdown()
+        server.server_close()
+        state.stop_run()
+
+
+__all__ = [
+    "COLORMAPS",
+    "ViewState",
+    "edit_scenario",
+    "make_state",
+    "material_params",
+    "serve",
+    "start_server",
+]
