@@ -13,7 +13,7 @@ from numba import njit, prange
 
 
 @njit(cache=True)
-def _bin_particles(x, lo, cell, dims):
+def _bin_particles(x, group, lo, cell, dims):
     n = x.shape[0]
     nx, ny, nz = dims[0], dims[1], dims[2]
     cid = np.empty(n, np.int64)
@@ -33,16 +33,23 @@ def _bin_particles(x, lo, cell, dims):
     for c in range(ncell):
         start[c + 1] += start[c]
     fill = start[:-1].copy()
+    # group range per cell: lets a cross-group search skip cells (and particles) that hold one group only
+    gmin = np.full(ncell, np.iinfo(np.int64).max)
+    gmax = np.full(ncell, np.iinfo(np.int64).min)
+    for i in range(n):
+        c = cid[i]
+        gmin[c] = min(gmin[c], group[i])
+        gmax[c] = max(gmax[c], group[i])
     order = np.empty(n, np.int64)
     for i in range(n):  # stable counting sort: deterministic order
         c = cid[i]
         order[fill[c]] = i
         fill[c] += 1
-    return cxyz, start, order
+    return cxyz, start, order, gmin, gmax
 
 
 @njit(parallel=True, cache=True)
-def _scan(x, group, cross_only, cxyz, start, order, dims, r2, counts, out_start, out_index, fill):
+def _scan(x, group, cross_only, cxyz, start, order, gmin, gmax, dims, r2, counts, out_start, out_index, fill):
     """Count (fill=False) or write (fill=True) the neighbours of every particle."""
     n = x.shape[0]
     nx, ny, nz = dims[0], dims[1], dims[2]
@@ -55,6 +62,8 @@ def _scan(x, group, cross_only, cxyz, start, order, dims, r2, counts, out_start,
             for ay in range(max(cxyz[i, 1] - 1, 0), min(cxyz[i, 1] + 2, ny)):
                 for az in range(max(cxyz[i, 2] - 1, 0), min(cxyz[i, 2] + 2, nz)):
                     cell_index = (ax * ny + ay) * nz + az
+                    if cross_only and gmin[cell_index] == gi and gmax[cell_index] == gi:
+                        continue
                     for k in range(start[cell_index], start[cell_index + 1]):
                         j = order[k]
                         if j == i:
@@ -112,15 +121,16 @@ def neighbour_list(x: np.ndarray, radius: float, group: np.ndarray | None = None
     while int(np.prod(dims)) > budget:  # guard for very flat boxes
         cell *= 1.25
         dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
-    cxyz, cstart, order = _bin_particles(x, lo, cell, dims)
+    cxyz, cstart, order, gmin, gmax = _bin_particles(x, group, lo, cell, dims)
     counts = np.zeros(n, np.int64)
     dummy = np.zeros(1, np.int64)
     r2 = float(radius) ** 2
-    _scan(x, group, cross_only, cxyz, cstart, order, dims, r2, counts, np.zeros(n + 1, np.int64), dummy, False)
+    _scan(x, group, cross_only, cxyz, cstart, order, gmin, gmax, dims, r2, counts, np.zeros(n + 1, np.int64), dummy,
+          False)
     start = np.zeros(n + 1, np.int64)
     np.cumsum(counts, out=start[1:])
     index = np.empty(int(start[-1]), np.int64)
-    _scan(x, group, cross_only, cxyz, cstart, order, dims, r2, counts, start, index, True)
+    _scan(x, group, cross_only, cxyz, cstart, order, gmin, gmax, dims, r2, counts, start, index, True)
     _sort_rows(start, index)
     return start, index
 

@@ -255,25 +255,25 @@ def mls_forces(start, index, d, rev_start, rev_pair, rev_owner, pv, force):
     """Gather the elastic-plastic forces: f_k = sum_j v_k P_k d_kj - sum_{i: k in N(i)} v_i P_i d_ik (adds)."""
     n = force.shape[0]
     for k in prange(n):
-        a = pv[k]
         s0 = 0.0
         s1 = 0.0
         s2 = 0.0
         for p in range(start[k], start[k + 1]):
-            d0, d1, d2 = d[p, 0], d[p, 1], d[p, 2]
-            s0 += d0
-            s1 += d1
-            s2 += d2
-        f0 = a[0] * s0 + a[1] * s1 + a[2] * s2
-        f1 = a[3] * s0 + a[4] * s1 + a[5] * s2
-        f2 = a[6] * s0 + a[7] * s1 + a[8] * s2
+            s0 += d[p, 0]
+            s1 += d[p, 1]
+            s2 += d[p, 2]
+        f0 = pv[k, 0] * s0 + pv[k, 1] * s1 + pv[k, 2] * s2
+        f1 = pv[k, 3] * s0 + pv[k, 4] * s1 + pv[k, 5] * s2
+        f2 = pv[k, 6] * s0 + pv[k, 7] * s1 + pv[k, 8] * s2
         for q in range(rev_start[k], rev_start[k + 1]):
             p = rev_pair[q]
-            b = pv[rev_owner[q]]
-            d0, d1, d2 = d[p, 0], d[p, 1], d[p, 2]
-            f0 -= b[0] * d0 + b[1] * d1 + b[2] * d2
-            f1 -= b[3] * d0 + b[4] * d1 + b[5] * d2
-            f2 -= b[6] * d0 + b[7] * d1 + b[8] * d2
+            o = rev_owner[q]
+            d0 = d[p, 0]
+            d1 = d[p, 1]
+            d2 = d[p, 2]
+            f0 -= pv[o, 0] * d0 + pv[o, 1] * d1 + pv[o, 2] * d2
+            f1 -= pv[o, 3] * d0 + pv[o, 4] * d1 + pv[o, 5] * d2
+            f2 -= pv[o, 6] * d0 + pv[o, 7] * d1 + pv[o, 8] * d2
         force[k, 0] += f0
         force[k, 1] += f1
         force[k, 2] += f2
