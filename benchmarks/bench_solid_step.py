@@ -36,6 +36,6 @@ def bench(n_total: int, steps: int) -> None:
 
 if __name__ == "__main__":
     sizes = [int(a) for a in sys.argv[1:]] or [200, 20_000, 200_000]
-    print(f"numba {numba.__version__}, threading layer via NUMBA_THREADING_LAYER, {numba.config.NUMBA_NUM_THREADS} threads")
+    print(f"numba {numba.__version__}, {numba.config.NUMBA_NUM_THREADS} threads available")
     for n in sizes:
         bench(n, steps=max(20, min(2000, 4_000_000 // n)))
