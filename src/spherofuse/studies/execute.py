@@ -1,0 +1,158 @@
+"""Where study points run: in this process, on a local Dask cluster, or on an existing Dask scheduler.
+
+:class:`Executor` offers ``submit(spec)`` and ``next_done()`` (the record of some finished point), which is all a
+sweep (bounded window of points in flight) and a calibration (Optuna ask-and-tell) need.  On Dask, each point is
+one task calling :func:`spherofuse.studies.worker.run_point`; the worker writes the run folder and its
+``point.json`` to the shared output location itself.  A task whose worker dies is recorded by the parent as a
+failed point.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import os
+import socket
+import time
+from pathlib import Path
+from urllib.parse import urlparse
+
+from ..errors import InputError
+from .worker import POINT_FILE, run_point, warm_up, write_json_atomic
+
+CONNECT_TIMEOUT_S = 3.0
+
+
+def parse_address(address: str) -> tuple[str, int]:
+    """Host and port of a Dask scheduler address (``tcp://host:port``, ``tls://host:port`` or ``host:port``)."""
+    text = address if "://" in address else f"tcp://{address}"
+    try:
+        u = urlparse(text)
+        host, port = u.hostname, u.port
+    except ValueError as exc:
+        raise InputError(f"--scheduler: {address!r} is not a scheduler address ({exc}); expected "
+                         "tcp://HOST:PORT") from None
+    if u.scheme not in ("tcp", "tls") or not host or port is None:
+        raise InputError(f"--scheduler: {address!r} is not a scheduler address; expected tcp://HOST:PORT "
+                         "(or tls://HOST:PORT)")
+    return host, port
+
+
+def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
+    """Fail within ``timeout`` seconds (InputError, one line) if nothing listens at the scheduler address."""
+    host, port = parse_address(address)
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            pass
+    except OSError as exc:
+        reason = "timed out" if isinstance(exc, TimeoutError | socket.timeout) else (exc.strerror or str(exc))
+        raise InputError(f"--scheduler: cannot reach a Dask scheduler at {address} ({reason} after at most "
+                         f"{timeout:g} s); start it or check the address") from None
+
+
+class Executor:
+    """Run study points in process (``in_process=True``), on a new LocalCluster, or at ``scheduler``.
+
+    Use as a context manager.  The LocalCluster has ``workers`` processes (default: this machine's cores) with
+    one thread each; Numba inside each worker gets ``cores // workers`` threads (at least 1).
+    """
+
+    def __init__(self, scheduler: str | None = None, workers: int | None = None, in_process: bool = False,
+                 quiet: bool = True):
+        if scheduler and in_process:
+            raise InputError("--scheduler: not allowed together with --in-process")
+        if workers is not None and workers < 1:
+            raise InputError(f"--workers: expected an integer >= 1, got {workers}")
+        self.scheduler = scheduler
+        self.workers = workers
+        self.in_process = in_process
+        self.quiet = quiet
+        self.client = None
+        self.cluster = None
+        self._queue: collections.deque = collections.deque()
+        self._ac = None
+        self._pending: dict = {}
+        if scheduler:
+            check_reachable(scheduler)  # before anything is written or started
+
+    # ---- life cycle --------------------------------------------------------------------------------------
+    def __enter__(self) -> Executor:
+        warm_up()  # compile the kernels once, here, so that worker processes load them from the on-disk cache
+        if self.in_process:
+            return self
+        from distributed import Client, LocalCluster
+
+        if self.scheduler:
+            try:
+                self.client = Client(self.scheduler, timeout="5s")
+            except (OSError, TimeoutError) as exc:
+                raise InputError(f"--scheduler: cannot connect to the Dask scheduler at {self.scheduler} ({exc})"
+                                 ) from None
+        else:
+            cores = os.cpu_count() or 1
+            n = self.workers or cores
+            env = {"NUMBA_NUM_THREADS": str(max(1, cores // n)), "OMP_NUM_THREADS": "1"}
+            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                        silence_logs=logging.ERROR, env=env)
+            self.client = Client(self.cluster)
+        self.client.run(warm_up)
+        from distributed import as_completed
+
+        self._ac = as_completed()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.client is not None:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+        self.client = self.cluster = None
+
+    def describe(self) -> str:
+        if self.in_process:
+            return "in this process"
+        if self.cluster is not None:
+            return f"a local Dask cluster ({len(self.cluster.workers)} worker processes, 1 thread each)"
+        return f"the Dask scheduler at {self.scheduler} ({self.slots} worker threads)"
+
+    @property
+    def slots(self) -> int:
+        """Points that can run at once."""
+        if self.client is None:
+            return 1
+        return max(1, sum(self.client.nthreads().values()))
+
+    # ---- work ---------------------------------------------------------------------------------------------
+    def submit(self, spec: dict) -> None:
+        if self.client is None:
+            self._queue.append(spec)
+            return
+        fut = self.client.submit(run_point, spec, pure=False, key=f"spherofuse-point-{spec['digest']}-"
+                                 f"{time.monotonic_ns()}")
+        self._pending[fut.key] = spec
+        self._ac.add(fut)
+
+    @property
+    def in_flight(self) -> int:
+        return len(self._queue) if self.client is None else len(self._pending)
+
+    def next_done(self) -> tuple[dict, dict]:
+        """Wait for a point to finish; return ``(spec, record)`` (a lost task gives a failed record)."""
+        if self.client is None:
+            spec = self._queue.popleft()
+            return spec, run_point(spec)
+        fut = next(self._ac)
+        spec = self._pending.pop(fut.key)
+        try:
+            record = fut.result()
+        except Exception as exc:  # noqa: BLE001 - a worker died or the task was lost: record, go on
+            record = {"digest": spec["digest"], "index": spec.get("index"), "replicate": spec.get("replicate"),
+                      "params": spec.get("params", {}), "status": "failed",
+                      "error": f"{type(exc).__name__}: {exc} (the worker running this point was lost)",
+                      "wall_s": None, "sim_s": None}
+            run_dir = Path(spec["run_dir"])
+            run_dir.mkdir(parents=True, exist_ok=True)
+            write_json_atomic(run_dir / POINT_FILE, record)
+        finally:
+            fut.release()
+        return spec, record

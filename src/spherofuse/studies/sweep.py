@@ -1,0 +1,196 @@
+"""``spherofuse sweep``: run every point of a study (restartable) and collect one results table.
+
+Study folder layout::
+
+    DIR/study.toml            the study file as given (marks DIR as a study folder)
+    DIR/base.toml             the resolved base scenario
+    DIR/runs/<digest>/        one run folder per resolved scenario (scenario.toml, trajectory.h5, metrics.csv,
+                              run.log) and its point.json (status, error, timings), written by the worker
+    DIR/study.log             one line per finished point
+    DIR/results.parquet, DIR/results.csv   the table (see :mod:`spherofuse.studies.table`)
+
+A point is keyed by :meth:`Scenario.digest` of its resolved scenario: rerunning the same (or an extended) study
+into the same folder skips the points whose ``point.json`` exists; failed points are kept as failed unless
+``retry_failed``.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import InputError
+from .execute import Executor
+from .spec import Point, Study
+from .table import assemble, read_record, write_table
+
+STUDY_MARK = "study.toml"
+
+
+@dataclass
+class SweepSummary:
+    points: int
+    skipped: int
+    ran: int
+    done: int
+    failed: int
+    elapsed_s: float
+    where: str
+    table: Path | None = None
+
+
+def run_dir_of(study_dir: Path, point: Point) -> Path:
+    return study_dir / "runs" / point.digest
+
+
+def known_metric_columns(study: Study) -> set[str]:
+    """The columns metrics.csv will have for the base scenario (to validate outputs before running)."""
+    from ..simulation import Simulation
+
+    row = {"frame": 0, **Simulation(study.base).metrics()}
+    if study.base.units["system"] == "physical":
+        row["time_h"] = 0.0
+        row.update({f"{k}_um": 0.0 for k in list(row) if k.startswith("com_distance_")})
+    return set(row)
+
+
+def validate_outputs(study: Study, points: list[Point]) -> None:
+    """Outputs must name metrics.csv columns (any name is allowed when morphology.csv is requested too)."""
+    o = study.outputs
+    names = list(o.final or []) + list(o.series)
+    if not names or o.morphology:
+        return
+    known = known_metric_columns(study)
+    # several spheroid counts in one study: accept any pair/spheroid column of any point
+    if any(len(p.scenario.spheroids) != len(study.base.spheroids) for p in points):
+        return
+    for n in names:
+        if n not in known:
+            raise InputError(f"outputs: {n}: not a metrics.csv column; available: {', '.join(sorted(known))} "
+                             "(or set outputs.morphology = true for morphology.csv columns)")
+    if o.time_column not in known:
+        raise InputError(f"outputs.time_column: {o.time_column} is not a metrics.csv column here (time_h needs "
+                         "physical [units] in the scenario)")
+
+
+def prepare_study_dir(out: str | Path, force: bool, study: Study) -> Path:
+    """Create or reuse the study folder (a folder with other contents is refused unless ``force``)."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out: {out} exists and is not a folder")
+    if out.exists() and any(out.iterdir()):
+        if force:
+            shutil.rmtree(out)
+        elif not (out / STUDY_MARK).exists():
+            raise InputError(f"--out: {out} holds files that are not a study; choose another folder or pass --force")
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    if study.source is not None:
+        (out / STUDY_MARK).write_text(study.source.read_text(encoding="utf-8"), encoding="utf-8")
+    else:
+        (out / STUDY_MARK).write_text(f"# study {study.name} (built in Python)\n", encoding="utf-8")
+    (out / "base.toml").write_text(study.base.to_toml(), encoding="utf-8")
+    return out
+
+
+def point_spec(point: Point, run_dir: Path, morphology: bool) -> dict:
+    import json
+
+    params = json.loads(json.dumps({k: v for k, v in point.values.items()}, default=str))
+    return {"digest": point.digest, "scenario": point.scenario.to_dict(), "run_dir": str(run_dir),
+            "params": params, "index": point.index, "replicate": point.replicate, "morphology": morphology}
+
+
+def pending_points(points: list[Point], study_dir: Path, retry_failed: bool = False) -> tuple[list[Point], int]:
+    """The points still to run (one per digest) and the number of distinct finished ones."""
+    todo: dict[str, Point] = {}
+    skipped = set()
+    for p in points:
+        if p.digest in todo or p.digest in skipped:
+            continue
+        rec = read_record(run_dir_of(study_dir, p))
+        if rec is not None and (rec.get("status") == "ok" or not retry_failed):
+            skipped.add(p.digest)
+        else:
+            todo[p.digest] = p
+    return list(todo.values()), len(skipped)
+
+
+def execute_points(queue: list[Point], skipped: int, n_rows: int, study_dir: Path, executor: Executor, *,
+                   morphology: bool = False, quiet: bool = False, desc: str = "sweep") -> tuple[int, int]:
+    """Run ``queue`` on ``executor`` (a bounded window in flight); return (done, failed)."""
+    from tqdm import tqdm
+
+    done = failed = 0
+    window = 2 * executor.slots + 2  # keeps every worker busy without holding the whole study in the scheduler
+    log = (study_dir / "study.log").open("a", encoding="utf-8")
+    log.write(f"{_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')} {desc}: {n_rows} rows, "
+              f"{skipped} finished before, {len(queue)} to run on {executor.describe()}\n")
+    bar = tqdm(total=len(queue), desc=desc, unit="run", disable=quiet, file=sys.stderr, dynamic_ncols=True)
+    try:
+        nxt = 0
+        while nxt < len(queue) and executor.in_flight < window:
+            executor.submit(point_spec(queue[nxt], run_dir_of(study_dir, queue[nxt]), morphology))
+            nxt += 1
+        while executor.in_flight:
+            spec, rec = executor.next_done()
+            if rec.get("status") == "ok":
+                done += 1
+            else:
+                failed += 1
+            wall = rec.get("wall_s")
+            log.write(f"point {spec['index']} replicate {spec['replicate']} {spec['digest']} {rec.get('status')}"
+                      f"{'' if wall is None else f' {wall:.3f} s'}{'' if not rec.get('error') else ': ' + rec['error']}"
+                      "\n")
+            log.flush()
+            bar.update(1)
+            bar.set_postfix_str(f"done {done} failed {failed}")
+            if nxt < len(queue):
+                executor.submit(point_spec(queue[nxt], run_dir_of(study_dir, queue[nxt]), morphology))
+                nxt += 1
+    finally:
+        bar.close()
+        log.close()
+    return done, failed
+
+
+def run_sweep(study: Study, out: str | Path, *, scheduler: str | None = None, workers: int | None = None,
+              in_process: bool = False, force: bool = False, retry_failed: bool = False, quiet: bool = False,
+              points: list[Point] | None = None, desc: str | None = None):
+    """Run a study and write its results table; return ``(DataFrame, SweepSummary)``.
+
+    All input is checked first (every point resolved and validated, outputs named, scheduler reachable), so bad
+    input raises :class:`InputError` before anything is written or started.
+    """
+    t0 = time.perf_counter()
+    points = study.points() if points is None else points
+    if not points:
+        raise InputError("axes: the study has no points")
+    validate_outputs(study, points)
+    if study.replicates > 1 and study.base["sampling"]["jitter"] == 0 and not quiet:
+        sys.stderr.write("note: sampling.jitter is 0, so replicates with different seeds give identical runs; "
+                         "set it (e.g. [fixed] \"sampling.jitter\" = 0.1) for independent replicates\n")
+    executor = Executor(scheduler=scheduler, workers=workers, in_process=in_process)  # reachability first
+    study_dir = prepare_study_dir(out, force, study)
+    queue, skipped = pending_points(points, study_dir, retry_failed)
+    ran, done, failed, where = len(queue), 0, 0, "nowhere (every point had finished before)"
+    if queue:
+        with executor:
+            where = executor.describe()
+            if not quiet:
+                sys.stderr.write(f"study {study.name}: {len(points)} runs, {len(queue)} to run on {where}\n")
+            done, failed = execute_points(queue, skipped, len(points), study_dir, executor,
+                                          morphology=study.outputs.morphology, quiet=quiet,
+                                          desc=desc or f"sweep {study.name}")
+    df = assemble(points, [run_dir_of(study_dir, p) for p in points], study_dir, study.axes, study.outputs)
+    pq, csv = write_table(df, study_dir)
+    summary = SweepSummary(points=len(points), skipped=skipped, ran=ran, done=done, failed=failed,
+                           elapsed_s=time.perf_counter() - t0, where=where, table=pq)
+    if not quiet:
+        n_failed = int((df["status"] != "ok").sum())
+        sys.stderr.write(f"study {study.name}: {ran} run ({done} ok, {failed} failed), {skipped} finished before; "
+                         f"{n_failed} of {len(df)} rows failed; wrote {pq} and {csv} in {summary.elapsed_s:.1f} s\n")
+    return df, summary
