@@ -1,11 +1,11 @@
 """Reading a trajectory that a running ``spherofuse run`` still holds open for writing.
 
-HDF5 files written with ``libver="latest"`` carry "file consistency flags" in their superblock while a writer
-has them open, and the library then refuses every other open ("file is already open for write") unless the
-writer used SWMR mode.  The viewer only needs the frames flushed so far, so :func:`snapshot` copies the file
-and clears those flags in the copy's superblock (what the ``h5clear -s`` tool does), recomputing the
-superblock checksum (Bob Jenkins' lookup3, as HDF5's ``H5_checksum_lookup3``).  A frame caught half-written
-is not counted: the trajectory's ``/frames/time`` is written last.
+HDF5 files carry "file consistency flags" in their superblock while a writer has them open; with a version 3
+superblock (``libver="latest"``) the library then refuses every other open ("file is already open for
+write") unless the writer used SWMR mode.  The viewer only needs the frames flushed so far, so
+:func:`snapshot` copies the file and clears those flags in the copy's superblock (what ``h5clear -s``
+does), recomputing the superblock checksum (Bob Jenkins' lookup3, as HDF5's ``H5_checksum_lookup3``).
+A frame caught half-written is not counted: the trajectory's ``/frames/time`` is written last.
 """
 
 from __future__ import annotations
@@ -76,17 +76,24 @@ def lookup3(data: bytes, initval: int = 0) -> int:
 
 
 def clear_consistency_flags(path: str | os.PathLike) -> bool:
-    """Zero the superblock's file-consistency flags of an HDF5 file (superblock version 2 or 3).
+    """Zero the superblock's file-consistency flags of an HDF5 file, as ``h5clear -s`` does.
 
-    Returns True if the file had a v2/v3 superblock and was patched, False if there was nothing to do.
+    Superblock versions 0 and 1 keep them in 4 bytes at offset 20 (no checksum); versions 2 and 3 in byte 11,
+    covered by the superblock's lookup3 checksum, which is recomputed.  Returns True if a flag was cleared.
     """
     with open(path, "r+b") as fh:
         for base in (0, 512, 1024, 2048, 4096, 8192):
             fh.seek(base)
-            head = fh.read(12)
-            if len(head) < 12 or head[:8] != _SIGNATURE:
+            head = fh.read(24)
+            if len(head) < 24 or head[:8] != _SIGNATURE:
                 continue
             version, size_off = head[8], head[9]
+            if version in (0, 1):
+                if head[20:24] == bytes(4):
+                    return False
+                fh.seek(base + 20)
+                fh.write(bytes(4))
+                return True
             if version not in (2, 3):
                 return False
             n = 12 + 4 * size_off  # signature .. root object header address

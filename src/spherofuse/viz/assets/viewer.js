@@ -340,6 +340,8 @@
     this.ctx.putImageData(this.image, 0, 0);
     this.overlay(fr);
     SF.status.framesDrawn++;
+    SF.status.field = this.field;
+    SF.status.surfacesShown = this.meshShown;
     if (!SF.status.ready) { SF.status.ready = true; }
     updateStatus();
   };
@@ -431,6 +433,8 @@
     if (this.label) this.label.textContent = fr.label + " (frame " + fr.frame + ", " + (k + 1) + "/" + this.frames.length + ")";
     this.draw();
     for (const cb of this.listeners) cb(fr);
+    SF.status.frame = fr.frame;
+    updateStatus();
   };
 
   Viewer.prototype.play = function (on) {
@@ -759,6 +763,24 @@
     });
   }
 
+  // Settings from the address: #frame=K&field=NAME&cmap=NAME&camera=NAME&surfaces=1&particles=0&play=1
+  function applyHash(viewer) {
+    const h = new URLSearchParams((location.hash || "").replace(/^#/, ""));
+    const set = function (cls, value) {
+      const e = viewer.root.querySelector(cls);
+      if (!e || value === null) return;
+      if (e.type === "checkbox") e.checked = value === "1"; else e.value = value;
+      e.dispatchEvent(new Event("change"));
+    };
+    set(".sf-field", h.get("field"));
+    set(".sf-cmap", h.get("cmap"));
+    set(".sf-camera", h.get("camera"));
+    set(".sf-particles", h.get("particles"));
+    set(".sf-surfaces", h.get("surfaces"));
+    if (h.get("frame") !== null) viewer.setFrame(+h.get("frame"));
+    if (h.get("play") === "1") viewer.play(true);
+  }
+
   // --------------------------------------------------------------------- boot
   async function boot() {
     try {
@@ -777,6 +799,7 @@
       }
       const plotsBox = document.getElementById("sf-plots");
       if (plotsBox) buildPlots(plotsBox, data.tables, viewer);
+      if (viewer) applyHash(viewer);
       if (api && viewer) live(viewer, api, plotsBox);
       else if (api) {   // no frame yet: wait for the first ones, then start over with them
         setInterval(async function () {
