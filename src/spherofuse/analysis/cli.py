@@ -69,6 +69,7 @@ def register(sub) -> None:
 
     p = sub.add_parser("plot", help="time series of a run's morphology (sin²θ, density, sizes, volume/area)")
     p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--svg", action="store_true", help="also write SVG beside each PNG")
     _common(p, out_help="output folder (default RUN_DIR/plots)")
     p.set_defaults(func=cmd_plot)
 
@@ -235,7 +236,7 @@ def cmd_plot(args) -> int:
     if len(df) == 0:
         raise InputError(f"RUN_DIR: {csv} holds no frames")
     out = prepare_output_dir(args.out or run_dir / "plots", args.force)
-    files = time_series(df, out, title=run_dir.name)
+    files = time_series(df, out, title=run_dir.name, formats=("png", "svg") if args.svg else ("png",))
     if not args.quiet:
         sys.stderr.write(f"wrote {len(files)} files to {out}/\n")
     return 0

@@ -233,18 +233,17 @@ def segment(img: np.ndarray, opts: SegmentOptions) -> tuple[list[np.ndarray], di
         if gap < 2.0 * np.sqrt(areas[second] / np.pi):
             chosen.append(second)
     obj = np.isin(labels, chosen)
-    if obj[0].any() or obj[-1].any() or obj[:, 0].any() or obj[:, -1].any():
-        raise NoDoublet("no doublet found: the object touches the image border (it would be cut)")
     inner = ndi.binary_erosion(obj, structure=morphology.disk(3))
     if inner.sum() < 10:
         inner = obj
     F = _fit_surface(d, inner, degree=1)
-    bg_region = ~ndi.binary_dilation(mask, iterations=5)
-    noise = _noise_sd(g, bg_region)
+    noise = _noise_sd(g, np.ones(g.shape, bool))     # robust: edges are a small share of the pixels
     contrast = float(np.median((F - 0.0)[obj]))
     if opts.min_contrast > 0 and noise > 0 and contrast < opts.min_contrast * noise:
         raise NoDoublet(f"no doublet found: contrast {contrast:.3g} is below {opts.min_contrast} x noise "
                         f"{noise:.3g}")
+    if obj[0].any() or obj[-1].any() or obj[:, 0].any() or obj[:, -1].any():
+        raise NoDoublet("no doublet found: the object touches the image border (it would be cut)")
     if not np.all(F[obj] > 0):
         F = np.maximum(F, 0.5 * contrast)
     norm = d / np.where(F > 1e-12, F, 1e-12)
@@ -374,13 +373,14 @@ def draw_overlay(result: ImageResult, path: str | os.PathLike, title: str = "", 
     t_lo, t_hi = geo["t_range"]
     seg(geo["width_s"], t_lo, t_hi, "#ff3df5", f"width {m.width:.4g} {unit}")
     tmin, tmax = prof.bounds(np.array([geo["neck_s"]]))
-    if np.isfinite(tmin[0]):
-        seg(geo["neck_s"], tmin[0], tmax[0], "#39ff14", f"neck {m.contact:.4g} {unit}")
+    if np.isfinite(tmin[0]):     # drawn with the measured (blur-corrected) length, centred on the chord
+        mid, half = 0.5 * (tmin[0] + tmax[0]), 0.5 * m.contact / ps
+        seg(geo["neck_s"], mid - half, mid + half, "#39ff14", f"neck {m.contact:.4g} {unit}")
     ax.set_xlim(-0.5, w - 0.5)
     ax.set_ylim(h - 0.5, -0.5)
     ax.axis("off")
     ax.legend(loc="lower right", fontsize=8, framealpha=0.7)
     fig.text(0.01, 0.95, (title + "  " if title else "") +
              f"sin²θ={m.sin2_theta:.3f} ({m.fusion_class}), pixel {ps:g} {unit}", fontsize=8)
-    fig.savefig(path)
+    fig.savefig(path, format="png")
     plt.close(fig)

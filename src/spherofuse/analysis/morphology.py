@@ -199,7 +199,10 @@ def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, 
         labels = traj.spheroid
         rest = traj.rest_position if traj.rest_position is not None else traj.positions(0)
         spacing = median_spacing(rest)
-        radius = opts.particle_radius if opts.particle_radius else 0.5 * spacing
+        if opts.particle_radius:            # the given ball radius also sets the spacing of the volume grid
+            radius, spacing = opts.particle_radius, 2.0 * opts.particle_radius
+        else:
+            radius = 0.5 * spacing
         if not radius > 0:
             raise InputError("--particle-radius: the particle spacing is zero; give a positive radius")
         radii = np.asarray(traj.spheroids["radius"], float)

@@ -194,8 +194,8 @@ def _scatter_poly6(points, lo, voxel, shape0, shape1, shape2, h):
 
 
 def particle_volume_area(points: np.ndarray, spacing: float, *, volume_per_particle: float | None = None,
-                         voxel: float | None = None, support: float | None = None, level: float = 0.5
-                         ) -> tuple[float, float]:
+                         voxel: float | None = None, support: float | None = None, level: float = 0.5,
+                         max_voxels: int = 1_000_000) -> tuple[float, float]:
     """Volume and area of the iso-surface of the particles' normalised kernel sum.
 
     ``phi(x) = v sum_i W(|x - x_i|, h)`` with the poly6 kernel ``W`` (support ``h`` = 1.8 x spacing, the
@@ -211,6 +211,7 @@ def particle_volume_area(points: np.ndarray, spacing: float, *, volume_per_parti
     spacing : typical particle spacing (sets the kernel support and the grid)
     volume_per_particle : ``v``; by default ``spacing^3`` (a simple cubic lattice).  For a run it is the
         spheroids' initial volume divided by the number of particles.
+    max_voxels : the voxel grows (x1.25 steps) until the grid has at most this many voxels
     """
     from skimage.measure import marching_cubes, mesh_surface_area
 
@@ -220,7 +221,7 @@ def particle_volume_area(points: np.ndarray, spacing: float, *, volume_per_parti
     lo = points.min(axis=0) - h - 2 * voxel
     hi = points.max(axis=0) + h + 2 * voxel
     shape = np.ceil((hi - lo) / voxel).astype(int) + 1
-    while np.prod(shape) > 8_000_000:
+    while np.prod(shape) > max_voxels:
         voxel *= 1.25
         shape = np.ceil((hi - lo) / voxel).astype(int) + 1
     phi = _scatter_poly6(points, lo, float(voxel), int(shape[0]), int(shape[1]), int(shape[2]), float(h))

@@ -155,7 +155,8 @@ def in_silico_samples(run_dirs, *, source: str = "silhouette", sample: str = "la
                                        {"system": "physical", "length_um": length_scale, "time_h": 1.0})
         pre = "silhouette_" if source == "silhouette" else ""
         prefixes = [""]
-        if "doublet_length" not in mdf.columns:       # more than two spheroids: every touching pair
+        if not any("doublet_length" in c and not c.startswith("pair_") for c in mdf.columns):
+            # more than two spheroids: every touching pair is a sample
             prefixes = sorted({c[: c.index("_doublet_length")] + "_" for c in mdf.columns
                                if c.startswith("pair_") and c.endswith("_doublet_length")})
             if not prefixes:

@@ -1,0 +1,122 @@
+"""Microscope-image measurement: accuracy on synthetic images, file formats, bad input, batches."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from spherofuse.analysis import synthetic as sy
+from spherofuse.analysis.image import NoDoublet, SegmentOptions, measure_image, read_image
+from spherofuse.cli import main
+from spherofuse.errors import InputError
+
+# Blur (PSF sigma 1.5 px + 1 px smoothing), 3 % noise, 30 % uneven illumination, 40 clutter items: measured
+# errors below 0.3 % (length, width) and 1.7 % (neck, after the blur correction) for 30-75 deg; the issue
+# asks for 3 %.
+TOL = 0.03
+CASES = [("brightfield", 30.0, 8, 1), ("fluorescence", 30.0, 16, 2), ("brightfield", 45.0, 16, 3),
+         ("fluorescence", 55.0, 8, 4), ("brightfield", 65.0, 8, 5), ("fluorescence", 75.0, 16, 6)]
+
+
+@pytest.mark.parametrize("kind,theta,bits,seed", CASES)
+def test_synthetic_microscope_images(kind, theta, bits, seed):
+    img, truth = sy.microscope_image(90.0, theta, kind=kind, bits=bits, seed=seed, angle_deg=23.0 * seed)
+    res = measure_image(img / (2 ** bits - 1), 0.5, SegmentOptions())
+    m = res.measures
+    assert res.diagnostics["polarity"] == ("dark" if kind == "brightfield" else "bright")
+    assert abs(m.length / (0.5 * truth["length"]) - 1) < TOL
+    assert abs(m.width / (0.5 * truth["width"]) - 1) < TOL
+    assert abs(m.contact / (0.5 * truth["contact"]) - 1) < TOL
+
+
+def test_no_doublet_cases():
+    rng = np.random.default_rng(0)
+    noise = np.clip(0.5 + rng.normal(0, 0.02, (200, 240)), 0, 1)
+    with pytest.raises(NoDoublet, match="no doublet found"):
+        measure_image(noise, 1.0)
+    with pytest.raises(NoDoublet, match="uniform"):
+        measure_image(np.full((100, 100), 0.3), 1.0)
+    img, _ = sy.microscope_image(90.0, 45.0, shape=(300, 400), angle_deg=0.0, seed=1)
+    with pytest.raises(NoDoublet, match="border"):
+        measure_image(img[:, :150] / 255.0, 1.0)
+    small, _ = sy.microscope_image(5.0, 45.0, shape=(200, 200), clutter=0, seed=1)
+    with pytest.raises(NoDoublet, match="no doublet found"):
+        measure_image(small / 255.0, 1.0)
+
+
+def test_read_image_formats(tmp_path):
+    import imageio.v3 as iio
+    import tifffile
+
+    img, _ = sy.microscope_image(60.0, 45.0, shape=(240, 320), bits=16, seed=2)
+    tifffile.imwrite(tmp_path / "a.tif", img)
+    rgb = np.repeat((img // 257).astype(np.uint8)[..., None], 3, axis=2)
+    iio.imwrite(tmp_path / "b.png", rgb)
+    a, b = read_image(tmp_path / "a.tif"), read_image(tmp_path / "b.png")
+    assert a.shape == b.shape == (240, 320)
+    assert abs(a.mean() - b.mean()) < 0.01 and 0 <= a.min() and a.max() <= 1
+    assert read_image(tmp_path / "b.png", channel=1).shape == (240, 320)
+    (tmp_path / "c.png").write_bytes(b"\x89PNG\r\n\x1a\n broken")
+    with pytest.raises(InputError, match="c.png could not be read"):
+        read_image(tmp_path / "c.png")
+    tifffile.imwrite(tmp_path / "stack.tif", np.zeros((5, 50, 50), np.uint8))
+    with pytest.raises(InputError, match="single plane"):
+        read_image(tmp_path / "stack.tif")
+
+
+def test_measure_batch_cli(tmp_path, capsys):
+    import imageio.v3 as iio
+    import tifffile
+
+    folder = tmp_path / "images"
+    folder.mkdir()
+    truths = {}
+    for name, kind, theta, bits in (("bf.png", "brightfield", 40.0, 8), ("fl.tif", "fluorescence", 60.0, 16),
+                                    ("bf.jpg", "brightfield", 50.0, 8)):
+        img, t = sy.microscope_image(80.0, theta, kind=kind, bits=bits, shape=(330, 460), seed=int(theta))
+        if name.endswith(".tif"):
+            tifffile.imwrite(folder / name, img)
+        elif name.endswith(".jpg"):
+            iio.imwrite(folder / name, img, quality=95)
+        else:
+            iio.imwrite(folder / name, img)
+        truths[name] = t
+    iio.imwrite(folder / "blank.png", np.full((120, 120), 200, np.uint8))
+    (folder / "corrupt.tif").write_bytes(b"II*\x00 not really a tiff")
+    (folder / "notes.txt").write_text("ignored: not an image suffix")
+    out = tmp_path / "out"
+    rc = main(["measure", str(folder), "--pixel-size", "0.8", "--out", str(out), "-q"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "corrupt.tif" in err[0]       # batch went on, bad file listed
+    df = pd.read_csv(out / "measurements.csv")
+    assert len(df) == 5
+    st = dict(zip(df["file"].map(lambda p: p.split("/")[-1]), df["status"], strict=True))
+    assert st["blank.png"].startswith("no doublet found")
+    assert st["corrupt.tif"].startswith("unreadable")
+    for name, t in truths.items():
+        row = df[df["file"].str.endswith(name)].iloc[0]
+        assert row["status"] == "ok"
+        for col, key in (("doublet_length_um", "length"), ("doublet_width_um", "width"),
+                         ("contact_length_um", "contact")):
+            assert abs(row[col] / (0.8 * t[key]) - 1) < TOL, (name, col)
+        ov = out / row["overlay"]
+        assert ov.exists() and ov.stat().st_size > 5000
+        assert iio.imread(ov).std() > 0
+    # existing results are kept unless --force
+    assert main(["measure", str(folder / "bf.png"), "--pixel-size", "0.8", "--out", str(out), "-q"]) == 2
+    assert main(["measure", str(folder / "bf.png"), "--pixel-size", "0.8", "--out", str(out), "--force",
+                 "-q"]) == 0
+    assert len(pd.read_csv(out / "measurements.csv")) == 1
+
+
+def test_measure_bad_input_one_line(tmp_path, capsys):
+    bad = tmp_path / "x.png"
+    bad.write_bytes(b"nothing")
+    assert main(["measure", str(bad), "--pixel-size", "1", "--out", str(tmp_path / "o"), "-q"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "x.png" in err[0]
+    assert main(["measure", str(bad), "--pixel-size", "-1", "--out", str(tmp_path / "o2")]) == 2
+    assert "--pixel-size" in capsys.readouterr().err
+    assert main(["measure", str(tmp_path / "missing.png"), "--pixel-size", "1", "--out", str(tmp_path / "o3")]) == 2
+    assert "not found" in capsys.readouterr().err

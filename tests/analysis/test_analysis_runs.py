@@ -1,0 +1,99 @@
+"""``analyze`` and ``plot`` on run folders written with the real trajectory writer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from spherofuse.analysis import synthetic as sy
+from spherofuse.cli import main
+
+
+def test_analyze_doublet_run(doublet_run, capsys):
+    run, thetas = doublet_run
+    assert main(["analyze", str(run), "--particle-radius", "0.1", "-q"]) == 0
+    df = pd.read_csv(run / "morphology.csv")
+    assert len(df) == 3 and list(df["frame"]) == [0, 1, 2]
+    for k, th in enumerate(thetas):
+        t = sy.truth(1.0, th)
+        r = df.iloc[k]
+        for col, key in (("doublet_length", "length"), ("doublet_width", "width"), ("contact_length", "contact")):
+            assert abs(r[col] / t[key] - 1) < 0.02                            # 3D
+            assert abs(r["silhouette_" + col] / t[key] - 1) < 0.02            # silhouette along z
+            assert r[col + "_um"] == pytest.approx(150.0 * r[col], rel=1e-5)  # physical units
+        assert r["sin2_theta"] == pytest.approx(np.sin(np.radians(th)) ** 2, abs=0.02)
+    assert list(df["fusion_class"]) == ["low", "medium", "complete"]
+    assert list(df["time_h"]) == [0.0, 2.0, 4.0]
+    assert (df["volume_source"] == "particles").all() and (df["volume"] > 0).all()
+    assert df["mean_density"].tolist() == pytest.approx([1.0, 1.1, 1.2])
+    assert np.allclose(df["volume_um3"], df["volume"] * 150.0 ** 3, rtol=1e-5)
+    # kept unless --force
+    assert main(["analyze", str(run), "-q"]) == 2
+    assert "--force" in capsys.readouterr().err
+
+
+def test_analyze_uses_meshes(doublet_run, tmp_path):
+    import trimesh
+
+    run, _ = doublet_run
+    (run / "surfaces").mkdir()
+    box = trimesh.creation.box(extents=(1.0, 2.0, 3.0))
+    box.export(run / "surfaces" / "construct_00001.ply")
+    out = tmp_path / "elsewhere"
+    assert main(["analyze", str(run), "--particle-radius", "0.1", "--no-silhouette", "--out", str(out),
+                 "-q"]) == 0
+    df = pd.read_csv(out / "morphology.csv")
+    assert list(df["volume_source"]) == ["particles", "mesh", "particles"]
+    assert df["volume"][1] == pytest.approx(6.0) and df["area"][1] == pytest.approx(22.0)
+    assert "silhouette_doublet_length" not in df.columns
+
+
+def test_analyze_three_spheroids(tmp_path, make_run):
+    pts, lab = sy.doublet_ball_cloud(1.0, 45.0, 0.1, 0.08)
+    third = pts[lab == 0] + [0.0, 5.0, 0.0]                  # far from the others: not touching
+    pts3 = np.concatenate([pts, third])
+    lab3 = np.concatenate([lab, np.full(len(third), 2)])
+    run = make_run(tmp_path / "r3", [(pts3, lab3)], density=False)
+    assert main(["analyze", str(run), "--particle-radius", "0.1", "-q"]) == 0
+    df = pd.read_csv(run / "morphology.csv")
+    r = df.iloc[0]
+    assert r["pair_0_1_touching"] == 1 and r["pair_0_2_touching"] == 0 and r["pair_1_2_touching"] == 0
+    assert r["n_touching_pairs"] == 1
+    assert r["pair_0_1_contact_length"] == pytest.approx(2 * np.sin(np.radians(45.0)), rel=0.02)
+    assert r["pair_0_2_fusion_class"] == "none"
+    assert r["extent_1"] > 5.0 and np.isnan(r["mean_density"])
+    assert "time_h" not in df.columns                           # simulation units
+
+
+def test_run_without_frames(tmp_path, capsys, make_run):
+    pts, lab = sy.doublet_ball_cloud(1.0, 30.0, 0.1, 0.2)
+    run = tmp_path / "empty"
+    make_run(run, [(pts, lab)])
+    import h5py
+    with h5py.File(run / "trajectory.h5", "a") as f:
+        f["frames/time"].resize(0, axis=0)
+    for verb in ("analyze", "plot"):
+        assert main([verb, str(run)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "no frames" in err[0]
+    assert main(["analyze", str(tmp_path / "nothing")]) == 2
+    assert main(["analyze", str(run), "--view", "diagonal"]) == 2
+    assert "--view" in capsys.readouterr().err
+
+
+def test_plot(tmp_path, make_run):
+    frames = [sy.doublet_lattice(1.0, th, 0.25) for th in (10.0, 10.0)]
+    frames[1][0][frames[1][1] == 1] -= [0.3, 0.0, 0.0]         # the second spheroid moved in: fusing
+    run = make_run(tmp_path / "run", frames, units={"system": "physical", "length_um": 150.0, "time_h": 2.0})
+    out = tmp_path / "plots"
+    assert main(["plot", str(run), "--out", str(out), "--svg", "-q"]) == 0   # analyses in memory
+    import imageio.v3 as iio
+    for stem in ("sin2_theta", "mean_density", "dimensions", "volume_area"):
+        png = out / f"{stem}.png"
+        assert png.stat().st_size > 10_000 and (out / f"{stem}.svg").stat().st_size > 10_000
+        img = iio.imread(png)[..., :3].astype(float)
+        # non-empty: besides white background and black axes, coloured data lines are drawn
+        coloured = np.ptp(img, axis=2) > 60
+        assert coloured.sum() > 300, stem
+    assert main(["plot", str(run), "--out", str(out), "-q"]) == 2          # kept unless --force
