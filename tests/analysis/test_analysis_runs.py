@@ -64,6 +64,12 @@ def test_analyze_three_spheroids(tmp_path, make_run):
     assert r["pair_0_2_fusion_class"] == "none"
     assert r["extent_1"] > 5.0 and np.isnan(r["mean_density"])
     assert "time_h" not in df.columns                           # simulation units
+    # the spheroid radius in µm and the time scale give physical columns
+    assert main(["analyze", str(run), "--particle-radius", "0.1", "--no-silhouette", "--radius-um", "120",
+                 "--hours-per-time", "0.5", "--force", "-q"]) == 0
+    df = pd.read_csv(run / "morphology.csv")
+    assert df["pair_0_1_contact_length_um"][0] == pytest.approx(120 * df["pair_0_1_contact_length"][0], rel=1e-5)
+    assert df["time_h"][0] == 0.0 and "extent_1_um" in df.columns
 
 
 def test_run_without_frames(tmp_path, capsys, make_run):

@@ -30,6 +30,10 @@ def register(sub) -> None:
     p.add_argument("--thresholds", default=None,
                    help="sin²θ thresholds none|low|medium|complete (default 0.02,0.25,0.75)")
     p.add_argument("--every", type=int, default=1, help="analyse every N-th frame (default 1)")
+    p.add_argument("--radius-um", type=float, default=None, metavar="UM",
+                   help="spheroid radius in µm: adds µm columns for a run in simulation units")
+    p.add_argument("--hours-per-time", type=float, default=None, metavar="H",
+                   help="hours per simulation time unit: adds time_h (default: the run's own, else 1)")
     _common(p, out_help="folder for morphology.csv (default RUN_DIR)")
     p.set_defaults(func=cmd_analyze)
 
@@ -86,9 +90,14 @@ def cmd_analyze(args) -> int:
         raise InputError(f"--silhouette-pixels: {args.silhouette_pixels}; allowed 32 or more")
     if args.particle_radius is not None and not args.particle_radius > 0:
         raise InputError(f"--particle-radius: {args.particle_radius}; allowed a positive length")
+    for name in ("radius_um", "hours_per_time"):
+        v = getattr(args, name)
+        if v is not None and not v > 0:
+            raise InputError(f"--{name.replace('_', '-')}: {v}; allowed a positive number")
     opts = AnalyzeOptions(view=parse_view(args.view), particle_radius=args.particle_radius,
                           silhouette_pixels=args.silhouette_pixels, silhouette=not args.no_silhouette,
-                          thresholds=parse_thresholds(args.thresholds), every=args.every)
+                          thresholds=parse_thresholds(args.thresholds), every=args.every,
+                          radius_um=args.radius_um, hours_per_time=args.hours_per_time)
     run_dir = Path(args.run_dir)
     out = Path(args.out) if args.out else run_dir
     final = out / "morphology.csv"

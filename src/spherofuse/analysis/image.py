@@ -168,9 +168,19 @@ def _fit_surface(values: np.ndarray, mask: np.ndarray, degree: int, max_samples:
     keep = np.abs(resid) <= 3.0 * (1.4826 * np.median(np.abs(resid - np.median(resid))) + 1e-12)
     if keep.sum() > A.shape[1] * 3:
         coef, *_ = np.linalg.lstsq(A[keep], z[keep], rcond=None)
-    R, C = np.mgrid[0:values.shape[0], 0:values.shape[1]]
-    full = _poly_design(R.ravel().astype(float), C.ravel().astype(float), values.shape, degree)
-    return (full @ coef).reshape(values.shape)
+    # evaluate by broadcasting (no full-image design matrix: large images stay cheap)
+    h, w = values.shape
+    y = (np.arange(h, dtype=float) / max(h - 1, 1) * 2 - 1)[:, None]
+    x = (np.arange(w, dtype=float) / max(w - 1, 1) * 2 - 1)[None, :]
+    terms = [np.ones((1, 1))]
+    if degree >= 1:
+        terms += [x, y]
+    if degree >= 2:
+        terms += [x * x, x * y, y * y]
+    out = np.zeros((h, w))
+    for c, t in zip(coef, terms, strict=True):
+        out = out + c * t
+    return out
 
 
 def _otsu(values: np.ndarray) -> float:

@@ -42,6 +42,9 @@ class AnalyzeOptions:
     silhouette : whether to measure silhouettes at all
     thresholds : fusion-class thresholds on sin^2(theta)
     every : analyse every n-th frame
+    radius_um : spheroid radius in µm, for runs in simulation units: µm per length unit is
+        ``radius_um / (mean initial spheroid radius)``; overrides the trajectory's own scale
+    hours_per_time : hours per simulation time unit (with ``radius_um``; default 1)
     """
 
     view: tuple = (0.0, 0.0, 1.0)
@@ -50,6 +53,8 @@ class AnalyzeOptions:
     silhouette: bool = True
     thresholds: tuple = DEFAULT_THRESHOLDS
     every: int = 1
+    radius_um: float | None = None
+    hours_per_time: float | None = None
 
 
 def parse_view(text: str) -> tuple[float, float, float]:
@@ -218,7 +223,15 @@ def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, 
             row = {"frame": f, "time": float(time[f])}
             row.update(analyze_frame(x, labels, radius, opts, spacing, vpp, traj.mass, dens, mesh))
             rows.append(row)
-        units = traj.units
+        units = dict(traj.units)
+        if opts.radius_um is not None or opts.hours_per_time is not None:
+            r_sim = float(np.mean(radii)) if np.all(radii > 0) else 0.0
+            if opts.radius_um is not None and not r_sim > 0:
+                raise InputError("--radius-um: the trajectory gives no spheroid radius to scale")
+            base = units if units.get("system") == "physical" else {"length_um": 1.0, "time_h": 1.0}
+            units = {"system": "physical",
+                     "length_um": opts.radius_um / r_sim if opts.radius_um is not None else base["length_um"],
+                     "time_h": opts.hours_per_time if opts.hours_per_time is not None else base["time_h"]}
     df = pd.DataFrame(rows)
     df = add_physical_columns(df, units)
     df.attrs["particle_radius"] = radius
