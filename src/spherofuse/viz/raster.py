@@ -49,7 +49,7 @@ def clear(colour, depth, bg=None) -> None:
     depth.fill(np.inf)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _shade(nx, ny, nz, r, g, b, sh):
     ndl = nx * sh[0] + ny * sh[1] + nz * sh[2]
     if ndl < 0.0:
@@ -67,7 +67,7 @@ def _shade(nx, ny, nz, r, g, b, sh):
     return r * k + s, g * k + s, b * k + s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def splat_spheres(colour, depth, sx, sy, sz, rad_px, rad_world, rgb, sh):
     """Draw spheres: pixel centres (sx, sy), centre depths sz, pixel radii, world radii, colours (n, 3)."""
     h, w = depth.shape
@@ -106,7 +106,7 @@ def splat_spheres(colour, depth, sx, sy, sz, rad_px, rad_world, rgb, sh):
                 colour[i, j, 2] = c
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
     """Z-buffered triangles with per-vertex normals (camera space) and colours, Gouraud-free Phong shading.
 
@@ -165,7 +165,7 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
                     colour[i, j, 2] = alpha * sb + (1 - alpha) * colour[i, j, 2]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def composite_front(colour, depth, top_colour, top_depth, alpha, bg):
     """Blend a second layer (e.g. a translucent surface) over ``colour`` where it lies in front.
 
@@ -185,7 +185,7 @@ def composite_front(colour, depth, top_colour, top_depth, alpha, bg):
                         colour[i, j, c] = alpha * top_colour[i, j, c] + (1 - alpha) * colour[i, j, c]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def outline(colour, depth, jump, strength):
     """Darken pixels where the depth jumps by more than ``jump`` to a neighbour (silhouettes, creases)."""
     h, w = depth.shape
@@ -215,7 +215,7 @@ def outline(colour, depth, jump, strength):
                 colour[i, j, 2] *= k
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def downsample(colour, depth, bg, factor, out):
     """Box-filter ``colour`` (H*f, W*f, 3) into ``out`` (H, W, 3) uint8, clamped to [0, 1].
 
@@ -252,7 +252,7 @@ def downsample(colour, depth, bg, factor, out):
                 out[i, j, c] = np.uint8(v + 0.5)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def lut_colours(values, lo, hi, table):
     """Map values to colours with a (K, 3) table over [lo, hi]; NaN becomes grey."""
     n = values.shape[0]

@@ -9,8 +9,11 @@ ffmpeg (imageio-ffmpeg) in its own process, so rendering, PNG and video encoding
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import os
+import threading
+import types
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -132,12 +135,7 @@ class FrameRenderer:
         self.sh = raster.shading()
         top, bottom = BACKGROUNDS[opts.background]
         self.bg = raster.background(h * f, top, bottom)
-        self.colour = np.empty((h * f, w * f, 3), np.float32)
-        self.depth = np.empty((h * f, w * f), np.float32)
-        self.out = np.empty((h, w, 3), np.uint8)
-        if self.show == "both":
-            self.colour2 = np.empty_like(self.colour)
-            self.depth2 = np.empty_like(self.depth)
+        self._tls = threading.local()  # per-thread frame buffers: frames render in parallel
         self._fonts = (_font(max(12, h // 30)), _font(max(10, h // 42)))
 
     # ---------------------------------------------------------------- setup
@@ -211,13 +209,28 @@ class FrameRenderer:
         return v, n, f.astype(np.int64), c
 
     # --------------------------------------------------------------- render
+    def _buffers(self):
+        b = getattr(self._tls, "buffers", None)
+        if b is None:
+            w, h, f = self.W, self.H, self.f
+            b = self._tls.buffers = types.SimpleNamespace(
+                colour=np.empty((h * f, w * f, 3), np.float32),
+                depth=np.empty((h * f, w * f), np.float32),
+                out=np.empty((h, w, 3), np.uint8),
+            )
+            if self.show == "both":
+                b.colour2 = np.empty_like(b.colour)
+                b.depth2 = np.empty_like(b.depth)
+        return b
+
     def render(self, k: int, frame: int) -> np.ndarray:
         """Render the k-th selected frame (trajectory index ``frame``): an (H, W, 3) uint8 image."""
         cam = self.camera(k)
         f = self.f
         s = self.scale * f
         W, H = self.W * f, self.H * f
-        raster.clear(self.colour, self.depth, self.bg)
+        b = self._buffers()
+        raster.clear(b.colour, b.depth, self.bg)
         x = self.run.positions(frame)
         rgb = np.ascontiguousarray(self.particle_colours(frame), dtype=np.float64)
         if self.show in ("particles", "both"):
@@ -225,8 +238,8 @@ class FrameRenderer:
             order = np.argsort(-c[:, 2])  # near first: fewer overwritten pixels
             c = c[order]
             raster.splat_spheres(
-                self.colour,
-                self.depth,
+                b.colour,
+                b.depth,
                 W / 2 + c[:, 0] * s,
                 H / 2 - c[:, 1] * s,
                 -c[:, 2],
@@ -250,21 +263,21 @@ class FrameRenderer:
                     self.sh,
                 )
                 if self.show == "surfaces":
-                    raster.draw_triangles(self.colour, self.depth, *args, 1.0)
+                    raster.draw_triangles(b.colour, b.depth, *args, 1.0)
                 else:
-                    raster.clear(self.colour2, self.depth2, self.bg)
-                    raster.draw_triangles(self.colour2, self.depth2, *args, 1.0)
+                    raster.clear(b.colour2, b.depth2, self.bg)
+                    raster.draw_triangles(b.colour2, b.depth2, *args, 1.0)
                     raster.composite_front(
-                        self.colour,
-                        self.depth,
-                        self.colour2,
-                        self.depth2,
+                        b.colour,
+                        b.depth,
+                        b.colour2,
+                        b.depth2,
                         float(self.opts.surface_alpha),
                         self.bg,
                     )
-        raster.outline(self.colour, self.depth, np.float32(0.6 * self.radius), np.float32(0.35))
-        raster.downsample(self.colour, self.depth, self.bg, f, self.out)
-        img = self.out.copy()
+        raster.outline(b.colour, b.depth, np.float32(0.6 * self.radius), np.float32(0.35))
+        raster.downsample(b.colour, b.depth, self.bg, f, b.out)
+        img = b.out.copy()
         if self.opts.overlay:
             img = self._annotate(img, k, frame)
         return img
@@ -356,6 +369,7 @@ def render_run(
     quiet: bool = False,
     video_name: str = "fusion.mp4",
     crf: int = 20,
+    threads: int | None = None,
 ) -> dict:
     """Render a run folder to ``out`` (default ``RUN_DIR/render``): PNG frames and/or an MP4.
 
@@ -390,8 +404,8 @@ def render_run(
         png_tmp = out / ".frames.partial"
         if png:
             png_tmp.mkdir()
-        pool = ThreadPoolExecutor(max_workers=2)
-        futures = []
+        workers = max(1, min(2, os.cpu_count() or 1)) if threads is None else max(1, int(threads))
+        pool = ThreadPoolExecutor(max_workers=workers)
         writer = None
         video_path = out / video_name
         try:
@@ -421,18 +435,31 @@ def render_run(
                         ],
                     )
                     writer.send(None)
-                for k, frame in enumerate(
-                    tqdm(r.frames, desc="render", unit="frame", disable=quiet, file=None)
-                ):
-                    img = r.render(k, int(frame))
+
+                # frames render on `workers` threads (the Numba kernels release the GIL), each thread
+                # also encoding its PNG; this thread hands the images to ffmpeg in order
+                def job(k, frame):
+                    img = r.render(k, frame)
                     if png:
-                        futures.append(pool.submit(_save_png, img, png_tmp / f"frame_{int(frame):05d}.png"))
+                        _save_png(img, png_tmp / f"frame_{frame:05d}.png")
+                    return img
+
+                pending = collections.deque()
+                bar = tqdm(total=len(r.frames), desc="render", unit="frame", disable=quiet)
+
+                def take():
+                    img = pending.popleft().result()
                     if writer is not None:
                         writer.send(np.ascontiguousarray(img))
-                    if len(futures) > 8:
-                        futures.pop(0).result()
-                for fu in futures:
-                    fu.result()
+                    bar.update()
+
+                for k, frame in enumerate(r.frames):
+                    pending.append(pool.submit(job, k, int(frame)))
+                    if len(pending) >= 2 * workers:
+                        take()
+                while pending:
+                    take()
+                bar.close()
                 if writer is not None:
                     writer.close()
                     writer = None
@@ -464,7 +491,7 @@ def render_run(
 def _save_png(img: np.ndarray, path: Path) -> None:
     from PIL import Image
 
-    Image.fromarray(img).save(path, compress_level=1)
+    Image.fromarray(img).save(path, compress_level=2)
 
 
 def render_still(run_dir, frame: int = -1, path=None, opts: RenderOptions | None = None) -> np.ndarray:
