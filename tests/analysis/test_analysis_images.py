@@ -120,3 +120,17 @@ def test_measure_bad_input_one_line(tmp_path, capsys):
     assert "--pixel-size" in capsys.readouterr().err
     assert main(["measure", str(tmp_path / "missing.png"), "--pixel-size", "1", "--out", str(tmp_path / "o3")]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+def test_object_split_at_half_level_keeps_both_parts():
+    from spherofuse.analysis.image import SILHOUETTE_OPTIONS
+
+    # two discs (radius 40 px, 6 px apart) joined by a faint bridge (0.3 < 0.5): one object, two outlines
+    Y, X = np.mgrid[0:120, 0:220].astype(float)
+    img = np.zeros((120, 220))
+    for cx in (63.0, 149.0):
+        img = np.maximum(img, np.clip(40.5 - np.hypot(X - cx, Y - 60.0), 0, 1))
+    img[58:62, 100:113] = np.maximum(img[58:62, 100:113], 0.3)
+    m = measure_image(img, 1.0, SILHOUETTE_OPTIONS).measures
+    assert m.length == pytest.approx(166.0, abs=0.5) and m.width == pytest.approx(80.0, abs=0.5)
+    assert m.contact == 0.0 and m.fusion_class == "none"

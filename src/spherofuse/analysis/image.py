@@ -264,12 +264,14 @@ def segment(img: np.ndarray, opts: SegmentOptions) -> tuple[list[np.ndarray], di
     contours = [c for c in contours if len(c) >= 8 and np.allclose(c[0], c[-1])]
     if not contours:
         raise NoDoublet("no doublet found: no closed outline")
-    # keep the outer boundary of each chosen object (drop inner holes and traced debris)
+    # keep the outer boundaries of each chosen object (positive signed area in x = column, y = row; holes
+    # are negative); an object may split into parts at the half level (a neck thinner than the blur)
     out = []
     for lab in chosen:
-        mine = [c for c in contours if _contour_label(c, labels) == lab]
+        mine = [c for c in contours if _contour_label(c, labels) == lab and _signed_area(c) > 0]
         if mine:
-            out.append(max(mine, key=_polygon_area))
+            biggest = max(_signed_area(c) for c in mine)
+            out.extend(c for c in mine if _signed_area(c) >= 0.01 * biggest)
     if not out:
         out = [max(contours, key=_polygon_area)]
     # edge blur: for an erf edge of unit step and SD sigma the steepest slope is 1 / (sigma sqrt(2 pi))
@@ -291,9 +293,14 @@ def _noise_sd(g: np.ndarray, region: np.ndarray) -> float:
     return float(1.4826 * np.median(np.abs(dx - np.median(dx))) / np.sqrt(2.0))
 
 
-def _polygon_area(c: np.ndarray) -> float:
+def _signed_area(c: np.ndarray) -> float:
+    """Signed area of a (row, col) contour in x = column, y = row: positive around objects, negative holes."""
     y, x = c[:, 0], c[:, 1]
-    return float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2.0)
+    return float((np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2.0)
+
+
+def _polygon_area(c: np.ndarray) -> float:
+    return abs(_signed_area(c))
 
 
 def _contour_label(c: np.ndarray, labels: np.ndarray) -> int:

@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from .profile import DEFAULT_THRESHOLDS, derived_measures, find_neck
 
@@ -76,6 +77,34 @@ def polygon_moments(polys: list[np.ndarray]) -> tuple[float, np.ndarray, np.ndar
     return area, c, cov
 
 
+@njit(cache=True)
+def _edge_crossings(sq, s0, t0, s1, t1):
+    """Lowest and highest ``t`` where the polygon edges cross each sorted query line ``s = sq[k]``."""
+    n = sq.shape[0]
+    tmin = np.full(n, np.inf)
+    tmax = np.full(n, -np.inf)
+    for e in range(s0.shape[0]):
+        a, b = s0[e], s1[e]
+        lo, hi = (a, b) if a < b else (b, a)
+        # first query >= lo
+        i, j = 0, n
+        while i < j:
+            mid = (i + j) // 2
+            if sq[mid] < lo:
+                i = mid + 1
+            else:
+                j = mid
+        slope = (t1[e] - t0[e]) / (b - a)
+        while i < n and sq[i] <= hi:
+            t = t0[e] + (sq[i] - a) * slope
+            if t < tmin[i]:
+                tmin[i] = t
+            if t > tmax[i]:
+                tmax[i] = t
+            i += 1
+    return tmin, tmax
+
+
 class ChordProfile:
     """Extent of the outline along ``t`` at each ``s`` (the chord of the line ``s = const``).
 
@@ -97,16 +126,11 @@ class ChordProfile:
     def bounds(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Lowest and highest crossing ``t`` at each ``s`` (nan where the line misses the outline)."""
         s = np.atleast_1d(np.asarray(s, dtype=np.float64))
-        tmax = np.full(s.shape, -np.inf)
-        tmin = np.full(s.shape, np.inf)
-        chunk = max(1, 2_000_000 // max(len(self.s0), 1))
-        for i in range(0, len(s), chunk):
-            ss = s[i:i + chunk][:, None]
-            inside = (ss >= self.lo[None, :]) & (ss <= self.hi[None, :])
-            frac = (ss - self.s0[None, :]) / (self.s1 - self.s0)[None, :]
-            t = self.t0[None, :] + frac * (self.t1 - self.t0)[None, :]
-            tmax[i:i + chunk] = np.where(inside, t, -np.inf).max(axis=1)
-            tmin[i:i + chunk] = np.where(inside, t, np.inf).min(axis=1)
+        order = np.argsort(s, kind="stable")
+        lo_t, hi_t = _edge_crossings(np.ascontiguousarray(s[order]), self.s0, self.t0, self.s1, self.t1)
+        tmin = np.empty_like(lo_t)
+        tmax = np.empty_like(hi_t)
+        tmin[order], tmax[order] = lo_t, hi_t
         miss = ~np.isfinite(tmax)
         tmax[miss] = np.nan
         tmin[miss] = np.nan
@@ -154,7 +178,7 @@ def measure_outline(polys_xy: list[np.ndarray], pixel_size: float = 1.0, *, thre
                      candidates=prof.candidates)
     neck_corrected = False
     if neck.has_waist and edge_blur_px is not None and neck.width > 0:
-        w_fix = _deblur_neck(prof, neck.s, neck.width, s_lo, s_hi, width, edge_blur_px)
+        w_fix = _deblur_neck(st, neck.s, neck.width, width, edge_blur_px)
         if w_fix is not None:
             neck = type(neck)(neck.s, w_fix, True)
             neck_corrected = True
@@ -172,37 +196,51 @@ def measure_outline(polys_xy: list[np.ndarray], pixel_size: float = 1.0, *, thre
                            fusion_class=d["fusion_class"], has_waist=neck.has_waist, geometry=geometry)
 
 
-def _deblur_neck(prof: ChordProfile, s0: float, w0: float, s_lo: float, s_hi: float, width: float,
-                 blur: float) -> float | None:
+def _fit_circle(p: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """Least-squares (Kasa) circle through 2D points: centre and radius."""
+    if len(p) < 6:
+        return None
+    A = np.column_stack([p[:, 0], p[:, 1], np.ones(len(p))])
+    b = -(p[:, 0] ** 2 + p[:, 1] ** 2)
+    (D, E, F), *_ = np.linalg.lstsq(A, b, rcond=None)
+    c = np.array([-D / 2, -E / 2])
+    r2 = c @ c - F
+    return (c, float(np.sqrt(r2))) if r2 > 0 else None
+
+
+def _deblur_neck(st: list[np.ndarray], s0: float, w0: float, width: float, blur: float) -> float | None:
     """Neck width with the blur-rounded tip of a cusped waist restored.
 
     Blur (the microscope's point-spread function, smoothing, pixel sampling) fills a cusped neck over about
-    ``2 sigma`` along the axis.  The squared half-chord ``(w/2)^2`` of a circle is exactly quadratic in
-    ``s``, so it is fitted by a parabola on each side of the neck, outside ``e = 3 sigma + 1`` pixels, over a
-    window of ``max(6 sigma, 0.2 width)``; the corrected neck is the lowest point of the upper envelope
-    ``max(q_left, q_right)`` inside ``[s0 - e, s0 + e]``.  For a V-shaped (cusped) waist that is the
-    intersection of the two sides; for a smooth U-shaped waist both fits are the same parabola and the
-    result is its minimum.  The correction is rejected (None) when it would widen the neck or shrink it by
-    more than half.
+    ``2 sigma`` along the axis.  Each lobe's outline next to the neck, outside ``e = 3 sigma + 1`` pixels and
+    within ``max(6 sigma, 0.2 width)`` of it (both the upper and the lower arc), is fitted by a circle; the
+    corrected neck is the chord where the two circles cross.  For a truncated-sphere doublet this is exact;
+    for a smooth (U-shaped) waist the circles cross near the waist itself.  The correction is rejected (None)
+    when the circles do not cross, when it would widen the neck or shrink it by more than half, or by more
+    than blur can fill a cusp of that angle (``2 e / tan(theta)``).
     """
     e = 3.0 * max(blur, 0.0) + 1.0
     win = max(6.0 * blur, 0.2 * width, 6.0)
-    fits = []
+    pts = np.concatenate(st)
+    circles = []
     for side in (-1.0, 1.0):
-        a, b = sorted((s0 + side * e, s0 + side * (e + win)))
-        if a < s_lo or b > s_hi:
+        d = side * (pts[:, 0] - s0)
+        sel = pts[(d >= e) & (d <= e + win)]
+        fit = _fit_circle(sel)
+        if fit is None:
             return None
-        ss = np.linspace(a, b, 40)
-        q = (prof(ss) / 2.0) ** 2
-        if np.any(q <= 0):
-            return None
-        fits.append(np.polyfit(ss - s0, q, 2))
-    x = np.linspace(-e, e, 801)
-    env = np.maximum(np.polyval(fits[0], x), np.polyval(fits[1], x))
-    qmin = float(env.min())
-    if not qmin > 0:
+        circles.append(fit)
+    (c1, r1), (c2, r2) = circles
+    d = float(np.linalg.norm(c2 - c1))
+    if not (abs(r1 - r2) < d < r1 + r2):
         return None
-    w_new = 2.0 * np.sqrt(qmin)
+    x = (d * d + r1 * r1 - r2 * r2) / (2 * d)
+    w_new = 2.0 * float(np.sqrt(max(r1 * r1 - x * x, 0.0)))
     if not (0.5 * w0 <= w_new <= w0):
+        return None
+    # blur fills a cusp of half-angle theta by about 2 e / tan(theta) at most; a waist narrower than the
+    # sampled one by more than that is a smooth (U-shaped) waist, which needs no correction
+    sin_t = min(w_new / width, 0.999) if width > 0 else 0.0
+    if sin_t <= 0 or w0 - w_new > 2.0 * e * np.sqrt(1 - sin_t ** 2) / sin_t:
         return None
     return w_new
