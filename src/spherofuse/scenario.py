@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import InputError
+from .forces.hydrogel_presets import PRESET_NAMES as HYDROGEL_PRESETS
 from .schema import Key, resolve_table
 
 MIN_PARTICLES = 20  # the MLS neighbourhoods need the 15 nearest neighbours (errata 8) and a full-rank moment matrix
@@ -50,6 +51,15 @@ SOLVER_KEYS = {
 MEDIUM_KEYS = {
     "damping": Key("float", 0.01, "1", "Velocity damping: fraction of each particle's velocity removed per step "
                    "(paper §2.3: 0.01; equivalent rate -ln(1-d)/dt).", lo=0.0, hi=1.0, hi_open=True),
+    "hydrogel": Key("str", "none", "", "Hydrogel around the spheroids (paper §4.2): a named preset giving the "
+                    "viscosity and yield stress below; hydrogel1-4 are aliases of the paper's numbering "
+                    "(alginate/gelatin + 0/1/2/3 % silk, stiffer with more silk). See docs/physics.md.",
+                    choices=HYDROGEL_PRESETS),
+    "viscosity": Key("float_or_auto", "auto", "stress time", "Hydrogel viscosity eta: Stokes drag "
+                     "-6 pi eta R V on each spheroid, shared by its particles; auto = the preset's value.",
+                     lo=0.0),
+    "yield_stress": Key("float_or_auto", "auto", "stress", "Hydrogel yield stress tau_y: a spheroid whose net "
+                        "force is below tau_y pi R^2 does not move; auto = the preset's value.", lo=0.0),
 }
 
 UNITS_KEYS = {
@@ -68,7 +78,8 @@ SAMPLING_KEYS = {
 
 MATERIAL_KEYS = {
     "model": Key("str", "solid", "", "Continuum model: 'solid' (paper §2.1, MLS elastic-plastic with volume "
-                 "conservation).", choices=("solid",)),
+                 "conservation) or 'fluid' (paper §2.2, SPH pressure + viscosity + elastic-plastic force over "
+                 "neighbourhoods rebuilt every step; see docs/physics.md).", choices=("solid", "fluid")),
     "youngs_modulus": Key("float", 1.0, "stress", "Young's modulus E (paper table 1: 0.5-3.5).",
                           lo=0.0, lo_open=True),
     "poisson_ratio": Key("float", 0.45, "1", "Poisson ratio nu (paper table 1: 0.35-0.49; errata 5).",
@@ -83,6 +94,10 @@ MATERIAL_KEYS = {
                       "algorithm 2 line 28 every step, tau > 0 the fraction 1 - exp(-dt/tau).", lo=0.0),
     "rest_density": Key("float", 1.0, "mass/length^3", "Rest density rho0; particle masses sum to rho0 x "
                         "spheroid volume (paper table 1: 0.1-2.5).", lo=0.0, lo_open=True),
+    "stiffness": Key("float", 1.0, "stress/(mass/length^3)", "Fluid model only: stiffness k of the equation of "
+                     "state p = k (rho - rho0) (eq. 8; paper table 1: 0.1-3).", lo=0.0, lo_open=True),
+    "viscosity": Key("float", 1.0, "stress time", "Fluid model only: viscosity coefficient mu of eq. (16) "
+                     "(paper table 1: 0.1-3).", lo=0.0),
 }
 
 SPHEROID_KEYS = {
@@ -121,6 +136,19 @@ COLLISION_KEYS = {
                     "spacing.", lo=0.0, lo_open=True),
 }
 
+LINK_KEYS = {
+    "enabled": Key("bool", False, "", "Adhesion links (integrin bonds, paper §1, §2.3): a spring forms between "
+                   "particles of different spheroids that come within the contact distance."),
+    "distance": Key("float_or_auto", "auto", "length", "Contact distance at which a link forms; auto = median "
+                    "rest nearest-neighbour spacing.", lo=0.0, lo_open=True),
+    "stiffness": Key("float", 0.1, "force/length", "Spring constant of a link (its rest length is the distance "
+                     "at formation).", lo=0.0, lo_open=True),
+    "creep_time": Key("float", 0.0, "time", "Time constant of the plastic creep of a link's rest length toward "
+                      "its current length; 0 = no creep.", lo=0.0),
+    "breaking_strain": Key("float", 0.5, "1", "A link breaks when (r - L0) / max(L0, distance/2) exceeds this.",
+                           lo=0.0, lo_open=True),
+}
+
 SECTIONS = {
     "solver": SOLVER_KEYS,
     "medium": MEDIUM_KEYS,
@@ -128,6 +156,7 @@ SECTIONS = {
     "interactions.pull": PULL_KEYS,
     "interactions.lennard_jones": LJ_KEYS,
     "interactions.collisions": COLLISION_KEYS,
+    "interactions.links": LINK_KEYS,
 }
 
 
@@ -350,7 +379,7 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
     inter = raw.get("interactions", {})
     if not isinstance(inter, dict):
         raise InputError("interactions: expected a table with pull, lennard_jones, collisions")
-    allowed = ("pull", "lennard_jones", "collisions")
+    allowed = ("pull", "lennard_jones", "collisions", "links")
     for name in inter:
         if name not in allowed:
             raise InputError(f"interactions.{name}: unknown interaction; allowed: {', '.join(allowed)}")

@@ -34,6 +34,9 @@ from . import __version__
 from .errors import InputError, SimulationUnstable
 from .forces.density import sph_density
 from .forces.elastic import lame, mls_forces, mls_stress, mls_weights, reverse_neighbourhoods
+from .forces.fluid import FluidModel
+from .forces.hydrogel import Hydrogel
+from .forces.links import Links
 from .forces.pairwise import elastic_collisions, lennard_jones_forces
 from .forces.pull import centres_of_mass, pull_forces
 from .geometry import nearest_spacing, rest_neighbourhoods, sample_sphere, support_radii
@@ -123,6 +126,7 @@ class Simulation:
         self.steps_done = 0
         self.collision_count = 0
         self.threads = 1 if self.n < PARALLEL_MIN_PARTICLES else numba.config.NUMBA_NUM_THREADS
+        self._set_fluid_and_medium()
         total_volume = float(np.sum(self.vol))
         e_max = max(m["youngs_modulus"] for m in sc.materials.values())
         ke = sc.solver["max_kinetic_energy"]
@@ -140,6 +144,9 @@ class Simulation:
         self.gamma2 = np.empty(n)
         self.alpha = np.empty(n)
         self.rho0 = np.empty(n)
+        self.k_eos = np.zeros(n)
+        self.visc = np.zeros(n)
+        self.is_fluid = np.zeros(n, np.bool_)
         dt = sc.solver["dt"]
         for s_index, s in enumerate(sc.spheroids):
             mat = sc.materials[s["material"]]
@@ -153,11 +160,26 @@ class Simulation:
             tau = mat["creep_time"]
             self.alpha[sel] = 1.0 if tau == 0 else -math.expm1(-dt / tau)
             self.rho0[sel] = mat["rest_density"]
+            if mat["model"] == "fluid":
+                self.is_fluid[sel] = True
+                self.k_eos[sel] = mat["stiffness"]
+                self.visc[sel] = mat["viscosity"]
+        self.has_solid = not bool(self.is_fluid.all())
         self.vol = self.m / self.rho0  # rest volumes: they sum to each spheroid's volume
 
     def _build_rest_neighbourhoods(self):
-        self.nb_start, self.nb_index = rest_neighbourhoods(self.x0, self.h, self.spheroid)
+        solid = np.flatnonzero(~self.is_fluid)
+        if len(solid) == self.n:
+            self.nb_start, self.nb_index = rest_neighbourhoods(self.x0, self.h, self.spheroid)
+        else:  # fluid particles have no fixed rest neighbourhoods (forces.fluid rebuilds theirs every step)
+            start_s, index_s = rest_neighbourhoods(self.x0[solid], self.h[solid], self.spheroid[solid])
+            counts = np.zeros(self.n, np.int64)
+            counts[solid] = np.diff(start_s)
+            self.nb_start = np.zeros(self.n + 1, np.int64)
+            np.cumsum(counts, out=self.nb_start[1:])
+            self.nb_index = solid[index_s].astype(np.int64)
         self.mls_d, bad = mls_weights(self.x0, self.h, self.nb_start, self.nb_index)
+        bad = bad[~self.is_fluid[bad]]
         if len(bad):
             s = int(self.spheroid[bad[0]])
             raise InputError(f"spheroids.{s}.particles: {len(bad)} particles have degenerate MLS "
@@ -177,14 +199,51 @@ class Simulation:
         self.contact = self.spacing if col["distance"] == "auto" else float(col["distance"])
         pull = inter["pull"]
         self.pull_on = pull["enabled"] and pull["strength"] > 0 and self.n_spheroids > 1
-        cutoff = max(self.lj_cut if self.lj_on else 0.0, self.contact if self.collisions_on else 0.0)
+        lk = inter["links"]
+        self.links_on = lk["enabled"] and self.n_spheroids > 1
+        self.link_distance = self.spacing if lk["distance"] == "auto" else float(lk["distance"])
+        self.links = None
+        if self.links_on:
+            self.links = Links(self.n, self.link_distance, lk["stiffness"], lk["creep_time"],
+                               lk["breaking_strain"], self.scenario.solver["dt"])
+        cutoff = max(self.lj_cut if self.lj_on else 0.0, self.contact if self.collisions_on else 0.0,
+                     self.link_distance if self.links_on else 0.0)
         self.pairs = None
         if cutoff > 0:
             skin = self.scenario.solver["neighbor_skin"] * cutoff
             self.pairs = VerletList(cutoff, skin, self.spheroid, cross_only=True)
 
+    def _set_fluid_and_medium(self):
+        """The fluid model's state (particles of 'fluid' materials) and the hydrogel medium."""
+        self.fluid = None
+        if self.is_fluid.any():
+            self.fluid = FluidModel(np.flatnonzero(self.is_fluid), self.x0, self.m, self.h, self.spheroid,
+                                    self.k_eos, self.mu, self.visc, self.gamma1, self.gamma2, self.alpha, self.rho0)
+        self.hydrogel = Hydrogel(self.scenario.medium, self.spheroid, self.m, self.spheroid_table["radius"],
+                                 self.n_spheroids)
+
+    def _overlay_fluid(self):
+        """Copy the fluid particles' det F_e, stress norm and plastic strain into the per-particle fields."""
+        fl = self.fluid
+        if fl is not None:
+            self.det_f[fl.idx] = fl.det
+            self.stress_norm[fl.idx] = fl.stress_norm
+            self.plastic_norm[fl.idx] = fl.plastic_norm
+
+    @property
+    def link_pairs(self) -> np.ndarray:
+        """(L, 2) particle indices of the adhesion links present (i < j)."""
+        return self.links.pairs if self.links is not None else np.zeros((0, 2), np.int64)
+
+    @property
+    def link_rest_length(self) -> np.ndarray:
+        """(L,) rest lengths of the adhesion links present."""
+        return self.links.rest.copy() if self.links is not None else np.zeros(0)
+
     # ---- stepping --------------------------------------------------------------------------------------
     def _compute_stress(self):
+        if not self.has_solid:
+            return
         mls_stress(self.x, self.x0, self.nb_start, self.nb_index, self.mls_d, self.vol, self.lam, self.mu,
                    self.kv, self.gamma1, self.gamma2, self.alpha, self.plastic, self.pv, self.det_f,
                    self.stress_norm, self.plastic_norm)
@@ -194,8 +253,12 @@ class Simulation:
         f = self.force
         f[:] = 0.0
         self._compute_stress()
-        mls_forces(self.nb_start, self.nb_index, self.mls_d, self.rev_start, self.rev_pair, self.rev_owner,
-                   self.pv, f)
+        if self.has_solid:
+            mls_forces(self.nb_start, self.nb_index, self.mls_d, self.rev_start, self.rev_pair, self.rev_owner,
+                       self.pv, f)
+        if self.fluid is not None:
+            self.fluid.compute(self.x, self.v, self.scenario.solver["dt"], f)
+            self._overlay_fluid()
         if self.pull_on:
             p = self.scenario.interactions["pull"]
             pull_forces(self.x, self.m, self.spheroid, self.n_spheroids, p["strength"], p["softening"], f)
@@ -204,6 +267,10 @@ class Simulation:
             if self.lj_on:
                 lennard_jones_forces(self.x, self.pairs.start, self.pairs.index, self.lj_epsilon, self.lj_sigma,
                                      self.lj_cut, f)
+        if self.links is not None:
+            self.links.add_forces(self.x, f)
+        if self.hydrogel.active:
+            self.hydrogel.add_resistance(f, self.v, self.m, self.scenario.solver["dt"])
         return f
 
     def step(self, n: int = 1) -> None:
@@ -212,8 +279,15 @@ class Simulation:
         keep = 1.0 - self.scenario.medium["damping"]
         with self._threads():
             for _ in range(n):
+                if self.links is not None:  # adhesion links: creep, break, form on contact (forces.links)
+                    self.pairs.update(self.x)
+                    self.links.update(self.x, self.pairs.start, self.pairs.index)
                 f = self.compute_forces()
+                if self.fluid is not None:
+                    self.fluid.commit()
                 update_velocities(self.v, f, self.m, dt, keep)
+                if self.hydrogel.active:
+                    self.hydrogel.drag(self.v, dt)
                 if self.collisions_on:
                     self.collision_count += elastic_collisions(self.x, self.v, self.m, self.pairs.start,
                                                                self.pairs.index, self.contact)
@@ -280,6 +354,7 @@ class Simulation:
             for s in range(self.n_spheroids):
                 row[f"volume_ratio_{s}"] = self.volume_ratio(s)
         row["collisions"] = self.collision_count
+        row["n_links"] = len(self.links) if self.links is not None else 0
         return row
 
     def check_stable(self, frame: int) -> None:
@@ -289,8 +364,18 @@ class Simulation:
             raise SimulationUnstable(f"frame {frame}: positions became NaN/inf; dt = {dt:g} is likely too large "
                                      "for this stiffness (try a smaller solver.dt or more damping)")
         if self.det_f.min() <= 0.0:
+            if self.fluid is not None and self.fluid.bad.any():
+                raise SimulationUnstable(f"frame {frame}: fluid particles inverted (det F_e <= 0 at "
+                                         f"{int(self.fluid.bad.sum())} particles); dt = {dt:g} too large for the "
+                                         "fluid stiffness/shear modulus (try a smaller solver.dt)")
             raise SimulationUnstable(f"frame {frame}: inverted elements (det F <= 0 at {int(np.sum(self.det_f <= 0))}"
                                      f" particles); dt = {dt:g} too large or the volume constant too small")
+        if self.fluid is not None:
+            ratio = self.fluid.rho / self.fluid.rho0
+            if ratio.max() > 3.0 or ratio.min() < 0.2:
+                raise SimulationUnstable(f"frame {frame}: fluid density ratio left [0.2, 3] ({ratio.min():.3g}-"
+                                         f"{ratio.max():.3g}); the fluid stiffness is too small for the attraction, "
+                                         f"or dt = {dt:g} too large")
         ke = kinetic_energy(self.v, self.m)
         if ke > self.max_kinetic_energy:
             raise SimulationUnstable(f"frame {frame}: runaway kinetic energy {ke:.3g} > {self.max_kinetic_energy:.3g};"
@@ -337,6 +422,11 @@ def run_simulation(sim: Simulation, out, force: bool = False, progress: bool = T
         f"frames {frames} x {per_frame} steps, dt {solver['dt']:g}, threads {sim.threads}",
         f"lennard-jones sigma {sim.lj_sigma:.5g} cutoff {sim.lj_cut:.5g}; contact distance {sim.contact:.5g}; "
         f"rest spacing {sim.spacing:.5g}",
+        f"models {', '.join(sorted(set(sim.spheroid_table['model'])))}; "
+        f"fluid particles {int(sim.is_fluid.sum())} (neighbourhoods rebuilt every step)",
+        f"hydrogel {sim.hydrogel.name}: viscosity {sim.hydrogel.viscosity:.5g}, yield stress "
+        f"{sim.hydrogel.yield_stress:.5g}",
+        f"links {'on' if sim.links_on else 'off'}: contact distance {sim.link_distance:.5g}",
     ]
     attrs = {
         "spherofuse_version": __version__,
@@ -373,7 +463,8 @@ def run_simulation(sim: Simulation, out, force: bool = False, progress: bool = T
                 table.writeheader()
             table.writerow(row)
             handle.flush()
-            writer.append(sim.time, sim.x, sim.v, {k: fields[k] for k in field_names})
+            writer.append(sim.time, sim.x, sim.v, {k: fields[k] for k in field_names},
+                          link_pairs=sim.link_pairs, link_rest_length=sim.link_rest_length)
             if frame > 0:
                 elapsed = _time.perf_counter() - t0
                 bar.update(1)

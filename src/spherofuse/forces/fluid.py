@@ -1,0 +1,514 @@
+"""Fluid-based model (paper §2.2-2.3, eq. 7-8, 10-11, 13-17, algorithm 2): SPH pressure, viscosity and an
+updated-Lagrangian elastic-plastic stress, over neighbourhoods rebuilt every step.
+
+Each fluid particle i interacts with the particles j of its own spheroid closer than the symmetric support
+h_ij = (h_i + h_j) / 2 (the spheroids interact through pull, Lennard-Jones, collisions and adhesion links, as
+solid ones do).  Per step:
+
+    rho_i   = m_i W_poly6(0, h_i) + sum_j m_j W_poly6(r_ij, h_ij)                      (eq. 10-11)
+    rho~_i  = rho0 rho_i / rho_i^rest                                                   (own rest reference)
+    p_i     = k (rho~_i - rho0)                                                         (eq. 8)
+
+rho_i^rest is particle i's SPH density in the sampled rest state, so a sphere at rest has p = 0 everywhere
+(surface particles, whose kernels are truncated, would otherwise start under tension).
+
+The elastic-plastic force (algorithm 2 lines 20-31) uses an elastic deformation gradient per particle,
+advanced with the velocity gradient L_i measured over the current neighbours (so the reference shape follows
+the plastic flow -- the paper's "reference shape updated every step"):
+
+    L_i     = [sum_j w_ij (v_j - v_i) r_ij^T] A_i^-1,   A_i = sum_j w_ij r_ij r_ij^T    (MLS, exact for linear v)
+    F_e    <- (I + dt L_i) F_e
+    Fbar    = det(F_e)^(-1/3) F_e,  E = 1/2 (Fbar^T Fbar - I),  D = dev E               (errata 3, 6)
+    if |D| > gamma1:   dE_p = alpha (|D| - gamma1)/|D| D,  E_p <- (E_p + dE_p) min(1, gamma2/|E_p + dE_p|)
+                       F_e <- F_e (I - dE_p_applied)  (made exactly isochoric)          (alg. 2 lines 25-29)
+    sigma_i = mu dev(Fbar Fbar^T) / det F_e - p_i I                                    (Cauchy stress)
+
+The volumetric response of the fluid is the equation of state alone (no volume-conservation force, paper
+§2.3), the shape response the deviatoric neo-Hookean stress with the shear modulus mu of errata 5: the split of
+elastic-plastic SPH (Libersky et al. 1993; Gray, Monaghan & Swift 2001).  Because the pressure reference is
+each particle's own rest density while the volume det F_e follows the flow, plastic rearrangement can change a
+fluid spheroid's volume permanently (paper §3.2); the solid model's volume term forbids that.
+
+Forces, in the symmetric SPH form that conserves linear momentum exactly (pairwise antisymmetric):
+
+    f_i = m_i sum_j m_j (sigma_i / rho~_i^2 + sigma_j / rho~_j^2) grad_i W_spiky(r_ij, h_ij)     (eq. 14-15)
+        + mu_visc sum_j (m_i / rho~_i)(m_j / rho~_j) (v_j - v_i) lap W_visc(r_ij, h_ij)          (eq. 16-17)
+
+With sigma = -p I the first line is eq. (14) times m_i; the spiky gradient and the viscosity Laplacian are
+normalised as in errata 7.  Viscosity acts on relative velocity only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ..kernels import POLY6_NORM, SPIKY_NORM, poly6
+
+SPIKY_GRAD_NORM = 3.0 * SPIKY_NORM  # 45 / pi: |grad W_spiky| and lap W_visc prefactor (errata 7)
+
+#: Moment matrices with det(A) below this fraction of (tr A / 3)^3 give L = 0 (a particle with too few
+#: non-coplanar neighbours, e.g. one that has detached); its F_e then stays constant.
+MIN_MOMENT_RCOND = 1e-6
+
+
+@njit(cache=True)
+def bin_particles(x, h, group, lo, cell, dims):
+    """Uniform-grid cell list (as in :mod:`spherofuse.neighbors`): stable counting sort of particles by cell.
+
+    Returns ``cstart`` (ncell + 1,), ``order`` (N,): the particles of cell c are ``order[cstart[c]:cstart[c+1]]``,
+    cells numbered (cx * ny + cy) * nz + cz, and ``packed`` (N, 4) = (x, y, z, h) and ``gs`` (N,) = group in that
+    order, so the neighbour scan streams through contiguous memory.
+    """
+    n = x.shape[0]
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    cid = np.empty(n, np.int64)
+    for i in range(n):
+        cx = min(max(int((x[i, 0] - lo[0]) / cell), 0), nx - 1)
+        cy = min(max(int((x[i, 1] - lo[1]) / cell), 0), ny - 1)
+        cz = min(max(int((x[i, 2] - lo[2]) / cell), 0), nz - 1)
+        cid[i] = (cx * ny + cy) * nz + cz
+    ncell = nx * ny * nz
+    cstart = np.zeros(ncell + 1, np.int64)
+    for i in range(n):
+        cstart[cid[i] + 1] += 1
+    for c in range(ncell):
+        cstart[c + 1] += cstart[c]
+    fill = cstart[:-1].copy()
+    order = np.empty(n, np.int64)
+    packed = np.empty((n, 4))
+    gs = np.empty(n, np.int64)
+    for i in range(n):
+        c = cid[i]
+        q = fill[c]
+        order[q] = i
+        packed[q, 0] = x[i, 0]
+        packed[q, 1] = x[i, 1]
+        packed[q, 2] = x[i, 2]
+        packed[q, 3] = h[i]
+        gs[q] = group[i]
+        fill[c] += 1
+    return cstart, order, packed, gs
+
+
+@njit(parallel=True, cache=True)
+def fluid_density(x, m, h, group, start, index):
+    """Raw SPH density (eq. 11) over same-group neighbours with the symmetric support h_ij."""
+    n = x.shape[0]
+    rho = np.empty(n)
+    for i in prange(n):
+        gi = group[i]
+        hi = h[i]
+        acc = m[i] * poly6(0.0, hi)
+        for p in range(start[i], start[i + 1]):
+            j = index[p]
+            if group[j] != gi:
+                continue
+            d0 = x[j, 0] - x[i, 0]
+            d1 = x[j, 1] - x[i, 1]
+            d2 = x[j, 2] - x[i, 2]
+            acc += m[j] * poly6(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), 0.5 * (hi + h[j]))
+        rho[i] = acc
+    return rho
+
+
+@njit(cache=True)
+def _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart, order, packed, gs, out):
+    """Neighbours (same group, r < h_ij) of the particle at sorted slot ``s_i``, written to ``out``; returns
+    their number (which may exceed ``len(out)``: only the first ``len(out)`` are written)."""
+    cap = out.shape[0]
+    bx0 = max(int((xi0 - reach - lo[0]) / cell), 0)
+    bx1 = min(int((xi0 + reach - lo[0]) / cell), nx - 1)
+    by0 = max(int((xi1 - reach - lo[1]) / cell), 0)
+    by1 = min(int((xi1 + reach - lo[1]) / cell), ny - 1)
+    bz0 = max(int((xi2 - reach - lo[2]) / cell), 0)
+    bz1 = min(int((xi2 + reach - lo[2]) / cell), nz - 1)
+    count = 0
+    for ax in range(bx0, bx1 + 1):
+        for ay in range(by0, by1 + 1):
+            base = (ax * ny + ay) * nz
+            for q in range(cstart[base + bz0], cstart[base + bz1 + 1]):
+                r0 = packed[q, 0] - xi0
+                r1 = packed[q, 1] - xi1
+                r2 = packed[q, 2] - xi2
+                hij = 0.5 * (hi + packed[q, 3])
+                if r0 * r0 + r1 * r1 + r2 * r2 >= hij * hij or q == s_i or gs[q] != gi:
+                    continue
+                if count < cap:
+                    out[count] = order[q]
+                count += 1
+    return count
+
+
+@njit(parallel=True, cache=True)
+def fluid_state(x, v, m, h, group, lo, cell, dims, cstart, order, packed, gs, h_max, nbr, cnt, rho_rest, rho0, k,
+                mu, gamma1, gamma2, alpha, dt, fe, ep, fe_out, ep_out, rho_out, p_out, q_out, det_out, stress_norm,
+                plastic_norm, bad):
+    """First pass: neighbour search, density, pressure, trial F_e (with plastic return) and sigma / rho~^2.
+
+    The neighbours of i (same group, r < h_ij) are found by scanning the cells of a uniform grid (``cstart``,
+    ``order``: particles binned by :func:`bin_particles`, cell size ``cell``) that
+    overlap the ball of radius (h_i + h_max)/2, and written to row i of ``nbr`` (N, cap); ``cnt[i]`` is their
+    number (larger than ``cap`` on overflow: the caller retries with a wider table).  ``fe``/``ep`` (N, 9) are
+    the committed elastic deformation gradient and plastic strain; the trial values go to
+    ``fe_out``/``ep_out`` (committed by the caller once the step is taken).  ``q_out`` (N, 6) receives
+    sigma/rho~^2 as (xx, yy, zz, xy, xz, yz).  ``bad[i]`` is set where det F_e <= 0.
+    """
+    n = x.shape[0]
+    cap = nbr.shape[1]
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    for s_i in prange(n):
+        i = order[s_i]  # visit particles cell by cell (locality)
+        gi = group[i]
+        hi = h[i]
+        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+        vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
+        rho = m[i] * poly6(0.0, hi)
+        a00 = a01 = a02 = a11 = a12 = a22 = 0.0
+        g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
+        c = _scan_cells(s_i, xi0, xi1, xi2, hi, gi, 0.5 * (hi + h_max), lo, cell, nx, ny, nz, cstart, order,
+                        packed, gs, nbr[i])
+        cnt[i] = c
+        for p in range(min(c, cap)):
+            j = nbr[i, p]
+            r0 = x[j, 0] - xi0
+            r1 = x[j, 1] - xi1
+            r2 = x[j, 2] - xi2
+            rr = r0 * r0 + r1 * r1 + r2 * r2
+            hij = 0.5 * (hi + h[j])
+            h2 = hij * hij
+            h4 = h2 * h2
+            qq = h2 - rr
+            w = POLY6_NORM / (h4 * h4 * hij) * qq * qq * qq  # poly6(r, h_ij), eq. (10)
+            rho += m[j] * w
+            a00 += w * r0 * r0
+            a01 += w * r0 * r1
+            a02 += w * r0 * r2
+            a11 += w * r1 * r1
+            a12 += w * r1 * r2
+            a22 += w * r2 * r2
+            u0 = w * (v[j, 0] - vi0)
+            u1 = w * (v[j, 1] - vi1)
+            u2 = w * (v[j, 2] - vi2)
+            g00 += u0 * r0
+            g01 += u0 * r1
+            g02 += u0 * r2
+            g10 += u1 * r0
+            g11 += u1 * r1
+            g12 += u1 * r2
+            g20 += u2 * r0
+            g21 += u2 * r1
+            g22 += u2 * r2
+        rt = rho0[i] * rho / rho_rest[i]
+        rho_out[i] = rt
+        pr = k[i] * (rt - rho0[i])
+        p_out[i] = pr
+        # L = G A^-1 (A symmetric): inverse by cofactors
+        c00 = a11 * a22 - a12 * a12
+        c01 = a02 * a12 - a01 * a22
+        c02 = a01 * a12 - a02 * a11
+        c11 = a00 * a22 - a02 * a02
+        c12 = a01 * a02 - a00 * a12
+        c22 = a00 * a11 - a01 * a01
+        det_a = a00 * c00 + a01 * c01 + a02 * c02
+        t3 = (a00 + a11 + a22) / 3.0
+        l00 = l01 = l02 = l10 = l11 = l12 = l20 = l21 = l22 = 0.0
+        if t3 > 0.0 and det_a > MIN_MOMENT_RCOND * t3 * t3 * t3:
+            s = 1.0 / det_a
+            b00, b01, b02, b11, b12, b22 = c00 * s, c01 * s, c02 * s, c11 * s, c12 * s, c22 * s
+            l00 = g00 * b00 + g01 * b01 + g02 * b02
+            l01 = g00 * b01 + g01 * b11 + g02 * b12
+            l02 = g00 * b02 + g01 * b12 + g02 * b22
+            l10 = g10 * b00 + g11 * b01 + g12 * b02
+            l11 = g10 * b01 + g11 * b11 + g12 * b12
+            l12 = g10 * b02 + g11 * b12 + g12 * b22
+            l20 = g20 * b00 + g21 * b01 + g22 * b02
+            l21 = g20 * b01 + g21 * b11 + g22 * b12
+            l22 = g20 * b02 + g21 * b12 + g22 * b22
+        # trial F_e = (I + dt L) F_e
+        F = fe[i]
+        m00 = 1.0 + dt * l00
+        m01 = dt * l01
+        m02 = dt * l02
+        m10 = dt * l10
+        m11 = 1.0 + dt * l11
+        m12 = dt * l12
+        m20 = dt * l20
+        m21 = dt * l21
+        m22 = 1.0 + dt * l22
+        f00 = m00 * F[0] + m01 * F[3] + m02 * F[6]
+        f01 = m00 * F[1] + m01 * F[4] + m02 * F[7]
+        f02 = m00 * F[2] + m01 * F[5] + m02 * F[8]
+        f10 = m10 * F[0] + m11 * F[3] + m12 * F[6]
+        f11 = m10 * F[1] + m11 * F[4] + m12 * F[7]
+        f12 = m10 * F[2] + m11 * F[5] + m12 * F[8]
+        f20 = m20 * F[0] + m21 * F[3] + m22 * F[6]
+        f21 = m20 * F[1] + m21 * F[4] + m22 * F[7]
+        f22 = m20 * F[2] + m21 * F[5] + m22 * F[8]
+        jac = f00 * (f11 * f22 - f12 * f21) - f01 * (f10 * f22 - f12 * f20) + f02 * (f10 * f21 - f11 * f20)
+        pl = ep[i]
+        q00, q11, q22, q01, q02, q12 = pl[0], pl[4], pl[8], pl[1], pl[2], pl[5]
+        if jac <= 0.0:
+            bad[i] = True
+            jac_c = 1.0
+        else:
+            jac_c = jac ** (-1.0 / 3.0)
+        # isochoric Green strain of Fbar = J^-1/3 F_e and its deviatoric part (algorithm 2 line 25)
+        s2 = jac_c * jac_c
+        e00 = 0.5 * (s2 * (f00 * f00 + f10 * f10 + f20 * f20) - 1.0)
+        e11 = 0.5 * (s2 * (f01 * f01 + f11 * f11 + f21 * f21) - 1.0)
+        e22 = 0.5 * (s2 * (f02 * f02 + f12 * f12 + f22 * f22) - 1.0)
+        e01 = 0.5 * s2 * (f00 * f01 + f10 * f11 + f20 * f21)
+        e02 = 0.5 * s2 * (f00 * f02 + f10 * f12 + f20 * f22)
+        e12 = 0.5 * s2 * (f01 * f02 + f11 * f12 + f21 * f22)
+        tr3 = (e00 + e11 + e22) / 3.0
+        d00 = e00 - tr3
+        d11 = e11 - tr3
+        d22 = e22 - tr3
+        dn = math.sqrt(d00 * d00 + d11 * d11 + d22 * d22 + 2.0 * (e01 * e01 + e02 * e02 + e12 * e12))
+        if gamma2[i] > 0.0 and dn > gamma1[i] and jac > 0.0:
+            # algorithm 2 lines 27-29: return toward the elastic limit, plastic strain capped at gamma2
+            sc = alpha[i] * (dn - gamma1[i]) / dn
+            n00 = q00 + sc * d00
+            n11 = q11 + sc * d11
+            n22 = q22 + sc * d22
+            n01 = q01 + sc * e01
+            n02 = q02 + sc * e02
+            n12 = q12 + sc * e12
+            nn = math.sqrt(n00 * n00 + n11 * n11 + n22 * n22 + 2.0 * (n01 * n01 + n02 * n02 + n12 * n12))
+            if nn > gamma2[i]:
+                pcap = gamma2[i] / nn
+                n00 *= pcap
+                n11 *= pcap
+                n22 *= pcap
+                n01 *= pcap
+                n02 *= pcap
+                n12 *= pcap
+            # the applied increment moves the reference shape: F_e <- F_e (I - dE_p), made isochoric
+            z00 = 1.0 - (n00 - q00)
+            z11 = 1.0 - (n11 - q11)
+            z22 = 1.0 - (n22 - q22)
+            z01 = -(n01 - q01)
+            z02 = -(n02 - q02)
+            z12 = -(n12 - q12)
+            dz = z00 * (z11 * z22 - z12 * z12) - z01 * (z01 * z22 - z12 * z02) + z02 * (z01 * z12 - z11 * z02)
+            if dz > 0.0:
+                cz = dz ** (-1.0 / 3.0)
+                z00 *= cz
+                z11 *= cz
+                z22 *= cz
+                z01 *= cz
+                z02 *= cz
+                z12 *= cz
+                h00 = f00 * z00 + f01 * z01 + f02 * z02
+                h01 = f00 * z01 + f01 * z11 + f02 * z12
+                h02 = f00 * z02 + f01 * z12 + f02 * z22
+                h10 = f10 * z00 + f11 * z01 + f12 * z02
+                h11 = f10 * z01 + f11 * z11 + f12 * z12
+                h12 = f10 * z02 + f11 * z12 + f12 * z22
+                h20 = f20 * z00 + f21 * z01 + f22 * z02
+                h21 = f20 * z01 + f21 * z11 + f22 * z12
+                h22 = f20 * z02 + f21 * z12 + f22 * z22
+                f00, f01, f02, f10, f11, f12, f20, f21, f22 = h00, h01, h02, h10, h11, h12, h20, h21, h22
+                q00, q11, q22, q01, q02, q12 = n00, n11, n22, n01, n02, n12
+        out = fe_out[i]
+        out[0] = f00
+        out[1] = f01
+        out[2] = f02
+        out[3] = f10
+        out[4] = f11
+        out[5] = f12
+        out[6] = f20
+        out[7] = f21
+        out[8] = f22
+        po = ep_out[i]
+        po[0] = q00
+        po[4] = q11
+        po[8] = q22
+        po[1] = q01
+        po[3] = q01
+        po[2] = q02
+        po[6] = q02
+        po[5] = q12
+        po[7] = q12
+        plastic_norm[i] = math.sqrt(q00 * q00 + q11 * q11 + q22 * q22 + 2.0 * (q01 * q01 + q02 * q02 + q12 * q12))
+        det_out[i] = jac
+        # Cauchy stress: mu dev(Fbar Fbar^T) / J - p I
+        b00 = s2 * (f00 * f00 + f01 * f01 + f02 * f02)
+        b11 = s2 * (f10 * f10 + f11 * f11 + f12 * f12)
+        b22 = s2 * (f20 * f20 + f21 * f21 + f22 * f22)
+        b01 = s2 * (f00 * f10 + f01 * f11 + f02 * f12)
+        b02 = s2 * (f00 * f20 + f01 * f21 + f02 * f22)
+        b12 = s2 * (f10 * f20 + f11 * f21 + f12 * f22)
+        bt = (b00 + b11 + b22) / 3.0
+        cm = mu[i] / jac if jac > 0.0 else 0.0
+        s00 = cm * (b00 - bt) - pr
+        s11 = cm * (b11 - bt) - pr
+        s22 = cm * (b22 - bt) - pr
+        s01 = cm * b01
+        s02 = cm * b02
+        s12 = cm * b12
+        stress_norm[i] = math.sqrt(s00 * s00 + s11 * s11 + s22 * s22 + 2.0 * (s01 * s01 + s02 * s02 + s12 * s12))
+        inv = 1.0 / (rt * rt)
+        qo = q_out[i]
+        qo[0] = s00 * inv
+        qo[1] = s11 * inv
+        qo[2] = s22 * inv
+        qo[3] = s01 * inv
+        qo[4] = s02 * inv
+        qo[5] = s12 * inv
+
+
+@njit(parallel=True, cache=True)
+def fluid_forces(x, v, m, h, nbr, cnt, rho, q, visc, force):
+    """Second pass: add the stress (pressure + elastic-plastic, eq. 14-15) and viscosity (eq. 16-17) forces.
+
+    ``nbr[i, :cnt[i]]`` are the neighbours of i found by :func:`fluid_state` (same group, r < h_ij).
+    """
+    n = x.shape[0]
+    for i in prange(n):
+        hi = h[i]
+        mi = m[i]
+        vol_i = mi / rho[i]
+        qi = q[i]
+        f0 = f1 = f2 = 0.0
+        for p in range(cnt[i]):
+            j = nbr[i, p]
+            d0 = x[i, 0] - x[j, 0]
+            d1 = x[i, 1] - x[j, 1]
+            d2 = x[i, 2] - x[j, 2]
+            r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            hij = 0.5 * (hi + h[j])
+            if r >= hij or r == 0.0:
+                continue
+            qj = q[j]
+            # spiky gradient dW/dr = -45/(pi h^6) (h - r)^2 and viscosity Laplacian 45/(pi h^6) (h - r) (errata 7)
+            h2 = hij * hij
+            c6 = SPIKY_GRAD_NORM / (h2 * h2 * h2)
+            hr = hij - r
+            # grad_i W_spiky = dW/dr (x_i - x_j)/r
+            g = -mi * m[j] * c6 * hr * hr / r
+            e0 = g * d0
+            e1 = g * d1
+            e2 = g * d2
+            s00 = qi[0] + qj[0]
+            s11 = qi[1] + qj[1]
+            s22 = qi[2] + qj[2]
+            s01 = qi[3] + qj[3]
+            s02 = qi[4] + qj[4]
+            s12 = qi[5] + qj[5]
+            c = 0.5 * (visc[i] + visc[j]) * vol_i * m[j] / rho[j] * c6 * hr
+            f0 += s00 * e0 + s01 * e1 + s02 * e2 + c * (v[j, 0] - v[i, 0])
+            f1 += s01 * e0 + s11 * e1 + s12 * e2 + c * (v[j, 1] - v[i, 1])
+            f2 += s02 * e0 + s12 * e1 + s22 * e2 + c * (v[j, 2] - v[i, 2])
+        force[i, 0] += f0
+        force[i, 1] += f1
+        force[i, 2] += f2
+
+
+class FluidModel:
+    """State of the fluid particles of a simulation (a subset ``idx`` of all particles).
+
+    Parameters
+    ----------
+    idx : (Nf,) int64 indices of the fluid particles in the simulation's arrays
+    x0, m, h, group : rest positions, masses, support radii and spheroid ids of all particles
+    k, mu, visc, gamma1, gamma2, alpha, rho0 : (N,) per-particle material arrays (only ``idx`` rows are used)
+    """
+
+    def __init__(self, idx, x0, m, h, group, k, mu, visc, gamma1, gamma2, alpha, rho0):
+        from ..neighbors import neighbour_list
+
+        self.idx = np.ascontiguousarray(idx, np.int64)
+        self.n = len(self.idx)
+        self.all = self.n == len(m) and bool(np.all(self.idx == np.arange(len(m))))
+        sel = self.idx
+
+        def take(a):
+            return np.ascontiguousarray(np.asarray(a, np.float64)[sel])
+
+        self.m = take(m)
+        self.h = take(h)
+        self.group = np.ascontiguousarray(np.asarray(group, np.int64)[sel])
+        self.k = take(k)
+        self.mu = take(mu)
+        self.visc = take(visc)
+        self.gamma1 = take(gamma1)
+        self.gamma2 = take(gamma2)
+        self.alpha = take(alpha)
+        self.rho0 = take(rho0)
+        self.radius = float(self.h.max())
+        x = np.ascontiguousarray(np.asarray(x0, np.float64)[sel])
+        start, index = neighbour_list(x, self.radius)
+        self.rho_rest = fluid_density(x, self.m, self.h, self.group, start, index)
+        n = self.n
+        eye = np.tile(np.eye(3).reshape(1, 9), (n, 1))
+        self.fe = eye.copy()
+        self.ep = np.zeros((n, 9))
+        self.fe_trial = eye.copy()
+        self.ep_trial = np.zeros((n, 9))
+        self.rho = self.rho0.copy()
+        self.p = np.zeros(n)
+        self.q = np.zeros((n, 6))
+        self.det = np.ones(n)
+        self.stress_norm = np.zeros(n)
+        self.plastic_norm = np.zeros(n)
+        self.bad = np.zeros(n, np.bool_)
+        self.force = np.zeros((n, 3))
+        self.builds = 0
+        self.pairs_last = 0
+        rest_count = int(np.diff(start).max()) if n else 0
+        self.nbr = np.empty((n, rest_count + 16), np.int32)  # neighbour table (ELL rows), widened on overflow
+        self.cnt = np.zeros(n, np.int32)
+
+    def _local(self, a):
+        return a if self.all else np.ascontiguousarray(a[self.idx])
+
+    def _grid(self, x):
+        """Bin the particles into cells of half the largest support radius (counting sort, O(N))."""
+        lo = x.min(axis=0) - 1e-9
+        extent = np.maximum(x.max(axis=0) - lo, 1e-12)
+        cell = 0.5 * self.radius
+        budget = max(8 * len(x), 27)  # sparse layouts: grow the cells, keep memory linear in N
+        dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
+        while int(np.prod(dims)) > budget:
+            cell *= 1.25
+            dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
+        cstart, order, packed, gs = bin_particles(x, self.h, self.group, lo, cell, dims)
+        return lo, cell, dims, cstart, order, packed, gs
+
+    def compute(self, x_all, v_all, dt, force_all):
+        """Rebuild the neighbourhoods, update density/pressure/trial F_e, and add the fluid forces."""
+        x = self._local(x_all)
+        v = self._local(v_all)
+        lo, cell, dims, cstart, order, packed, gs = self._grid(x)
+        self.builds += 1
+        while True:
+            self.bad[:] = False
+            fluid_state(x, v, self.m, self.h, self.group, lo, cell, dims, cstart, order, packed, gs, self.radius,
+                        self.nbr,
+                        self.cnt, self.rho_rest, self.rho0, self.k, self.mu, self.gamma1, self.gamma2, self.alpha,
+                        dt, self.fe, self.ep, self.fe_trial, self.ep_trial, self.rho, self.p, self.q, self.det,
+                        self.stress_norm, self.plastic_norm, self.bad)
+            most = int(self.cnt.max()) if self.n else 0
+            if most <= self.nbr.shape[1]:
+                break
+            self.nbr = np.empty((self.n, most + 16), np.int32)  # overflow (compressed region): widen, redo
+        self.pairs_last = int(self.cnt.sum())
+        if self.all:
+            fluid_forces(x, v, self.m, self.h, self.nbr, self.cnt, self.rho, self.q, self.visc, force_all)
+        else:
+            f = self.force
+            f[:] = 0.0
+            fluid_forces(x, v, self.m, self.h, self.nbr, self.cnt, self.rho, self.q, self.visc, f)
+            force_all[self.idx] += f
+
+    def commit(self):
+        """Accept the trial elastic deformation gradients and plastic strains of the last :meth:`compute`."""
+        self.fe, self.fe_trial = self.fe_trial, self.fe
+        self.ep, self.ep_trial = self.ep_trial, self.ep
+
+
+__all__ = ["fluid_density", "fluid_state", "fluid_forces", "FluidModel"]

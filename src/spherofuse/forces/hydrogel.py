@@ -1,0 +1,107 @@
+"""Hydrogel medium: the external resistance of the gel around the spheroids (paper §3.2, §4.1-4.3, §5).
+
+The paper attributes non-fusion in stiff gels to the hydrogel's resistance ("the gravitational force between
+them is weaker than the viscosity force of the hydrogel") and models it as a total external force on the
+spheroid particles.  Here the gel is a Bingham medium acting on each spheroid s (radius R_s, mass M_s, centre
+of mass velocity V_s, net force F_s of all other forces on its particles):
+
+- viscous drag, Stokes-like: every particle feels -c_s m_i v_i with c_s = 6 pi eta R_s / M_s, so the net drag
+  on a spheroid is the Stokes drag -6 pi eta R_s V_s; it is applied implicitly (v <- v / (1 + c_s dt)), stable
+  for any viscosity eta;
+- a yield threshold Y_s = tau_y pi R_s^2 (yield stress times the projected area): the gel supplies a
+  resisting force R_s up to Y_s.  The force that would stop the spheroid this step is R* = -(M_s V_s / dt + F_s);
+  if |R*| <= Y_s the gel applies it (the spheroid's centre does not move: "stick"), otherwise Y_s R*/|R*|
+  ("slip").  A spheroid at rest whose net force is below Y_s therefore does not move at all.  The resisting
+  force is shared by the spheroid's particles in proportion to their mass (it does not deform the spheroid).
+
+Presets (:data:`PRESETS`) name the paper's four hydrogels (§4.2: alginate/gelatin with 0, 1, 2, 3 % silk;
+"adding more silk will make a stiffer hydrogel and make spheroid movement harder").  The paper gives no
+rheology for them, so the values are in simulation units, calibrated against the default doublet's pull
+(net pull on a spheroid about 0.1 force units, projected area pi): from almost free approach (hydrogel 1) to
+arrest before contact (hydrogel 4), each stiffer than the last in both viscosity and yield stress.  Override
+with ``medium.viscosity`` / ``medium.yield_stress``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .hydrogel_presets import ALIASES, PRESET_NAMES, PRESETS, resolve_medium
+
+
+@njit(cache=True)
+def yield_resistance(force, v, m, group, n_groups, yield_force, dt):
+    """Add the gel's resisting force (stick below the yield force, capped slip above); returns stuck count."""
+    n = force.shape[0]
+    fs = np.zeros((n_groups, 3))
+    ps = np.zeros((n_groups, 3))
+    ms = np.zeros(n_groups)
+    for i in range(n):
+        g = group[i]
+        ms[g] += m[i]
+        for c in range(3):
+            fs[g, c] += force[i, c]
+            ps[g, c] += m[i] * v[i, c]
+    acc = np.zeros((n_groups, 3))
+    stuck = 0
+    for g in range(n_groups):
+        if ms[g] == 0.0 or yield_force[g] <= 0.0:
+            continue
+        r0 = -(ps[g, 0] / dt + fs[g, 0])
+        r1 = -(ps[g, 1] / dt + fs[g, 1])
+        r2 = -(ps[g, 2] / dt + fs[g, 2])
+        rn = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+        s = 1.0
+        if rn > yield_force[g]:
+            s = yield_force[g] / rn
+        else:
+            stuck += 1
+        acc[g, 0] = s * r0 / ms[g]
+        acc[g, 1] = s * r1 / ms[g]
+        acc[g, 2] = s * r2 / ms[g]
+    for i in range(n):
+        g = group[i]
+        for c in range(3):
+            force[i, c] += m[i] * acc[g, c]
+    return stuck
+
+
+@njit(cache=True)
+def implicit_drag(v, rate, dt):
+    """v_i <- v_i / (1 + c_i dt): implicit Euler of dv/dt = -c_i v (unconditionally stable)."""
+    for i in range(v.shape[0]):
+        if rate[i] > 0.0:
+            s = 1.0 / (1.0 + rate[i] * dt)
+            v[i, 0] *= s
+            v[i, 1] *= s
+            v[i, 2] *= s
+
+
+class Hydrogel:
+    """Per-spheroid drag rates and yield forces of a medium (see the module docstring)."""
+
+    def __init__(self, medium: dict, group: np.ndarray, m: np.ndarray, radii, n_groups: int):
+        self.name, self.viscosity, self.yield_stress = resolve_medium(medium)
+        radii = np.asarray(radii, np.float64)
+        mass = np.bincount(group, weights=m, minlength=n_groups)
+        rate_s = 6.0 * math.pi * self.viscosity * radii / np.maximum(mass, 1e-300)
+        self.rate = np.ascontiguousarray(rate_s[group])
+        self.yield_force = np.ascontiguousarray(self.yield_stress * math.pi * radii**2)
+        self.group = np.ascontiguousarray(group, np.int64)
+        self.n_groups = int(n_groups)
+        self.active = self.viscosity > 0 or self.yield_stress > 0
+        self.stuck = 0
+
+    def add_resistance(self, force, v, m, dt):
+        if self.yield_stress > 0:
+            self.stuck = yield_resistance(force, v, m, self.group, self.n_groups, self.yield_force, dt)
+
+    def drag(self, v, dt):
+        if self.viscosity > 0:
+            implicit_drag(v, self.rate, dt)
+
+
+__all__ = ["PRESETS", "ALIASES", "PRESET_NAMES", "resolve_medium", "yield_resistance", "implicit_drag", "Hydrogel"]
