@@ -1,0 +1,595 @@
+"""Narrow-band level sets on a uniform grid: the numerical core of the ``advect`` surface method.
+
+The paper (§2.4, figure 3) reconstructs the surfaces with OpenVDB: each spheroid starts as the narrow-band
+signed distance field of its exact sphere, the particle displacements between consecutive frames are turned
+into a global velocity field by kernel interpolation, the level sets are advected by that field, and every
+frame's surface is extracted as an isosurface.  OpenVDB has no usable Python wheel, so this module implements
+the same pipeline with NumPy and Numba:
+
+* storage: one dense float64 array per spheroid over a grid that covers the whole run, but all work is done on
+  a per-spheroid sub-box and only on the nodes of the narrow band ``|phi| < band * h`` (the *sparse* part of
+  OpenVDB is what keeps its memory small; here :func:`estimate_memory` tells the caller what a grid costs);
+* velocity: a moving-least-squares (linear, Wendland C2 weights) interpolation of the particle displacements
+  ``x_j(n+1) - x_j(n)`` onto an auxiliary coarse grid (spacing about half the particle spacing), evaluated
+  anywhere by trilinear interpolation.  Both steps reproduce affine displacement fields exactly, so rigid
+  motions are carried without velocity error;
+* advection: semi-Lagrangian.  The departure point ``y`` of a node ``x`` solves ``y + d(y) = x`` (fixed-point
+  iterations, exact for the frame-to-frame map rather than a first-order velocity step), and
+  ``phi_new(x) = phi_old(y)`` by tricubic Lagrange interpolation (fourth order, so the error accumulated over
+  many frames is proportional to the distance travelled times ``h**3``), clamped to the range of the eight
+  surrounding nodes to stay monotone;
+* re-initialisation: the nodes next to the interface get the distance to the plane through the axis
+  intercepts of the zero crossing (which leaves the crossings, hence the marching-cubes surface, in place),
+  then fast sweeping (Zhao 2005, Godunov upwind, eight orderings) solves ``|grad phi| = 1`` on the rest of the
+  sub-box up to the stored band.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# ----------------------------------------------------------------------------------------------------------
+# Particle displacements -> coarse displacement grid (moving least squares, linear basis)
+# ----------------------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _wendland(q):
+    """Wendland C2 weight of the normalised distance ``q = r / H`` (zero for q >= 1)."""
+    if q >= 1.0:
+        return 0.0
+    a = 1.0 - q
+    a2 = a * a
+    return a2 * a2 * (4.0 * q + 1.0)
+
+
+@njit(cache=True)
+def _cell_list(x, origin, cell, dims):
+    """Sort particles into cubic cells; returns (order, start) with cell c holding order[start[c]:start[c+1]]."""
+    n = x.shape[0]
+    ncell = dims[0] * dims[1] * dims[2]
+    key = np.empty(n, np.int64)
+    for p in range(n):
+        i = min(max(int((x[p, 0] - origin[0]) / cell), 0), dims[0] - 1)
+        j = min(max(int((x[p, 1] - origin[1]) / cell), 0), dims[1] - 1)
+        k = min(max(int((x[p, 2] - origin[2]) / cell), 0), dims[2] - 1)
+        key[p] = (i * dims[1] + j) * dims[2] + k
+    order = np.argsort(key, kind="mergesort")
+    start = np.zeros(ncell + 1, np.int64)
+    for p in range(n):
+        start[key[p] + 1] += 1
+    for c in range(ncell):
+        start[c + 1] += start[c]
+    return order, start
+
+
+@njit(cache=True)
+def mls_displacement_grid(x, d, origin, hv, shape, support, D=None, node_box=None):
+    """Interpolate particle displacements onto a grid by linear moving least squares.
+
+    Parameters
+    ----------
+    x : (N, 3) particle positions at frame n
+    d : (N, 3) particle displacements x(n+1) - x(n)
+    origin : (3,) position of grid node (0, 0, 0)
+    hv : grid spacing
+    shape : (3,) int grid shape
+    support : kernel support radius H (Wendland C2 weights w(|x_j - x| / H))
+
+    Returns
+    -------
+    D : (nx, ny, nz, 3) displacement at the nodes (written into ``D`` when given; only inside ``node_box``
+        [i0, i1, j0, j1, k0, k1) when given, other nodes are left alone).  The weighted least-squares fit
+        ``d(x_j) ~ d_mean + B (x_j - x_mean)`` over the neighbours of each node reproduces affine fields
+        exactly.  ``B`` uses only the directions in which the neighbours spread (covariance eigenvalue above
+        ``(0.07 H)**2``), so one-sided or nearly coplanar neighbourhoods, at the edge of the particle cloud,
+        extrapolate constantly along the unsampled directions instead of blowing up, and the value is limited
+        to one neighbour range beyond the neighbours' values.  Fewer than four neighbours give the Shepard
+        average; nodes with no particle within ``support`` get zero.
+    """
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    if D is None:
+        D = np.zeros((nx, ny, nz, 3))
+    b = np.array([0, nx, 0, ny, 0, nz], np.int64)
+    if node_box is not None:
+        for a in range(6):
+            b[a] = node_box[a]
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for a in range(3):
+        lo[a] = x[:, a].min() - support
+        hi[a] = x[:, a].max() + support
+    cdims = np.empty(3, np.int64)
+    for a in range(3):
+        cdims[a] = max(1, int((hi[a] - lo[a]) / support) + 1)
+    order, start = _cell_list(x, lo, support, cdims)
+    C = np.empty((3, 3))
+    cb = np.empty((3, 3))
+    tau = 0.005 * support * support
+    for i in range(b[0], b[1]):
+        px = origin[0] + i * hv
+        for j in range(b[2], b[3]):
+            py = origin[1] + j * hv
+            for k in range(b[4], b[5]):
+                pz = origin[2] + k * hv
+                for c3 in range(3):
+                    D[i, j, k, c3] = 0.0
+                if px < lo[0] or px > hi[0] or py < lo[1] or py > hi[1] or pz < lo[2] or pz > hi[2]:
+                    continue
+                ci = int((px - lo[0]) / support)
+                cj = int((py - lo[1]) / support)
+                ck = int((pz - lo[2]) / support)
+                # pass 1: weights, weighted centroid and mean displacement, range of the displacements
+                wsum = 0.0
+                xm = np.zeros(3)
+                dm = np.zeros(3)
+                dmin = np.full(3, np.inf)
+                dmax = np.full(3, -np.inf)
+                n_nb = 0
+                for ii in range(max(ci - 1, 0), min(ci + 2, cdims[0])):
+                    for jj in range(max(cj - 1, 0), min(cj + 2, cdims[1])):
+                        for kk in range(max(ck - 1, 0), min(ck + 2, cdims[2])):
+                            c = (ii * cdims[1] + jj) * cdims[2] + kk
+                            for q in range(start[c], start[c + 1]):
+                                p = order[q]
+                                r = np.sqrt((x[p, 0] - px) ** 2 + (x[p, 1] - py) ** 2 + (x[p, 2] - pz) ** 2)
+                                w = _wendland(r / support)
+                                if w <= 0.0:
+                                    continue
+                                n_nb += 1
+                                wsum += w
+                                for a in range(3):
+                                    xm[a] += w * x[p, a]
+                                    dm[a] += w * d[p, a]
+                                    dmin[a] = min(dmin[a], d[p, a])
+                                    dmax[a] = max(dmax[a], d[p, a])
+                if wsum <= 0.0:
+                    continue
+                xm /= wsum
+                dm /= wsum
+                if n_nb < 4:
+                    for c3 in range(3):
+                        D[i, j, k, c3] = dm[c3]
+                    continue
+                # pass 2: weighted covariances of positions, and of positions with displacements
+                C[:, :] = 0.0
+                cb[:, :] = 0.0
+                for ii in range(max(ci - 1, 0), min(ci + 2, cdims[0])):
+                    for jj in range(max(cj - 1, 0), min(cj + 2, cdims[1])):
+                        for kk in range(max(ck - 1, 0), min(ck + 2, cdims[2])):
+                            c = (ii * cdims[1] + jj) * cdims[2] + kk
+                            for q in range(start[c], start[c + 1]):
+                                p = order[q]
+                                r = np.sqrt((x[p, 0] - px) ** 2 + (x[p, 1] - py) ** 2 + (x[p, 2] - pz) ** 2)
+                                w = _wendland(r / support)
+                                if w <= 0.0:
+                                    continue
+                                for u in range(3):
+                                    du = x[p, u] - xm[u]
+                                    for v in range(3):
+                                        C[u, v] += w * du * (x[p, v] - xm[v])
+                                        cb[u, v] += w * du * (d[p, v] - dm[v])
+                C /= wsum
+                cb /= wsum
+                # gradient by the pseudo-inverse of C restricted to well-sampled directions (no bias where
+                # the neighbourhood spans 3D; constant extrapolation along directions it does not span)
+                evals, evecs = np.linalg.eigh(C)
+                off = np.empty(3)
+                off[0] = px - xm[0]
+                off[1] = py - xm[1]
+                off[2] = pz - xm[2]
+                val = dm.copy()
+                for e in range(3):
+                    if evals[e] <= tau:
+                        continue
+                    proj_off = off[0] * evecs[0, e] + off[1] * evecs[1, e] + off[2] * evecs[2, e]
+                    for c3 in range(3):
+                        proj_b = evecs[0, e] * cb[0, c3] + evecs[1, e] * cb[1, c3] + evecs[2, e] * cb[2, c3]
+                        val[c3] += proj_off * proj_b / evals[e]
+                # extrapolate at most one neighbour range beyond the neighbours' values
+                for c3 in range(3):
+                    spread = dmax[c3] - dmin[c3]
+                    D[i, j, k, c3] = min(max(val[c3], dmin[c3] - spread), dmax[c3] + spread)
+    return D
+
+
+@njit(cache=True)
+def _trilinear_vec(D, origin, hv, px, py, pz, out):
+    """Trilinear interpolation of the vector grid ``D`` at a point (clamped to the grid)."""
+    nx, ny, nz = D.shape[0], D.shape[1], D.shape[2]
+    fx = (px - origin[0]) / hv
+    fy = (py - origin[1]) / hv
+    fz = (pz - origin[2]) / hv
+    i = min(max(int(np.floor(fx)), 0), nx - 2)
+    j = min(max(int(np.floor(fy)), 0), ny - 2)
+    k = min(max(int(np.floor(fz)), 0), nz - 2)
+    tx = min(max(fx - i, 0.0), 1.0)
+    ty = min(max(fy - j, 0.0), 1.0)
+    tz = min(max(fz - k, 0.0), 1.0)
+    for c in range(3):
+        c00 = D[i, j, k, c] * (1 - tx) + D[i + 1, j, k, c] * tx
+        c10 = D[i, j + 1, k, c] * (1 - tx) + D[i + 1, j + 1, k, c] * tx
+        c01 = D[i, j, k + 1, c] * (1 - tx) + D[i + 1, j, k + 1, c] * tx
+        c11 = D[i, j + 1, k + 1, c] * (1 - tx) + D[i + 1, j + 1, k + 1, c] * tx
+        c0 = c00 * (1 - ty) + c10 * ty
+        c1 = c01 * (1 - ty) + c11 * ty
+        out[c] = c0 * (1 - tz) + c1 * tz
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Semi-Lagrangian advection
+# ----------------------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _lagrange_weights(t):
+    """Cubic Lagrange weights of the nodes -1, 0, 1, 2 at fractional position t in [0, 1]."""
+    return (-t * (t - 1.0) * (t - 2.0) / 6.0, (t + 1.0) * (t - 1.0) * (t - 2.0) / 2.0,
+            -(t + 1.0) * t * (t - 2.0) / 2.0, (t + 1.0) * t * (t - 1.0) / 6.0)
+
+
+@njit(cache=True, inline="always")
+def _cell(f, n):
+    """Lower node index of the cell holding fractional index f (clamped to the grid) and the offset in it."""
+    i = min(max(int(np.floor(f)), 0), n - 2)
+    return i, min(max(f - i, 0.0), 1.0)
+
+
+@njit(cache=True)
+def _tricubic(phi, fx, fy, fz):
+    """Tricubic Lagrange interpolation of ``phi`` at fractional index (fx, fy, fz), clamped to the 8-node range.
+
+    Where the eight nodes of the cell all hold the same clamped value the result is that value (no stencil).
+    """
+    nx, ny, nz = phi.shape
+    i, tx = _cell(fx, nx)
+    j, ty = _cell(fy, ny)
+    k, tz = _cell(fz, nz)
+    vmin = phi[i, j, k]
+    vmax = vmin
+    for a in range(2):
+        for b in range(2):
+            for c in range(2):
+                v = phi[i + a, j + b, k + c]
+                vmin = min(vmin, v)
+                vmax = max(vmax, v)
+    if vmin == vmax:
+        return vmin
+    wx = _lagrange_weights(tx)
+    wy = _lagrange_weights(ty)
+    wz = _lagrange_weights(tz)
+    val = 0.0
+    if i >= 1 and j >= 1 and k >= 1 and i + 2 < nx and j + 2 < ny and k + 2 < nz:
+        for a in range(4):
+            for b in range(4):
+                wab = wx[a] * wy[b]
+                row = 0.0
+                for c in range(4):
+                    row += wz[c] * phi[i - 1 + a, j - 1 + b, k - 1 + c]
+                val += wab * row
+    else:
+        for a in range(4):
+            ia = min(max(i - 1 + a, 0), nx - 1)
+            for b in range(4):
+                jb = min(max(j - 1 + b, 0), ny - 1)
+                wab = wx[a] * wy[b]
+                for c in range(4):
+                    kc = min(max(k - 1 + c, 0), nz - 1)
+                    val += wab * wz[c] * phi[ia, jb, kc]
+    return min(max(val, vmin), vmax)
+
+
+@njit(cache=True)
+def advect(phi, out, origin, h, box, D, vorigin, hv, stored, iterations, skip):
+    """One semi-Lagrangian step of the level set ``phi`` through the frame map ``y -> y + d(y)``.
+
+    Parameters
+    ----------
+    phi : (nx, ny, nz) level set at frame n (read)
+    out : (nx, ny, nz) level set at frame n+1 (written inside ``box`` only)
+    origin, h : grid origin and spacing
+    box : (6,) int sub-box [i0, i1, j0, j1, k0, k1) to update
+    D, vorigin, hv : coarse displacement grid (see :func:`mls_displacement_grid`)
+    stored : values are clamped to ``+-stored`` (the stored narrow band)
+    iterations : fixed-point iterations for the departure point (error ~ |grad d| ** iterations)
+    skip : True when the largest displacement is below one voxel (allows skipping clamped regions)
+    """
+    dv = np.empty(3)
+    nx, ny, nz = phi.shape
+    for i in range(box[0], box[1]):
+        for j in range(box[2], box[3]):
+            for k in range(box[4], box[5]):
+                p = phi[i, j, k]
+                if skip and abs(p) >= stored:
+                    # a clamped node whose 3x3x3 neighbourhood is clamped alike stays clamped: the departure
+                    # point lies within one voxel (max displacement < h)
+                    same = True
+                    for a in range(max(i - 1, 0), min(i + 2, nx)):
+                        for b in range(max(j - 1, 0), min(j + 2, ny)):
+                            for c in range(max(k - 1, 0), min(k + 2, nz)):
+                                if phi[a, b, c] != p:
+                                    same = False
+                                    break
+                            if not same:
+                                break
+                        if not same:
+                            break
+                    if same:
+                        out[i, j, k] = p
+                        continue
+                xx = origin[0] + i * h
+                xy = origin[1] + j * h
+                xz = origin[2] + k * h
+                yx, yy, yz = xx, xy, xz
+                for _ in range(iterations):
+                    _trilinear_vec(D, vorigin, hv, yx, yy, yz, dv)
+                    yx = xx - dv[0]
+                    yy = xy - dv[1]
+                    yz = xz - dv[2]
+                v = _tricubic(phi, (yx - origin[0]) / h, (yy - origin[1]) / h, (yz - origin[2]) / h)
+                out[i, j, k] = min(max(v, -stored), stored)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Re-initialisation to a signed distance (closest-point projection + fast sweeping)
+# ----------------------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _lagrange_derivs(t):
+    """Derivatives with respect to t of the cubic Lagrange weights of :func:`_lagrange_weights`."""
+    return (-(3.0 * t * t - 6.0 * t + 2.0) / 6.0, (3.0 * t * t - 4.0 * t - 1.0) / 2.0,
+            -(3.0 * t * t - 2.0 * t - 2.0) / 2.0, (3.0 * t * t - 1.0) / 6.0)
+
+
+@njit(cache=True)
+def _tricubic_grad(phi, fx, fy, fz):
+    """Tricubic Lagrange value at fractional index (fx, fy, fz) and its gradient (per index unit)."""
+    nx, ny, nz = phi.shape
+    i, tx = _cell(fx, nx)
+    j, ty = _cell(fy, ny)
+    k, tz = _cell(fz, nz)
+    wx = _lagrange_weights(tx)
+    wy = _lagrange_weights(ty)
+    wz = _lagrange_weights(tz)
+    dx = _lagrange_derivs(tx)
+    dy = _lagrange_derivs(ty)
+    dz = _lagrange_derivs(tz)
+    val = 0.0
+    g0 = 0.0
+    g1 = 0.0
+    g2 = 0.0
+    for a in range(4):
+        ia = min(max(i - 1 + a, 0), nx - 1)
+        for b in range(4):
+            jb = min(max(j - 1 + b, 0), ny - 1)
+            r0 = 0.0
+            r1 = 0.0
+            for c in range(4):
+                kc = min(max(k - 1 + c, 0), nz - 1)
+                p = phi[ia, jb, kc]
+                r0 += wz[c] * p
+                r1 += dz[c] * p
+            val += wx[a] * wy[b] * r0
+            g0 += dx[a] * wy[b] * r0
+            g1 += wx[a] * dy[b] * r0
+            g2 += wx[a] * wy[b] * r1
+    return val, g0, g1, g2
+
+
+@njit(cache=True)
+def _solve_eikonal(a, b, c, h):
+    """Godunov upwind solution of |grad u| = 1 from the smallest neighbour value on each axis (a <= b <= c)."""
+    u = a + h
+    if u <= b:
+        return u
+    s = a + b
+    u = 0.5 * (s + np.sqrt(max(2.0 * h * h - (a - b) * (a - b), 0.0)))
+    if u <= c:
+        return u
+    s = a + b + c
+    q = a * a + b * b + c * c - h * h
+    disc = s * s - 3.0 * q
+    return (s + np.sqrt(max(disc, 0.0))) / 3.0
+
+
+@njit(cache=True)
+def reinitialise(phi, box, h, band, stored):
+    """Re-initialise ``phi`` to a signed distance inside ``box``, clamped to ``+-stored``; in place.
+
+    Nodes of the active band (``|phi| < band``) get the distance to the closest point of the zero set of the
+    tricubic interpolant of ``phi``, found by Newton projection along the gradient (``p <- p - phi grad phi /
+    |grad phi|**2``).  This is fourth-order accurate and leaves the interface where it is: a field that already
+    is a distance is a fixed point, so repeated re-initialisation does not drift.  The remaining nodes of the box
+    (the guard layers read by the interpolation stencils) are solved by fast sweeping of ``|grad u| = 1``
+    (Zhao 2005, Godunov upwind, eight orderings) from the active band; signs are kept.
+    """
+    i0, i1, j0, j1, k0, k1 = box[0], box[1], box[2], box[3], box[4], box[5]
+    ni, nj, nk = i1 - i0, j1 - j0, k1 - k0
+    u = np.full((ni, nj, nk), stored)
+    fixed = np.zeros((ni, nj, nk), np.bool_)
+    for i in range(i0, i1):
+        for j in range(j0, j1):
+            for k in range(k0, k1):
+                p0 = phi[i, j, k]
+                if abs(p0) >= band:
+                    continue
+                fx, fy, fz = float(i), float(j), float(k)
+                ok = False
+                for _ in range(8):
+                    v, g0, g1, g2 = _tricubic_grad(phi, fx, fy, fz)
+                    gg = g0 * g0 + g1 * g1 + g2 * g2     # per index unit
+                    if gg <= 1e-12:
+                        break
+                    s = v / gg
+                    fx -= s * g0
+                    fy -= s * g1
+                    fz -= s * g2
+                    if abs(v) < 1e-9 * h:
+                        ok = True
+                        break
+                dist = np.sqrt((fx - i) ** 2 + (fy - j) ** 2 + (fz - k) ** 2) * h
+                if not ok or dist > 2.0 * abs(p0) + h:
+                    # fall back on the first-order estimate phi / |grad phi|
+                    v, g0, g1, g2 = _tricubic_grad(phi, float(i), float(j), float(k))
+                    gn = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2) / h
+                    dist = abs(p0) / gn if gn > 1e-6 else abs(p0)
+                u[i - i0, j - j0, k - k0] = min(dist, stored)
+                fixed[i - i0, j - j0, k - k0] = True
+    for sweep in range(8):
+        si = 1 if (sweep & 1) == 0 else -1
+        sj = 1 if (sweep & 2) == 0 else -1
+        sk = 1 if (sweep & 4) == 0 else -1
+        for ai in range(ni):
+            i = ai if si > 0 else ni - 1 - ai
+            for aj in range(nj):
+                j = aj if sj > 0 else nj - 1 - aj
+                for ak in range(nk):
+                    k = ak if sk > 0 else nk - 1 - ak
+                    if fixed[i, j, k]:
+                        continue
+                    a = min(u[i - 1, j, k] if i > 0 else stored, u[i + 1, j, k] if i < ni - 1 else stored)
+                    b = min(u[i, j - 1, k] if j > 0 else stored, u[i, j + 1, k] if j < nj - 1 else stored)
+                    c = min(u[i, j, k - 1] if k > 0 else stored, u[i, j, k + 1] if k < nk - 1 else stored)
+                    if a > b:
+                        a, b = b, a
+                    if b > c:
+                        b, c = c, b
+                    if a > b:
+                        a, b = b, a
+                    if a >= stored:
+                        continue
+                    v = _solve_eikonal(a, b, c, h)
+                    if v < u[i, j, k]:
+                        u[i, j, k] = v
+    for i in range(i0, i1):
+        for j in range(j0, j1):
+            for k in range(k0, k1):
+                v = min(u[i - i0, j - j0, k - k0], stored)
+                phi[i, j, k] = v if phi[i, j, k] >= 0.0 else -v
+
+
+@njit(cache=True)
+def band_box(phi, box, band, margin):
+    """Index box of the nodes with ``|phi| < band`` inside ``box``, dilated by ``margin`` and clipped to the grid.
+
+    Returns (6,) int64 [i0, i1, j0, j1, k0, k1); an empty band gives an empty box (i0 >= i1).
+    """
+    nx, ny, nz = phi.shape
+    lo0, lo1, lo2 = nx, ny, nz
+    hi0, hi1, hi2 = -1, -1, -1
+    for i in range(box[0], box[1]):
+        for j in range(box[2], box[3]):
+            for k in range(box[4], box[5]):
+                if abs(phi[i, j, k]) < band:
+                    lo0 = min(lo0, i)
+                    hi0 = max(hi0, i)
+                    lo1 = min(lo1, j)
+                    hi1 = max(hi1, j)
+                    lo2 = min(lo2, k)
+                    hi2 = max(hi2, k)
+    out = np.zeros(6, np.int64)
+    if hi0 < 0:
+        return out
+    out[0] = max(lo0 - margin, 0)
+    out[1] = min(hi0 + margin + 1, nx)
+    out[2] = max(lo1 - margin, 0)
+    out[3] = min(hi1 + margin + 1, ny)
+    out[4] = max(lo2 - margin, 0)
+    out[5] = min(hi2 + margin + 1, nz)
+    return out
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Python-side helpers
+# ----------------------------------------------------------------------------------------------------------
+
+
+def sphere_distance(origin, h, shape, centre, radius, stored, box=None):
+    """Signed distance ``|x - c| - R`` of an exact sphere on the grid nodes, clamped to ``+-stored``."""
+    if box is None:
+        box = (0, shape[0], 0, shape[1], 0, shape[2])
+    axes = [origin[a] + h * np.arange(box[2 * a], box[2 * a + 1]) - centre[a] for a in range(3)]
+    r = np.sqrt(axes[0][:, None, None] ** 2 + axes[1][None, :, None] ** 2 + axes[2][None, None, :] ** 2)
+    return np.clip(r - radius, -stored, stored)
+
+
+def estimate_memory(shape, n_spheroids: int) -> int:
+    """Bytes the ``advect`` method needs for a grid of ``shape``: one float64 field per spheroid, the advection
+    buffer, the union field, and about four field-sized work arrays of the isosurface extraction."""
+    nodes = int(np.prod(np.asarray(shape, dtype=np.float64)))
+    return int(nodes * 8 * (n_spheroids + 6))
+
+
+class LevelSet:
+    """The narrow-band level set of one spheroid on a shared grid.
+
+    Parameters
+    ----------
+    origin : (3,) position of node (0, 0, 0)
+    h : grid spacing
+    shape : (3,) grid shape
+    band : half-width of the active narrow band in voxels (OpenVDB's ``halfWidth``; at least 2).  Three guard
+        layers beyond it hold the values the tricubic stencils read.
+    centre, radius : the exact sphere the level set starts from (paper §2.4)
+    reinit_distance : re-initialise once the surface has travelled this many voxels since the last time
+        (the guard layers tolerate three; one keeps the active band exact)
+    """
+
+    def __init__(self, origin, h, shape, band, centre, radius, reinit_distance=1.0):
+        self.origin = np.asarray(origin, np.float64)
+        self.h = float(h)
+        self.shape = tuple(int(n) for n in shape)
+        self.band = float(band) * self.h              # active band
+        self.stored = (float(band) + 3.0) * self.h    # stored band: active band plus the guard layers
+        self.reinit_distance = float(reinit_distance) * self.h
+        self.travel = 0.0
+        self.n_reinit = 0
+        self.phi = np.full(self.shape, self.stored)
+        self._tmp = np.full(self.shape, self.stored)
+        self.box = band_box_for_sphere(self.origin, self.h, self.shape, centre, radius + self.stored)
+        b = self.box
+        self.phi[b[0]:b[1], b[2]:b[3], b[4]:b[5]] = sphere_distance(
+            self.origin, self.h, self.shape, centre, radius, self.stored, b)
+
+    def step(self, D, vorigin, hv, max_disp, iterations=3):
+        """Advect by the displacement grid ``D`` (one frame); re-initialise once it has travelled far enough."""
+        margin = 2 + int(np.ceil(max_disp / self.h))
+        box = band_box(self.phi, self.box, self.stored, margin)
+        if box[1] <= box[0]:
+            return
+        b = box
+        advect(self.phi, self._tmp, self.origin, self.h, box, D, vorigin, hv, self.stored, iterations,
+               max_disp < 0.99 * self.h)
+        self.phi, self._tmp = self._tmp, self.phi
+        # keep both buffers equal outside the box: copy the updated box back
+        self._tmp[b[0]:b[1], b[2]:b[3], b[4]:b[5]] = self.phi[b[0]:b[1], b[2]:b[3], b[4]:b[5]]
+        self.travel += max_disp
+        if self.travel >= self.reinit_distance:
+            self.reinitialise(box)
+        self.box = band_box(self.phi, box, self.stored, 1)
+
+    def reinitialise(self, box=None):
+        """Re-initialise to a signed distance (see :func:`reinitialise`) inside ``box`` (default: current box)."""
+        b = self.box if box is None else box
+        reinitialise(self.phi, b, self.h, self.band, self.stored)
+        self._tmp[b[0]:b[1], b[2]:b[3], b[4]:b[5]] = self.phi[b[0]:b[1], b[2]:b[3], b[4]:b[5]]
+        self.travel = 0.0
+        self.n_reinit += 1
+
+    def crop(self):
+        """The sub-box holding the surface: (array view, position of its first node)."""
+        b = self.box
+        return self.phi[b[0]:b[1], b[2]:b[3], b[4]:b[5]], self.origin + self.h * np.array([b[0], b[2], b[4]])
+
+
+def band_box_for_sphere(origin, h, shape, centre, reach):
+    """Index box of the nodes within ``reach`` of ``centre`` (per axis), clipped to the grid."""
+    out = np.zeros(6, np.int64)
+    for a in range(3):
+        lo = int(np.floor((centre[a] - reach - origin[a]) / h)) - 1
+        hi = int(np.ceil((centre[a] + reach - origin[a]) / h)) + 2
+        out[2 * a] = max(lo, 0)
+        out[2 * a + 1] = min(hi, shape[a])
+    return out

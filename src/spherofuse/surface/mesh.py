@@ -1,0 +1,333 @@
+"""Triangle meshes: isosurface extraction, volume, area, watertightness, connected bodies, simplification."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+
+@dataclass
+class Mesh:
+    """A triangle mesh: ``vertices`` (V, 3) float64, ``faces`` (F, 3) int64, counter-clockwise seen from outside."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+
+    @property
+    def n_faces(self) -> int:
+        return int(self.faces.shape[0])
+
+    @classmethod
+    def empty(cls) -> Mesh:
+        return cls(np.zeros((0, 3)), np.zeros((0, 3), np.int64))
+
+
+def extract_isosurface(phi: np.ndarray, origin, h: float, pad_value: float) -> Mesh:
+    """Zero isosurface of a level set (negative inside) by marching cubes (scikit-image, Lewiner's variant).
+
+    The field is padded by one node of ``pad_value`` (> 0, outside) on every side so the surface is closed even
+    where it reaches the edge of the array; the faces come out oriented with outward normals.
+    """
+    from skimage.measure import marching_cubes
+
+    if phi.size == 0 or not phi.min() < 0.0:
+        return Mesh.empty()
+    vol = np.pad(phi, 1, mode="constant", constant_values=pad_value)
+    verts, faces, _n, _v = marching_cubes(vol, 0.0, spacing=(h, h, h), gradient_direction="descent",
+                                          allow_degenerate=False)
+    verts = verts.astype(np.float64) + (np.asarray(origin, np.float64) - h)
+    return Mesh(verts, faces.astype(np.int64))
+
+
+def volume_area(mesh: Mesh) -> tuple[float, float]:
+    """Enclosed volume (divergence theorem, signed: positive for outward normals) and surface area."""
+    if mesh.n_faces == 0:
+        return 0.0, 0.0
+    v = mesh.vertices
+    f = mesh.faces
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    centre = v.mean(axis=0)          # reduces round-off; the volume of a closed mesh does not depend on it
+    a, b, c = a - centre, b - centre, c - centre
+    cross = np.cross(b - a, c - a)
+    volume = float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+    area = float(0.5 * np.linalg.norm(cross, axis=1).sum())
+    return volume, area
+
+
+def check_watertight(mesh: Mesh) -> bool:
+    """True when the mesh is closed, edge-manifold and consistently oriented with outward normals.
+
+    Every undirected edge must belong to exactly two faces, which traverse it in opposite directions, no face
+    may repeat a vertex, and the enclosed volume must be positive.
+    """
+    f = mesh.faces
+    if len(f) == 0:
+        return False
+    if np.any((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])):
+        return False
+    nv = np.int64(mesh.vertices.shape[0])
+    tail = f.reshape(-1)
+    head = f[:, [1, 2, 0]].reshape(-1)
+    directed = tail * nv + head
+    if np.unique(directed).size != directed.size:
+        return False                                   # an edge traversed twice the same way
+    undirected = np.minimum(tail, head) * nv + np.maximum(tail, head)
+    _, counts = np.unique(undirected, return_counts=True)
+    if not np.all(counts == 2):
+        return False
+    return volume_area(mesh)[0] > 0.0
+
+
+def connected_bodies(mesh: Mesh) -> int:
+    """Number of connected components of the mesh (faces sharing vertices)."""
+    if mesh.n_faces == 0:
+        return 0
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = mesh.faces
+    nv = mesh.vertices.shape[0]
+    rows = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
+    cols = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+    graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(nv, nv))
+    _n, labels = connected_components(graph, directed=False)
+    return int(np.unique(labels[np.unique(f)]).size)
+
+
+def merge(meshes: list[Mesh]) -> tuple[Mesh, np.ndarray]:
+    """Concatenate meshes; returns the merged mesh and the index of the source mesh of each face."""
+    verts, faces, owner = [], [], []
+    offset = 0
+    for i, m in enumerate(meshes):
+        verts.append(m.vertices)
+        faces.append(m.faces + offset)
+        owner.append(np.full(m.n_faces, i, np.int32))
+        offset += m.vertices.shape[0]
+    if not verts:
+        return Mesh.empty(), np.zeros(0, np.int32)
+    return Mesh(np.concatenate(verts), np.concatenate(faces)), np.concatenate(owner)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Simplification: quadric-error edge collapse (Garland & Heckbert 1997) that keeps the mesh watertight
+# ----------------------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _vertex_faces(faces, alive, nv):
+    count = np.zeros(nv + 1, np.int64)
+    for f in range(faces.shape[0]):
+        if alive[f]:
+            for c in range(3):
+                count[faces[f, c] + 1] += 1
+    for v in range(nv):
+        count[v + 1] += count[v]
+    fill = count[:-1].copy()
+    adj = np.empty(count[nv], np.int64)
+    for f in range(faces.shape[0]):
+        if alive[f]:
+            for c in range(3):
+                v = faces[f, c]
+                adj[fill[v]] = f
+                fill[v] += 1
+    return count, adj
+
+
+@njit(cache=True)
+def _face_normal(p0, p1, p2):
+    ux, uy, uz = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
+    vx, vy, vz = p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]
+    return uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+
+
+@njit(cache=True)
+def _simplify_pass(verts, faces, alive, target):
+    """One pass of independent edge collapses in order of quadric cost; returns the number of faces removed."""
+    nv = verts.shape[0]
+    nf = faces.shape[0]
+    start, adj = _vertex_faces(faces, alive, nv)
+    # vertex quadrics (sum over incident faces of area-weighted plane quadrics)
+    Q = np.zeros((nv, 10))
+    for f in range(nf):
+        if not alive[f]:
+            continue
+        p0, p1, p2 = verts[faces[f, 0]], verts[faces[f, 1]], verts[faces[f, 2]]
+        nx, ny, nz = _face_normal(p0, p1, p2)
+        ln = np.sqrt(nx * nx + ny * ny + nz * nz)
+        if ln == 0.0:
+            continue
+        w = 0.5 * ln
+        nx, ny, nz = nx / ln, ny / ln, nz / ln
+        d = -(nx * p0[0] + ny * p0[1] + nz * p0[2])
+        q = (nx * nx, nx * ny, nx * nz, nx * d, ny * ny, ny * nz, ny * d, nz * nz, nz * d, d * d)
+        for c in range(3):
+            v = faces[f, c]
+            for t in range(10):
+                Q[v, t] += w * q[t]
+    # candidate edges (each undirected edge once: from the face where a < b, or both)
+    ne = 0
+    ea = np.empty(3 * nf, np.int64)
+    eb = np.empty(3 * nf, np.int64)
+    for f in range(nf):
+        if not alive[f]:
+            continue
+        for c in range(3):
+            a, b = faces[f, c], faces[f, (c + 1) % 3]
+            if a < b:
+                ea[ne] = a
+                eb[ne] = b
+                ne += 1
+    cost = np.empty(ne)
+    pos = np.empty((ne, 3))
+    A = np.empty((3, 3))
+    rhs = np.empty(3)
+    for e in range(ne):
+        a, b = ea[e], eb[e]
+        q = Q[a] + Q[b]
+        A[0, 0], A[0, 1], A[0, 2] = q[0], q[1], q[2]
+        A[1, 0], A[1, 1], A[1, 2] = q[1], q[4], q[5]
+        A[2, 0], A[2, 1], A[2, 2] = q[2], q[5], q[7]
+        rhs[0], rhs[1], rhs[2] = -q[3], -q[6], -q[8]
+        mid = 0.5 * (verts[a] + verts[b])
+        det = np.linalg.det(A)
+        tr = A[0, 0] + A[1, 1] + A[2, 2]
+        p = mid.copy()
+        if abs(det) > 1e-9 * tr * tr * tr and tr > 0.0:
+            p = np.linalg.solve(A, rhs)
+            # keep the optimum near the edge (it can run away on nearly flat patches)
+            lab = np.sqrt(np.sum((verts[a] - verts[b]) ** 2))
+            if np.sqrt(np.sum((p - mid) ** 2)) > lab:
+                p = mid.copy()
+        x, y, z = p[0], p[1], p[2]
+        cost[e] = (q[0] * x * x + 2 * q[1] * x * y + 2 * q[2] * x * z + 2 * q[3] * x + q[4] * y * y
+                   + 2 * q[5] * y * z + 2 * q[6] * y + q[7] * z * z + 2 * q[8] * z + q[9])
+        pos[e] = p
+    order = np.argsort(cost)
+    locked = np.zeros(nv, np.bool_)
+    mark = np.full(nv, -1, np.int64)
+    removed = 0
+    for oi in range(ne):
+        if removed >= target:
+            break
+        e = order[oi]
+        a, b = ea[e], eb[e]
+        if locked[a] or locked[b]:
+            continue
+        # link condition: common neighbours of a and b must be exactly the two apexes of the faces on (a, b)
+        for q in range(start[a], start[a + 1]):
+            f = adj[q]
+            for c in range(3):
+                mark[faces[f, c]] = e
+        n_common = 0
+        n_shared = 0
+        for q in range(start[b], start[b + 1]):
+            f = adj[q]
+            has_a = faces[f, 0] == a or faces[f, 1] == a or faces[f, 2] == a
+            if has_a:
+                n_shared += 1
+        common_ok = True
+        seen_count = 0
+        # count distinct common neighbours
+        for q in range(start[b], start[b + 1]):
+            f = adj[q]
+            for c in range(3):
+                v = faces[f, c]
+                if v != a and v != b and mark[v] == e:
+                    mark[v] = -2 - e       # count once
+                    seen_count += 1
+        n_common = seen_count
+        if n_shared != 2 or n_common != 2:
+            common_ok = False
+        # reset marks
+        for q in range(start[a], start[a + 1]):
+            f = adj[q]
+            for c in range(3):
+                mark[faces[f, c]] = -1
+        for q in range(start[b], start[b + 1]):
+            f = adj[q]
+            for c in range(3):
+                mark[faces[f, c]] = -1
+        if not common_ok:
+            continue
+        p = pos[e]
+        # reject collapses that flip or crush a surviving face
+        ok = True
+        for side in range(2):
+            v0 = a if side == 0 else b
+            for q in range(start[v0], start[v0 + 1]):
+                f = adj[q]
+                ia = faces[f, 0] == a or faces[f, 1] == a or faces[f, 2] == a
+                ib = faces[f, 0] == b or faces[f, 1] == b or faces[f, 2] == b
+                if ia and ib:
+                    continue
+                p0, p1, p2 = verts[faces[f, 0]], verts[faces[f, 1]], verts[faces[f, 2]]
+                n0x, n0y, n0z = _face_normal(p0, p1, p2)
+                c0 = p0.copy()
+                c1 = p1.copy()
+                c2 = p2.copy()
+                if faces[f, 0] == v0:
+                    c0 = p
+                elif faces[f, 1] == v0:
+                    c1 = p
+                else:
+                    c2 = p
+                n1x, n1y, n1z = _face_normal(c0, c1, c2)
+                l0 = np.sqrt(n0x * n0x + n0y * n0y + n0z * n0z)
+                l1 = np.sqrt(n1x * n1x + n1y * n1y + n1z * n1z)
+                if l1 <= 1e-12 * (l0 + 1e-300) or (n0x * n1x + n0y * n1y + n0z * n1z) < 0.5 * l0 * l1:
+                    ok = False
+                    break
+            if not ok:
+                break
+        if not ok:
+            continue
+        # collapse b into a
+        verts[a] = p
+        for q in range(start[b], start[b + 1]):
+            f = adj[q]
+            ia = faces[f, 0] == a or faces[f, 1] == a or faces[f, 2] == a
+            if ia:
+                alive[f] = False
+                removed += 1
+            else:
+                for c in range(3):
+                    if faces[f, c] == b:
+                        faces[f, c] = a
+        # lock the 1-rings of a and b for the rest of this pass
+        for side in range(2):
+            v0 = a if side == 0 else b
+            for q in range(start[v0], start[v0 + 1]):
+                f = adj[q]
+                for c in range(3):
+                    locked[faces[f, c]] = True
+    return removed
+
+
+def simplify(mesh: Mesh, reduction: float, max_passes: int = 50) -> Mesh:
+    """Remove about ``reduction`` (0..1) of the faces by quadric-error edge collapses (Garland & Heckbert 1997).
+
+    Each pass collapses an independent set of the cheapest edges; collapses that would break the link condition
+    (and so the manifold, watertight structure) or flip a face are skipped.  This is the mesh-adaptivity knob of
+    the paper's quality-versus-time trade-off (§2.4).
+    """
+    if reduction <= 0.0 or mesh.n_faces < 8:
+        return mesh
+    verts = mesh.vertices.astype(np.float64).copy()
+    faces = mesh.faces.astype(np.int64).copy()
+    alive = np.ones(len(faces), np.bool_)
+    target = int(round(len(faces) * min(reduction, 0.99)))
+    removed = 0
+    for _ in range(max_passes):
+        if removed >= target:
+            break
+        r = _simplify_pass(verts, faces, alive, target - removed)
+        if r == 0:
+            break
+        removed += r
+    faces = faces[alive]
+    used = np.unique(faces)
+    remap = np.full(len(verts), -1, np.int64)
+    remap[used] = np.arange(len(used))
+    return Mesh(verts[used], remap[faces])

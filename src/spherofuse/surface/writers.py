@@ -1,0 +1,177 @@
+"""Small, dependency-free writers: Wavefront OBJ, binary PLY, VTK XML PolyData (.vtp) and ParaView .pvd series.
+
+The VTK files use the XML format with inline base64 binary arrays (``header_type="UInt64"``), which ParaView and
+the VTK readers open; each array is written as base64(byte count) followed by base64(data), as VTK itself does.
+Every writer writes to the path it is given; callers write into a temporary folder and rename when complete.
+"""
+
+from __future__ import annotations
+
+import base64
+from pathlib import Path
+
+import numpy as np
+
+from .mesh import Mesh
+
+_VTK_TYPES = {
+    np.dtype(np.float32): "Float32",
+    np.dtype(np.float64): "Float64",
+    np.dtype(np.int32): "Int32",
+    np.dtype(np.int64): "Int64",
+    np.dtype(np.uint8): "UInt8",
+}
+
+
+def write_obj(path, mesh: Mesh, comment: str = "") -> None:
+    """Wavefront OBJ (as the paper exports): ``v x y z`` lines then 1-based ``f a b c`` lines."""
+    v = np.asarray(mesh.vertices, np.float64)
+    f = np.asarray(mesh.faces, np.int64) + 1
+    parts = []
+    if comment:
+        parts.append("".join(f"# {line}\n" for line in comment.splitlines()))
+    if len(v):
+        parts.append(("v %.7g %.7g %.7g\n" * len(v)) % tuple(v.ravel()))
+    if len(f):
+        parts.append(("f %d %d %d\n" * len(f)) % tuple(f.ravel()))
+    Path(path).write_text("".join(parts))
+
+
+def read_obj(path) -> Mesh:
+    """Read back an OBJ written by :func:`write_obj` (triangles only)."""
+    verts, faces = [], []
+    for line in Path(path).read_text().splitlines():
+        if line.startswith("v "):
+            verts.append([float(t) for t in line.split()[1:4]])
+        elif line.startswith("f "):
+            faces.append([int(t.split("/")[0]) - 1 for t in line.split()[1:4]])
+    return Mesh(np.asarray(verts, np.float64).reshape(-1, 3), np.asarray(faces, np.int64).reshape(-1, 3))
+
+
+def write_ply(path, mesh: Mesh, comment: str = "") -> None:
+    """Binary little-endian PLY: float32 vertices, faces as ``list uchar int``."""
+    v = np.ascontiguousarray(mesh.vertices, dtype="<f4")
+    f = np.asarray(mesh.faces, np.int64)
+    header = ["ply", "format binary_little_endian 1.0"]
+    if comment:
+        header += [f"comment {line}" for line in comment.splitlines()]
+    header += [f"element vertex {len(v)}", "property float x", "property float y", "property float z",
+               f"element face {len(f)}", "property list uchar int vertex_indices", "end_header"]
+    rec = np.empty(len(f), dtype=[("n", "u1"), ("idx", "<i4", (3,))])
+    rec["n"] = 3
+    rec["idx"] = f
+    with open(path, "wb") as fh:
+        fh.write(("\n".join(header) + "\n").encode("ascii"))
+        fh.write(v.tobytes())
+        fh.write(rec.tobytes())
+
+
+def read_ply(path) -> Mesh:
+    """Read back a PLY written by :func:`write_ply`."""
+    data = Path(path).read_bytes()
+    end = data.index(b"end_header\n") + len(b"end_header\n")
+    nv = nf = 0
+    for line in data[:end].decode("ascii").splitlines():
+        if line.startswith("element vertex"):
+            nv = int(line.split()[2])
+        elif line.startswith("element face"):
+            nf = int(line.split()[2])
+    v = np.frombuffer(data, dtype="<f4", count=3 * nv, offset=end).reshape(nv, 3).astype(np.float64)
+    rec = np.frombuffer(data, dtype=[("n", "u1"), ("idx", "<i4", (3,))], count=nf, offset=end + 12 * nv)
+    return Mesh(v, rec["idx"].astype(np.int64))
+
+
+def _b64_array(a: np.ndarray) -> str:
+    raw = np.ascontiguousarray(a).astype(a.dtype.newbyteorder("<"), copy=False).tobytes()
+    head = np.array([len(raw)], dtype="<u8").tobytes()
+    return base64.b64encode(head).decode("ascii") + base64.b64encode(raw).decode("ascii")
+
+
+def _data_array(name: str, a: np.ndarray) -> str:
+    a = np.asarray(a)
+    if a.dtype not in _VTK_TYPES:
+        a = a.astype(np.float64 if a.dtype.kind == "f" else np.int64)
+    ncomp = 1 if a.ndim == 1 else a.shape[1]
+    return (f'<DataArray type="{_VTK_TYPES[a.dtype]}" Name="{name}" NumberOfComponents="{ncomp}" '
+            f'format="binary">{_b64_array(a.reshape(-1))}</DataArray>\n')
+
+
+def write_vtp(path, points: np.ndarray, faces: np.ndarray | None = None,
+              point_data: dict | None = None, cell_data: dict | None = None) -> None:
+    """VTK XML PolyData: triangles when ``faces`` is given, otherwise one vertex cell per point (particles).
+
+    Parameters
+    ----------
+    points : (P, 3) positions
+    faces : (F, 3) triangle vertex indices, or None
+    point_data : name -> (P,) or (P, k) arrays
+    cell_data : name -> (F,) or (F, k) arrays (triangles) or (P, ...) (vertex cells)
+    """
+    pts = np.asarray(points, np.float32).reshape(-1, 3)
+    n = len(pts)
+    byteorder = "LittleEndian"
+    out = [f'<?xml version="1.0"?>\n<VTKFile type="PolyData" version="1.0" byte_order="{byteorder}" '
+           f'header_type="UInt64">\n<PolyData>\n']
+    if faces is None:
+        ncell_v, ncell_p = n, 0
+    else:
+        faces = np.asarray(faces, np.int64).reshape(-1, 3)
+        ncell_v, ncell_p = 0, len(faces)
+    out.append(f'<Piece NumberOfPoints="{n}" NumberOfVerts="{ncell_v}" NumberOfLines="0" NumberOfStrips="0" '
+               f'NumberOfPolys="{ncell_p}">\n')
+    if point_data:
+        out.append("<PointData>\n")
+        for name, a in point_data.items():
+            out.append(_data_array(name, np.asarray(a)))
+        out.append("</PointData>\n")
+    if cell_data:
+        out.append("<CellData>\n")
+        for name, a in cell_data.items():
+            out.append(_data_array(name, np.asarray(a)))
+        out.append("</CellData>\n")
+    out.append("<Points>\n" + _data_array("Points", pts) + "</Points>\n")
+    if faces is None:
+        out.append("<Verts>\n" + _data_array("connectivity", np.arange(n, dtype=np.int64))
+                   + _data_array("offsets", np.arange(1, n + 1, dtype=np.int64)) + "</Verts>\n")
+    else:
+        out.append("<Polys>\n" + _data_array("connectivity", faces.reshape(-1))
+                   + _data_array("offsets", 3 * np.arange(1, len(faces) + 1, dtype=np.int64)) + "</Polys>\n")
+    out.append("</Piece>\n</PolyData>\n</VTKFile>\n")
+    Path(path).write_text("".join(out))
+
+
+def read_vtp(path) -> dict:
+    """Parse a .vtp written by :func:`write_vtp` (used by the tests): arrays by name, grouped by section."""
+    import re
+
+    text = Path(path).read_text()
+    types = {v: k for k, v in _VTK_TYPES.items()}
+    result: dict = {"PointData": {}, "CellData": {}, "Points": {}, "Polys": {}, "Verts": {}}
+    for section in result:
+        m = re.search(f"<{section}>(.*?)</{section}>", text, re.S)
+        if not m:
+            continue
+        for da in re.finditer(r'<DataArray type="(\w+)" Name="([^"]+)" NumberOfComponents="(\d+)" '
+                              r'format="binary">([^<]*)</DataArray>', m.group(1)):
+            dtype = types[da.group(1)].newbyteorder("<")
+            blob = da.group(4)
+            head = base64.b64decode(blob[:12])          # 8 bytes -> 12 base64 characters
+            nbytes = int(np.frombuffer(head, "<u8")[0])
+            raw = base64.b64decode(blob[12:])
+            assert len(raw) == nbytes, "byte count mismatch"
+            arr = np.frombuffer(raw, dtype)
+            ncomp = int(da.group(3))
+            result[section][da.group(2)] = arr.reshape(-1, ncomp) if ncomp > 1 else arr
+    return result
+
+
+def write_pvd(path, entries: list[tuple[float, int, str]]) -> None:
+    """ParaView collection: ``entries`` of (time, part, relative file name), one DataSet each."""
+    lines = ['<?xml version="1.0"?>',
+             '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">', "<Collection>"]
+    for t, part, name in entries:
+        lines.append(f'<DataSet timestep="{t:.9g}" group="" part="{part}" file="{name}"/>')
+    lines += ["</Collection>", "</VTKFile>", ""]
+    Path(path).write_text("\n".join(lines))
+
+
