@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from spherofuse.analysis import synthetic as sy
 from spherofuse.analysis.morphology import silhouette_measures
@@ -139,3 +141,34 @@ def test_valley_and_classes():
     for bad in ("0.5,0.3,0.6", "a,b,c", "0.1,0.2", "0,0.2,0.3"):
         with pytest.raises(InputError, match="--thresholds"):
             parse_thresholds(bad)
+
+
+@settings(max_examples=10, deadline=None)
+@given(angle=st.floats(0, 2 * np.pi), shift=st.tuples(st.floats(-50, 50), st.floats(-50, 50)),
+       theta=st.floats(15, 75))
+def test_outline_measures_are_rigid_invariant(angle, shift, theta):
+    # two-circle outline (arcs + the two cusps): measures must not depend on rotation or translation
+    from spherofuse.analysis.outline import measure_outline
+
+    a, th = 40.0, np.radians(theta)
+    phi = np.linspace(0, 2 * np.pi, 600, endpoint=False)
+    pts = []
+    for sign in (-1, 1):
+        c = np.array([sign * a * np.cos(th), 0.0])
+        p = c + a * np.column_stack([np.cos(phi), np.sin(phi)])
+        other = -c
+        pts.append(p[np.hypot(*(p - other).T) >= a])
+    left, right = pts
+    # order the union boundary: right arc then left arc, by polar angle about the centre
+    cusps = np.array([[0.0, a * np.sin(th)], [0.0, -a * np.sin(th)]])
+    poly = np.concatenate([left, right, cusps])
+    poly = poly[np.argsort(np.arctan2(poly[:, 1], poly[:, 0]))]
+    R = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    moved = poly @ R.T + np.array(shift)
+    m0, m1 = measure_outline([poly]), measure_outline([moved])
+    for k in ("length", "width", "contact"):
+        assert getattr(m1, k) == pytest.approx(getattr(m0, k), rel=1e-6, abs=1e-6)
+    t = sy.truth(a, theta)
+    # vertices 0.4 px apart on arcs of radius 40 px: sagitta 5e-4 px, so 0.1 % is ample
+    assert m0.contact == pytest.approx(t["contact"], rel=1e-3)
+    assert m0.length == pytest.approx(t["length"], rel=1e-3) and m0.width == pytest.approx(t["width"], rel=1e-3)

@@ -103,3 +103,12 @@ def test_plot(tmp_path, make_run):
         coloured = np.ptp(img, axis=2) > 60
         assert coloured.sum() > 300, stem
     assert main(["plot", str(run), "--out", str(out), "-q"]) == 2          # kept unless --force
+
+
+def test_mean_density_from_metrics(tmp_path, make_run):
+    frames = [sy.doublet_lattice(1.0, 30.0, 0.25)] * 2
+    run = make_run(tmp_path / "r", frames, density=False)
+    pd.DataFrame({"frame": [0, 1], "time": [0.0, 1.0], "mean_density": [0.9, 0.95]}).to_csv(
+        run / "metrics.csv", index=False)
+    assert main(["analyze", str(run), "--no-silhouette", "-q"]) == 0
+    assert pd.read_csv(run / "morphology.csv")["mean_density"].tolist() == [0.9, 0.95]

@@ -233,6 +233,14 @@ def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, 
                      "length_um": opts.radius_um / r_sim if opts.radius_um is not None else base["length_um"],
                      "time_h": opts.hours_per_time if opts.hours_per_time is not None else base["time_h"]}
     df = pd.DataFrame(rows)
+    metrics = run_dir / "metrics.csv"
+    if df["mean_density"].isna().all() and metrics.exists():
+        # no per-particle density in the trajectory: take the engine's mean density (metrics.csv) by frame
+        try:
+            m = pd.read_csv(metrics, usecols=["frame", "mean_density"])
+            df["mean_density"] = df["frame"].map(dict(zip(m["frame"], m["mean_density"], strict=True)))
+        except (ValueError, KeyError, OSError, pd.errors.ParserError):
+            pass
     df = add_physical_columns(df, units)
     df.attrs["particle_radius"] = radius
     return df
