@@ -585,16 +585,16 @@ def spheroid_cells_to_radius(index: int, table: Any, length_um: float | None) ->
 
 # ---- measuring an arrangement ---------------------------------------------------------------------------------
 def contact_length(x: np.ndarray, group: np.ndarray, a: int, b: int, spacing: float,
-                   mass: np.ndarray | None = None, reach: float = 1.5) -> float:
+                   mass: np.ndarray | None = None, reach: float = 1.25) -> float:
     """Neck (contact) length between spheroids ``a`` and ``b`` of a particle state.
 
     The axis joins the two centres of mass; the contact plane sits halfway between spheroid ``a``'s furthest
     particle toward ``b`` and ``b``'s furthest toward ``a`` (the middle of their overlap, or of the gap).  Pairs
     of particles, one of each spheroid, both within ``spacing`` of that plane and at most ``reach x spacing``
     apart, are in contact; the contact length is twice the largest distance of such a pair's midpoint from the
-    axis, plus one ``spacing`` (the engine samples a sphere with its outer particle layer half a spacing below
-    the surface), or 0 when no pair touches.  Divided by the current width it is the errata-9 ``sin(theta)`` of
-    §4.7.
+    axis, or 0 when no pair touches.  Divided by the current width it is the errata-9 ``sin(theta)`` of §4.7.
+    On doublets of the engine's 100-particle spheroids it agrees within about 0.07 diameters with the neck
+    ``2 sqrt(R^2 - (d/2)^2)`` of two spheres of the initial radius R whose centres of mass are d apart.
     """
     from scipy.spatial import cKDTree
 
@@ -621,7 +621,7 @@ def contact_length(x: np.ndarray, group: np.ndarray, a: int, b: int, spacing: fl
         return 0.0
     rel = 0.5 * (x[ii] + x[jj]) - ca
     perp = rel - np.outer(rel @ axis, axis)
-    return float(2.0 * np.linalg.norm(perp, axis=1).max() + spacing)
+    return float(2.0 * np.linalg.norm(perp, axis=1).max())
 
 
 def fusion_class(contact_over_diameter: float) -> str:

@@ -319,9 +319,9 @@ def test_contact_length_of_ideal_doublets():
         x = np.vstack([a, b])
         grp = np.r_[np.zeros(len(a), int), np.ones(len(b), int)]
         expect = 2 * math.sqrt(1 - (d / 2) ** 2)
-        # these lattice points reach the sphere itself (the estimator adds one spacing for the engine's surface
-        # layer half a spacing inside: bias +h) and the contact layers are one spacing thick: within 2.5 spacings
-        assert abs(layouts.contact_length(x, grp, 0, 1, h) - expect) < 2.5 * h
+        # the contact pairs straddle the plane by up to one lattice spacing h on each side, where the truncated
+        # balls are up to ~h wider: within 2 spacings
+        assert abs(layouts.contact_length(x, grp, 0, 1, h) - expect) < 2 * h
     far = np.vstack([ball, ball + [2.5, 0, 0]])
     assert layouts.contact_length(far, np.r_[np.zeros(len(ball)), np.ones(len(ball))], 0, 1, h) == 0.0
     assert layouts.fusion_class(0.0) == "none" and layouts.fusion_class(0.3) == "low"

@@ -1,0 +1,68 @@
+"""Every example scenario validates and runs; the doublet is the default; the solid table rows keep their class."""
+
+import csv
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from spherofuse.layouts import contact_length, fusion_class
+from spherofuse.scenario import Scenario
+from spherofuse.simulation import Simulation
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+FILES = sorted(EXAMPLES.glob("*.toml"))
+
+
+def test_there_are_examples_for_every_reported_simulation():
+    names = {f.stem for f in FILES}
+    for fig in ("fig04", "fig05", "fig06", "fig07", "fig08a", "fig08b", "fig10a", "fig10b", "fig12a"):
+        assert any(n.startswith(fig) for n in names), fig
+    rows = [n for n in names if n.startswith("table")]
+    assert len([n for n in rows if n.startswith("table2")]) == 4  # figures 14(a,b), 15(a,b)
+    assert len([n for n in rows if n.startswith("table3")]) == 3  # figures 16, 17(a,b)
+    assert len([n for n in rows if n.startswith("table4")]) == 4  # figures 18(a,b), 19(a,b)
+    assert {"doublet", "hexagonal_sheet", "ring"} <= names
+
+
+def test_readme_lists_every_example():
+    readme = (EXAMPLES / "README.md").read_text(encoding="utf-8")
+    for f in FILES:
+        assert f.name in readme, f.name
+
+
+def test_doublet_is_the_default():
+    assert Scenario.from_toml(EXAMPLES / "doublet.toml").data == Scenario.default().data
+
+
+def test_hexagonal_sheet_has_at_least_19():
+    assert len(Scenario.from_toml(EXAMPLES / "hexagonal_sheet.toml").spheroids) >= 19
+
+
+@pytest.mark.parametrize("path", FILES, ids=[f.stem for f in FILES])
+def test_example_runs_a_few_steps(path, tmp_path):
+    sc = Scenario.from_toml(path).with_overrides({"solver.frames": 2, "solver.steps_per_frame": 2})
+    out = Simulation(sc).run(tmp_path / path.stem, progress=False)
+    with (out / "metrics.csv").open(encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["frame"]) for r in rows] == [0, 1, 2]
+    assert all(np.isfinite(float(r["kinetic_energy"])) for r in rows)
+    assert (out / "trajectory.h5").is_file() and (out / "scenario.toml").is_file()
+
+
+SOLID_ROWS = [f for f in FILES if f.stem.startswith("table")
+              and all(m["model"] == "solid" for m in Scenario.from_toml(f).materials.values())]
+
+
+@pytest.mark.parametrize("path", SOLID_ROWS, ids=[f.stem for f in SOLID_ROWS])
+def test_solid_table_rows_show_their_fusion_class(path):
+    """A full run (5000 steps of 200 particles, ~1 s) ends in the class the file is named for.
+
+    The fluid rows (slower) are measured in examples/README.md.
+    """
+    sc = Scenario.from_toml(path)
+    sim = Simulation(sc)
+    sim.step(sc.solver["frames"] * sc.solver["steps_per_frame"])
+    diameter = sc.spheroids[0]["radius"] + sc.spheroids[1]["radius"]
+    ratio = contact_length(sim.x, sim.spheroid, 0, 1, sim.spacing, sim.m) / diameter
+    assert fusion_class(ratio) == path.stem.rsplit("_", 1)[-1]
