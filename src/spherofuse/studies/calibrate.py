@@ -278,8 +278,8 @@ def run_calibration(target_path, out, *, trials: int | None = None, scheduler: s
     import optuna
     from tqdm import tqdm
 
-    from .sweep import point_spec
     from .spec import Point
+    from .sweep import point_spec
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     cal = load_calibration(target_path, trials)

@@ -57,7 +57,8 @@ def cmd_sweep(args) -> int:
         axes = [a.name for a in study.axes]
         sys.stdout.write("point,replicate,seed,digest," + ",".join(axes) + "\n")
         for p in points:
-            vals = [str(a.label_of(p.values.get(a.name, p.scenario.get(a.paths[0])))) for a in study.axes]
+            vals = [str(a.label_of(p.values[a.name] if a.name in p.values else p.scenario.get(a.paths[0])))
+                    for a in study.axes]
             sys.stdout.write(f"{p.index},{p.replicate},{p.seed},{p.digest}," + ",".join(vals) + "\n")
         sys.stderr.write(f"{args.study}: {len(points)} runs ({study.sampling}, {len(study.axes)} axes, "
                          f"{study.replicates} replicate(s)); nothing run\n")

@@ -9,6 +9,7 @@ failed point.
 
 from __future__ import annotations
 
+import asyncio
 import collections
 import logging
 import os
@@ -38,8 +39,12 @@ def parse_address(address: str) -> tuple[str, int]:
     return host, port
 
 
-def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
-    """Fail within ``timeout`` seconds (InputError, one line) if nothing listens at the scheduler address."""
+def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S):
+    """Connect to the Dask scheduler at ``address`` and return a ``distributed.Client``.
+
+    Fails within about ``timeout`` seconds for the TCP connection plus ``timeout`` for the Dask handshake
+    (InputError, one line) if nothing listens there, or what listens is not a Dask scheduler.
+    """
     host, port = parse_address(address)
     try:
         with socket.create_connection((host, port), timeout=timeout):
@@ -48,6 +53,31 @@ def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
         reason = "timed out" if isinstance(exc, TimeoutError | socket.timeout) else (exc.strerror or str(exc))
         raise InputError(f"--scheduler: cannot reach a Dask scheduler at {address} ({reason} after at most "
                          f"{timeout:g} s); start it or check the address") from None
+    full = address if "://" in address else f"tcp://{address}"
+    try:
+        kind = asyncio.run(asyncio.wait_for(_identity(full, timeout), 2 * timeout))
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"--scheduler: cannot reach a Dask scheduler at {address} (something listens there but "
+                         f"did not answer as a Dask scheduler within {2 * timeout:g} s: {reason})") from None
+    if kind != "Scheduler":
+        raise InputError(f"--scheduler: {address} answers as a Dask {kind!r}, not a scheduler")
+    from distributed import Client
+
+    return Client(full, timeout=f"{4 * timeout}s")
+
+
+async def _identity(address: str, timeout: float) -> str:
+    """Ask the server at ``address`` who it is (the Dask ``identity`` operation)."""
+    from distributed.comm import connect
+
+    comm = await connect(address, timeout=timeout)
+    try:
+        await comm.write({"op": "identity", "reply": True})
+        resp = await comm.read()
+    finally:
+        comm.abort()
+    return resp.get("type") if isinstance(resp, dict) else type(resp).__name__
 
 
 class Executor:
@@ -73,7 +103,7 @@ class Executor:
         self._ac = None
         self._pending: dict = {}
         if scheduler:
-            check_reachable(scheduler)  # before anything is written or started
+            self.client = check_reachable(scheduler)  # before anything is written or started
 
     # ---- life cycle --------------------------------------------------------------------------------------
     def __enter__(self) -> Executor:
@@ -82,13 +112,7 @@ class Executor:
             return self
         from distributed import Client, LocalCluster
 
-        if self.scheduler:
-            try:
-                self.client = Client(self.scheduler, timeout="5s")
-            except (OSError, TimeoutError) as exc:
-                raise InputError(f"--scheduler: cannot connect to the Dask scheduler at {self.scheduler} ({exc})"
-                                 ) from None
-        else:
+        if not self.scheduler:
             cores = os.cpu_count() or 1
             n = self.workers or cores
             env = {"NUMBA_NUM_THREADS": str(max(1, cores // n)), "OMP_NUM_THREADS": "1"}

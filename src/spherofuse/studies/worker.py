@@ -63,7 +63,7 @@ def run_point(spec: dict) -> dict:
             record["morphology_error"] = _analyze(run_dir)
     except SimulationUnstable as exc:
         sim_s = time.perf_counter() - t_sim
-        record.update(status="failed", error=f"SimulationUnstable: {exc}")
+        record.update(status="failed", error=f"SimulationUnstable: {exc}".replace(str(run_dir), "its run folder"))
     except Exception as exc:  # noqa: BLE001 - every failure of a point is recorded, the study goes on
         record.update(status="failed", error=f"{type(exc).__name__}: {exc}")
     record["wall_s"] = time.perf_counter() - t0
