@@ -16,9 +16,10 @@ of mass velocity V_s, net force F_s of all other forces on its particles):
 
 Presets (:data:`PRESETS`) name the paper's four hydrogels (§4.2: alginate/gelatin with 0, 1, 2, 3 % silk;
 "adding more silk will make a stiffer hydrogel and make spheroid movement harder").  The paper gives no
-rheology for them, so the values are in simulation units, calibrated against the default doublet's pull
-(net pull on a spheroid about 0.1 force units, projected area pi): from almost free approach (hydrogel 1) to
-arrest before contact (hydrogel 4), each stiffer than the last in both viscosity and yield stress.  Override
+rheology for them, so the values are in simulation units, calibrated against the default doublet's
+attraction (net pull + Lennard-Jones force on a spheroid 0.17-0.22 force units, projected area pi): over the
+default 500 frames the centre distance falls from 2.1 to 0.63 without gel, 0.66 / 0.69 / 0.90 / 1.23 in
+hydrogels 1-4; each preset is stiffer than the last in both viscosity and yield stress.  Override
 with ``medium.viscosity`` / ``medium.yield_stress``.
 """
 

@@ -2,9 +2,10 @@
 
 The paper (§4.2) uses four hydrogels: alginate/gelatin with 0, 1, 2 and 3 % silk ("hydrogel 1-4"), stiffer with
 more silk.  It gives no rheology for them, so the values are in simulation units, calibrated against the default
-doublet's pull (net pull on a spheroid of radius 1 about 0.1 force units, projected area pi): hydrogel 1 lets the
-spheroids approach almost freely, hydrogel 4 arrests them before full contact; each is stiffer than the last in
-both viscosity and yield stress.  Override with ``medium.viscosity`` and ``medium.yield_stress``.
+doublet's attraction (net pull + Lennard-Jones force on a spheroid of radius 1: 0.17-0.22 force units, projected
+area pi): over the default 500 frames the solid doublet's centre distance falls from 2.1 to 0.63 without gel and
+to 0.66 / 0.69 / 0.90 / 1.23 in hydrogels 1-4.  Each preset is stiffer than the last in both viscosity and yield
+stress.  Override with ``medium.viscosity`` and ``medium.yield_stress``.
 """
 
 from __future__ import annotations
