@@ -637,3 +637,33 @@ def fusion_class(contact_over_diameter: float) -> str:
     if r < 0.45:
         return "low"
     return "medium" if r < 0.8 else "complete"
+
+
+def reference_markdown() -> str:
+    """The ``[layout]`` key reference (the end of ``docs/layouts.md``), generated from the tables above."""
+    import json
+
+    def fmt(v):
+        if v is None:
+            return "required"
+        return "`" + (json.dumps(v) if isinstance(v, str | list) else str(v).lower() if isinstance(v, bool)
+                      else repr(v)) + "`"
+
+    lines = ["## `[layout]` key reference", "",
+             "Generated from `src/spherofuse/layouts.py` (`python -m spherofuse.layouts`); a test checks that it is",
+             "current.",
+             ""]
+    for title, table in [("common keys (every kind)", COMMON_KEYS)] + [(f"kind = \"{k}\"", KIND_KEYS[k])
+                                                                      for k in KINDS]:
+        lines += [f"### {title}", "", "| key | default | unit | allowed | meaning |", "|---|---|---|---|---|"]
+        for key, spec in table.items():
+            doc = spec.doc.replace("|", "\\|")
+            lines.append(f"| `{key}` | {fmt(spec.default)} | {spec.unit or '-'} | {spec.allowed()} | {doc} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    import sys as _sys
+
+    _sys.stdout.write(reference_markdown())

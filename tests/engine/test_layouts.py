@@ -326,3 +326,11 @@ def test_contact_length_of_ideal_doublets():
     assert layouts.contact_length(far, np.r_[np.zeros(len(ball)), np.ones(len(ball))], 0, 1, h) == 0.0
     assert layouts.fusion_class(0.0) == "none" and layouts.fusion_class(0.3) == "low"
     assert layouts.fusion_class(0.6) == "medium" and layouts.fusion_class(0.9) == "complete"
+
+
+def test_docs_key_reference_is_current():
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parents[2] / "docs" / "layouts.md").read_text(encoding="utf-8")
+    assert page.endswith(layouts.reference_markdown()), \
+        "regenerate the end of docs/layouts.md with: python -m spherofuse.layouts"
