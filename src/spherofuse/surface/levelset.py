@@ -27,7 +27,7 @@ the same pipeline with NumPy and Numba:
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 # ----------------------------------------------------------------------------------------------------------
 # Particle displacements -> coarse displacement grid (moving least squares, linear basis)
@@ -65,8 +65,50 @@ def _cell_list(x, origin, cell, dims):
 
 
 @njit(cache=True)
-def mls_displacement_grid(x, d, origin, hv, shape, support, D=None, node_box=None):
-    """Interpolate particle displacements onto a grid by linear moving least squares.
+def _jacobi3(a00, a01, a02, a11, a12, a22, evals, evecs):
+    """Eigen-decomposition of a symmetric 3x3 matrix by cyclic Jacobi rotations (into evals, evecs columns)."""
+    A = np.empty((3, 3))
+    A[0, 0], A[0, 1], A[0, 2] = a00, a01, a02
+    A[1, 0], A[1, 1], A[1, 2] = a01, a11, a12
+    A[2, 0], A[2, 1], A[2, 2] = a02, a12, a22
+    for r in range(3):
+        for c in range(3):
+            evecs[r, c] = 1.0 if r == c else 0.0
+    scale = abs(a00) + abs(a11) + abs(a22) + 1e-300
+    for _sweep in range(12):
+        off = abs(A[0, 1]) + abs(A[0, 2]) + abs(A[1, 2])
+        if off <= 1e-14 * scale:
+            break
+        for p in range(2):
+            for q in range(p + 1, 3):
+                if abs(A[p, q]) <= 1e-300:
+                    continue
+                theta = (A[q, q] - A[p, p]) / (2.0 * A[p, q])
+                t = (1.0 if theta >= 0 else -1.0) / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                c = 1.0 / np.sqrt(t * t + 1.0)
+                s = t * c
+                for k in range(3):
+                    akp = A[k, p]
+                    akq = A[k, q]
+                    A[k, p] = c * akp - s * akq
+                    A[k, q] = s * akp + c * akq
+                for k in range(3):
+                    apk = A[p, k]
+                    aqk = A[q, k]
+                    A[p, k] = c * apk - s * aqk
+                    A[q, k] = s * apk + c * aqk
+                for k in range(3):
+                    vkp = evecs[k, p]
+                    vkq = evecs[k, q]
+                    evecs[k, p] = c * vkp - s * vkq
+                    evecs[k, q] = s * vkp + c * vkq
+    for r in range(3):
+        evals[r] = A[r, r]
+
+
+@njit(cache=True)
+def mls_displacement_grid(x, d, origin, hv, shape, support, D, node_box, need):
+    """Interpolate particle displacements onto a coarse grid by linear moving least squares.
 
     Parameters
     ----------
@@ -76,25 +118,18 @@ def mls_displacement_grid(x, d, origin, hv, shape, support, D=None, node_box=Non
     hv : grid spacing
     shape : (3,) int grid shape
     support : kernel support radius H (Wendland C2 weights w(|x_j - x| / H))
+    D : (nx, ny, nz, 3) output, written inside ``node_box`` [i0, i1, j0, j1, k0, k1)
+    need : (nx, ny, nz) bool: nodes to evaluate (others in the box get zero)
 
-    Returns
-    -------
-    D : (nx, ny, nz, 3) displacement at the nodes (written into ``D`` when given; only inside ``node_box``
-        [i0, i1, j0, j1, k0, k1) when given, other nodes are left alone).  The weighted least-squares fit
-        ``d(x_j) ~ d_mean + B (x_j - x_mean)`` over the neighbours of each node reproduces affine fields
-        exactly.  ``B`` uses only the directions in which the neighbours spread (covariance eigenvalue above
-        ``(0.07 H)**2``), so one-sided or nearly coplanar neighbourhoods, at the edge of the particle cloud,
-        extrapolate constantly along the unsampled directions instead of blowing up, and the value is limited
-        to one neighbour range beyond the neighbours' values.  Fewer than four neighbours give the Shepard
-        average; nodes with no particle within ``support`` get zero.
+    Notes
+    -----
+    The weighted least-squares fit ``d(x_j) ~ d_mean + B (x_j - x_mean)`` over the neighbours of each node
+    reproduces affine fields (rigid motions, uniform strains) exactly.  ``B`` uses only the directions in which
+    the neighbours spread (covariance eigenvalue above ``(0.01 H)**2``), so one-sided or nearly coplanar
+    neighbourhoods at the edge of the particle cloud extrapolate constantly along the unsampled directions
+    instead of blowing up, and the value is limited to two neighbour ranges beyond the neighbours' values.
+    Fewer than four neighbours give the Shepard average; nodes with no particle within ``support`` get zero.
     """
-    nx, ny, nz = shape[0], shape[1], shape[2]
-    if D is None:
-        D = np.zeros((nx, ny, nz, 3))
-    b = np.array([0, nx, 0, ny, 0, nz], np.int64)
-    if node_box is not None:
-        for a in range(6):
-            b[a] = node_box[a]
     lo = np.empty(3)
     hi = np.empty(3)
     for a in range(3):
@@ -104,28 +139,34 @@ def mls_displacement_grid(x, d, origin, hv, shape, support, D=None, node_box=Non
     for a in range(3):
         cdims[a] = max(1, int((hi[a] - lo[a]) / support) + 1)
     order, start = _cell_list(x, lo, support, cdims)
-    C = np.empty((3, 3))
-    cb = np.empty((3, 3))
-    tau = 0.005 * support * support
-    for i in range(b[0], b[1]):
+    tau = 1e-4 * support * support
+    b = node_box
+    for i in prange(b[0], b[1]):
+        evals = np.empty(3)
+        evecs = np.empty((3, 3))
         px = origin[0] + i * hv
         for j in range(b[2], b[3]):
             py = origin[1] + j * hv
             for k in range(b[4], b[5]):
                 pz = origin[2] + k * hv
-                for c3 in range(3):
-                    D[i, j, k, c3] = 0.0
+                D[i, j, k, 0] = 0.0
+                D[i, j, k, 1] = 0.0
+                D[i, j, k, 2] = 0.0
+                if not need[i, j, k]:
+                    continue
                 if px < lo[0] or px > hi[0] or py < lo[1] or py > hi[1] or pz < lo[2] or pz > hi[2]:
                     continue
                 ci = int((px - lo[0]) / support)
                 cj = int((py - lo[1]) / support)
                 ck = int((pz - lo[2]) / support)
-                # pass 1: weights, weighted centroid and mean displacement, range of the displacements
-                wsum = 0.0
-                xm = np.zeros(3)
-                dm = np.zeros(3)
-                dmin = np.full(3, np.inf)
-                dmax = np.full(3, -np.inf)
+                # raw weighted moments, positions relative to the node
+                w0 = 0.0
+                m0 = m1 = m2 = 0.0
+                q00 = q01 = q02 = q11 = q12 = q22 = 0.0
+                e0 = e1 = e2 = 0.0
+                c00 = c01 = c02 = c10 = c11 = c12 = c20 = c21 = c22 = 0.0
+                mn0 = mn1 = mn2 = np.inf
+                mx0 = mx1 = mx2 = -np.inf
                 n_nb = 0
                 for ii in range(max(ci - 1, 0), min(ci + 2, cdims[0])):
                     for jj in range(max(cj - 1, 0), min(cj + 2, cdims[1])):
@@ -133,65 +174,145 @@ def mls_displacement_grid(x, d, origin, hv, shape, support, D=None, node_box=Non
                             c = (ii * cdims[1] + jj) * cdims[2] + kk
                             for q in range(start[c], start[c + 1]):
                                 p = order[q]
-                                r = np.sqrt((x[p, 0] - px) ** 2 + (x[p, 1] - py) ** 2 + (x[p, 2] - pz) ** 2)
-                                w = _wendland(r / support)
+                                rx = x[p, 0] - px
+                                ry = x[p, 1] - py
+                                rz = x[p, 2] - pz
+                                w = _wendland(np.sqrt(rx * rx + ry * ry + rz * rz) / support)
                                 if w <= 0.0:
                                     continue
                                 n_nb += 1
-                                wsum += w
-                                for a in range(3):
-                                    xm[a] += w * x[p, a]
-                                    dm[a] += w * d[p, a]
-                                    dmin[a] = min(dmin[a], d[p, a])
-                                    dmax[a] = max(dmax[a], d[p, a])
-                if wsum <= 0.0:
+                                d0, d1, d2 = d[p, 0], d[p, 1], d[p, 2]
+                                w0 += w
+                                m0 += w * rx
+                                m1 += w * ry
+                                m2 += w * rz
+                                q00 += w * rx * rx
+                                q01 += w * rx * ry
+                                q02 += w * rx * rz
+                                q11 += w * ry * ry
+                                q12 += w * ry * rz
+                                q22 += w * rz * rz
+                                e0 += w * d0
+                                e1 += w * d1
+                                e2 += w * d2
+                                c00 += w * rx * d0
+                                c01 += w * rx * d1
+                                c02 += w * rx * d2
+                                c10 += w * ry * d0
+                                c11 += w * ry * d1
+                                c12 += w * ry * d2
+                                c20 += w * rz * d0
+                                c21 += w * rz * d1
+                                c22 += w * rz * d2
+                                mn0 = min(mn0, d0)
+                                mn1 = min(mn1, d1)
+                                mn2 = min(mn2, d2)
+                                mx0 = max(mx0, d0)
+                                mx1 = max(mx1, d1)
+                                mx2 = max(mx2, d2)
+                if w0 <= 0.0:
                     continue
-                xm /= wsum
-                dm /= wsum
+                xm0, xm1, xm2 = m0 / w0, m1 / w0, m2 / w0
+                dm0, dm1, dm2 = e0 / w0, e1 / w0, e2 / w0
                 if n_nb < 4:
-                    for c3 in range(3):
-                        D[i, j, k, c3] = dm[c3]
+                    D[i, j, k, 0] = dm0
+                    D[i, j, k, 1] = dm1
+                    D[i, j, k, 2] = dm2
                     continue
-                # pass 2: weighted covariances of positions, and of positions with displacements
-                C[:, :] = 0.0
-                cb[:, :] = 0.0
-                for ii in range(max(ci - 1, 0), min(ci + 2, cdims[0])):
-                    for jj in range(max(cj - 1, 0), min(cj + 2, cdims[1])):
-                        for kk in range(max(ck - 1, 0), min(ck + 2, cdims[2])):
-                            c = (ii * cdims[1] + jj) * cdims[2] + kk
-                            for q in range(start[c], start[c + 1]):
-                                p = order[q]
-                                r = np.sqrt((x[p, 0] - px) ** 2 + (x[p, 1] - py) ** 2 + (x[p, 2] - pz) ** 2)
-                                w = _wendland(r / support)
-                                if w <= 0.0:
-                                    continue
-                                for u in range(3):
-                                    du = x[p, u] - xm[u]
-                                    for v in range(3):
-                                        C[u, v] += w * du * (x[p, v] - xm[v])
-                                        cb[u, v] += w * du * (d[p, v] - dm[v])
-                C /= wsum
-                cb /= wsum
-                # gradient by the pseudo-inverse of C restricted to well-sampled directions (no bias where
-                # the neighbourhood spans 3D; constant extrapolation along directions it does not span)
-                evals, evecs = np.linalg.eigh(C)
-                off = np.empty(3)
-                off[0] = px - xm[0]
-                off[1] = py - xm[1]
-                off[2] = pz - xm[2]
-                val = dm.copy()
+                # centred covariances
+                _jacobi3(q00 / w0 - xm0 * xm0, q01 / w0 - xm0 * xm1, q02 / w0 - xm0 * xm2,
+                         q11 / w0 - xm1 * xm1, q12 / w0 - xm1 * xm2, q22 / w0 - xm2 * xm2, evals, evecs)
+                b00, b01, b02 = c00 / w0 - xm0 * dm0, c01 / w0 - xm0 * dm1, c02 / w0 - xm0 * dm2
+                b10, b11, b12 = c10 / w0 - xm1 * dm0, c11 / w0 - xm1 * dm1, c12 / w0 - xm1 * dm2
+                b20, b21, b22 = c20 / w0 - xm2 * dm0, c21 / w0 - xm2 * dm1, c22 / w0 - xm2 * dm2
+                o0, o1, o2 = -xm0, -xm1, -xm2          # node minus weighted centroid
+                v0, v1, v2 = dm0, dm1, dm2
                 for e in range(3):
                     if evals[e] <= tau:
                         continue
-                    proj_off = off[0] * evecs[0, e] + off[1] * evecs[1, e] + off[2] * evecs[2, e]
-                    for c3 in range(3):
-                        proj_b = evecs[0, e] * cb[0, c3] + evecs[1, e] * cb[1, c3] + evecs[2, e] * cb[2, c3]
-                        val[c3] += proj_off * proj_b / evals[e]
-                # extrapolate at most one neighbour range beyond the neighbours' values
-                for c3 in range(3):
-                    spread = dmax[c3] - dmin[c3]
-                    D[i, j, k, c3] = min(max(val[c3], dmin[c3] - spread), dmax[c3] + spread)
-    return D
+                    u0, u1, u2 = evecs[0, e], evecs[1, e], evecs[2, e]
+                    po = (o0 * u0 + o1 * u1 + o2 * u2) / evals[e]
+                    v0 += po * (u0 * b00 + u1 * b10 + u2 * b20)
+                    v1 += po * (u0 * b01 + u1 * b11 + u2 * b21)
+                    v2 += po * (u0 * b02 + u1 * b12 + u2 * b22)
+                s0, s1, s2 = mx0 - mn0, mx1 - mn1, mx2 - mn2
+                D[i, j, k, 0] = min(max(v0, mn0 - 2.0 * s0), mx0 + 2.0 * s0)
+                D[i, j, k, 1] = min(max(v1, mn1 - 2.0 * s1), mx1 + 2.0 * s1)
+                D[i, j, k, 2] = min(max(v2, mn2 - 2.0 * s2), mx2 + 2.0 * s2)
+
+
+@njit(cache=True)
+def coarse_need(phi, box, stored, h, vorigin_offset, hv, need, node_box):
+    """Mark the coarse nodes that the departure points of the advected fine nodes can reach.
+
+    A fine node with ``|phi| < stored`` (or next to one) departs from within one voxel, so the coarse cells
+    holding points within ``2 h`` of it are marked (their corner nodes).  ``vorigin_offset`` is the fine grid
+    origin minus the coarse grid origin (zero when they coincide).
+    """
+    nvx, nvy, nvz = need.shape
+    for i in range(node_box[0], node_box[1]):
+        for j in range(node_box[2], node_box[3]):
+            for k in range(node_box[4], node_box[5]):
+                need[i, j, k] = False
+    for i in range(box[0], box[1]):
+        ci0 = max(int(np.floor((vorigin_offset[0] + (i - 2) * h) / hv)), 0)
+        ci1 = min(int(np.floor((vorigin_offset[0] + (i + 2) * h) / hv)) + 1, nvx - 1)
+        for j in range(box[2], box[3]):
+            cj0 = max(int(np.floor((vorigin_offset[1] + (j - 2) * h) / hv)), 0)
+            cj1 = min(int(np.floor((vorigin_offset[1] + (j + 2) * h) / hv)) + 1, nvy - 1)
+            for k in range(box[4], box[5]):
+                if abs(phi[i, j, k]) >= stored:
+                    continue
+                ck0 = max(int(np.floor((vorigin_offset[2] + (k - 2) * h) / hv)), 0)
+                ck1 = min(int(np.floor((vorigin_offset[2] + (k + 2) * h) / hv)) + 1, nvz - 1)
+                for a in range(ci0, ci1 + 1):
+                    for b in range(cj0, cj1 + 1):
+                        for c in range(ck0, ck1 + 1):
+                            need[a, b, c] = True
+
+
+@njit(cache=True)
+def row_ranges(phi, box, stored, margin):
+    """Per (i, j) row of ``box``, the k range [lo, hi) holding nodes within ``margin`` nodes of ``|phi| < stored``.
+
+    Rows with nothing get an empty range.  Used to skip the clamped bulk of the bounding box.
+    """
+    ni, nj = box[1] - box[0], box[3] - box[2]
+    lo = np.full((ni, nj), np.int64(1) << 40)
+    hi = np.full((ni, nj), np.int64(-1))
+    for i in range(box[0], box[1]):
+        for j in range(box[2], box[3]):
+            for k in range(box[4], box[5]):
+                if abs(phi[i, j, k]) < stored:
+                    if k < lo[i - box[0], j - box[2]]:
+                        lo[i - box[0], j - box[2]] = k
+                    hi[i - box[0], j - box[2]] = k
+    # dilate across rows (separable min / max filters) and along k
+    lo2 = lo.copy()
+    hi2 = hi.copy()
+    for i in range(ni):
+        for j in range(nj):
+            for a in range(max(i - margin, 0), min(i + margin + 1, ni)):
+                if lo[a, j] < lo2[i, j]:
+                    lo2[i, j] = lo[a, j]
+                if hi[a, j] > hi2[i, j]:
+                    hi2[i, j] = hi[a, j]
+    lo3 = lo2.copy()
+    hi3 = hi2.copy()
+    for i in range(ni):
+        for j in range(nj):
+            for b in range(max(j - margin, 0), min(j + margin + 1, nj)):
+                if lo2[i, b] < lo3[i, j]:
+                    lo3[i, j] = lo2[i, b]
+                if hi2[i, b] > hi3[i, j]:
+                    hi3[i, j] = hi2[i, b]
+    out = np.zeros((ni, nj, 2), np.int64)
+    for i in range(ni):
+        for j in range(nj):
+            if hi3[i, j] >= 0:
+                out[i, j, 0] = max(lo3[i, j] - margin, box[4])
+                out[i, j, 1] = min(hi3[i, j] + margin + 1, box[5])
+    return out
 
 
 @njit(cache=True)
@@ -281,7 +402,7 @@ def _tricubic(phi, fx, fy, fz):
 
 
 @njit(cache=True)
-def advect(phi, out, origin, h, box, D, vorigin, hv, stored, iterations, skip):
+def advect(phi, out, origin, h, box, D, vorigin, hv, stored, iterations, skip, rows):
     """One semi-Lagrangian step of the level set ``phi`` through the frame map ``y -> y + d(y)``.
 
     Parameters
@@ -294,12 +415,19 @@ def advect(phi, out, origin, h, box, D, vorigin, hv, stored, iterations, skip):
     stored : values are clamped to ``+-stored`` (the stored narrow band)
     iterations : fixed-point iterations for the departure point (error ~ |grad d| ** iterations)
     skip : True when the largest displacement is below one voxel (allows skipping clamped regions)
+    rows : (ni, nj, 2) k range per row of the box to update (see :func:`row_ranges`); nodes outside it keep
+        their clamped value
     """
-    dv = np.empty(3)
     nx, ny, nz = phi.shape
-    for i in range(box[0], box[1]):
+    for i in prange(box[0], box[1]):
+        dv = np.empty(3)
         for j in range(box[2], box[3]):
+            k_lo = rows[i - box[0], j - box[2], 0]
+            k_hi = rows[i - box[0], j - box[2], 1]
             for k in range(box[4], box[5]):
+                if k < k_lo or k >= k_hi:
+                    out[i, j, k] = phi[i, j, k]
+                    continue
                 p = phi[i, j, k]
                 if skip and abs(p) >= stored:
                     # a clamped node whose 3x3x3 neighbourhood is clamped alike stays clamped: the departure
@@ -560,8 +688,9 @@ class LevelSet:
         if box[1] <= box[0]:
             return
         b = box
+        rows = row_ranges(self.phi, box, self.stored, margin)
         advect(self.phi, self._tmp, self.origin, self.h, box, D, vorigin, hv, self.stored, iterations,
-               max_disp < 0.99 * self.h)
+               max_disp < 0.99 * self.h, rows)
         self.phi, self._tmp = self._tmp, self.phi
         # keep both buffers equal outside the box: copy the updated box back
         self._tmp[b[0]:b[1], b[2]:b[3], b[4]:b[5]] = self.phi[b[0]:b[1], b[2]:b[3], b[4]:b[5]]
@@ -593,3 +722,14 @@ def band_box_for_sphere(origin, h, shape, centre, reach):
         out[2 * a] = max(lo, 0)
         out[2 * a + 1] = min(hi, shape[a])
     return out
+
+
+def displacement_grid(x, d, origin, hv, shape, support):
+    """Convenience wrapper of :func:`mls_displacement_grid` evaluating every node of a new grid."""
+    shape = np.asarray(shape, np.int64)
+    D = np.zeros(tuple(shape) + (3,))
+    need = np.ones(tuple(shape), np.bool_)
+    box = np.array([0, shape[0], 0, shape[1], 0, shape[2]], np.int64)
+    mls_displacement_grid(np.ascontiguousarray(x, np.float64), np.ascontiguousarray(d, np.float64),
+                          np.asarray(origin, np.float64), float(hv), shape, float(support), D, box, need)
+    return D

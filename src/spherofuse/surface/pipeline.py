@@ -320,13 +320,17 @@ def _run(reader, method, sel, last, times, labels, n_sph, present, centres, radi
     pvd_surf, pvd_part = [], []
     sph_ids = [s for s in range(n_sph) if present[s]]
     if method == "advect":
-        from .levelset import LevelSet, mls_displacement_grid
+        from .levelset import LevelSet, coarse_need, mls_displacement_grid
         sets = {s: LevelSet(origin, h, shape, band, centres[s], radii[s], reinit_distance) for s in sph_ids}
         hv = max(h, 0.5 * pspacing)
         vshape = np.ceil((np.asarray(shape) - 1) * h / hv).astype(np.int64) + 2
         support = 2.5 * pspacing
         if field == "spheroid":
             Dbuf = {s: np.zeros(tuple(vshape) + (3,)) for s in sph_ids}
+        else:
+            Dglobal = np.zeros(tuple(vshape) + (3,))
+        need = {s: np.zeros(tuple(vshape), np.bool_) for s in sph_ids}
+        zero3 = np.zeros(3)
         frame_iter = range(last + 1)
     else:
         from .particles import particle_radius, reconstruct_particles
@@ -411,22 +415,33 @@ def _run(reader, method, sel, last, times, labels, n_sph, present, centres, radi
                 raise SpherofuseError(f"mesh: frame {f + 1} holds non-finite positions or velocities; "
                                       "no surfaces were written")
             timer.add("read", _time.perf_counter() - t0)
+            t0 = _time.perf_counter()
+            boxes = {}
+            for s in sph_ids:
+                b = sets[s].box
+                nb = np.empty(6, np.int64)
+                for a in range(3):
+                    nb[2 * a] = max(int(np.floor(b[2 * a] * h / hv)) - 2, 0)
+                    nb[2 * a + 1] = min(int(np.ceil(b[2 * a + 1] * h / hv)) + 3, int(vshape[a]))
+                boxes[s] = nb
+                coarse_need(sets[s].phi, b, sets[s].stored, h, zero3, hv, need[s], nb)
             if field == "global":
-                t0 = _time.perf_counter()
-                D = mls_displacement_grid(x, d, origin, hv, vshape, support)
-                max_disp = float(np.sqrt(np.max(np.sum(D * D, axis=3)))) if D.size else 0.0
-                timer.add("velocity", _time.perf_counter() - t0)
+                nb = np.array([min(boxes[s][a] for s in sph_ids) if a % 2 == 0 else max(boxes[s][a] for s in sph_ids)
+                               for a in range(6)], np.int64)
+                allneed = np.logical_or.reduce([need[s] for s in sph_ids])
+                mls_displacement_grid(x, d, origin, hv, vshape, support, Dglobal, nb, allneed)
+                sub = Dglobal[nb[0]:nb[1], nb[2]:nb[3], nb[4]:nb[5]]
+                max_disp = float(np.sqrt(np.max(np.sum(sub * sub, axis=3)))) if sub.size else 0.0
+                D = Dglobal
+            timer.add("velocity", _time.perf_counter() - t0)
             for s in sph_ids:
                 if field == "spheroid":
                     # the spheroid's own particles drive its level set, on the coarse nodes around its band
                     t0 = _time.perf_counter()
-                    b = sets[s].box
-                    nb = np.empty(6, np.int64)
-                    for a in range(3):
-                        nb[2 * a] = max(int(np.floor(b[2 * a] * h / hv)) - 2, 0)
-                        nb[2 * a + 1] = min(int(np.ceil(b[2 * a + 1] * h / hv)) + 3, vshape[a])
+                    nb = boxes[s]
                     mine = labels == s
-                    D = mls_displacement_grid(x[mine], d[mine], origin, hv, vshape, support, Dbuf[s], nb)
+                    mls_displacement_grid(x[mine], d[mine], origin, hv, vshape, support, Dbuf[s], nb, need[s])
+                    D = Dbuf[s]
                     sub = D[nb[0]:nb[1], nb[2]:nb[3], nb[4]:nb[5]]
                     max_disp = float(np.sqrt(np.max(np.sum(sub * sub, axis=3)))) if sub.size else 0.0
                     timer.add("velocity", _time.perf_counter() - t0)
