@@ -220,6 +220,8 @@ def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, 
             x = traj.positions(f)
             dens = traj.field("density", f) if has_density else None
             mesh = run_dir / "surfaces" / f"construct_{f:05d}.ply"
+            if not mesh.exists():
+                mesh = mesh.with_suffix(".obj")
             row = {"frame": f, "time": float(time[f])}
             row.update(analyze_frame(x, labels, radius, opts, spacing, vpp, traj.mass, dens, mesh))
             rows.append(row)
