@@ -27,7 +27,7 @@ def write_trajectory(path, frames_positions, spheroid, radii, centres, times=Non
     times = np.arange(n_frames, dtype=float) * 0.1 if times is None else np.asarray(times, float)
     with TrajectoryWriter(
             path, spheroid=spheroid, mass=np.ones(n), support_radius=np.full(n, 0.7),
-            rest_position=frames_positions[0],
+            rest_position=frames_positions[0] if n_frames else np.zeros((n, 3)),
             spheroids={"centre": np.asarray(centres, float), "radius": np.asarray(radii, float),
                        "material": ["cells"] * n_sph, "model": ["solid"] * n_sph, "first": first, "last": last},
             attrs={"units": units or {"system": "simulation"}, "seed": 0}, dtype=np.float64,

@@ -38,7 +38,8 @@ def ellipsoid_area(a, b, c):
     phi = np.arccos(c / a)
     m = (a * a * (b * b - c * c)) / (b * b * (a * a - c * c))
     s = np.sin(phi)
-    return 2 * np.pi * c * c + 2 * np.pi * a * b / s * (ellipeinc(phi, m) * s * s + ellipkinc(phi, m) * np.cos(phi) ** 2)
+    legendre = ellipeinc(phi, m) * s * s + ellipkinc(phi, m) * np.cos(phi) ** 2
+    return 2 * np.pi * c * c + 2 * np.pi * a * b / s * legendre
 
 
 def test_sphere_volume_area_default_resolution():

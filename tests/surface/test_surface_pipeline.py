@@ -1,0 +1,151 @@
+"""The mesh pipeline and the ``spherofuse mesh`` verb: outputs, metrics, exports, bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from surface_synth import doublet_run, lattice_ball, write_trajectory
+
+from spherofuse.cli import main
+from spherofuse.errors import InputError
+from spherofuse.surface import reconstruct
+from spherofuse.surface.mesh import check_watertight, volume_area
+from spherofuse.surface.writers import read_obj, read_ply, read_vtp
+
+PHYSICAL = {"system": "physical", "length_um": 100.0, "time_h": 2.0, "stress_pa": 50.0}
+
+
+@pytest.fixture(scope="module")
+def meshed_run(tmp_path_factory):
+    run = doublet_run(tmp_path_factory.mktemp("run") / "run", n_frames=6, units=PHYSICAL)
+    result = reconstruct(run, method="advect", spacing=0.1, frames="0:6:5")
+    return run, result
+
+
+def test_layout_and_metrics(meshed_run):
+    run, result = meshed_run
+    surf = run / "surfaces"
+    for f in (0, 5):
+        for stem in ("construct", "spheroid0", "spheroid1"):
+            for ext in ("obj", "ply"):
+                assert (surf / f"{stem}_{f:05d}.{ext}").is_file()
+        assert (surf / f"surfaces_{f:05d}.vtp").is_file()
+        assert (surf / f"particles_{f:05d}.vtp").is_file()
+    assert not (surf / "construct_00001.obj").exists()          # only the selected frames are written
+    assert (surf / "surfaces.pvd").is_file() and (surf / "particles.pvd").is_file()
+    assert not list(run.glob(".surface*"))                      # no temporary leftovers
+    m = pd.read_csv(run / "surface_metrics.csv")
+    head = ["frame", "time", "volume", "area", "n_bodies", "watertight", "volume_0", "area_0", "volume_1",
+            "area_1"]
+    assert list(m.columns[:10]) == head
+    for col in ("volume_um3", "area_um2", "volume_0_um3", "area_1_um2", "time_h"):
+        assert col in m.columns
+    assert list(m["frame"]) == [0, 5]
+    assert m["watertight"].all()
+    # frame 0: two exact spheres of radius 1, 0.1 apart -> two bodies; volume within 1 % (h = R/10 here)
+    assert m.loc[0, "n_bodies"] == 2
+    assert abs(m.loc[0, "volume_0"] / (4 / 3 * np.pi) - 1) < 0.01
+    assert np.isclose(m.loc[0, "volume_um3"], m.loc[0, "volume"] * 100.0 ** 3)
+    assert np.isclose(m.loc[0, "area_0_um2"], m.loc[0, "area_0"] * 100.0 ** 2)
+    # after 5 frames each ball moved 0.1 towards the other: the surfaces touch, one body
+    assert m.loc[1, "n_bodies"] == 1
+    params = json.loads((surf / "parameters.json").read_text())
+    assert params["method"] == "advect" and params["spacing"] == 0.1
+
+
+def test_exports_round_trip(meshed_run):
+    run, _ = meshed_run
+    surf = run / "surfaces"
+    obj = read_obj(surf / "spheroid0_00000.obj")
+    ply = read_ply(surf / "spheroid0_00000.ply")
+    assert obj.faces.shape == ply.faces.shape and np.array_equal(obj.faces, ply.faces)
+    assert np.allclose(obj.vertices, ply.vertices, atol=1e-5)
+    assert check_watertight(obj)
+    m = pd.read_csv(run / "surface_metrics.csv")
+    assert np.isclose(volume_area(obj)[0], m.loc[0, "volume_0"], rtol=1e-5)
+    vtp = read_vtp(surf / "surfaces_00000.vtp")
+    spheroid = vtp["CellData"]["spheroid"]
+    assert set(np.unique(spheroid)) == {0, 1}
+    assert vtp["Polys"]["offsets"][-1] == 3 * len(spheroid)
+    parts = read_vtp(surf / "particles_00005.vtp")
+    assert parts["Points"]["Points"].shape[1] == 3
+    assert set(parts["PointData"]) >= {"spheroid", "velocity", "density"}
+    assert np.all(parts["PointData"]["density"] == 5.0)         # the synthetic field holds the frame index
+    pvd = (surf / "surfaces.pvd").read_text()
+    assert pvd.count("<DataSet") == 4 and 'file="construct_00005.vtp"' in pvd
+
+
+def test_existing_outputs_kept_without_force(meshed_run):
+    run, _ = meshed_run
+    before = (run / "surface_metrics.csv").read_text()
+    with pytest.raises(InputError, match="--force"):
+        reconstruct(run, spacing=0.1, frames="0")
+    assert (run / "surface_metrics.csv").read_text() == before
+
+
+def test_cli_mesh_force_and_formats(meshed_run, capsys):
+    run, _ = meshed_run
+    rc = main(["mesh", str(run), "--spacing", "0.1", "--frames", "0", "--format", "ply", "--force", "-q"])
+    assert rc == 0
+    files = sorted(p.name for p in (run / "surfaces").iterdir())
+    assert "construct_00000.ply" in files and not any(f.endswith(".obj") for f in files)
+    assert len(pd.read_csv(run / "surface_metrics.csv")) == 1
+
+
+def test_cli_bad_input_exit_2(tmp_path, capsys):
+    assert main(["mesh", str(tmp_path / "nowhere"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "error" in err and len(err.strip().splitlines()) == 1
+    run = doublet_run(tmp_path / "r", n_frames=2)
+    assert main(["mesh", str(run), "--format", "stl", "-q"]) == 2
+    assert main(["mesh", str(run), "--frames", "7", "-q"]) == 2
+    assert main(["mesh", str(run), "--band", "1", "-q"]) == 2
+    assert not (run / "surfaces").exists() and not (run / "surface_metrics.csv").exists()
+
+
+def test_memory_estimate_refuses_before_allocating(tmp_path):
+    run = doublet_run(tmp_path / "r", n_frames=2)
+    with pytest.raises(InputError, match="GiB") as info:
+        reconstruct(run, spacing=1e-4)          # ~2e11 nodes: far beyond any memory
+    assert "--spacing" in str(info.value)
+    assert not (run / "surfaces").exists() and not list(run.glob(".surface*"))
+    with pytest.raises(InputError, match="GiB"):
+        reconstruct(run, method="particles", spacing=1e-5)
+
+
+def test_truncated_and_empty_trajectories(tmp_path):
+    run = tmp_path / "empty"
+    run.mkdir()
+    x = lattice_ball()
+    write_trajectory(run / "trajectory.h5", np.zeros((0, len(x), 3)), np.zeros(len(x), int), [1.0], [(0, 0, 0)])
+    with pytest.raises(InputError, match="no frames"):
+        reconstruct(run)
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "trajectory.h5").write_bytes(b"\x89HDF\r\n\x1a\n" + b"\0" * 64)      # a truncated HDF5 file
+    with pytest.raises(InputError, match="trajectory"):
+        reconstruct(bad)
+    assert not (bad / "surfaces").exists()
+
+
+def test_particles_method(tmp_path):
+    run = doublet_run(tmp_path / "p", n_frames=3, gap=0.5)
+    result = reconstruct(run, method="particles", frames="0,2", formats="obj")
+    m = result["metrics"]
+    assert list(m["frame"]) == [0, 2]
+    assert (run / "surfaces" / "spheroid1_00002.obj").is_file()
+    assert m["watertight"].all() and (m["n_bodies"] == 2).all()
+    # splashsurf's surface of a lattice ball of ~100 particles: its volume is the particle volume within 10 %
+    n0 = int(np.sum(np.linalg.norm(lattice_ball(), axis=1) < 2))
+    assert abs(m.loc[0, "volume_0"] / (n0 * 0.35 ** 3) - 1) < 0.1
+
+
+def test_global_field_and_simplify(tmp_path):
+    run = doublet_run(tmp_path / "g", n_frames=3)
+    result = reconstruct(run, spacing=0.1, field="global", simplify_ratio=0.5, frames="2", formats="ply")
+    m = result["metrics"]
+    assert m["watertight"].all()
+    assert abs(m.loc[0, "volume_0"] / (4 / 3 * np.pi) - 1) < 0.02
