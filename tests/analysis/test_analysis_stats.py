@@ -131,3 +131,22 @@ def test_compare_bad_input(tmp_path, capsys, make_run):
     assert "--length-scale" in capsys.readouterr().err
     assert main(["compare", "--in-vitro", str(good), "--in-silico", str(sim), "--out", str(tmp_path / "o"),
                  "--length-scale", "150", "-q"]) == 0
+
+
+def test_compare_types_and_csv_inputs(tmp_path, make_run):
+    runs = _runs(tmp_path, [(20.0,), (22.0,), (40.0,)], make_run)
+    csvs = [str(tmp_path / f"run{k}" / "morphology.csv") for k in range(3)]
+    vitro = tmp_path / "v.csv"
+    t = sy.truth(100.0, 30.0)
+    pd.DataFrame({"fusion_type": ["medium"] * 3, "doublet_length_um": [t["length"]] * 3,
+                  "doublet_width_um": [t["width"], t["width"] + 1, t["width"] - 1],
+                  "contact_length_um": [t["contact"]] * 3}).to_csv(vitro, index=False)
+    out = tmp_path / "o"
+    assert main(["compare", "--in-vitro", str(vitro), "--in-silico", *csvs[:2], runs[2],
+                 "--in-silico-types", "medium", "medium", "Medium", "--out", str(out), "-q"]) == 0
+    table = pd.read_csv(out / "comparison.csv")
+    assert set(table["fusion_type"]) == {"medium"} and (table["n_in_silico"] == 3).all()
+    assert main(["compare", "--in-vitro", str(vitro), "--in-silico", *runs, "--in-silico-types", "low",
+                 "--out", str(out), "--force", "-q"]) == 2
+    assert main(["compare", "--in-vitro", str(vitro), "--in-silico", *runs, "--in-silico-types", "low", "x",
+                 "high", "--out", str(out), "--force", "-q"]) == 2

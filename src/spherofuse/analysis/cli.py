@@ -60,7 +60,10 @@ def register(sub) -> None:
                        description="Group by fusion type and variable; Welch two-sample t-test, Hedges' g and "
                                    "Mann–Whitney U; CSV, Markdown and box plots (PNG, SVG).")
     p.add_argument("--in-vitro", required=True, metavar="CSV", help="measurements (e.g. from `measure`)")
-    p.add_argument("--in-silico", required=True, nargs="+", metavar="RUN_DIR", help="run folders")
+    p.add_argument("--in-silico", required=True, nargs="+", metavar="RUN_DIR",
+                   help="run folders (or morphology CSV files)")
+    p.add_argument("--in-silico-types", nargs="+", default=None, metavar="TYPE",
+                   help="fusion type of each run (none|low|medium|complete), replacing the measured class")
     p.add_argument("--source", default="silhouette", choices=("silhouette", "3d"),
                    help="in-silico measures: silhouette (as a microscope sees it; default) or 3d")
     p.add_argument("--sample", default="last", choices=("last", "all"),
@@ -202,10 +205,10 @@ def cmd_compare(args) -> int:
         raise InputError(f"--length-scale: {args.length_scale}; allowed a positive number of µm")
     vitro = read_in_vitro(args.in_vitro)
     for rd in args.in_silico:
-        if not Path(rd).is_dir():
-            raise InputError(f"--in-silico: {rd} is not a run folder")
+        if not (Path(rd).is_dir() or (Path(rd).is_file() and rd.endswith(".csv"))):
+            raise InputError(f"--in-silico: {rd} is not a run folder or a morphology CSV")
     silico = in_silico_samples(args.in_silico, source=args.source, sample=args.sample,
-                               length_scale=args.length_scale)
+                               length_scale=args.length_scale, types=args.in_silico_types)
     table = compare_tables(vitro, silico, alpha=args.alpha)
     out = prepare_output_dir(args.out or "comparison", args.force)
     with atomic_path(out / "comparison.csv") as tmp:

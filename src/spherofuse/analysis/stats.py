@@ -122,13 +122,22 @@ def read_in_vitro(path: str | os.PathLike, variables=VARIABLES):
 
 
 def in_silico_samples(run_dirs, *, source: str = "silhouette", sample: str = "last",
-                      length_scale: float | None = None, variables=VARIABLES, analyze_options=None):
+                      length_scale: float | None = None, variables=VARIABLES, analyze_options=None,
+                      types: list[str] | None = None):
     """One sample per run (its last frame) or per frame (``sample='all'``), with fusion type and variables.
 
     ``source`` picks the silhouette measures (as a microscope sees the construct; default) or the 3D ones.
-    A run without ``morphology.csv`` is analysed in memory.  Lengths come from the ``_um`` columns (physical
-    units), or from the simulation-unit columns times ``length_scale`` (µm per simulation length).
+    Each entry of ``run_dirs`` is a run folder (its ``morphology.csv``, or analysed in memory when absent)
+    or a morphology CSV file.  Lengths come from the ``_um`` columns (physical units), or from the
+    simulation-unit columns times ``length_scale`` (µm per simulation length).  ``types`` (one per run)
+    replaces the measured fusion class of each run's samples.
     """
+    if types is not None and len(types) != len(run_dirs):
+        raise InputError(f"--in-silico-types: {len(types)} types for {len(run_dirs)} runs; give one per run")
+    if types is not None:
+        bad = [t for t in types if t.strip().lower() not in FUSION_CLASSES]
+        if bad:
+            raise InputError(f"--in-silico-types: {', '.join(bad)}; allowed {', '.join(FUSION_CLASSES)}")
     import pandas as pd
 
     from .morphology import add_physical_columns, analyze_run
@@ -138,9 +147,11 @@ def in_silico_samples(run_dirs, *, source: str = "silhouette", sample: str = "la
     if sample not in ("last", "all"):
         raise InputError(f"--sample: {sample!r}; allowed last, all")
     rows = []
-    for rd in run_dirs:
+    for n_run, rd in enumerate(run_dirs):
         rd = Path(rd)
-        csv = rd / "morphology.csv"
+        csv = rd if rd.is_file() else rd / "morphology.csv"
+        if not rd.exists():
+            raise InputError(f"--in-silico: {rd} does not exist")
         if csv.exists():
             try:
                 mdf = pd.read_csv(csv)
@@ -171,7 +182,8 @@ def in_silico_samples(run_dirs, *, source: str = "silhouette", sample: str = "la
                                      "physical units: pass --length-scale UM_PER_UNIT)"
                                      if col.endswith("_um") else f"--in-silico: {rd.name} lacks '{need}'")
             for _, r in picked.iterrows():
-                row = {"run": str(rd), "frame": r.get("frame", np.nan), "fusion_type": str(r.get(cls_col, ""))}
+                ftype = types[n_run].strip().lower() if types is not None else str(r.get(cls_col, ""))
+                row = {"run": str(rd), "frame": r.get("frame", np.nan), "fusion_type": ftype}
                 for col, _ in variables:
                     row[col] = r[p + pre + col]
                 rows.append(row)
