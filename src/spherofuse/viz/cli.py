@@ -90,8 +90,8 @@ def register(subparsers) -> None:
     p.add_argument(
         "--max-frames",
         type=int,
-        default=500,
-        help="most frames embedded in the 3D animation (evenly picked; default 500)",
+        default=1000,
+        help="most frames embedded in the 3D animation (evenly picked; default 1000)",
     )
     p.add_argument(
         "--max-mesh-mb",

@@ -332,7 +332,7 @@ def spheroid_rows(run: RunData) -> list[list[str]]:
 def build_payload(
     run: RunData,
     *,
-    max_frames: int = 500,
+    max_frames: int = 1000,
     max_mesh_mb: float = 8.0,
     field: str = "spheroid",
     cmap: str = "viridis",
@@ -461,7 +461,7 @@ def write_report(
     out=None,
     *,
     force: bool = False,
-    max_frames: int = 500,
+    max_frames: int = 1000,
     max_mesh_mb: float = 8.0,
     field: str = "spheroid",
     cmap: str = "viridis",

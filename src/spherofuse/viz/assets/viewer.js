@@ -777,7 +777,14 @@
     set(".sf-camera", h.get("camera"));
     set(".sf-particles", h.get("particles"));
     set(".sf-surfaces", h.get("surfaces"));
-    if (h.get("frame") !== null) viewer.setFrame(+h.get("frame"));
+    if (h.get("frame") !== null) {       // a trajectory frame index: the nearest embedded frame
+      const want = +h.get("frame");
+      let best = 0;
+      viewer.frames.forEach(function (fr, k) {
+        if (Math.abs(fr.frame - want) < Math.abs(viewer.frames[best].frame - want)) best = k;
+      });
+      viewer.setFrame(best);
+    }
     if (h.get("play") === "1") viewer.play(true);
   }
 
