@@ -131,7 +131,7 @@ def box_plots(vitro, silico, variables, out: str | os.PathLike, formats=("png", 
                 data.append(v if len(v) else np.array([np.nan]))
                 pos.append(3 * k + j)
                 colors.append(c)
-        bp = ax.boxplot(data, positions=pos, widths=0.8, patch_artist=True, showfliers=True)
+        bp = ax.boxplot(data, positions=pos, widths=0.8, patch_artist=True, showfliers=False)  # points drawn below
         for patch, c in zip(bp["boxes"], colors, strict=True):
             patch.set_facecolor(c)
             patch.set_alpha(0.75)
@@ -144,8 +144,8 @@ def box_plots(vitro, silico, variables, out: str | os.PathLike, formats=("png", 
         ax.set_ylabel("µm")
     handles = [plt.Rectangle((0, 0), 1, 1, color="#4c72b0", alpha=0.75),
                plt.Rectangle((0, 0), 1, 1, color="#dd8452", alpha=0.75)]
-    fig.legend(handles, ["in vitro", "in silico"], loc="upper right")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
+    fig.legend(handles, ["in vitro", "in silico"], loc="lower center", ncol=2, frameon=False)
     written = _save(fig, out, "boxplots", formats)
     plt.close(fig)
     return written

@@ -210,7 +210,7 @@ def compare_tables(vitro, silico, variables=VARIABLES, alpha: float = 0.05):
 def to_markdown(table, alpha: float = 0.05) -> str:
     """Table 5 as Markdown (means ± SD, n, Welch t and p with flag, Hedges' g, Mann–Whitney U and p)."""
     def f(v, nd=4):
-        return "" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.{nd}g}"
+        return "–" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.{nd}g}"
 
     lines = [f"Welch two-sample t-tests, H0: mu_in-vitro = mu_in-silico (alpha = {alpha:g}; ns: not "
              "significant)", "",
