@@ -83,6 +83,14 @@ def test_params_and_edits_keep_the_text():
     assert "young_modulus = 4.0   # kPa-ish" in new and new.replace("4.0", "1.5") == SCENARIO
     with pytest.raises(InputError, match=r"allowed: cells.young_modulus, cells.poisson_ratio"):
         edit_scenario(SCENARIO, [{"material": "cells", "key": "model", "value": 1}])
+    # a parameter the file leaves to its default (named by the resolved scenario) is added under its table
+    added = edit_scenario(
+        SCENARIO,
+        [{"material": "cells", "key": "elastic_limit", "value": 0.05}],
+        defaults=[{"material": "cells", "key": "elastic_limit", "value": 0.02}],
+    )
+    assert "[materials.cells]\nelastic_limit = 0.05\nmodel" in added
+    assert {"material": "cells", "key": "elastic_limit", "value": 0.05} in material_params(added)
     with pytest.raises(InputError, match="finite"):
         edit_scenario(SCENARIO, [{"material": "cells", "key": "poisson_ratio", "value": float("nan")}])
 

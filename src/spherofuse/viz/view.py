@@ -58,8 +58,11 @@ def material_params(text: str) -> list[dict]:
     return out
 
 
-def edit_scenario(text: str, edits: list[dict]) -> str:
+def edit_scenario(text: str, edits: list[dict], defaults: list[dict] | None = None) -> str:
     """Set ``materials.<material>.<key> = value`` for each edit, keeping the rest of the text as it is.
+
+    ``defaults`` (the resolved scenario's :func:`material_params`) names parameters that the file leaves to
+    their defaults: such a key is added as a line under its ``[materials.<material>]`` header.
 
     Raises
     ------
@@ -67,7 +70,8 @@ def edit_scenario(text: str, edits: list[dict]) -> str:
         An unknown material or key, a value that is not a finite number, or a layout this line editor does
         not handle (the message says which).
     """
-    known = {(p["material"], p["key"]): p["value"] for p in material_params(text)}
+    known = {(p["material"], p["key"]): p["value"] for p in (defaults or [])}
+    known.update({(p["material"], p["key"]): p["value"] for p in material_params(text)})
     lines = text.splitlines(keepends=True)
     for e in edits:
         mat, key, value = str(e.get("material")), str(e.get("key")), e.get("value")
@@ -78,25 +82,30 @@ def edit_scenario(text: str, edits: list[dict]) -> str:
             )
         if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
             raise InputError(f"edits: materials.{mat}.{key} = {value!r} is not a finite number")
+        val = (
+            repr(float(value))
+            if isinstance(known[(mat, key)], float) or isinstance(value, float)
+            else str(int(value))
+        )
         header = re.compile(r"^\s*\[\s*materials\s*\.\s*(\"?)" + re.escape(mat) + r"\1\s*\]\s*(#.*)?$")
         keyline = re.compile(r"^(\s*" + re.escape(key) + r"\s*=\s*)([^#\n]*?)(\s*(#.*)?)(\r?\n)?$")
-        inside, done = False, False
+        head_at, done = None, False
         for i, line in enumerate(lines):
             if header.match(line):
-                inside = True
+                head_at = i
                 continue
-            if inside and re.match(r"^\s*\[", line):
+            if head_at is not None and re.match(r"^\s*\[", line):
                 break
-            m = keyline.match(line) if inside else None
+            m = keyline.match(line) if head_at is not None else None
             if m:
-                val = (
-                    repr(float(value))
-                    if isinstance(known[(mat, key)], float) or isinstance(value, float)
-                    else str(int(value))
-                )
                 lines[i] = m.group(1) + val + (m.group(3) or "") + (m.group(5) or "")
                 done = True
                 break
+        if not done and head_at is not None:
+            if not lines[head_at].endswith("\n"):
+                lines[head_at] += "\n"
+            lines.insert(head_at + 1, f"{key} = {val}\n")
+            done = True
         if not done:
             raise InputError(
                 f"edits: materials.{mat}.{key} is not written as `{key} = ...` under "
@@ -271,17 +280,32 @@ class ViewState:
         except InputError:
             return {"tables": []}  # a table half-written by the run: next poll
 
+    def resolved_params(self) -> list[dict]:
+        """Material parameters of the run's resolved ``scenario.toml`` (defaults filled in), if written."""
+        p = self.run_dir / "scenario.toml" if self.run_dir is not None else None
+        if p is None or not p.exists():
+            return []
+        try:
+            return material_params(p.read_text(encoding="utf-8"))
+        except (InputError, OSError):
+            return []
+
     def params(self) -> dict:
         if self.scenario_text is None:
             return {"params": []}
-        return {"params": material_params(self.scenario_text)}
+        given = material_params(self.scenario_text)
+        have = {(p["material"], p["key"]) for p in given}
+        extra = [
+            dict(p, default=True) for p in self.resolved_params() if (p["material"], p["key"]) not in have
+        ]
+        return {"params": given + extra}
 
     def rerun(self, edits: list[dict]) -> dict:
         if self.scenario_text is None:
             raise InputError(
                 "rerun: this viewer shows a run folder; start it with a SCENARIO.toml to run again"
             )
-        text = edit_scenario(self.scenario_text, edits)
+        text = edit_scenario(self.scenario_text, edits, defaults=self.resolved_params())
         self.start_run(text)
         return {
             "state": f"started {self.run_dir.name}",

@@ -743,7 +743,8 @@
       if (!j.params.length) { box.textContent = "no numeric material parameters in the scenario"; return; }
       const form = el("form", { class: "sf-params-form" });
       for (const p of j.params) {
-        const l = el("label", {}, p.material + "." + p.key + " ");
+        const l = el("label", { title: p.default ? "default of the resolved scenario" : "" },
+          p.material + "." + p.key + (p.default ? " (default)" : "") + " ");
         const inp = el("input", { type: "number", step: "any", value: String(p.value), "data-material": p.material, "data-key": p.key });
         l.append(inp);
         form.append(l);
