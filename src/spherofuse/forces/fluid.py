@@ -52,6 +52,9 @@ SPIKY_GRAD_NORM = 3.0 * SPIKY_NORM  # 45 / pi: |grad W_spiky| and lap W_visc pre
 #: Moment matrices with det(A) below this fraction of (tr A / 3)^3 give L = 0 (a particle with too few
 #: non-coplanar neighbours, e.g. one that has detached); its F_e then stays constant.
 MIN_MOMENT_RCOND = 1e-6
+#: Cell size of the per-step neighbour grid, as a fraction of the largest support radius (1/4, 1/3 and 1/2 measured
+#: within 6 % of each other; pruning the scanned columns to the search ball measured slower).
+CELL_FRACTION = 0.5
 
 
 @njit(cache=True)
@@ -80,6 +83,7 @@ def bin_particles(x, h, group, lo, cell, dims):
     order = np.empty(n, np.int64)
     packed = np.empty((n, 4))
     gs = np.empty(n, np.int64)
+    hc = np.zeros(ncell)  # largest support radius in each cell
     for i in range(n):
         c = cid[i]
         q = fill[c]
@@ -90,7 +94,41 @@ def bin_particles(x, h, group, lo, cell, dims):
         packed[q, 3] = h[i]
         gs[q] = group[i]
         fill[c] += 1
-    return cstart, order, packed, gs
+        hc[c] = max(hc[c], h[i])
+    return cstart, order, packed, gs, hc
+
+
+@njit(cache=True)
+def dilate_max(hc, dims, k):
+    """Max filter of half-width ``k`` cells over the grid (separable): hd[c] = max of hc over the
+    (2k+1)^3 block around c.  A neighbour j of i (r < h_ij <= h_max) lies within k = ceil(h_max / cell) cells
+    of i's cell, so h_j <= hd[cell of i] and the search reach (h_i + hd)/2 is safe."""
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    a = hc.copy()
+    b = np.empty_like(hc)
+    for ax in range(nx):  # along z
+        for ay in range(ny):
+            base = (ax * ny + ay) * nz
+            for az in range(nz):
+                m = 0.0
+                for t in range(max(az - k, 0), min(az + k + 1, nz)):
+                    m = max(m, a[base + t])
+                b[base + az] = m
+    for ax in range(nx):  # along y
+        for az in range(nz):
+            for ay in range(ny):
+                m = 0.0
+                for t in range(max(ay - k, 0), min(ay + k + 1, ny)):
+                    m = max(m, b[(ax * ny + t) * nz + az])
+                a[(ax * ny + ay) * nz + az] = m
+    for ay in range(ny):  # along x
+        for az in range(nz):
+            for ax in range(nx):
+                m = 0.0
+                for t in range(max(ax - k, 0), min(ax + k + 1, nx)):
+                    m = max(m, a[(t * ny + ay) * nz + az])
+                b[(ax * ny + ay) * nz + az] = m
+    return b
 
 
 @njit(parallel=True, cache=True)
@@ -128,7 +166,7 @@ def _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart,
     count = 0
     for ax in range(bx0, bx1 + 1):
         for ay in range(by0, by1 + 1):
-            base = (ax * ny + ay) * nz
+            base = (ax * ny + ay) * nz  # cells (ax, ay, bz0..bz1) are consecutive: one contiguous range
             for q in range(cstart[base + bz0], cstart[base + bz1 + 1]):
                 r0 = packed[q, 0] - xi0
                 r1 = packed[q, 1] - xi1
@@ -143,14 +181,15 @@ def _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart,
 
 
 @njit(parallel=True, cache=True)
-def fluid_state(x, v, m, h, group, lo, cell, dims, cstart, order, packed, gs, h_max, nbr, cnt, rho_rest, rho0, k,
+def fluid_state(x, v, m, h, group, lo, cell, dims, cstart, order, packed, gs, hd, nbr, cnt, rho_rest, rho0, k,
                 mu, gamma1, gamma2, alpha, dt, fe, ep, fe_out, ep_out, rho_out, p_out, q_out, det_out, stress_norm,
                 plastic_norm, bad):
     """First pass: neighbour search, density, pressure, trial F_e (with plastic return) and sigma / rho~^2.
 
     The neighbours of i (same group, r < h_ij) are found by scanning the cells of a uniform grid (``cstart``,
     ``order``: particles binned by :func:`bin_particles`, cell size ``cell``) that
-    overlap the ball of radius (h_i + h_max)/2, and written to row i of ``nbr`` (N, cap); ``cnt[i]`` is their
+    overlap the ball of radius (h_i + hd)/2 (``hd``: the largest support radius near i's cell, see
+    :func:`dilate_max`), and written to row i of ``nbr`` (N, cap); ``cnt[i]`` is their
     number (larger than ``cap`` on overflow: the caller retries with a wider table).  ``fe``/``ep`` (N, 9) are
     the committed elastic deformation gradient and plastic strain; the trial values go to
     ``fe_out``/``ep_out`` (committed by the caller once the step is taken).  ``q_out`` (N, 6) receives
@@ -168,8 +207,11 @@ def fluid_state(x, v, m, h, group, lo, cell, dims, cstart, order, packed, gs, h_
         rho = m[i] * poly6(0.0, hi)
         a00 = a01 = a02 = a11 = a12 = a22 = 0.0
         g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
-        c = _scan_cells(s_i, xi0, xi1, xi2, hi, gi, 0.5 * (hi + h_max), lo, cell, nx, ny, nz, cstart, order,
-                        packed, gs, nbr[i])
+        cx = min(max(int((xi0 - lo[0]) / cell), 0), nx - 1)
+        cy = min(max(int((xi1 - lo[1]) / cell), 0), ny - 1)
+        cz = min(max(int((xi2 - lo[2]) / cell), 0), nz - 1)
+        reach = 0.5 * (hi + hd[(cx * ny + cy) * nz + cz])
+        c = _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart, order, packed, gs, nbr[i])
         cnt[i] = c
         for p in range(min(c, cap)):
             j = nbr[i, p]
@@ -470,25 +512,25 @@ class FluidModel:
         """Bin the particles into cells of half the largest support radius (counting sort, O(N))."""
         lo = x.min(axis=0) - 1e-9
         extent = np.maximum(x.max(axis=0) - lo, 1e-12)
-        cell = 0.5 * self.radius
+        cell = CELL_FRACTION * self.radius
         budget = max(8 * len(x), 27)  # sparse layouts: grow the cells, keep memory linear in N
         dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
         while int(np.prod(dims)) > budget:
             cell *= 1.25
             dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
-        cstart, order, packed, gs = bin_particles(x, self.h, self.group, lo, cell, dims)
-        return lo, cell, dims, cstart, order, packed, gs
+        cstart, order, packed, gs, hc = bin_particles(x, self.h, self.group, lo, cell, dims)
+        hd = dilate_max(hc, dims, int(math.ceil(self.radius / cell)))
+        return lo, cell, dims, cstart, order, packed, gs, hd
 
     def compute(self, x_all, v_all, dt, force_all):
         """Rebuild the neighbourhoods, update density/pressure/trial F_e, and add the fluid forces."""
         x = self._local(x_all)
         v = self._local(v_all)
-        lo, cell, dims, cstart, order, packed, gs = self._grid(x)
+        lo, cell, dims, cstart, order, packed, gs, hd = self._grid(x)
         self.builds += 1
         while True:
             self.bad[:] = False
-            fluid_state(x, v, self.m, self.h, self.group, lo, cell, dims, cstart, order, packed, gs, self.radius,
-                        self.nbr,
+            fluid_state(x, v, self.m, self.h, self.group, lo, cell, dims, cstart, order, packed, gs, hd, self.nbr,
                         self.cnt, self.rho_rest, self.rho0, self.k, self.mu, self.gamma1, self.gamma2, self.alpha,
                         dt, self.fe, self.ep, self.fe_trial, self.ep_trial, self.rho, self.p, self.q, self.det,
                         self.stress_norm, self.plastic_norm, self.bad)
