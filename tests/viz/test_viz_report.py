@@ -150,3 +150,14 @@ def test_report_refuses_existing_and_bad_input(report, viz_run, viz_empty_run, t
     assert not (tmp_path / "r.html").exists()
     assert main(["report", str(viz_run), "--out", str(tmp_path / "ok.html"), "--max-frames", "3"]) == 0
     assert "ok.html" in capsys.readouterr().out
+
+
+def test_payload_frames_fit_the_size_budget(viz_run):
+    from spherofuse.viz.report import build_payload
+    from spherofuse.viz.scene import RunData
+
+    with RunData(viz_run) as run:
+        # 176 particles x (3 coordinates + 5 fields) x 2 bytes x 4/3 = 3755 bytes per frame: 5 frames in 20 kB
+        p = build_payload(run, max_particle_mb=0.02, max_mesh_mb=0)
+        assert p["particles"]["frames"] == [0, 3, 6, 8, 11]
+        assert len(build_payload(run, max_mesh_mb=0)["particles"]["frames"]) == 12

@@ -338,14 +338,22 @@ def build_payload(
     cmap: str = "viridis",
     camera: str = "oblique",
     quantised: bool = True,
+    max_particle_mb: float = 64.0,
 ) -> dict:
-    """Everything the page's script needs (see ``assets/viewer.js``)."""
+    """Everything the page's script needs (see ``assets/viewer.js``).
+
+    At most ``max_frames`` frames (evenly picked), fewer if their particle data would pass
+    ``max_particle_mb`` of base64 text (2 bytes per value, 4/3 for base64), so a large run still gives a page a
+    browser opens.
+    """
     check_choice("camera", camera, tuple(CAMERA_PRESETS))
     check_choice("cmap", cmap, COLORMAPS)
     field = run.check_field(field)
     if max_frames < 1:
         raise InputError(f"--max-frames: {max_frames} must be >= 1")
-    idx = _pick(run.n_frames, max_frames)
+    per_frame = len(run.spheroid) * (3 + len(run.field_names) - 1) * (2 if quantised else 4) * 4 / 3
+    fit = max(2, int(max_particle_mb * 1e6 // max(per_frame, 1.0)))
+    idx = _pick(run.n_frames, min(max_frames, fit))
     factor, unit = run.length_unit()
     meshes = mesh_payload(run, idx, max_mesh_mb * 1e6)
     return {
