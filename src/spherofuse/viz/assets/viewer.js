@@ -218,8 +218,17 @@
         }
     }
     if (!isFinite(lo[0])) { lo[0] = lo[1] = lo[2] = -1; hi[0] = hi[1] = hi[2] = 1; }
-    this.centre = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2];
-    this.extent = Math.hypot(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]) / 2 + this.radius;
+    const c = (this.centre = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, (lo[2] + hi[2]) / 2]);
+    // radius of the smallest ball about the centre holding every particle: the view fits it from any side
+    let r2 = 0;
+    for (let k = 0; k < this.frames.length; k += step) {
+      const p = this.frames[k].pos;
+      for (let i = 0; i < p.length; i += 3) {
+        const d = (p[i] - c[0]) ** 2 + (p[i + 1] - c[1]) ** 2 + (p[i + 2] - c[2]) ** 2;
+        if (d > r2 && isFinite(d)) r2 = d;
+      }
+    }
+    this.extent = Math.sqrt(r2) + this.radius || 1;
   };
 
   Viewer.prototype.resize = function () {
