@@ -80,7 +80,7 @@ def test_restart_skips_finished_points(tmp_path):
     df2, s2 = run_sweep(load_study(path), out, in_process=True, quiet=True)
     assert (s2.ran, s2.skipped) == (0, 4)
     assert all((out / d / "point.json").stat().st_mtime_ns == t for d, t in stamps.items())
-    cols = [c for c in df1.columns if c not in ("wall_s", "sim_s")]
+    cols = [c for c in df1.columns if c not in ("wall_s", "sim_s", "sim_cpu_s")]
     assert df2[cols].equals(df1[cols])
     # an extended study (one more level) runs only the new points
     path.write_text(path.read_text().replace("values = [0.5, 2.0]", "values = [0.5, 2.0, 3.0]"))
@@ -119,7 +119,7 @@ def test_failing_point_recorded_and_dask_equals_in_process(tmp_path):
         assert bad.error.str.startswith("SimulationUnstable").all()
         assert bad.final_com_distance_0_1.isna().all()
         assert (df[df["solver.dt"] == 0.01].status == "ok").all()
-    cols = [c for c in serial.columns if c not in ("wall_s", "sim_s")]
+    cols = [c for c in serial.columns if c not in ("wall_s", "sim_s", "sim_cpu_s")]
     pd.testing.assert_frame_equal(local[cols], serial[cols])
     # failed points count as finished on restart, and are run again on request
     _, s = run_sweep(load_study(path), tmp_path / "serial", in_process=True, quiet=True)

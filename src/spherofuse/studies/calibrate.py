@@ -7,7 +7,7 @@ A target file (TOML) has
     (default 40), ``parallel`` (trials in flight; default the number of worker threads), ``sampler`` (``tpe``,
     the default, ``random`` or ``qmc``), ``seed``, ``time_column`` (``time`` or ``time_h``, for times of targets),
     ``delta_chi2`` (default 1, see below), ``morphology`` (run ``spherofuse analyze`` on each trial so targets
-    may name morphology.csv columns).
+    may name morphology.csv columns), ``morphology_args`` (extra options of ``analyze``).
 ``[fixed]``
     As in a study.
 ``[[parameters]]``
@@ -49,7 +49,7 @@ from .table import fmt_time, read_record, run_tables, series_value
 from .worker import POINT_FILE
 
 CAL_KEYS = ("name", "description", "base", "trials", "parallel", "sampler", "seed", "time_column", "delta_chi2",
-            "morphology")
+            "morphology", "morphology_args")
 TARGET_KEYS = ("metric", "times", "values", "final", "file", "sd")
 TOP = ("calibration", "scenario", "fixed", "parameters", "targets")
 SAMPLERS = ("tpe", "random", "qmc")
@@ -79,6 +79,7 @@ class Calibration:
     time_column: str
     delta_chi2: float
     morphology: bool
+    morphology_args: list
     source: Path
     raw: dict
 
@@ -190,11 +191,19 @@ def load_calibration(path, trials: int | None = None) -> Calibration:
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InputError(f"calibration.seed: expected an integer >= 0, got {seed!r}")
     morph = bool(c.get("morphology", False))
+    margs = c.get("morphology_args", [])
+    if not isinstance(margs, list) or not all(isinstance(x, str) for x in margs):
+        raise InputError("calibration.morphology_args: expected a list of strings, e.g. [\"--every\", \"10\"]")
+    if morph:
+        from .spec import morphology_available
+
+        if not morphology_available():
+            raise InputError("calibration.morphology: the analyze verb is not available in this installation")
     if not morph:
         _check_metric_names(base, targets, tc)
     return Calibration(name=str(c.get("name", path.stem)), base=base, params=params, targets=targets, trials=n,
                        parallel=par, sampler=sampler, seed=seed, time_column=tc, delta_chi2=float(d),
-                       morphology=morph, source=path, raw=raw)
+                       morphology=morph, morphology_args=list(margs), source=path, raw=raw)
 
 
 def _check_metric_names(base, targets: list[Target], time_column: str) -> None:
@@ -323,7 +332,7 @@ def run_calibration(target_path, out, *, trials: int | None = None, scheduler: s
                             continue
                         pt = Point(index=trial.number, replicate=0, values=dict(trial.params), scenario=sc,
                                    digest=sc.digest())
-                        spec = point_spec(pt, run_dir, cal.morphology)
+                        spec = point_spec(pt, run_dir, cal.morphology, cal.morphology_args)
                         spec["trial"] = trial.number
                         live[trial.number] = trial
                         executor.submit(spec)

@@ -22,6 +22,11 @@ from ..errors import InputError
 from .worker import POINT_FILE, run_point, warm_up, write_json_atomic
 
 CONNECT_TIMEOUT_S = 3.0
+#: Bounded diagnostics of the local cluster, so that memory stays flat over studies of many thousand points.
+LEAN_DASK_CONFIG = {"distributed.admin.log-length": 1000, "distributed.admin.low-level-log-length": 200,
+                    "distributed.admin.system-monitor.log-length": 120,
+                    "distributed.diagnostics.computations.max-history": 10,
+                    "distributed.diagnostics.erred-tasks.max-history": 10}
 
 
 def parse_address(address: str) -> tuple[str, int]:
@@ -116,8 +121,11 @@ class Executor:
             cores = os.cpu_count() or 1
             n = self.workers or cores
             env = {"NUMBA_NUM_THREADS": str(max(1, cores // n)), "OMP_NUM_THREADS": "1"}
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                        silence_logs=logging.ERROR, env=env)
+            import dask
+
+            with dask.config.set(LEAN_DASK_CONFIG):
+                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                            dashboard_address=None, silence_logs=logging.ERROR, env=env)
             self.client = Client(self.cluster)
         self.client.run(warm_up)
         from distributed import as_completed

@@ -20,7 +20,8 @@ A study file (TOML) has the sections
 ``[outputs]``
     ``final`` (metrics.csv / morphology.csv columns reported at the end of each run; default every metrics.csv
     column), ``series`` and ``times`` (columns sampled at these times, linear interpolation on ``time_column``,
-    default ``time``), ``morphology`` (run ``spherofuse analyze`` on each run and report its columns too).
+    default ``time``), ``morphology`` (run ``spherofuse analyze`` on each run and report its columns too),
+    ``morphology_args`` (extra options of ``analyze``, e.g. ``["--every", "10", "--no-silhouette"]``).
 
 Every point is resolved to a validated :class:`~spherofuse.scenario.Scenario` before anything runs, so a bad
 axis or an invalid combination is an :class:`~spherofuse.errors.InputError` and nothing is started.
@@ -47,7 +48,7 @@ SAMPLINGS = ("factorial", "latin_hypercube", "sobol", "one_at_a_time")
 STUDY_KEYS = ("name", "description", "base", "sampling", "samples", "seed", "replicates")
 AXIS_KEYS = ("parameter", "parameters", "values", "min", "max", "step", "num", "include_max", "scale", "name",
              "labels")
-OUTPUT_KEYS = ("final", "series", "times", "time_column", "morphology")
+OUTPUT_KEYS = ("final", "series", "times", "time_column", "morphology", "morphology_args")
 TOP_SECTIONS = ("study", "scenario", "fixed", "axes", "outputs", "sensitivity", "calibration", "parameters",
                 "targets")
 
@@ -106,6 +107,7 @@ class Outputs:
     times: list[float] = field(default_factory=list)
     time_column: str = "time"
     morphology: bool = False
+    morphology_args: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -347,6 +349,10 @@ def parse_outputs(table: Any) -> Outputs:
     if out.time_column not in ("time", "time_h", "frame"):
         raise InputError(f"outputs.time_column: must be one of 'time', 'time_h', 'frame', got {out.time_column!r}")
     out.morphology = bool(table.get("morphology", False))
+    margs = table.get("morphology_args", [])
+    if not isinstance(margs, list) or not all(isinstance(x, str) for x in margs):
+        raise InputError("outputs.morphology_args: expected a list of strings, e.g. [\"--every\", \"10\"]")
+    out.morphology_args = list(margs)
     if out.morphology and not morphology_available():
         raise InputError("outputs.morphology: the analyze verb (spherofuse.analysis.cli) is not available in this "
                          "installation; set morphology = false")

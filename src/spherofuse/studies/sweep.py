@@ -96,12 +96,13 @@ def prepare_study_dir(out: str | Path, force: bool, study: Study) -> Path:
     return out
 
 
-def point_spec(point: Point, run_dir: Path, morphology: bool) -> dict:
+def point_spec(point: Point, run_dir: Path, morphology: bool, morphology_args: list[str] | None = None) -> dict:
     import json
 
     params = json.loads(json.dumps({k: v for k, v in point.values.items()}, default=str))
     return {"digest": point.digest, "scenario": point.scenario.to_dict(), "run_dir": str(run_dir),
-            "params": params, "index": point.index, "replicate": point.replicate, "morphology": morphology}
+            "params": params, "index": point.index, "replicate": point.replicate, "morphology": morphology,
+            "morphology_args": list(morphology_args or [])}
 
 
 def pending_points(points: list[Point], study_dir: Path, retry_failed: bool = False) -> tuple[list[Point], int]:
@@ -120,8 +121,13 @@ def pending_points(points: list[Point], study_dir: Path, retry_failed: bool = Fa
 
 
 def execute_points(queue: list[Point], skipped: int, n_rows: int, study_dir: Path, executor: Executor, *,
-                   morphology: bool = False, quiet: bool = False, desc: str = "sweep") -> tuple[int, int]:
-    """Run ``queue`` on ``executor`` (a bounded window in flight); return (done, failed)."""
+                   morphology: bool = False, morphology_args: list[str] | None = None, quiet: bool = False,
+                   desc: str = "sweep", on_done=None
+                   ) -> tuple[int, int]:
+    """Run ``queue`` on ``executor`` (a bounded window in flight); return (done, failed).
+
+    ``on_done(spec, record)``, if given, is called after each finished point (e.g. to sample memory).
+    """
     from tqdm import tqdm
 
     done = failed = 0
@@ -133,7 +139,7 @@ def execute_points(queue: list[Point], skipped: int, n_rows: int, study_dir: Pat
     try:
         nxt = 0
         while nxt < len(queue) and executor.in_flight < window:
-            executor.submit(point_spec(queue[nxt], run_dir_of(study_dir, queue[nxt]), morphology))
+            executor.submit(point_spec(queue[nxt], run_dir_of(study_dir, queue[nxt]), morphology, morphology_args))
             nxt += 1
         while executor.in_flight:
             spec, rec = executor.next_done()
@@ -148,8 +154,10 @@ def execute_points(queue: list[Point], skipped: int, n_rows: int, study_dir: Pat
             log.flush()
             bar.update(1)
             bar.set_postfix_str(f"done {done} failed {failed}")
+            if on_done is not None:
+                on_done(spec, rec)
             if nxt < len(queue):
-                executor.submit(point_spec(queue[nxt], run_dir_of(study_dir, queue[nxt]), morphology))
+                executor.submit(point_spec(queue[nxt], run_dir_of(study_dir, queue[nxt]), morphology, morphology_args))
                 nxt += 1
     finally:
         bar.close()
@@ -183,7 +191,8 @@ def run_sweep(study: Study, out: str | Path, *, scheduler: str | None = None, wo
             if not quiet:
                 sys.stderr.write(f"study {study.name}: {len(points)} runs, {len(queue)} to run on {where}\n")
             done, failed = execute_points(queue, skipped, len(points), study_dir, executor,
-                                          morphology=study.outputs.morphology, quiet=quiet,
+                                          morphology=study.outputs.morphology,
+                                          morphology_args=study.outputs.morphology_args, quiet=quiet,
                                           desc=desc or f"sweep {study.name}")
     df = assemble(points, [run_dir_of(study_dir, p) for p in points], study_dir, study.axes, study.outputs)
     pq, csv = write_table(df, study_dir)

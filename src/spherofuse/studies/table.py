@@ -1,6 +1,7 @@
 """The results table of a study, assembled from what is on disk (run folders and their ``point.json``).
 
-One row per (design point, replicate): ``point, replicate, seed, digest, status, error, wall_s, sim_s, run_dir``,
+One row per (design point, replicate): ``point, replicate, seed, digest, status, error, wall_s, sim_s,
+``sim_cpu_s, run_dir``,
 one column per axis (its value, label, or JSON text for vectors), ``frames_done``, ``final_time``, then
 ``final_<column>`` for each end-of-run metric and ``<column>_at_<t>`` for each chosen time-series metric sampled
 at time ``t`` (linear interpolation; NaN past the end of the run).  Columns come from ``metrics.csv`` and, where
@@ -32,7 +33,8 @@ def read_record(run_dir: Path) -> dict | None:
 
 
 def read_columns(path: Path) -> dict[str, np.ndarray] | None:
-    """A numeric CSV table as a dict of float arrays (non-numeric columns dropped); None if absent or empty."""
+    """A CSV table as a dict of arrays (float for numeric columns, object for text such as a fusion class);
+    None if absent or empty."""
     import pandas as pd
 
     try:
@@ -43,6 +45,8 @@ def read_columns(path: Path) -> dict[str, np.ndarray] | None:
     for c in df.columns:
         if pd.api.types.is_numeric_dtype(df[c]) or pd.api.types.is_bool_dtype(df[c]):
             out[c] = df[c].to_numpy(dtype=float)
+        else:
+            out[c] = df[c].to_numpy(dtype=object)
     return out
 
 
@@ -64,6 +68,9 @@ def fmt_time(t: float) -> str:
 def series_value(table: dict, column: str, time_column: str, t: float) -> float:
     if table is None or column not in table or time_column not in table or not len(table[time_column]):
         return math.nan
+    if table[column].dtype == object:  # text (e.g. a fusion class): the value of the last frame at or before t
+        k = int(np.searchsorted(table[time_column], t + 1e-12, side="right")) - 1
+        return table[column][k] if 0 <= k < len(table[column]) and t <= table[time_column][-1] + 1e-9 else None
     tt = table[time_column]
     if t < tt[0] - 1e-12 or t > tt[-1] + 1e-9 * max(1.0, abs(tt[-1])):
         return math.nan
@@ -77,6 +84,7 @@ def point_row(point: Point, run_dir: Path, study_dir: Path, axes: list[Axis], ou
     status = rec.get("status", "pending")
     row = {"point": point.index, "replicate": point.replicate, "seed": point.seed, "digest": point.digest,
            "status": status, "error": rec.get("error"), "wall_s": rec.get("wall_s"), "sim_s": rec.get("sim_s"),
+           "sim_cpu_s": rec.get("sim_cpu_s"),
            "run_dir": str(run_dir.relative_to(study_dir)) if run_dir.is_relative_to(study_dir) else str(run_dir)}
     for a in axes:
         if a.name in point.values:
@@ -96,9 +104,12 @@ def point_row(point: Point, run_dir: Path, study_dir: Path, axes: list[Axis], ou
                 missing.add(col)
             row[f"final_{col}"] = math.nan
         else:
-            row[f"final_{col}"] = float(src[col][-1]) if ok else math.nan
+            v = src[col][-1]
+            row[f"final_{col}"] = (v if isinstance(v, str) else float(v)) if ok else math.nan
     for col in outputs.series:
         src = metrics if metrics is not None and col in metrics else morph
+        if ok and missing is not None and (src is None or col not in src):
+            missing.add(col)
         for t in outputs.times:
             row[f"{col}_at_{fmt_time(t)}"] = series_value(src, col, outputs.time_column, t) if ok else math.nan
     if "morphology_error" in rec and rec["morphology_error"]:
@@ -123,8 +134,9 @@ def assemble(points: list[Point], run_dirs: list[Path], study_dir: Path, axes: l
     rows = [point_row(p, d, study_dir, axes, outputs, missing) for p, d in zip(points, run_dirs, strict=True)]
     df = pd.DataFrame(rows)
     # the union of columns over runs: order as first seen, metrics absent from a run are NaN
-    if warn and missing and outputs.final is not None:
-        sys.stderr.write(f"warning: outputs.final columns not found in some runs: {', '.join(sorted(missing))}\n")
+    if warn and missing:
+        sys.stderr.write(f"warning: output columns not found in some runs (their entries are empty): "
+                         f"{', '.join(sorted(missing))}\n")
     return df
 
 

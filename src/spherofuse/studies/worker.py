@@ -32,7 +32,8 @@ def run_point(spec: dict) -> dict:
     ----------
     spec : dict
         ``digest``, ``scenario`` (the resolved scenario dict), ``run_dir``, ``params`` (the point's axis values,
-        JSON-able), ``index``, ``replicate``, ``morphology`` (run ``spherofuse analyze`` on the run folder).
+        JSON-able), ``index``, ``replicate``, ``morphology`` (run ``spherofuse analyze`` on the run folder, with
+        the options ``morphology_args``).
 
     Returns
     -------
@@ -49,31 +50,32 @@ def run_point(spec: dict) -> dict:
     record = {"digest": spec["digest"], "index": spec.get("index"), "replicate": spec.get("replicate"),
               "params": spec.get("params", {}), "host": socket.gethostname(), "pid": os.getpid(),
               "started": time.time(), "status": "ok", "error": None}
-    sim_s = None
-    t_sim = t0
+    sim_s = sim_cpu = None
+    t_sim, c_sim = t0, time.process_time()
     try:
         sc = Scenario.from_dict(spec["scenario"])
         if sc.digest() != spec["digest"]:
             raise RuntimeError(f"scenario digest {sc.digest()} differs from the study's {spec['digest']} "
                                "(different spherofuse versions on the workers?)")
-        t_sim = time.perf_counter()
+        t_sim, c_sim = time.perf_counter(), time.process_time()
         run_scenario(sc, run_dir, force=True, progress=False)
-        sim_s = time.perf_counter() - t_sim
+        sim_s, sim_cpu = time.perf_counter() - t_sim, time.process_time() - c_sim
         if spec.get("morphology"):
-            record["morphology_error"] = _analyze(run_dir)
+            record["morphology_error"] = _analyze(run_dir, spec.get("morphology_args") or [])
     except SimulationUnstable as exc:
-        sim_s = time.perf_counter() - t_sim
+        sim_s, sim_cpu = time.perf_counter() - t_sim, time.process_time() - c_sim
         record.update(status="failed", error=f"SimulationUnstable: {exc}".replace(str(run_dir), "its run folder"))
     except Exception as exc:  # noqa: BLE001 - every failure of a point is recorded, the study goes on
         record.update(status="failed", error=f"{type(exc).__name__}: {exc}")
     record["wall_s"] = time.perf_counter() - t0
     record["sim_s"] = sim_s
+    record["sim_cpu_s"] = sim_cpu  # CPU seconds of this process: the run's cost whatever else loads the machine
     run_dir.mkdir(parents=True, exist_ok=True)
     write_json_atomic(run_dir / POINT_FILE, record)
     return record
 
 
-def _analyze(run_dir: Path) -> str | None:
+def _analyze(run_dir: Path, extra: list[str]) -> str | None:
     """Run ``spherofuse analyze RUN_DIR`` (writes morphology.csv); return an error message or None."""
     import contextlib
     import io
@@ -83,7 +85,7 @@ def _analyze(run_dir: Path) -> str | None:
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
         try:
-            status = main(["analyze", str(run_dir), "-q"])
+            status = main(["analyze", str(run_dir), "-q", *extra])
         except SystemExit as exc:  # argparse usage errors
             status = exc.code
     if status != 0:

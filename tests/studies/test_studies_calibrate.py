@@ -1,0 +1,135 @@
+"""Calibration recovers a known parameter from a synthetic target made by the simulator; sensitivity ranks."""
+
+import json
+import textwrap
+
+import pandas as pd
+import pytest
+
+from spherofuse.cli import main
+from spherofuse.errors import InputError
+from spherofuse.scenario import Scenario
+from spherofuse.simulation import run_scenario
+from spherofuse.studies.calibrate import load_calibration, run_calibration
+from spherofuse.studies.sensitivity import run_sensitivity
+
+TRUE_PULL = 0.05
+TIMES = [0.5, 1.0, 2.0]
+
+
+@pytest.fixture(scope="module")
+def synthetic_target(tmp_path_factory):
+    """com distance at three times of a tiny doublet with pull strength 0.05 (20 frames of 10 steps)."""
+    tmp = tmp_path_factory.mktemp("truth")
+    sc = Scenario.default().with_overrides({"spheroids.0.particles": 20, "spheroids.1.particles": 20,
+                                            "solver.frames": 20, "interactions.pull.strength": TRUE_PULL})
+    m = pd.read_csv(run_scenario(sc, tmp / "truth") / "metrics.csv").set_index("time")
+    return [float(m.com_distance_0_1.loc[t]) for t in TIMES], float(m.com_distance_0_1.iloc[-1])
+
+
+def target_file(tmp_path, values, final, trials=16):
+    p = tmp_path / "target.toml"
+    p.write_text(textwrap.dedent(f"""
+    [calibration]
+    name = "pull"
+    trials = {trials}
+    seed = 3
+
+    [fixed]
+    "spheroids.*.particles" = 20
+    "solver.frames" = 20
+
+    [[parameters]]
+    parameter = "interactions.pull.strength"
+    min = 0.01
+    max = 0.1
+
+    [[targets]]            # measurements at given times
+    metric = "com_distance_0_1"
+    times = {TIMES}
+    values = {values}
+    sd = 0.002
+
+    [[targets]]            # and a final shape
+    metric = "com_distance_0_1"
+    final = {final}
+    sd = 0.002
+    """), encoding="utf-8")
+    return p
+
+
+def test_calibration_recovers_pull_strength(tmp_path, synthetic_target, capsys):
+    values, final = synthetic_target
+    path = target_file(tmp_path, values, final)
+    report = run_calibration(path, tmp_path / "cal", in_process=True, quiet=True)
+    best = report["best_parameters"]["interactions.pull.strength"]
+    # 16 TPE trials over a tenfold range: the best trial within 5 % of the truth, and the quadratic fit of
+    # chi^2 over the best trials within 2 % (the target is noise-free, so the fit's centre is near exact)
+    assert best == pytest.approx(TRUE_PULL, rel=0.05)
+    c = report["constraints"]["interactions.pull.strength"]
+    assert c["quadratic"]["centre"] == pytest.approx(TRUE_PULL, rel=0.02)
+    assert c["verdict"] == "well constrained" and c["quadratic"]["sd"] < 0.005
+    assert report["complete"] == 16
+    for name in ("calibration.json", "best_scenario.toml", "trials.csv", "trials.parquet", "fit.png"):
+        assert (tmp_path / "cal" / name).stat().st_size > 0
+    assert Scenario.from_toml(tmp_path / "cal" / "best_scenario.toml").get("interactions.pull.strength") == best
+    # a restart restores the finished trials and runs only the extra ones
+    report2 = run_calibration(path, tmp_path / "cal", trials=18, in_process=True, quiet=True)
+    assert report2["complete"] == 18
+    log = (tmp_path / "cal" / "study.log").read_text()
+    assert log.count(" chi2 ") == 18
+    assert json.loads((tmp_path / "cal" / "calibration.json").read_text())["trials"] == 18
+
+
+def test_calibration_bad_input(tmp_path, synthetic_target, capsys):
+    values, final = synthetic_target
+    p = target_file(tmp_path, values, final)
+    p.write_text(p.read_text().replace('metric = "com_distance_0_1"\ntimes', 'metric = "lenght"\ntimes'))
+    with pytest.raises(InputError, match="targets.0.metric: lenght: not a metrics.csv column"):
+        load_calibration(p)
+    p.write_text(p.read_text().replace("max = 0.1", "max = 0.001"))
+    assert main(["calibrate", str(p), "--out", str(tmp_path / "o"), "--in-process"]) == 2
+    assert "empty range" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_sensitivity_ranks_pull_above_stiffness(tmp_path):
+    p = tmp_path / "sens.toml"
+    p.write_text(textwrap.dedent("""
+    [study]
+    name = "sens"
+
+    [fixed]
+    "spheroids.*.particles" = 20
+    "solver.frames" = 5
+
+    [[axes]]
+    parameter = "materials.cells.youngs_modulus"
+    name = "E"
+    min = 0.5
+    max = 3.5
+
+    [[axes]]
+    parameter = "interactions.pull.strength"
+    name = "G"
+    min = 0.01
+    max = 0.1
+
+    [sensitivity]
+    method = "morris"
+    samples = 4
+    outputs = ["final_com_distance_0_1"]
+    """), encoding="utf-8")
+    table = run_sensitivity(p, tmp_path / "morris", in_process=True, quiet=True)
+    row = table.set_index("parameter")
+    # over 0.5 time units the approach is driven by the pull; the stiffness barely moves the centres
+    assert row.loc["G", "mu_star"] > 100 * row.loc["E", "mu_star"]
+    assert row.loc["G", "mu"] < 0  # more pull, smaller final distance
+    assert (tmp_path / "morris" / "sensitivity.png").stat().st_size > 1000
+    table = run_sensitivity(p, tmp_path / "sobol", method="sobol", samples=4, in_process=True, quiet=True)
+    row = table.set_index("parameter")
+    # N = 4 base samples leave the estimators' error at a few tenths (SALib's ST_conf): test the ranking and
+    # that the stiffness' index is nil, not the exact value 1 of the pull's total index
+    assert row.loc["G", "ST"] > 0.3 and row.loc["E", "ST"] < 0.01
+    res = pd.read_csv(tmp_path / "sobol" / "results.csv")
+    assert len(res) == 4 * (2 + 2)  # Saltelli: N (d + 2) runs without second-order indices
