@@ -54,6 +54,8 @@ def test_silhouette_measures_match_truncated_spheres(clouds, theta):
     assert _rel(m["length"], t["length"]) < TOL
     assert _rel(m["width"], t["width"]) < TOL
     assert _rel(m["contact"], t["contact"]) < TOL
+    # body of revolution from the outline: measured within 0.1 %; tolerance 1 %
+    assert _rel(m["volume"], t["volume"]) < 0.01 and _rel(m["area"], t["area"]) < 0.01
 
 
 def test_measures_do_not_depend_on_orientation_or_position():

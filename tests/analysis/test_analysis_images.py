@@ -28,6 +28,9 @@ def test_synthetic_microscope_images(kind, theta, bits, seed):
     assert abs(m.length / (0.5 * truth["length"]) - 1) < TOL
     assert abs(m.width / (0.5 * truth["width"]) - 1) < TOL
     assert abs(m.contact / (0.5 * truth["contact"]) - 1) < TOL
+    exact = sy.truth(0.5 * 90.0, theta)          # body of revolution: measured within 0.8 %
+    assert abs(m.volume_of_revolution / exact["volume"] - 1) < TOL
+    assert abs(m.area_of_revolution / exact["area"] - 1) < TOL
 
 
 def test_no_doublet_cases():

@@ -28,6 +28,10 @@ def test_analyze_doublet_run(doublet_run, capsys):
     assert (df["volume_source"] == "particles").all() and (df["volume"] > 0).all()
     assert df["mean_density"].tolist() == pytest.approx([1.0, 1.1, 1.2])
     assert np.allclose(df["volume_um3"], df["volume"] * 150.0 ** 3, rtol=1e-5)
+    assert np.allclose(df["silhouette_volume_um3"], df["silhouette_volume"] * 150.0 ** 3, rtol=1e-5)
+    assert np.allclose(df["silhouette_area_um2"], df["silhouette_area"] * 150.0 ** 2, rtol=1e-5)
+    for k, th in enumerate(thetas):
+        assert df["silhouette_volume"][k] == pytest.approx(sy.truth(1.0, th)["volume"], rel=0.02)
     # kept unless --force
     assert main(["analyze", str(run), "-q"]) == 2
     assert "--force" in capsys.readouterr().err

@@ -116,7 +116,8 @@ def cmd_analyze(args) -> int:
 
 # ----------------------------------------------------------------------------------------------- measure
 MEASURE_COLUMNS = ("file", "status", "doublet_length_um", "doublet_width_um", "contact_length_um", "sin2_theta",
-                   "fusion_angle_deg", "aspect_ratio", "projected_area_um2", "fusion_class", "polarity",
+                   "fusion_angle_deg", "aspect_ratio", "projected_area_um2", "volume_um3", "surface_area_um2",
+                   "fusion_class", "polarity",
                    "edge_blur_px", "overlay")
 
 
@@ -165,7 +166,8 @@ def cmd_measure(args) -> int:
         row.update({"status": "ok", "doublet_length_um": m.length, "doublet_width_um": m.width,
                     "contact_length_um": m.contact, "sin2_theta": m.sin2_theta,
                     "fusion_angle_deg": m.fusion_angle_deg, "aspect_ratio": m.aspect_ratio,
-                    "projected_area_um2": m.projected_area, "fusion_class": m.fusion_class,
+                    "projected_area_um2": m.projected_area, "volume_um3": m.volume_of_revolution,
+                    "surface_area_um2": m.area_of_revolution, "fusion_class": m.fusion_class,
                     "polarity": res.diagnostics.get("polarity"),
                     "edge_blur_px": res.diagnostics.get("edge_blur_px")})
         if not args.no_overlays:

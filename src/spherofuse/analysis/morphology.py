@@ -99,7 +99,8 @@ def silhouette_measures(points: np.ndarray, radius: float, view, pixels: int, th
         return {}
     return {"length": m.length, "width": m.width, "contact": m.contact, "sin2_theta": m.sin2_theta,
             "fusion_angle_deg": m.fusion_angle_deg, "aspect_ratio": m.aspect_ratio,
-            "fusion_class": m.fusion_class, "projected_area": m.projected_area}
+            "fusion_class": m.fusion_class, "projected_area": m.projected_area,
+            "volume": m.volume_of_revolution, "area": m.area_of_revolution}
 
 
 def _doublet_row(prefix: str, m3: dict, m2: dict | None) -> dict:
@@ -109,7 +110,8 @@ def _doublet_row(prefix: str, m3: dict, m2: dict | None) -> dict:
     if m2 is not None:
         for key, col in DOUBLET_COLUMNS:
             row[prefix + "silhouette_" + col] = m2.get(key, np.nan if key != "fusion_class" else "")
-        row[prefix + "silhouette_projected_area"] = m2.get("projected_area", np.nan)
+        for key in ("projected_area", "volume", "area"):
+            row[prefix + "silhouette_" + key] = m2.get(key, np.nan)
     return row
 
 
@@ -173,9 +175,9 @@ def add_physical_columns(df, units: dict):
         base = col.split("pair_")[-1] if col.startswith("pair_") else col
         if any(base.endswith(n) for n in LENGTH_COLUMNS) or col.startswith("extent_"):
             extra[col + "_um"] = df[col] * L
-        elif col.endswith("projected_area") or col == "area":
+        elif col.endswith("area"):
             extra[col + "_um2"] = df[col] * L ** 2
-        elif col == "volume":
+        elif col.endswith("volume"):
             extra[col + "_um3"] = df[col] * L ** 3
     import pandas as pd
     return pd.concat([df, pd.DataFrame(extra, index=df.index)], axis=1)

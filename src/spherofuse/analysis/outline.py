@@ -25,6 +25,9 @@ from .profile import DEFAULT_THRESHOLDS, derived_measures, find_neck
 class OutlineMeasures:
     """Measures of one outline, in the units of the polygon coordinates times ``pixel_size``.
 
+    ``volume_of_revolution`` and ``area_of_revolution`` treat the doublet as a body of revolution about its
+    axis with radius ``w(s) / 2`` (the usual assumption for a doublet seen from the side).
+
     ``geometry`` holds pixel-space items for drawing: centroid, axis, normal, s range, neck position,
     the position of the largest chord.
     """
@@ -38,6 +41,8 @@ class OutlineMeasures:
     projected_area: float
     fusion_class: str
     has_waist: bool
+    volume_of_revolution: float = float("nan")
+    area_of_revolution: float = float("nan")
     geometry: dict = field(default_factory=dict)
 
     def as_dict(self, suffix: str = "") -> dict:
@@ -189,8 +194,16 @@ def measure_outline(polys_xy: list[np.ndarray], pixel_size: float = 1.0, *, thre
     geometry = {"centroid": c, "axis": u, "normal": v, "s_range": (s_lo, s_hi), "t_range": (t_lo, t_hi),
                 "neck_s": neck.s if neck.has_waist else s_w, "width_s": s_w, "profile": prof,
                 "neck_corrected": neck_corrected}
+    # solid and surface of revolution of the half-chord about the axis (the doublet as a body of revolution)
+    sr = np.linspace(s_lo, s_hi, max(800, int(4 * length)))
+    r = prof(sr) / 2.0
+    r[0] = r[-1] = 0.0
+    vol_rev = float(np.sum(np.pi * 0.5 * (r[1:] ** 2 + r[:-1] ** 2) * np.diff(sr)))
+    area_rev = float(np.sum(np.pi * (r[1:] + r[:-1]) * np.hypot(np.diff(sr), np.diff(r))))
     d = derived_measures(length, width, contact, thresholds)
-    return OutlineMeasures(length=length * pixel_size, width=width * pixel_size, contact=contact * pixel_size,
+    return OutlineMeasures(volume_of_revolution=vol_rev * pixel_size ** 3,
+                           area_of_revolution=area_rev * pixel_size ** 2,
+                           length=length * pixel_size, width=width * pixel_size, contact=contact * pixel_size,
                            sin2_theta=d["sin2_theta"], fusion_angle_deg=d["fusion_angle_deg"],
                            aspect_ratio=d["aspect_ratio"], projected_area=area * pixel_size ** 2,
                            fusion_class=d["fusion_class"], has_waist=neck.has_waist, geometry=geometry)
