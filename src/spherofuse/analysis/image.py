@@ -386,7 +386,6 @@ def draw_overlay(result: ImageResult, path: str | os.PathLike, title: str = "", 
     p0, p1 = c0 + s_lo * u, c0 + s_hi * u
     ps = result.pixel_size
     ax.plot([p0[0], p1[0]], [p0[1], p1[1]], color="#ffb000", lw=1.8, label=f"length {m.length:.4g} {unit}")
-    tmin, tmax = prof.bounds(np.array([geo["width_s"]]))
     t_lo, t_hi = geo["t_range"]
     seg(geo["width_s"], t_lo, t_hi, "#ff3df5", f"width {m.width:.4g} {unit}")
     tmin, tmax = prof.bounds(np.array([geo["neck_s"]]))

@@ -45,14 +45,6 @@ class OutlineMeasures:
     area_of_revolution: float = float("nan")
     geometry: dict = field(default_factory=dict)
 
-    def as_dict(self, suffix: str = "") -> dict:
-        names = ("length", "width", "contact", "sin2_theta", "fusion_angle_deg", "aspect_ratio",
-                 "projected_area", "fusion_class")
-        out = {}
-        for n in names:
-            out[n] = getattr(self, n)
-        return out
-
 
 def polygon_moments(polys: list[np.ndarray]) -> tuple[float, np.ndarray, np.ndarray]:
     """Area, centroid (2,) and central second-moment matrix (2, 2) of the union of closed polygons (x, y).
