@@ -29,6 +29,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+#: guard layers (voxels) stored beyond the active band: the tricubic stencil of a node next to the interface
+#: reads nodes up to about 3.5 voxels away, so the active band (>= 2) plus two guard layers covers it
+GUARD = 2
+
 # ----------------------------------------------------------------------------------------------------------
 # Particle displacements -> coarse displacement grid (moving least squares, linear basis)
 # ----------------------------------------------------------------------------------------------------------
@@ -658,11 +662,11 @@ class LevelSet:
     origin : (3,) position of node (0, 0, 0)
     h : grid spacing
     shape : (3,) grid shape
-    band : half-width of the active narrow band in voxels (OpenVDB's ``halfWidth``; at least 2).  Three guard
+    band : half-width of the active narrow band in voxels (OpenVDB's ``halfWidth``; at least 2).  ``GUARD``
         layers beyond it hold the values the tricubic stencils read.
     centre, radius : the exact sphere the level set starts from (paper §2.4)
     reinit_distance : re-initialise once the surface has travelled this many voxels since the last time
-        (the guard layers tolerate three; one keeps the active band exact)
+        (one keeps the active band exact: the guard layers degrade from outside by the distance travelled)
     """
 
     def __init__(self, origin, h, shape, band, centre, radius, reinit_distance=1.0):
@@ -670,7 +674,7 @@ class LevelSet:
         self.h = float(h)
         self.shape = tuple(int(n) for n in shape)
         self.band = float(band) * self.h              # active band
-        self.stored = (float(band) + 3.0) * self.h    # stored band: active band plus the guard layers
+        self.stored = (float(band) + GUARD) * self.h  # stored band: active band plus the guard layers
         self.reinit_distance = float(reinit_distance) * self.h
         self.travel = 0.0
         self.n_reinit = 0

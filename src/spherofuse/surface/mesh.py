@@ -56,44 +56,80 @@ def volume_area(mesh: Mesh) -> tuple[float, float]:
     return volume, area
 
 
+@njit(cache=True)
+def _edges_closed_oriented(faces, nv):
+    """Every undirected edge in exactly two faces, traversed once each way; no face repeats a vertex."""
+    nf = faces.shape[0]
+    keys = np.empty(3 * nf, np.int64)
+    for f in range(nf):
+        for c in range(3):
+            a = faces[f, c]
+            b = faces[f, (c + 1) % 3]
+            if a == b:
+                return False
+            if a < b:
+                keys[3 * f + c] = (a * nv + b) * 2
+            else:
+                keys[3 * f + c] = (b * nv + a) * 2 + 1
+    keys.sort()
+    n = keys.shape[0]
+    if n % 2:
+        return False
+    for i in range(0, n, 2):
+        # each undirected edge must appear as the pair (forward, backward) and nothing else
+        if keys[i] % 2 != 0 or keys[i + 1] != keys[i] + 1:
+            return False
+        if i + 2 < n and keys[i + 2] // 2 == keys[i] // 2:
+            return False
+    return True
+
+
 def check_watertight(mesh: Mesh) -> bool:
     """True when the mesh is closed, edge-manifold and consistently oriented with outward normals.
 
     Every undirected edge must belong to exactly two faces, which traverse it in opposite directions, no face
     may repeat a vertex, and the enclosed volume must be positive.
     """
-    f = mesh.faces
+    f = np.ascontiguousarray(mesh.faces, dtype=np.int64)
     if len(f) == 0:
         return False
-    if np.any((f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])):
-        return False
-    nv = np.int64(mesh.vertices.shape[0])
-    tail = f.reshape(-1)
-    head = f[:, [1, 2, 0]].reshape(-1)
-    directed = tail * nv + head
-    if np.unique(directed).size != directed.size:
-        return False                                   # an edge traversed twice the same way
-    undirected = np.minimum(tail, head) * nv + np.maximum(tail, head)
-    _, counts = np.unique(undirected, return_counts=True)
-    if not np.all(counts == 2):
+    if not _edges_closed_oriented(f, np.int64(mesh.vertices.shape[0])):
         return False
     return volume_area(mesh)[0] > 0.0
 
 
+@njit(cache=True)
+def _count_components(faces, nv):
+    parent = np.arange(nv)
+
+    def find(x):
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    for f in range(faces.shape[0]):
+        r0 = find(faces[f, 0])
+        for c in range(1, 3):
+            r = find(faces[f, c])
+            if r != r0:
+                parent[r] = r0
+    used = np.zeros(nv, np.bool_)
+    for f in range(faces.shape[0]):
+        for c in range(3):
+            used[faces[f, c]] = True
+    count = 0
+    for v in range(nv):
+        if used[v] and find(v) == v:
+            count += 1
+    return count
+
+
 def connected_bodies(mesh: Mesh) -> int:
-    """Number of connected components of the mesh (faces sharing vertices)."""
+    """Number of connected components of the mesh (faces sharing vertices), by union-find."""
     if mesh.n_faces == 0:
         return 0
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    f = mesh.faces
-    nv = mesh.vertices.shape[0]
-    rows = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
-    cols = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
-    graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(nv, nv))
-    _n, labels = connected_components(graph, directed=False)
-    return int(np.unique(labels[np.unique(f)]).size)
+    return int(_count_components(np.ascontiguousarray(mesh.faces, dtype=np.int64), mesh.vertices.shape[0]))
 
 
 def merge(meshes: list[Mesh]) -> tuple[Mesh, np.ndarray]:

@@ -225,7 +225,8 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
 
         if method == "advect":
             h = float(spacing) if spacing is not None else r_min / DEFAULT_CELLS_PER_RADIUS
-            stored = (band + 3) * h
+            from .levelset import GUARD
+            stored = (band + GUARD) * h
             # bounds of every frame the level sets visit (reading positions frame by frame)
             lo = np.min(centres[present] - radii[present, None], axis=0)
             hi = np.max(centres[present] + radii[present, None], axis=0)
@@ -322,7 +323,7 @@ def _run(reader, method, sel, last, times, labels, n_sph, present, centres, radi
     if method == "advect":
         from .levelset import LevelSet, coarse_need, mls_displacement_grid
         sets = {s: LevelSet(origin, h, shape, band, centres[s], radii[s], reinit_distance) for s in sph_ids}
-        hv = max(h, 0.5 * pspacing)
+        hv = max(h, 0.75 * pspacing)       # the MLS field is smooth on the particle scale
         vshape = np.ceil((np.asarray(shape) - 1) * h / hv).astype(np.int64) + 2
         support = 2.5 * pspacing
         if field == "spheroid":
@@ -350,12 +351,18 @@ def _run(reader, method, sel, last, times, labels, n_sph, present, centres, radi
                 for s in sph_ids:
                     phi, o = sets[s].crop()
                     meshes[s] = extract_isosurface(phi, o, h, sets[s].stored)
-                union = np.full(shape, (band + 3) * h)
+                # the union min_s phi_s on the box covering every spheroid's box
+                pad = sets[sph_ids[0]].stored
+                boxes = np.array([sets[s].box for s in sph_ids])
+                u0 = boxes[:, 0::2].min(axis=0)
+                u1 = boxes[:, 1::2].max(axis=0)
+                union = np.full(tuple(u1 - u0), pad)
                 for s in sph_ids:
                     b = sets[s].box
-                    np.minimum(union[b[0]:b[1], b[2]:b[3], b[4]:b[5]], sets[s].phi[b[0]:b[1], b[2]:b[3], b[4]:b[5]],
-                               out=union[b[0]:b[1], b[2]:b[3], b[4]:b[5]])
-                construct = extract_isosurface(union, origin, h, (band + 3) * h)
+                    sl = (slice(b[0] - u0[0], b[1] - u0[0]), slice(b[2] - u0[1], b[3] - u0[1]),
+                          slice(b[4] - u0[2], b[5] - u0[2]))
+                    np.minimum(union[sl], sets[s].phi[b[0]:b[1], b[2]:b[3], b[4]:b[5]], out=union[sl])
+                construct = extract_isosurface(union, origin + h * u0, h, pad)
             else:
                 for s in sph_ids:
                     meshes[s] = reconstruct_particles(x[labels == s], rp, h)

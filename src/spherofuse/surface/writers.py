@@ -31,9 +31,9 @@ def write_obj(path, mesh: Mesh, comment: str = "") -> None:
     if comment:
         parts.append("".join(f"# {line}\n" for line in comment.splitlines()))
     if len(v):
-        parts.append(("v %.7g %.7g %.7g\n" * len(v)) % tuple(v.ravel()))
+        parts.append(("v %.7g %.7g %.7g\n" * len(v)) % tuple(v.ravel().tolist()))
     if len(f):
-        parts.append(("f %d %d %d\n" * len(f)) % tuple(f.ravel()))
+        parts.append(("f %d %d %d\n" * len(f)) % tuple(f.ravel().tolist()))
     Path(path).write_text("".join(parts))
 
 
