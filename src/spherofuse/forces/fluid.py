@@ -154,8 +154,10 @@ def fluid_density(x, m, h, group, start, index):
 
 @njit(cache=True)
 def _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart, order, packed, gs, out):
-    """Neighbours (same group, r < h_ij) of the particle at sorted slot ``s_i``, written to ``out``; returns
-    their number (which may exceed ``len(out)``: only the first ``len(out)`` are written)."""
+    """Forward neighbours (same group, r < h_ij, later in cell order: sorted slot > ``s_i``) of the particle at
+    sorted slot ``s_i``, written to ``out``; returns their number (which may exceed ``len(out)``: only the first
+    ``len(out)`` are written).  Each pair is found once, by its earlier particle; :func:`mirror_pairs` adds it
+    to the other row."""
     cap = out.shape[0]
     bx0 = max(int((xi0 - reach - lo[0]) / cell), 0)
     bx1 = min(int((xi0 + reach - lo[0]) / cell), nx - 1)
@@ -167,12 +169,12 @@ def _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart,
     for ax in range(bx0, bx1 + 1):
         for ay in range(by0, by1 + 1):
             base = (ax * ny + ay) * nz  # cells (ax, ay, bz0..bz1) are consecutive: one contiguous range
-            for q in range(cstart[base + bz0], cstart[base + bz1 + 1]):
+            for q in range(max(cstart[base + bz0], s_i + 1), cstart[base + bz1 + 1]):
                 r0 = packed[q, 0] - xi0
                 r1 = packed[q, 1] - xi1
                 r2 = packed[q, 2] - xi2
                 hij = 0.5 * (hi + packed[q, 3])
-                if r0 * r0 + r1 * r1 + r2 * r2 >= hij * hij or q == s_i or gs[q] != gi:
+                if r0 * r0 + r1 * r1 + r2 * r2 >= hij * hij or gs[q] != gi:
                     continue
                 if count < cap:
                     out[count] = order[q]
@@ -181,39 +183,65 @@ def _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart,
 
 
 @njit(parallel=True, cache=True)
-def fluid_state(x, v, m, h, group, lo, cell, dims, cstart, order, packed, gs, hd, nbr, cnt, rho_rest, rho0, k,
-                mu, gamma1, gamma2, alpha, dt, fe, ep, fe_out, ep_out, rho_out, p_out, q_out, det_out, stress_norm,
-                plastic_norm, bad):
-    """First pass: neighbour search, density, pressure, trial F_e (with plastic return) and sigma / rho~^2.
+def forward_neighbours(x, h, group, lo, cell, dims, cstart, order, packed, gs, hd, nbr, cnt):
+    """Rows of forward neighbours (see :func:`_scan_cells`) of every particle; ``cnt[i]`` their number.
 
-    The neighbours of i (same group, r < h_ij) are found by scanning the cells of a uniform grid (``cstart``,
-    ``order``: particles binned by :func:`bin_particles`, cell size ``cell``) that
-    overlap the ball of radius (h_i + hd)/2 (``hd``: the largest support radius near i's cell, see
-    :func:`dilate_max`), and written to row i of ``nbr`` (N, cap); ``cnt[i]`` is their
-    number (larger than ``cap`` on overflow: the caller retries with a wider table).  ``fe``/``ep`` (N, 9) are
+    The reach of i is (h_i + hd)/2 (``hd``: the largest support radius near i's cell, :func:`dilate_max`),
+    which covers every j with r_ij < h_ij.
+    """
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    for s_i in prange(x.shape[0]):
+        i = order[s_i]
+        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+        cx = min(max(int((xi0 - lo[0]) / cell), 0), nx - 1)
+        cy = min(max(int((xi1 - lo[1]) / cell), 0), ny - 1)
+        cz = min(max(int((xi2 - lo[2]) / cell), 0), nz - 1)
+        reach = 0.5 * (h[i] + hd[(cx * ny + cy) * nz + cz])
+        cnt[i] = _scan_cells(s_i, xi0, xi1, xi2, h[i], group[i], reach, lo, cell, nx, ny, nz, cstart, order, packed,
+                             gs, nbr[i])
+
+
+@njit(cache=True)
+def mirror_pairs(nbr, cnt):
+    """Complete the rows: append i to the row of each forward neighbour j of i (serial, O(pairs)).
+
+    On entry ``cnt`` holds the forward counts, on exit the full counts (which may exceed the table width:
+    the caller then widens the table and starts again).
+    """
+    n = nbr.shape[0]
+    cap = nbr.shape[1]
+    fwd = cnt.copy()
+    for i in range(n):
+        for p in range(min(fwd[i], cap)):
+            j = nbr[i, p]
+            c = cnt[j]
+            if c < cap:
+                nbr[j, c] = i
+            cnt[j] = c + 1
+
+
+@njit(parallel=True, cache=True)
+def fluid_state(x, v, m, h, order, nbr, cnt, rho_rest, rho0, k, mu, gamma1, gamma2, alpha, dt, fe, ep, fe_out,
+                ep_out, rho_out, p_out, q_out, det_out, stress_norm, plastic_norm, bad):
+    """First pass: density, pressure, trial F_e (with plastic return) and sigma / rho~^2 of every particle.
+
+    ``nbr[i, :cnt[i]]`` are the neighbours of i (same group, r < h_ij), found by a uniform-grid scan
+    (:func:`bin_particles`, :func:`forward_neighbours`, :func:`mirror_pairs`); ``order`` (cell order) is the
+    visiting order, for locality.  ``fe``/``ep`` (N, 9) are
     the committed elastic deformation gradient and plastic strain; the trial values go to
     ``fe_out``/``ep_out`` (committed by the caller once the step is taken).  ``q_out`` (N, 6) receives
     sigma/rho~^2 as (xx, yy, zz, xy, xz, yz).  ``bad[i]`` is set where det F_e <= 0.
     """
     n = x.shape[0]
-    cap = nbr.shape[1]
-    nx, ny, nz = dims[0], dims[1], dims[2]
     for s_i in prange(n):
         i = order[s_i]  # visit particles cell by cell (locality)
-        gi = group[i]
         hi = h[i]
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
         vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
         rho = m[i] * poly6(0.0, hi)
         a00 = a01 = a02 = a11 = a12 = a22 = 0.0
         g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
-        cx = min(max(int((xi0 - lo[0]) / cell), 0), nx - 1)
-        cy = min(max(int((xi1 - lo[1]) / cell), 0), ny - 1)
-        cz = min(max(int((xi2 - lo[2]) / cell), 0), nz - 1)
-        reach = 0.5 * (hi + hd[(cx * ny + cy) * nz + cz])
-        c = _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart, order, packed, gs, nbr[i])
-        cnt[i] = c
-        for p in range(min(c, cap)):
+        for p in range(cnt[i]):
             j = nbr[i, p]
             r0 = x[j, 0] - xi0
             r1 = x[j, 1] - xi1
@@ -529,15 +557,17 @@ class FluidModel:
         lo, cell, dims, cstart, order, packed, gs, hd = self._grid(x)
         self.builds += 1
         while True:
-            self.bad[:] = False
-            fluid_state(x, v, self.m, self.h, self.group, lo, cell, dims, cstart, order, packed, gs, hd, self.nbr,
-                        self.cnt, self.rho_rest, self.rho0, self.k, self.mu, self.gamma1, self.gamma2, self.alpha,
-                        dt, self.fe, self.ep, self.fe_trial, self.ep_trial, self.rho, self.p, self.q, self.det,
-                        self.stress_norm, self.plastic_norm, self.bad)
+            forward_neighbours(x, self.h, self.group, lo, cell, dims, cstart, order, packed, gs, hd, self.nbr,
+                               self.cnt)
+            mirror_pairs(self.nbr, self.cnt)
             most = int(self.cnt.max()) if self.n else 0
             if most <= self.nbr.shape[1]:
                 break
             self.nbr = np.empty((self.n, most + 16), np.int32)  # overflow (compressed region): widen, redo
+        self.bad[:] = False
+        fluid_state(x, v, self.m, self.h, order, self.nbr, self.cnt, self.rho_rest, self.rho0, self.k, self.mu,
+                    self.gamma1, self.gamma2, self.alpha, dt, self.fe, self.ep, self.fe_trial, self.ep_trial, self.rho,
+                    self.p, self.q, self.det, self.stress_norm, self.plastic_norm, self.bad)
         self.pairs_last = int(self.cnt.sum())
         if self.all:
             fluid_forces(x, v, self.m, self.h, self.nbr, self.cnt, self.rho, self.q, self.visc, force_all)
@@ -553,4 +583,5 @@ class FluidModel:
         self.ep, self.ep_trial = self.ep_trial, self.ep
 
 
-__all__ = ["fluid_density", "fluid_state", "fluid_forces", "FluidModel"]
+__all__ = ["bin_particles", "dilate_max", "forward_neighbours", "mirror_pairs", "fluid_density", "fluid_state",
+           "fluid_forces", "FluidModel"]
