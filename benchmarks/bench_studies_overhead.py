@@ -92,7 +92,7 @@ def main() -> None:
             if count[0] % 100 == 0 or count[0] == 1:
                 samples.append((count[0], *rss_mb(me)))
 
-        with Executor(workers=args.workers, in_process=args.in_process) as ex:
+        with Executor(workers=None if args.in_process else args.workers, in_process=args.in_process) as ex:
             slots = ex.slots
             t0 = time.perf_counter()
             done, failed = execute_points(queue, skipped, len(points), out, ex, quiet=True, on_done=on_done)

@@ -20,6 +20,14 @@ from spherofuse.studies.sweep import run_sweep
 HERE = Path(__file__).resolve().parent
 
 
+def _makespan(costs, slots: int) -> float:
+    """Finish time of ``costs`` packed longest first onto ``slots`` workers (what Dask's greedy queue achieves)."""
+    loads = [0.0] * slots
+    for c in sorted(costs, reverse=True):
+        loads[loads.index(min(loads))] += c
+    return max(loads)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--workers", type=int, default=2)
@@ -39,6 +47,9 @@ def main() -> None:
           f"load average before {load0[0]:.1f}, after {load1[0]:.1f}")
     print(f"simulation time per run: mean {df.sim_s.mean():.2f} s, min {df.sim_s.min():.2f} s, "
           f"max {df.sim_s.max():.2f} s, sum {df.sim_s.sum():.1f} s")
+    cpu = df.sim_cpu_s.to_numpy(float)
+    print(f"CPU time per run: mean {cpu.mean():.2f} s, max {cpu.max():.2f} s, sum {cpu.sum():.1f} s; on 2 idle "
+          f"cores the runs need about {_makespan(cpu, args.workers):.1f} s (longest-first packing)")
     print(f"point overhead outside the simulation (worker side): mean {(df.wall_s - df.sim_s).mean() * 1e3:.1f} ms")
     print(f"study overhead (start-up, warm-up, table): {wall - df.sim_s.sum() / args.workers:.1f} s")
     for _, r in df[df.status != "ok"].iterrows():

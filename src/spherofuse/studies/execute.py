@@ -96,6 +96,8 @@ class Executor:
                  quiet: bool = True):
         if scheduler and in_process:
             raise InputError("--scheduler: not allowed together with --in-process")
+        if workers is not None and (scheduler or in_process):
+            raise InputError("--workers: sizes the local cluster only; not allowed with --scheduler or --in-process")
         if workers is not None and workers < 1:
             raise InputError(f"--workers: expected an integer >= 1, got {workers}")
         self.scheduler = scheduler

@@ -186,14 +186,22 @@ def run_sweep(study: Study, out: str | Path, *, scheduler: str | None = None, wo
     queue, skipped = pending_points(points, study_dir, retry_failed)
     ran, done, failed, where = len(queue), 0, 0, "nowhere (every point had finished before)"
     if queue:
-        with executor:
-            where = executor.describe()
-            if not quiet:
-                sys.stderr.write(f"study {study.name}: {len(points)} runs, {len(queue)} to run on {where}\n")
-            done, failed = execute_points(queue, skipped, len(points), study_dir, executor,
-                                          morphology=study.outputs.morphology,
-                                          morphology_args=study.outputs.morphology_args, quiet=quiet,
-                                          desc=desc or f"sweep {study.name}")
+        try:
+            with executor:
+                where = executor.describe()
+                if not quiet:
+                    sys.stderr.write(f"study {study.name}: {len(points)} runs, {len(queue)} to run on {where}\n")
+                done, failed = execute_points(queue, skipped, len(points), study_dir, executor,
+                                              morphology=study.outputs.morphology,
+                                              morphology_args=study.outputs.morphology_args, quiet=quiet,
+                                              desc=desc or f"sweep {study.name}")
+        except KeyboardInterrupt:  # keep what is finished: a partial table now, the rest on the next run
+            df = assemble(points, [run_dir_of(study_dir, p) for p in points], study_dir, study.axes,
+                          study.outputs, warn=False)
+            write_table(df, study_dir)
+            sys.stderr.write(f"interrupted: {int((df.status != 'pending').sum())} of {len(df)} rows finished are "
+                             f"in {study_dir / 'results.csv'}; run the same command again to resume\n")
+            raise
     df = assemble(points, [run_dir_of(study_dir, p) for p in points], study_dir, study.axes, study.outputs)
     pq, csv = write_table(df, study_dir)
     summary = SweepSummary(points=len(points), skipped=skipped, ran=ran, done=done, failed=failed,
