@@ -71,7 +71,7 @@ def chromium():
     return path
 
 
-def run_chromium(binary, url, *, dump=True, screenshot=None, budget_ms=5000, size="1280,900"):
+def run_chromium(binary, url, *, dump=True, screenshot=None, budget_ms=3000, size="1280,900"):
     args = [
         binary,
         "--headless",
@@ -112,19 +112,15 @@ def report_page(viz_run, tmp_path_factory):
     return write_report(viz_run, tmp_path_factory.mktemp("browser") / "report.html")
 
 
-def test_report_loads_without_errors_and_draws(chromium, report_page):
-    dom, console = run_chromium(chromium, report_page.as_uri())
+def test_report_loads_without_errors_draws_and_follows_the_address(chromium, report_page):
+    dom, console = run_chromium(chromium, report_page.as_uri() + "#frame=9&field=density&surfaces=1")
     st = page_status(dom)
     assert st["errors"] == [] and not [c for c in console if "Uncaught" in c or "rror" in c], (st, console)
     assert st["ready"] and st["framesDrawn"] >= 1 and st["frames"] == 12 and st["meshes"] == 3
     assert st["plots"] == 4  # metrics.csv: com distance, kinetic energy, density, |J-1|
     assert 'class="sf-slider"' in dom and "sf-plot-canvas" in dom
-
-
-def test_report_controls_from_the_address(chromium, report_page):
-    dom, _ = run_chromium(chromium, report_page.as_uri() + "#frame=9&field=density&surfaces=1")
-    st = page_status(dom)
-    assert st["errors"] == [] and st["frame"] == 9 and st["field"] == "density" and st["surfacesShown"] == 8
+    # the controls took the address's settings: frame 9, coloured by density, surface of frame 8 shown
+    assert st["frame"] == 9 and st["field"] == "density" and st["surfacesShown"] == 8
 
 
 def test_report_screenshot_shows_red_and_green(chromium, report_page, tmp_path):
@@ -167,7 +163,7 @@ def test_live_viewer_page(chromium, tmp_path):
         t0 = time.monotonic()
         while state.process.poll() is None and time.monotonic() - t0 < 30:
             time.sleep(0.1)
-        dom, console = run_chromium(chromium, f"http://127.0.0.1:{srv.server_address[1]}/", budget_ms=4000)
+        dom, console = run_chromium(chromium, f"http://127.0.0.1:{srv.server_address[1]}/", budget_ms=3000)
         st = page_status(dom)
         assert st["errors"] == [] and st["ready"] and st["frames"] == 8 and st["framesDrawn"] >= 1, st
         assert "young_modulus" in dom and "finished: 8 frames" in dom
