@@ -154,3 +154,16 @@ def test_unstable_fluid_run_names_frame_and_cause(tmp_path):
     with pytest.raises(SimulationUnstable, match=r"frame \d+: .*dt = 0.5"):
         Simulation(sc).run(tmp_path / "run", progress=False)
     assert (tmp_path / "run" / "metrics.csv").exists()
+
+
+def test_per_step_neighbourhoods_match_brute_force():
+    sim = Simulation(doublet())
+    fl = sim.fluid
+    sim.step(800)  # the spheroids have deformed and come into contact
+    fl.compute(sim.x, sim.v, sim.scenario.solver["dt"], np.zeros_like(sim.x))
+    d = np.linalg.norm(sim.x[:, None] - sim.x[None], axis=-1)
+    hij = 0.5 * (fl.h[:, None] + fl.h[None])
+    want = (d < hij) & (fl.group[:, None] == fl.group[None]) & ~np.eye(fl.n, dtype=bool)
+    for i in range(fl.n):
+        row = fl.nbr[i, :fl.cnt[i]]
+        assert len(row) == want[i].sum() and set(row.tolist()) == set(np.flatnonzero(want[i]).tolist())
