@@ -85,7 +85,8 @@ MATERIAL_KEYS = {
     "poisson_ratio": Key("float", 0.45, "1", "Poisson ratio nu (paper table 1: 0.35-0.49; errata 5).",
                          lo=-1.0, hi=0.5, lo_open=True, hi_open=True),
     "volume_constant": Key("float", 1.4, "stress", "Volume constant k_v of the volume-conservation energy "
-                           "k_v/2 (det F - 1)^2 per unit volume (paper eq. 4; table 1: 0.1-2).", lo=0.0),
+                           "k_v/2 (det F - 1)^2 per unit volume (paper eq. 4; table 1: 0.1-2). Solid model only: the "
+                           "fluid model has no volume-conservation force (paper §2.3).", lo=0.0),
     "elastic_limit": Key("float", 0.02, "1", "Elastic limit gamma1: deviatoric elastic strain norm above which "
                          "plastic flow starts (algorithm 2, line 27).", lo=0.0),
     "plastic_limit": Key("float", 0.1, "1", "Plastic limit gamma2: largest norm of the plastic strain "
@@ -378,7 +379,7 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
 
     inter = raw.get("interactions", {})
     if not isinstance(inter, dict):
-        raise InputError("interactions: expected a table with pull, lennard_jones, collisions")
+        raise InputError("interactions: expected a table with pull, lennard_jones, collisions, links")
     allowed = ("pull", "lennard_jones", "collisions", "links")
     for name in inter:
         if name not in allowed:
