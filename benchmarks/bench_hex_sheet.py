@@ -32,8 +32,10 @@ def scenario(spheroids: int, particles: int, frames: int, steps: int, model: str
         "solver": {"frames": frames, "steps_per_frame": steps},
         "materials": {"cells": {"model": model, "youngs_modulus": 1.0, "poisson_ratio": 0.45,
                                 "volume_constant": 1.4, "plastic_limit": 0.1}},
-        # the pull is summed over all other spheroids: scaled down as in examples/hexagonal_sheet.toml
-        "interactions": {"pull": {"strength": 0.003}},
+        # the pull is summed over all other spheroids: scaled down as in examples/hexagonal_sheet.toml; the
+        # Lennard-Jones well depth is per particle pair, so it is scaled with the particle mass (the default 0.001
+        # suits 100-particle spheroids; with 1,000 particles and dt 0.01 it inverts elements at contact, frame ~22)
+        "interactions": {"pull": {"strength": 0.003}, "lennard_jones": {"epsilon": 0.001 * 100 / particles}},
         "layout": {"kind": "hexagonal", "count": spheroids, "radius": 1.0, "particles": particles, "gap": 0.1,
                    "material": "cells"},
     })
@@ -101,9 +103,12 @@ def full_run(spheroids: int, particles: int, frames: int, steps: int, keep: str 
     sim = Simulation(scenario(spheroids, particles, frames, steps))
     out = keep or tempfile.mkdtemp(prefix="bench_hex_")
     t0 = time.perf_counter()
+    c0 = os.times()
     try:
         sim.run(os.path.join(out, "run"), force=True, progress=sys.stderr.isatty())
         wall = time.perf_counter() - t0
+        c1 = os.times()
+        cpu = (c1.user - c0.user) + (c1.system - c0.system)
         size = sum(f.stat().st_size for f in os.scandir(os.path.join(out, "run")) if f.is_file())
     finally:
         if keep is None:
@@ -111,6 +116,10 @@ def full_run(spheroids: int, particles: int, frames: int, steps: int, keep: str 
     print(f"run of {frames} frames: {wall:.1f} s wall ({wall / 60:.2f} min), "
           f"{sim.n * sim.steps_done / wall:.3g} particle-steps/s, run folder {size / 1e6:.0f} MB, "
           f"peak RSS {peak_rss_mb():.0f} MB", flush=True)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"process CPU time {cpu:.1f} s ({cpu / wall:.2f} cores busy on average; load average {load:.1f}); "
+          f"on {sim.threads} otherwise idle cores the run takes between {cpu / sim.threads:.0f} s (perfect "
+          f"parallel scaling) and {cpu:.0f} s", flush=True)
     limit = 600.0
     scaled = f" (x {frames and 500 / frames:.3g} for 500 frames: {wall * 500 / frames / 60:.2f} min)" if frames != 500 \
         else ""

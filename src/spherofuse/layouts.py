@@ -503,6 +503,10 @@ def expand_layout(table: Any, seed: int = 1, length_um: float | None = None,
                          + ", ".join(repr(k) for k in KINDS))
     lay = resolve_table("layout", table, layout_keys(kind))
     if kind == "csv":
+        for key in ("radius", "cells"):
+            if lay[key] != COMMON_KEYS[key].default:
+                raise InputError(f"layout.{key}: a CSV plan gives each spheroid's size (its radius or cells "
+                                 "column); remove this key")
         p = Path(lay["file"]).expanduser()
         if not p.is_absolute():
             p = Path(base_dir or ".").resolve() / p

@@ -268,6 +268,9 @@ def test_csv_radius_relative_to_scenario_file(tmp_path):
     assert sc.spheroids[2]["centre"] == [0.0, 3.0, 0.0]
     assert sc.data["layout"]["file"] == str(tmp_path / "plan.csv")
     assert Scenario.from_toml_string(sc.to_toml()).data == sc.data
+    with pytest.raises(InputError, match=r"layout\.radius: a CSV plan gives"):
+        Scenario.from_dict({"materials": {"cells": {}}, "layout": {"kind": "csv", "file": str(tmp_path / "plan.csv"),
+                                                                   "material": "cells", "radius": 1.0}})
 
 
 def test_csv_cells_in_um(tmp_path):
