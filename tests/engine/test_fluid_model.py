@@ -165,5 +165,5 @@ def test_per_step_neighbourhoods_match_brute_force():
     hij = 0.5 * (fl.h[:, None] + fl.h[None])
     want = (d < hij) & (fl.group[:, None] == fl.group[None]) & ~np.eye(fl.n, dtype=bool)
     for i in range(fl.n):
-        row = fl.nbr[i, :fl.cnt[i]]
+        row = fl.neighbours(i)
         assert len(row) == want[i].sum() and set(row.tolist()) == set(np.flatnonzero(want[i]).tolist())

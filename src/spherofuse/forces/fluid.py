@@ -58,12 +58,13 @@ CELL_FRACTION = 0.5
 
 
 @njit(cache=True)
-def bin_particles(x, h, group, lo, cell, dims):
+def bin_particles(x, v, m, h, group, lo, cell, dims):
     """Uniform-grid cell list (as in :mod:`spherofuse.neighbors`): stable counting sort of particles by cell.
 
     Returns ``cstart`` (ncell + 1,), ``order`` (N,): the particles of cell c are ``order[cstart[c]:cstart[c+1]]``,
-    cells numbered (cx * ny + cy) * nz + cz, and ``packed`` (N, 4) = (x, y, z, h) and ``gs`` (N,) = group in that
-    order, so the neighbour scan streams through contiguous memory.
+    cells numbered (cx * ny + cy) * nz + cz; in that order ("slots") ``packed`` (N, 4) = (x, y, z, h),
+    ``pv`` (N, 4) = (vx, vy, vz, m) and ``gs`` (N,) = group, so the neighbour loops read neighbouring particles
+    from nearby memory; and ``hc`` (ncell,), the largest support radius in each cell.
     """
     n = x.shape[0]
     nx, ny, nz = dims[0], dims[1], dims[2]
@@ -82,6 +83,7 @@ def bin_particles(x, h, group, lo, cell, dims):
     fill = cstart[:-1].copy()
     order = np.empty(n, np.int64)
     packed = np.empty((n, 4))
+    pv = np.empty((n, 4))
     gs = np.empty(n, np.int64)
     hc = np.zeros(ncell)  # largest support radius in each cell
     for i in range(n):
@@ -92,10 +94,14 @@ def bin_particles(x, h, group, lo, cell, dims):
         packed[q, 1] = x[i, 1]
         packed[q, 2] = x[i, 2]
         packed[q, 3] = h[i]
+        pv[q, 0] = v[i, 0]
+        pv[q, 1] = v[i, 1]
+        pv[q, 2] = v[i, 2]
+        pv[q, 3] = m[i]
         gs[q] = group[i]
         fill[c] += 1
         hc[c] = max(hc[c], h[i])
-    return cstart, order, packed, gs, hc
+    return cstart, order, packed, pv, gs, hc
 
 
 @njit(cache=True)
@@ -153,9 +159,9 @@ def fluid_density(x, m, h, group, start, index):
 
 
 @njit(cache=True)
-def _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart, order, packed, gs, out):
-    """Forward neighbours (same group, r < h_ij, later in cell order: sorted slot > ``s_i``) of the particle at
-    sorted slot ``s_i``, written to ``out``; returns their number (which may exceed ``len(out)``: only the first
+def _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart, packed, gs, out):
+    """Forward neighbours (same group, r < h_ij, later in cell order: slot > ``s_i``) of the particle at slot
+    ``s_i``, written to ``out`` as slots; returns their number (which may exceed ``len(out)``: only the first
     ``len(out)`` are written).  Each pair is found once, by its earlier particle; :func:`mirror_pairs` adds it
     to the other row."""
     cap = out.shape[0]
@@ -177,28 +183,27 @@ def _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart,
                 if r0 * r0 + r1 * r1 + r2 * r2 >= hij * hij or gs[q] != gi:
                     continue
                 if count < cap:
-                    out[count] = order[q]
+                    out[count] = q
                 count += 1
     return count
 
 
 @njit(parallel=True, cache=True)
-def forward_neighbours(x, h, group, lo, cell, dims, cstart, order, packed, gs, hd, nbr, cnt):
-    """Rows of forward neighbours (see :func:`_scan_cells`) of every particle; ``cnt[i]`` their number.
+def forward_neighbours(lo, cell, dims, cstart, packed, gs, hd, nbr, cnt):
+    """Rows (by slot) of forward neighbours (see :func:`_scan_cells`) of every slot; ``cnt[s]`` their number.
 
-    The reach of i is (h_i + hd)/2 (``hd``: the largest support radius near i's cell, :func:`dilate_max`),
-    which covers every j with r_ij < h_ij.
+    The reach of a particle is (h_i + hd)/2 (``hd``: the largest support radius near its cell,
+    :func:`dilate_max`), which covers every j with r_ij < h_ij.
     """
     nx, ny, nz = dims[0], dims[1], dims[2]
-    for s_i in prange(x.shape[0]):
-        i = order[s_i]
-        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+    for s_i in prange(packed.shape[0]):
+        xi0, xi1, xi2, hi = packed[s_i, 0], packed[s_i, 1], packed[s_i, 2], packed[s_i, 3]
         cx = min(max(int((xi0 - lo[0]) / cell), 0), nx - 1)
         cy = min(max(int((xi1 - lo[1]) / cell), 0), ny - 1)
         cz = min(max(int((xi2 - lo[2]) / cell), 0), nz - 1)
-        reach = 0.5 * (h[i] + hd[(cx * ny + cy) * nz + cz])
-        cnt[i] = _scan_cells(s_i, xi0, xi1, xi2, h[i], group[i], reach, lo, cell, nx, ny, nz, cstart, order, packed,
-                             gs, nbr[i])
+        reach = 0.5 * (hi + hd[(cx * ny + cy) * nz + cz])
+        cnt[s_i] = _scan_cells(s_i, xi0, xi1, xi2, hi, gs[s_i], reach, lo, cell, nx, ny, nz, cstart, packed, gs,
+                               nbr[s_i])
 
 
 @njit(cache=True)
@@ -221,47 +226,46 @@ def mirror_pairs(nbr, cnt):
 
 
 @njit(parallel=True, cache=True)
-def fluid_state(x, v, m, h, order, nbr, cnt, rho_rest, rho0, k, mu, gamma1, gamma2, alpha, dt, fe, ep, fe_out,
-                ep_out, rho_out, p_out, q_out, det_out, stress_norm, plastic_norm, bad):
+def fluid_state(packed, pv, order, nbr, cnt, rho_rest, rho0, k, mu, visc, gamma1, gamma2, alpha, dt, fe, ep, fe_out,
+                ep_out, rho_out, p_out, qs, det_out, stress_norm, plastic_norm, bad):
     """First pass: density, pressure, trial F_e (with plastic return) and sigma / rho~^2 of every particle.
 
-    ``nbr[i, :cnt[i]]`` are the neighbours of i (same group, r < h_ij), found by a uniform-grid scan
-    (:func:`bin_particles`, :func:`forward_neighbours`, :func:`mirror_pairs`); ``order`` (cell order) is the
-    visiting order, for locality.  ``fe``/``ep`` (N, 9) are
-    the committed elastic deformation gradient and plastic strain; the trial values go to
-    ``fe_out``/``ep_out`` (committed by the caller once the step is taken).  ``q_out`` (N, 6) receives
-    sigma/rho~^2 as (xx, yy, zz, xy, xz, yz).  ``bad[i]`` is set where det F_e <= 0.
+    Works in slots (cell order, :func:`bin_particles`): ``nbr[s, :cnt[s]]`` are the slots of the neighbours
+    (same group, r < h_ij) of slot s, found by :func:`forward_neighbours` and :func:`mirror_pairs`, and
+    particle i = ``order[s]``.  ``fe``/``ep`` (N, 9, by particle) are the committed elastic deformation
+    gradient and plastic strain; the trial values go to ``fe_out``/``ep_out`` (committed by the caller once
+    the step is taken).  ``qs`` (N, 8, by slot) receives sigma/rho~^2 as (xx, yy, zz, xy, xz, yz), then rho~
+    and the viscosity, for :func:`fluid_forces`.  ``bad[i]`` is set where det F_e <= 0.
     """
-    n = x.shape[0]
+    n = packed.shape[0]
     for s_i in prange(n):
-        i = order[s_i]  # visit particles cell by cell (locality)
-        hi = h[i]
-        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
-        vi0, vi1, vi2 = v[i, 0], v[i, 1], v[i, 2]
-        rho = m[i] * poly6(0.0, hi)
+        i = order[s_i]
+        xi0, xi1, xi2, hi = packed[s_i, 0], packed[s_i, 1], packed[s_i, 2], packed[s_i, 3]
+        vi0, vi1, vi2 = pv[s_i, 0], pv[s_i, 1], pv[s_i, 2]
+        rho = pv[s_i, 3] * poly6(0.0, hi)
         a00 = a01 = a02 = a11 = a12 = a22 = 0.0
         g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
-        for p in range(cnt[i]):
-            j = nbr[i, p]
-            r0 = x[j, 0] - xi0
-            r1 = x[j, 1] - xi1
-            r2 = x[j, 2] - xi2
+        for p in range(cnt[s_i]):
+            j = nbr[s_i, p]
+            r0 = packed[j, 0] - xi0
+            r1 = packed[j, 1] - xi1
+            r2 = packed[j, 2] - xi2
             rr = r0 * r0 + r1 * r1 + r2 * r2
-            hij = 0.5 * (hi + h[j])
+            hij = 0.5 * (hi + packed[j, 3])
             h2 = hij * hij
             h4 = h2 * h2
             qq = h2 - rr
             w = POLY6_NORM / (h4 * h4 * hij) * qq * qq * qq  # poly6(r, h_ij), eq. (10)
-            rho += m[j] * w
+            rho += pv[j, 3] * w
             a00 += w * r0 * r0
             a01 += w * r0 * r1
             a02 += w * r0 * r2
             a11 += w * r1 * r1
             a12 += w * r1 * r2
             a22 += w * r2 * r2
-            u0 = w * (v[j, 0] - vi0)
-            u1 = w * (v[j, 1] - vi1)
-            u2 = w * (v[j, 2] - vi2)
+            u0 = w * (pv[j, 0] - vi0)
+            u1 = w * (pv[j, 1] - vi1)
+            u2 = w * (pv[j, 2] - vi2)
             g00 += u0 * r0
             g01 += u0 * r1
             g02 += u0 * r2
@@ -422,44 +426,48 @@ def fluid_state(x, v, m, h, order, nbr, cnt, rho_rest, rho0, k, mu, gamma1, gamm
         s12 = cm * b12
         stress_norm[i] = math.sqrt(s00 * s00 + s11 * s11 + s22 * s22 + 2.0 * (s01 * s01 + s02 * s02 + s12 * s12))
         inv = 1.0 / (rt * rt)
-        qo = q_out[i]
+        qo = qs[s_i]
         qo[0] = s00 * inv
         qo[1] = s11 * inv
         qo[2] = s22 * inv
         qo[3] = s01 * inv
         qo[4] = s02 * inv
         qo[5] = s12 * inv
+        qo[6] = rt
+        qo[7] = visc[i]
 
 
 @njit(parallel=True, cache=True)
-def fluid_forces(x, v, m, h, nbr, cnt, rho, q, visc, force):
+def fluid_forces(packed, pv, order, nbr, cnt, qs, force):
     """Second pass: add the stress (pressure + elastic-plastic, eq. 14-15) and viscosity (eq. 16-17) forces.
 
-    ``nbr[i, :cnt[i]]`` are the neighbours of i found by :func:`fluid_state` (same group, r < h_ij).
+    In slots, as :func:`fluid_state` (whose ``qs`` it reads); the force on particle ``order[s]`` is added.
     """
-    n = x.shape[0]
-    for i in prange(n):
-        hi = h[i]
-        mi = m[i]
-        vol_i = mi / rho[i]
-        qi = q[i]
+    n = packed.shape[0]
+    for s_i in prange(n):
+        i = order[s_i]
+        xi0, xi1, xi2, hi = packed[s_i, 0], packed[s_i, 1], packed[s_i, 2], packed[s_i, 3]
+        mi = pv[s_i, 3]
+        qi = qs[s_i]
+        vol_i = mi / qi[6]
         f0 = f1 = f2 = 0.0
-        for p in range(cnt[i]):
-            j = nbr[i, p]
-            d0 = x[i, 0] - x[j, 0]
-            d1 = x[i, 1] - x[j, 1]
-            d2 = x[i, 2] - x[j, 2]
+        for p in range(cnt[s_i]):
+            j = nbr[s_i, p]
+            d0 = xi0 - packed[j, 0]
+            d1 = xi1 - packed[j, 1]
+            d2 = xi2 - packed[j, 2]
             r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-            hij = 0.5 * (hi + h[j])
+            hij = 0.5 * (hi + packed[j, 3])
             if r >= hij or r == 0.0:
                 continue
-            qj = q[j]
+            qj = qs[j]
+            mj = pv[j, 3]
             # spiky gradient dW/dr = -45/(pi h^6) (h - r)^2 and viscosity Laplacian 45/(pi h^6) (h - r) (errata 7)
             h2 = hij * hij
             c6 = SPIKY_GRAD_NORM / (h2 * h2 * h2)
             hr = hij - r
             # grad_i W_spiky = dW/dr (x_i - x_j)/r
-            g = -mi * m[j] * c6 * hr * hr / r
+            g = -mi * mj * c6 * hr * hr / r
             e0 = g * d0
             e1 = g * d1
             e2 = g * d2
@@ -469,10 +477,10 @@ def fluid_forces(x, v, m, h, nbr, cnt, rho, q, visc, force):
             s01 = qi[3] + qj[3]
             s02 = qi[4] + qj[4]
             s12 = qi[5] + qj[5]
-            c = 0.5 * (visc[i] + visc[j]) * vol_i * m[j] / rho[j] * c6 * hr
-            f0 += s00 * e0 + s01 * e1 + s02 * e2 + c * (v[j, 0] - v[i, 0])
-            f1 += s01 * e0 + s11 * e1 + s12 * e2 + c * (v[j, 1] - v[i, 1])
-            f2 += s02 * e0 + s12 * e1 + s22 * e2 + c * (v[j, 2] - v[i, 2])
+            c = 0.5 * (qi[7] + qj[7]) * vol_i * mj / qj[6] * c6 * hr
+            f0 += s00 * e0 + s01 * e1 + s02 * e2 + c * (pv[j, 0] - pv[s_i, 0])
+            f1 += s01 * e0 + s11 * e1 + s12 * e2 + c * (pv[j, 1] - pv[s_i, 1])
+            f2 += s02 * e0 + s12 * e1 + s22 * e2 + c * (pv[j, 2] - pv[s_i, 2])
         force[i, 0] += f0
         force[i, 1] += f1
         force[i, 2] += f2
@@ -521,7 +529,7 @@ class FluidModel:
         self.ep_trial = np.zeros((n, 9))
         self.rho = self.rho0.copy()
         self.p = np.zeros(n)
-        self.q = np.zeros((n, 6))
+        self.qs = np.zeros((n, 8))  # by slot: sigma / rho~^2 (6), rho~, viscosity
         self.det = np.ones(n)
         self.stress_norm = np.zeros(n)
         self.plastic_norm = np.zeros(n)
@@ -529,6 +537,7 @@ class FluidModel:
         self.force = np.zeros((n, 3))
         self.builds = 0
         self.pairs_last = 0
+        self.order = np.arange(n, dtype=np.int64)
         rest_count = int(np.diff(start).max()) if n else 0
         self.nbr = np.empty((n, rest_count + 16), np.int32)  # neighbour table (ELL rows), widened on overflow
         self.cnt = np.zeros(n, np.int32)
@@ -536,7 +545,7 @@ class FluidModel:
     def _local(self, a):
         return a if self.all else np.ascontiguousarray(a[self.idx])
 
-    def _grid(self, x):
+    def _grid(self, x, v):
         """Bin the particles into cells of half the largest support radius (counting sort, O(N))."""
         lo = x.min(axis=0) - 1e-9
         extent = np.maximum(x.max(axis=0) - lo, 1e-12)
@@ -546,36 +555,42 @@ class FluidModel:
         while int(np.prod(dims)) > budget:
             cell *= 1.25
             dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
-        cstart, order, packed, gs, hc = bin_particles(x, self.h, self.group, lo, cell, dims)
+        cstart, order, packed, pv, gs, hc = bin_particles(x, v, self.m, self.h, self.group, lo, cell, dims)
         hd = dilate_max(hc, dims, int(math.ceil(self.radius / cell)))
-        return lo, cell, dims, cstart, order, packed, gs, hd
+        return lo, cell, dims, cstart, order, packed, pv, gs, hd
 
     def compute(self, x_all, v_all, dt, force_all):
         """Rebuild the neighbourhoods, update density/pressure/trial F_e, and add the fluid forces."""
         x = self._local(x_all)
         v = self._local(v_all)
-        lo, cell, dims, cstart, order, packed, gs, hd = self._grid(x)
+        lo, cell, dims, cstart, order, packed, pv, gs, hd = self._grid(x, v)
+        self.order = order
         self.builds += 1
         while True:
-            forward_neighbours(x, self.h, self.group, lo, cell, dims, cstart, order, packed, gs, hd, self.nbr,
-                               self.cnt)
+            forward_neighbours(lo, cell, dims, cstart, packed, gs, hd, self.nbr, self.cnt)
             mirror_pairs(self.nbr, self.cnt)
             most = int(self.cnt.max()) if self.n else 0
             if most <= self.nbr.shape[1]:
                 break
             self.nbr = np.empty((self.n, most + 16), np.int32)  # overflow (compressed region): widen, redo
-        self.bad[:] = False
-        fluid_state(x, v, self.m, self.h, order, self.nbr, self.cnt, self.rho_rest, self.rho0, self.k, self.mu,
-                    self.gamma1, self.gamma2, self.alpha, dt, self.fe, self.ep, self.fe_trial, self.ep_trial, self.rho,
-                    self.p, self.q, self.det, self.stress_norm, self.plastic_norm, self.bad)
         self.pairs_last = int(self.cnt.sum())
+        self.bad[:] = False
+        fluid_state(packed, pv, order, self.nbr, self.cnt, self.rho_rest, self.rho0, self.k, self.mu, self.visc,
+                    self.gamma1, self.gamma2, self.alpha, dt, self.fe, self.ep, self.fe_trial, self.ep_trial, self.rho,
+                    self.p, self.qs, self.det, self.stress_norm, self.plastic_norm, self.bad)
         if self.all:
-            fluid_forces(x, v, self.m, self.h, self.nbr, self.cnt, self.rho, self.q, self.visc, force_all)
+            fluid_forces(packed, pv, order, self.nbr, self.cnt, self.qs, force_all)
         else:
             f = self.force
             f[:] = 0.0
-            fluid_forces(x, v, self.m, self.h, self.nbr, self.cnt, self.rho, self.q, self.visc, f)
+            fluid_forces(packed, pv, order, self.nbr, self.cnt, self.qs, f)
             force_all[self.idx] += f
+
+    def neighbours(self, i: int) -> np.ndarray:
+        """Particle indices (in the fluid subset) of the neighbours of fluid particle ``i`` at the last
+        :meth:`compute`."""
+        slot = int(np.flatnonzero(self.order == i)[0])
+        return self.order[self.nbr[slot, :self.cnt[slot]]]
 
     def commit(self):
         """Accept the trial elastic deformation gradients and plastic strains of the last :meth:`compute`."""
