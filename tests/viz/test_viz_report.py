@@ -23,9 +23,12 @@ def embedded(path):
 
 @pytest.fixture(scope="module")
 def report(viz_run, tmp_path_factory):
+    import shutil
+
     import pandas as pd
 
-    run = viz_run
+    run = tmp_path_factory.mktemp("rep_run") / "run"  # a copy: the tables added here stay out of viz_run
+    shutil.copytree(viz_run, run)
     # tables another part of the tool writes: morphology.csv and surface_metrics.csv
     frames = np.arange(12)
     pd.DataFrame(
@@ -34,6 +37,7 @@ def report(viz_run, tmp_path_factory):
             "time": frames * 0.1,
             "time_h": frames * 0.005,
             "doublet_length": 4 - 0.1 * frames,
+            "silhouette_doublet_length": 4 - 0.09 * frames,
             "sin2_theta": frames / 20,
             "fusion_class": ["none"] * 6 + ["low"] * 6,
         }
@@ -102,9 +106,13 @@ def test_report_tables_and_plots(report):
     titles = [p["title"] for p in met["plots"]]
     assert titles == ["com_distance_0_1", "kinetic_energy", "mean_density", "max_abs_J_minus_1"]
     sm = {p["title"]: p for p in tables["surface_metrics.csv"]["plots"]}
-    assert [s["name"] for s in sm["volume"]["series"]] == ["spheroid 0", "spheroid 1"]  # grouped per spheroid
-    morph = [p["title"] for p in tables["morphology.csv"]["plots"]]
-    assert morph == ["doublet_length", "sin2_theta"]  # text column skipped
+    assert [s["name"] for s in sm["volume"]["series"]] == ["volume_0", "volume_1"]  # grouped per spheroid
+    morph = {p["title"]: p for p in tables["morphology.csv"]["plots"]}
+    # the 3D measure and its silhouette twin share a plot; fusion classes become ordinal codes 0..3
+    fc = "fusion_class (0 none, 1 low, 2 medium, 3 complete)"
+    assert list(morph) == ["doublet_length", "sin2_theta", fc]
+    assert [s["name"] for s in morph["doublet_length"]["series"]] == ["3D", "silhouette"]
+    assert morph[fc]["series"][0]["y"] == [0.0] * 6 + [1.0] * 6
 
 
 def test_report_scenario_and_provenance(report):

@@ -36,6 +36,7 @@ from .scene import (
 )
 
 TABLE_FILES = ("metrics.csv", "morphology.csv", "surface_metrics.csv")
+_FUSION_CLASSES = ("none", "low", "medium", "complete")
 _MAX_PLOT_ROWS = 2000
 
 
@@ -177,9 +178,15 @@ def read_tables(run_dir: Path, units: dict | None = None) -> list[dict]:
         group_col = None
         if "frame" in df.columns and df["frame"].duplicated().any():
             for c in df.columns:
-                if df[c].dtype == object and 1 < df[c].nunique() <= 12:
+                if _is_text(df[c]) and 1 < df[c].nunique() <= 12:
                     group_col = c
                     break
+        for c in list(df.columns):  # fusion classes (paper: none, low, medium, complete) as ordinal codes
+            if c != group_col and _is_text(df[c]):
+                vals = set(df[c].dropna().astype(str).str.lower())
+                if vals and vals <= set(_FUSION_CLASSES):
+                    codes = df[c].astype(str).str.lower().map({k: i for i, k in enumerate(_FUSION_CLASSES)})
+                    df[f"{c} (0 none, 1 low, 2 medium, 3 complete)"] = codes.astype(float)
         numeric = [
             c
             for c in df.columns
@@ -226,23 +233,39 @@ def read_tables(run_dir: Path, units: dict | None = None) -> list[dict]:
     return out
 
 
+def _is_text(series) -> bool:
+    import pandas as pd
+
+    return series.dtype == object or pd.api.types.is_string_dtype(series)
+
+
 def _group_columns(cols: list[str]) -> list[tuple[str, list[tuple[str, str]]]]:
-    """Group ``name_<i>_<j>[_unit]`` (pairs) and ``name_<i>[_unit]`` (spheroids) columns into one plot each."""
+    """Plots of a table: (title, [(series label, column)]).
+
+    One plot gathers ``name_<i>_<j>[_unit]`` (pairs) and ``name_<i>[_unit]`` (spheroids, axes) columns sharing
+    a name, and a measure with its ``silhouette_`` twin (3D against what a microscope sees).
+    """
     import re
 
     pair = re.compile(r"^(?P<base>.+?)_(?P<i>\d+)_(?P<j>\d+)(?P<unit>_[a-z]+)?$")
     single = re.compile(r"^(?P<base>.+?)_(?P<i>\d+)(?P<unit>_[a-z]+)?$")
+    present = set(cols)
     keyed: dict[str, list[tuple[str, str]]] = {}
     order: list[str] = []
     for c in cols:
-        m = pair.match(c)
         key, label = c, c
-        if m:
-            key, label = m["base"] + (m["unit"] or ""), f"{m['i']}-{m['j']}"
+        if c.startswith("silhouette_") and c[len("silhouette_") :] in present:
+            key, label = c[len("silhouette_") :], "silhouette"
+        elif "silhouette_" + c in present:
+            label = "3D"
         else:
-            m = single.match(c)
+            m = pair.match(c)
             if m:
-                key, label = m["base"] + (m["unit"] or ""), f"spheroid {m['i']}"
+                key, label = m["base"] + (m["unit"] or ""), f"{m['i']}-{m['j']}"
+            else:
+                m = single.match(c)
+                if m:
+                    key = m["base"] + (m["unit"] or "")
         if key not in keyed:
             keyed[key] = []
             order.append(key)
