@@ -33,7 +33,8 @@ from .live import snapshot
 from .report import build_payload, info_sections, page, particles_chunk, read_tables, subtitle
 from .scene import COLORMAPS, RunData, spheroid_colours
 
-_CHUNK = 200  # most frames per /api/frames answer
+_CHUNK = 200  # most frames per /api/frames answer ...
+_CHUNK_BYTES = 16e6  # ... and at most about this much base64 text
 
 
 def default_run_command(scenario: Path, out: Path) -> list[str]:
@@ -247,7 +248,9 @@ class ViewState:
         chunk = None
         try:
             if run is not None and start < n:
-                chunk = particles_chunk(run, range(start, min(n, start + _CHUNK)))
+                per_frame = len(run.spheroid) * (3 + len(run.field_names) - 1) * 2 * 4 / 3
+                k = int(max(1, min(_CHUNK, _CHUNK_BYTES // max(per_frame, 1.0))))
+                chunk = particles_chunk(run, range(start, min(n, start + k)))
         except (OSError, KeyError, ValueError, InputError):
             chunk = None  # frame being written: next poll
         finally:

@@ -718,7 +718,8 @@
       if (busy) return;
       busy = true;
       try {
-        const r = await fetch(api + "/frames?from=" + viewer.frames.length + "&generation=" + generation);
+        const fs = viewer.frames, next = fs.length ? fs[fs.length - 1].frame + 1 : 0;
+        const r = await fetch(api + "/frames?from=" + next + "&generation=" + generation);
         const j = await r.json();
         if (statusEl) statusEl.textContent = j.state;
         if (j.generation !== generation) { location.reload(); return; }
