@@ -54,7 +54,7 @@ def bench(n_total: int, steps: int) -> float:
         best_grid = best_fluid = 1e9
         for _ in range(5):
             t = time.perf_counter()
-            fl._grid(sim.x)
+            fl._grid(sim.x, sim.v)
             best_grid = min(best_grid, time.perf_counter() - t)
             t = time.perf_counter()
             fl.compute(sim.x, sim.v, sim.scenario.solver["dt"], f)
