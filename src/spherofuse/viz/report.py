@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, SpherofuseError
 from .scene import (
     CAMERA_PRESETS,
     COLORMAPS,
@@ -401,7 +401,13 @@ def build_payload(
 
 # ---------------------------------------------------------------------- page
 def _asset(name: str) -> str:
-    return resources.files("spherofuse.viz").joinpath("assets", name).read_text(encoding="utf-8")
+    try:
+        return resources.files("spherofuse.viz").joinpath("assets", name).read_text(encoding="utf-8")
+    except (FileNotFoundError, OSError):
+        raise SpherofuseError(
+            f"report: the page template spherofuse/viz/assets/{name} is missing from this installation "
+            "(package data not installed); install spherofuse from its source folder with `pip install -e .`"
+        ) from None
 
 
 def _table(head: list[str], rows, num_cols=()) -> str:
