@@ -63,13 +63,16 @@ def main() -> None:
         # warm-up (Numba compilation, cached on disk afterwards) on two frames
         reconstruct(run, frames="0:2", out=Path(tmp) / "warm", formats=args.formats, force=True)
         t0 = time.perf_counter()
+        c0 = time.process_time()
         result = reconstruct(run, spacing=args.spacing, out=Path(tmp) / "out", formats=args.formats, force=True)
         wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
         m = result["metrics"]
         n_files = len(os.listdir(Path(tmp) / "out" / "surfaces"))
     print(f"advect benchmark: {len(m)} frames, grid {result['shape']} (h = {result['spacing']:.4g}), "
           f"formats {args.formats}, {n_files} files")
-    print(f"  wall time {wall:.1f} s ({len(m) / wall:.1f} frames/s), load average {os.getloadavg()[0]:.1f}")
+    print(f"  wall time {wall:.1f} s ({len(m) / wall:.1f} frames/s), CPU time {cpu:.1f} s, "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     for key, val in sorted(result["timings"].items(), key=lambda kv: -kv[1]):
         print(f"  {key:<11s} {val:7.2f} s")
     print(f"  volume frame 0 -> last: {m['volume'].iloc[0]:.4f} -> {m['volume'].iloc[-1]:.4f}; "

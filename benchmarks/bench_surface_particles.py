@@ -40,15 +40,17 @@ def main() -> None:
         write_trajectory(run / "trajectory.h5", x[None], sph, [1.0, 1.0], [(-0.95, 0, 0), (0.95, 0, 0)])
         reconstruct_particles(x[:2000], particle_radius(spacing), particle_radius(spacing))   # warm-up
         t0 = time.perf_counter()
+        c0 = time.process_time()
         result = reconstruct(run, method="particles", out=Path(tmp) / "out")
         wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
         t0 = time.perf_counter()
         mesh = reconstruct_particles(x, particle_radius(spacing), result["spacing"])
         alone = time.perf_counter() - t0
     m = result["metrics"].iloc[0]
     print(f"particles benchmark: {len(x)} particles, voxel {result['spacing']:.4g}, load average "
           f"{os.getloadavg()[0]:.1f}")
-    print(f"  full frame (construct + 2 spheroids + metrics + OBJ/PLY/VTK): {wall:.2f} s")
+    print(f"  full frame (construct + 2 spheroids + metrics + OBJ/PLY/VTK): {wall:.2f} s wall, {cpu:.2f} s CPU")
     print(f"  splashsurf alone on the construct: {alone:.2f} s ({mesh.n_faces} triangles)")
     print(f"  volume {m['volume']:.4f} (particle volume {len(x) * spacing ** 3:.4f}), bodies {int(m['n_bodies'])}, "
           f"watertight {bool(m['watertight'])}")

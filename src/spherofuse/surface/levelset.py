@@ -30,15 +30,16 @@ import numpy as np
 from numba import njit, prange
 
 #: guard layers (voxels) stored beyond the active band: the tricubic stencil of a node next to the interface
-#: reads nodes up to about 3.5 voxels away, so the active band (>= 2) plus two guard layers covers it
-GUARD = 2
+#: reads nodes up to about 3.5 voxels away; with two guard layers stray sign flips appeared in long fusion runs
+#: (measured on the default doublet), three keep every mesh closed
+GUARD = 3
 
 # ----------------------------------------------------------------------------------------------------------
 # Particle displacements -> coarse displacement grid (moving least squares, linear basis)
 # ----------------------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _wendland(q):
     """Wendland C2 weight of the normalised distance ``q = r / H`` (zero for q >= 1)."""
     if q >= 1.0:
@@ -48,7 +49,7 @@ def _wendland(q):
     return a2 * a2 * (4.0 * q + 1.0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _cell_list(x, origin, cell, dims):
     """Sort particles into cubic cells; returns (order, start) with cell c holding order[start[c]:start[c+1]]."""
     n = x.shape[0]
@@ -68,7 +69,7 @@ def _cell_list(x, origin, cell, dims):
     return order, start
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _jacobi3(a00, a01, a02, a11, a12, a22, evals, evecs):
     """Eigen-decomposition of a symmetric 3x3 matrix by cyclic Jacobi rotations (into evals, evecs columns)."""
     A = np.empty((3, 3))
@@ -110,7 +111,7 @@ def _jacobi3(a00, a01, a02, a11, a12, a22, evals, evecs):
         evals[r] = A[r, r]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def mls_displacement_grid(x, d, origin, hv, shape, support, D, node_box, need):
     """Interpolate particle displacements onto a coarse grid by linear moving least squares.
 
@@ -245,7 +246,7 @@ def mls_displacement_grid(x, d, origin, hv, shape, support, D, node_box, need):
                 D[i, j, k, 2] = min(max(v2, mn2 - 2.0 * s2), mx2 + 2.0 * s2)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def coarse_need(phi, box, stored, h, vorigin_offset, hv, need, node_box):
     """Mark the coarse nodes that the departure points of the advected fine nodes can reach.
 
@@ -275,7 +276,7 @@ def coarse_need(phi, box, stored, h, vorigin_offset, hv, need, node_box):
                             need[a, b, c] = True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def row_ranges(phi, box, stored, margin):
     """Per (i, j) row of ``box``, the k range [lo, hi) holding nodes within ``margin`` nodes of ``|phi| < stored``.
 
@@ -319,7 +320,7 @@ def row_ranges(phi, box, stored, margin):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _trilinear_vec(D, origin, hv, px, py, pz, out):
     """Trilinear interpolation of the vector grid ``D`` at a point (clamped to the grid)."""
     nx, ny, nz = D.shape[0], D.shape[1], D.shape[2]
@@ -361,7 +362,7 @@ def _cell(f, n):
     return i, min(max(f - i, 0.0), 1.0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _tricubic(phi, fx, fy, fz):
     """Tricubic Lagrange interpolation of ``phi`` at fractional index (fx, fy, fz), clamped to the 8-node range.
 
@@ -405,7 +406,7 @@ def _tricubic(phi, fx, fy, fz):
     return min(max(val, vmin), vmax)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def advect(phi, out, origin, h, box, D, vorigin, hv, stored, iterations, skip, rows):
     """One semi-Lagrangian step of the level set ``phi`` through the frame map ``y -> y + d(y)``.
 
@@ -475,7 +476,7 @@ def _lagrange_derivs(t):
             -(3.0 * t * t - 2.0 * t - 2.0) / 2.0, (3.0 * t * t - 1.0) / 6.0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _tricubic_grad(phi, fx, fy, fz):
     """Tricubic Lagrange value at fractional index (fx, fy, fz) and its gradient (per index unit)."""
     nx, ny, nz = phi.shape
@@ -510,7 +511,7 @@ def _tricubic_grad(phi, fx, fy, fz):
     return val, g0, g1, g2
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _solve_eikonal(a, b, c, h):
     """Godunov upwind solution of |grad u| = 1 from the smallest neighbour value on each axis (a <= b <= c)."""
     u = a + h
@@ -526,7 +527,7 @@ def _solve_eikonal(a, b, c, h):
     return (s + np.sqrt(max(disc, 0.0))) / 3.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def reinitialise(phi, box, h, band, stored):
     """Re-initialise ``phi`` to a signed distance inside ``box``, clamped to ``+-stored``; in place.
 
@@ -602,7 +603,7 @@ def reinitialise(phi, box, h, band, stored):
                 phi[i, j, k] = v if phi[i, j, k] >= 0.0 else -v
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def band_box(phi, box, band, margin):
     """Index box of the nodes with ``|phi| < band`` inside ``box``, dilated by ``margin`` and clipped to the grid.
 

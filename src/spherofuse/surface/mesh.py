@@ -56,7 +56,7 @@ def volume_area(mesh: Mesh) -> tuple[float, float]:
     return volume, area
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _edges_closed_oriented(faces, nv):
     """Every undirected edge in exactly two faces, traversed once each way; no face repeats a vertex."""
     nf = faces.shape[0]
@@ -98,7 +98,7 @@ def check_watertight(mesh: Mesh) -> bool:
     return volume_area(mesh)[0] > 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _count_components(faces, nv):
     parent = np.arange(nv)
 
@@ -151,7 +151,7 @@ def merge(meshes: list[Mesh]) -> tuple[Mesh, np.ndarray]:
 # ----------------------------------------------------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _vertex_faces(faces, alive, nv):
     count = np.zeros(nv + 1, np.int64)
     for f in range(faces.shape[0]):
@@ -171,14 +171,14 @@ def _vertex_faces(faces, alive, nv):
     return count, adj
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _face_normal(p0, p1, p2):
     ux, uy, uz = p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]
     vx, vy, vz = p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]
     return uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _simplify_pass(verts, faces, alive, target):
     """One pass of independent edge collapses in order of quadric cost; returns the number of faces removed."""
     nv = verts.shape[0]

@@ -310,20 +310,23 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
 def _run(reader, method, sel, last, times, labels, n_sph, present, centres, radii, pspacing, h, band, shape,
          origin, simplify_ratio, formats, tmp, progress, velocity, reinit_distance, write_particles, units,
          physical, field):
+    from concurrent.futures import ThreadPoolExecutor
+
     import pandas as pd
     from tqdm import tqdm
 
-    from .writers import write_obj, write_ply, write_pvd, write_vtp
+    from .writers import write_pvd
 
     timer = _Timer()
     want = set(int(f) for f in sel)
     rows = []
     pvd_surf, pvd_part = [], []
     sph_ids = [s for s in range(n_sph) if present[s]]
+    rp = None
     if method == "advect":
         from .levelset import LevelSet, coarse_need, mls_displacement_grid
         sets = {s: LevelSet(origin, h, shape, band, centres[s], radii[s], reinit_distance) for s in sph_ids}
-        hv = max(h, 0.75 * pspacing)       # the MLS field is smooth on the particle scale
+        hv = max(h, 0.5 * pspacing)        # the MLS field is smooth on the particle scale
         vshape = np.ceil((np.asarray(shape) - 1) * h / hv).astype(np.int64) + 2
         support = 2.5 * pspacing
         if field == "spheroid":
@@ -334,133 +337,189 @@ def _run(reader, method, sel, last, times, labels, n_sph, present, centres, radi
         zero3 = np.zeros(3)
         frame_iter = range(last + 1)
     else:
-        from .particles import particle_radius, reconstruct_particles
+        from .particles import particle_radius
         rp = particle_radius(pspacing)
         frame_iter = [int(f) for f in sel]
     bar = tqdm(frame_iter, desc=f"mesh ({method})", unit="frame", disable=not progress, leave=False)
     x_next = None
-    for f in bar:
-        t0 = _time.perf_counter()
-        x = x_next if x_next is not None else reader.positions(f)
-        x_next = None
-        timer.add("read", _time.perf_counter() - t0)
-        if f in want:
+    # meshing, metrics and writing of a frame run in a worker thread while the main thread advects on (the
+    # Numba kernels release the GIL), which puts the second core to work
+    pool = ThreadPoolExecutor(max_workers=1)
+    pending = []
+    try:
+        for f in bar:
             t0 = _time.perf_counter()
-            meshes = {}
-            if method == "advect":
-                for s in sph_ids:
-                    phi, o = sets[s].crop()
-                    meshes[s] = extract_isosurface(phi, o, h, sets[s].stored)
-                # the union min_s phi_s on the box covering every spheroid's box
-                pad = sets[sph_ids[0]].stored
-                boxes = np.array([sets[s].box for s in sph_ids])
-                u0 = boxes[:, 0::2].min(axis=0)
-                u1 = boxes[:, 1::2].max(axis=0)
-                union = np.full(tuple(u1 - u0), pad)
-                for s in sph_ids:
-                    b = sets[s].box
-                    sl = (slice(b[0] - u0[0], b[1] - u0[0]), slice(b[2] - u0[1], b[3] - u0[1]),
-                          slice(b[4] - u0[2], b[5] - u0[2]))
-                    np.minimum(union[sl], sets[s].phi[b[0]:b[1], b[2]:b[3], b[4]:b[5]], out=union[sl])
-                construct = extract_isosurface(union, origin + h * u0, h, pad)
-            else:
-                for s in sph_ids:
-                    meshes[s] = reconstruct_particles(x[labels == s], rp, h)
-                construct = reconstruct_particles(x, rp, h)
-            timer.add("isosurface", _time.perf_counter() - t0)
-            if simplify_ratio > 0:
+            x = x_next if x_next is not None else _read_positions(reader, f)
+            x_next = None
+            timer.add("read", _time.perf_counter() - t0)
+            if f in want:
+                # gather what the frame's meshes need (copies: the level sets move on while a worker meshes)
                 t0 = _time.perf_counter()
-                meshes = {s: simplify(m, simplify_ratio) for s, m in meshes.items()}
-                construct = simplify(construct, simplify_ratio)
-                timer.add("simplify", _time.perf_counter() - t0)
-            t0 = _time.perf_counter()
-            row = _metrics_row(f, float(times[f]), construct, meshes, n_sph, units, physical)
-            rows.append(row)
-            timer.add("metrics", _time.perf_counter() - t0)
-            t0 = _time.perf_counter()
-            comment = f"spherofuse mesh ({method}): frame {f}, time {float(times[f]):.9g}"
-            name = f"{f:05d}"
-            for s in range(n_sph):
-                m = meshes.get(s, Mesh.empty())
-                if "obj" in formats:
-                    write_obj(tmp / f"spheroid{s}_{name}.obj", m, f"{comment}, spheroid {s}")
-                if "ply" in formats:
-                    write_ply(tmp / f"spheroid{s}_{name}.ply", m, f"{comment}, spheroid {s}")
-            if "obj" in formats:
-                write_obj(tmp / f"construct_{name}.obj", construct, f"{comment}, construct")
-            if "ply" in formats:
-                write_ply(tmp / f"construct_{name}.ply", construct, f"{comment}, construct")
-            if "vtk" in formats:
-                merged, owner = merge([meshes.get(s, Mesh.empty()) for s in range(n_sph)])
-                write_vtp(tmp / f"surfaces_{name}.vtp", merged.vertices, merged.faces,
-                          cell_data={"spheroid": owner.astype(np.int32)})
-                write_vtp(tmp / f"construct_{name}.vtp", construct.vertices, construct.faces)
-                pvd_surf.append((float(times[f]), 0, f"surfaces_{name}.vtp"))
-                pvd_surf.append((float(times[f]), 1, f"construct_{name}.vtp"))
-                if write_particles:
+                if method == "advect":
+                    crops = {}
+                    for s in sph_ids:
+                        phi, o = sets[s].crop()
+                        crops[s] = (phi.copy(), o, sets[s].stored)
+                    pad = sets[sph_ids[0]].stored
+                    boxes = np.array([sets[s].box for s in sph_ids])
+                    u0 = boxes[:, 0::2].min(axis=0)
+                    u1 = boxes[:, 1::2].max(axis=0)
+                    union = np.full(tuple(u1 - u0), pad)
+                    for s in sph_ids:
+                        b = sets[s].box
+                        sl = (slice(b[0] - u0[0], b[1] - u0[0]), slice(b[2] - u0[1], b[3] - u0[1]),
+                              slice(b[4] - u0[2], b[5] - u0[2]))
+                        np.minimum(union[sl], sets[s].phi[b[0]:b[1], b[2]:b[3], b[4]:b[5]], out=union[sl])
+                    job = {"crops": crops, "union": (union, origin + h * u0, pad)}
+                else:
+                    job = {}
+                pdata = None
+                if "vtk" in formats and write_particles:
                     pdata = {"spheroid": labels.astype(np.int32)}
                     try:
                         pdata["velocity"] = reader.velocities(f)
-                    except KeyError:
+                    except (KeyError, OSError):
                         pass
                     for fname in reader.field_names:
                         try:
                             pdata[fname] = reader.field(fname, f)
-                        except (KeyError, ValueError):
+                        except (KeyError, ValueError, OSError):
                             continue
-                    write_vtp(tmp / f"particles_{name}.vtp", x, None, point_data=pdata)
-                    pvd_part.append((float(times[f]), 0, f"particles_{name}.vtp"))
-            timer.add("write", _time.perf_counter() - t0)
-        if method == "advect" and f < last:
-            t0 = _time.perf_counter()
-            x_next = reader.positions(f + 1)
-            if velocity == "difference":
-                d = x_next - x
-            else:
-                d = reader.velocities(f) * float(times[f + 1] - times[f])
-            if not np.all(np.isfinite(d)):
-                raise SpherofuseError(f"mesh: frame {f + 1} holds non-finite positions or velocities; "
-                                      "no surfaces were written")
-            timer.add("read", _time.perf_counter() - t0)
-            t0 = _time.perf_counter()
-            boxes = {}
-            for s in sph_ids:
-                b = sets[s].box
-                nb = np.empty(6, np.int64)
-                for a in range(3):
-                    nb[2 * a] = max(int(np.floor(b[2 * a] * h / hv)) - 2, 0)
-                    nb[2 * a + 1] = min(int(np.ceil(b[2 * a + 1] * h / hv)) + 3, int(vshape[a]))
-                boxes[s] = nb
-                coarse_need(sets[s].phi, b, sets[s].stored, h, zero3, hv, need[s], nb)
-            if field == "global":
-                nb = np.array([min(boxes[s][a] for s in sph_ids) if a % 2 == 0 else max(boxes[s][a] for s in sph_ids)
-                               for a in range(6)], np.int64)
-                allneed = np.logical_or.reduce([need[s] for s in sph_ids])
-                mls_displacement_grid(x, d, origin, hv, vshape, support, Dglobal, nb, allneed)
-                sub = Dglobal[nb[0]:nb[1], nb[2]:nb[3], nb[4]:nb[5]]
-                max_disp = float(np.sqrt(np.max(np.sum(sub * sub, axis=3)))) if sub.size else 0.0
-                D = Dglobal
-            timer.add("velocity", _time.perf_counter() - t0)
-            for s in sph_ids:
-                if field == "spheroid":
-                    # the spheroid's own particles drive its level set, on the coarse nodes around its band
-                    t0 = _time.perf_counter()
-                    nb = boxes[s]
-                    mine = labels == s
-                    mls_displacement_grid(x[mine], d[mine], origin, hv, vshape, support, Dbuf[s], nb, need[s])
-                    D = Dbuf[s]
-                    sub = D[nb[0]:nb[1], nb[2]:nb[3], nb[4]:nb[5]]
-                    max_disp = float(np.sqrt(np.max(np.sum(sub * sub, axis=3)))) if sub.size else 0.0
-                    timer.add("velocity", _time.perf_counter() - t0)
+                job.update(frame=f, time=float(times[f]), x=x, pdata=pdata)
+                timer.add("gather", _time.perf_counter() - t0)
+                while len(pending) >= 2:                 # bound the memory held by queued frames
+                    _collect(pending.pop(0), rows, pvd_surf, pvd_part)
+                pending.append(pool.submit(_mesh_frame, job, method, sph_ids, n_sph, labels, h, rp,
+                                           simplify_ratio, formats, tmp, units, physical, timer))
+            if method == "advect" and f < last:
                 t0 = _time.perf_counter()
-                sets[s].step(D, origin, hv, max_disp)
-                timer.add("advect", _time.perf_counter() - t0)
-    bar.close()
+                x_next = _read_positions(reader, f + 1)
+                if velocity == "difference":
+                    d = x_next - x
+                else:
+                    d = reader.velocities(f) * float(times[f + 1] - times[f])
+                if not np.all(np.isfinite(d)):
+                    raise SpherofuseError(f"mesh: frame {f + 1} holds non-finite positions or velocities; "
+                                          "no surfaces were written")
+                timer.add("read", _time.perf_counter() - t0)
+                t0 = _time.perf_counter()
+                boxes = {}
+                for s in sph_ids:
+                    b = sets[s].box
+                    nb = np.empty(6, np.int64)
+                    for a in range(3):
+                        nb[2 * a] = max(int(np.floor(b[2 * a] * h / hv)) - 2, 0)
+                        nb[2 * a + 1] = min(int(np.ceil(b[2 * a + 1] * h / hv)) + 3, int(vshape[a]))
+                    boxes[s] = nb
+                    coarse_need(sets[s].phi, b, sets[s].stored, h, zero3, hv, need[s], nb)
+                if field == "global":
+                    nb = np.array([min(boxes[s][a] for s in sph_ids) if a % 2 == 0
+                                   else max(boxes[s][a] for s in sph_ids) for a in range(6)], np.int64)
+                    allneed = np.logical_or.reduce([need[s] for s in sph_ids])
+                    mls_displacement_grid(x, d, origin, hv, vshape, support, Dglobal, nb, allneed)
+                    sub = Dglobal[nb[0]:nb[1], nb[2]:nb[3], nb[4]:nb[5]]
+                    max_disp = float(np.sqrt(np.max(np.sum(sub * sub, axis=3)))) if sub.size else 0.0
+                    D = Dglobal
+                timer.add("velocity", _time.perf_counter() - t0)
+                for s in sph_ids:
+                    if field == "spheroid":
+                        # the spheroid's own particles drive its level set, on the coarse nodes around its band
+                        t0 = _time.perf_counter()
+                        nb = boxes[s]
+                        mine = labels == s
+                        mls_displacement_grid(x[mine], d[mine], origin, hv, vshape, support, Dbuf[s], nb,
+                                              need[s])
+                        D = Dbuf[s]
+                        sub = D[nb[0]:nb[1], nb[2]:nb[3], nb[4]:nb[5]]
+                        max_disp = float(np.sqrt(np.max(np.sum(sub * sub, axis=3)))) if sub.size else 0.0
+                        timer.add("velocity", _time.perf_counter() - t0)
+                    t0 = _time.perf_counter()
+                    sets[s].step(D, origin, hv, max_disp)
+                    timer.add("advect", _time.perf_counter() - t0)
+        while pending:
+            _collect(pending.pop(0), rows, pvd_surf, pvd_part)
+    finally:
+        for fut in pending:
+            fut.cancel()
+        pool.shutdown(wait=True)
+        bar.close()
     if "vtk" in formats:
         write_pvd(tmp / "surfaces.pvd", pvd_surf)
         if write_particles:
             write_pvd(tmp / "particles.pvd", pvd_part)
     return {"metrics": pd.DataFrame(rows), "timings": timer.t}
+
+
+def _collect(future, rows, pvd_surf, pvd_part):
+    row, surf, part = future.result()
+    rows.append(row)
+    pvd_surf.extend(surf)
+    pvd_part.extend(part)
+
+
+def _mesh_frame(job, method, sph_ids, n_sph, labels, h, rp, simplify_ratio, formats, tmp, units, physical,
+                timer):
+    """Meshes, metrics and files of one frame (runs in the worker thread)."""
+    from .writers import write_obj, write_ply, write_vtp
+
+    f, t, x = job["frame"], job["time"], job["x"]
+    t0 = _time.perf_counter()
+    meshes = {}
+    if method == "advect":
+        for s in sph_ids:
+            phi, o, stored = job["crops"][s]
+            meshes[s] = extract_isosurface(phi, o, h, stored)
+        union, o, pad = job["union"]
+        construct = extract_isosurface(union, o, h, pad)
+    else:
+        from .particles import reconstruct_particles
+        for s in sph_ids:
+            meshes[s] = reconstruct_particles(x[labels == s], rp, h)
+        construct = reconstruct_particles(x, rp, h)
+    timer.add("isosurface", _time.perf_counter() - t0)
+    if simplify_ratio > 0:
+        t0 = _time.perf_counter()
+        meshes = {s: simplify(m, simplify_ratio) for s, m in meshes.items()}
+        construct = simplify(construct, simplify_ratio)
+        timer.add("simplify", _time.perf_counter() - t0)
+    t0 = _time.perf_counter()
+    row = _metrics_row(f, t, construct, meshes, n_sph, units, physical)
+    timer.add("metrics", _time.perf_counter() - t0)
+    t0 = _time.perf_counter()
+    comment = f"spherofuse mesh ({method}): frame {f}, time {t:.9g}"
+    name = f"{f:05d}"
+    surf, part = [], []
+    for s in range(n_sph):
+        m = meshes.get(s, Mesh.empty())
+        if "obj" in formats:
+            write_obj(tmp / f"spheroid{s}_{name}.obj", m, f"{comment}, spheroid {s}")
+        if "ply" in formats:
+            write_ply(tmp / f"spheroid{s}_{name}.ply", m, f"{comment}, spheroid {s}")
+    if "obj" in formats:
+        write_obj(tmp / f"construct_{name}.obj", construct, f"{comment}, construct")
+    if "ply" in formats:
+        write_ply(tmp / f"construct_{name}.ply", construct, f"{comment}, construct")
+    if "vtk" in formats:
+        merged, owner = merge([meshes.get(s, Mesh.empty()) for s in range(n_sph)])
+        write_vtp(tmp / f"surfaces_{name}.vtp", merged.vertices, merged.faces,
+                  cell_data={"spheroid": owner.astype(np.int32)})
+        write_vtp(tmp / f"construct_{name}.vtp", construct.vertices, construct.faces)
+        surf = [(t, 0, f"surfaces_{name}.vtp"), (t, 1, f"construct_{name}.vtp")]
+        if job["pdata"] is not None:
+            write_vtp(tmp / f"particles_{name}.vtp", x, None, point_data=job["pdata"])
+            part = [(t, 0, f"particles_{name}.vtp")]
+    timer.add("write", _time.perf_counter() - t0)
+    return row, surf, part
+
+
+def _read_positions(reader, f):
+    try:
+        x = reader.positions(f)
+    except (OSError, KeyError) as exc:
+        raise InputError(f"trajectory: frame {f} of {reader.path} cannot be read ({exc}); truncated file?") from None
+    if not np.all(np.isfinite(x)):
+        raise InputError(f"trajectory: frame {f} of {reader.path} holds non-finite positions")
+    return x
 
 
 def _metrics_row(frame, t, construct, meshes, n_sph, units, physical):
