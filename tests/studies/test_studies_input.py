@@ -195,3 +195,9 @@ def test_examples_parse():
     iv = load_study(EXAMPLES / "invitro_design.toml")
     pts = iv.points()
     assert len(pts) == 4 * 3 * 3 * 3 and len({p.digest for p in pts}) == len(pts)
+    sens = load_study(EXAMPLES / "table1_sensitivity.toml")
+    assert [a.name for a in sens.axes] == ["YM", "PR", "VolC", "PL", "RD"] and sens.outputs.morphology
+    from spherofuse.studies.calibrate import load_calibration
+
+    cal = load_calibration(EXAMPLES / "calibrate_doublet.toml")
+    assert [a.name for a in cal.params] == ["G", "E"] and cal.targets[0].times == [5.0, 10.0, 25.0, 50.0]

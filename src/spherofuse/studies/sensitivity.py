@@ -88,8 +88,7 @@ def run_sensitivity(study_path, out, *, method: str | None = None, samples: int 
     study_path = Path(study_path)
     raw = load_toml(study_path)
     settings = sensitivity_settings(raw, method, samples)
-    study = parse_study({**raw, "study": {**raw.get("study", {}), "sampling": "latin_hypercube",
-                                          "samples": raw.get("study", {}).get("samples", 1)}}, source=study_path)
+    study = parse_study({**raw, "sensitivity": raw.get("sensitivity", {})}, source=study_path)
     if len(study.axes) < 2 and settings["method"] == "sobol":
         raise InputError("axes: Sobol indices need at least 2 axes")
     if not study.axes:

@@ -395,8 +395,8 @@ def parse_study(raw: dict, source: Path | None = None) -> Study:
     axes_raw = raw.get("axes", [])
     if not isinstance(axes_raw, list):
         raise InputError("axes: expected [[axes]] tables")
-    axes = [parse_axis(t, i, base, continuous_ok=sampling in ("latin_hypercube", "sobol"))
-            for i, t in enumerate(axes_raw)]
+    continuous_ok = sampling in ("latin_hypercube", "sobol") or "sensitivity" in raw  # SALib samples them
+    axes = [parse_axis(t, i, base, continuous_ok=continuous_ok) for i, t in enumerate(axes_raw)]
     names = [a.name for a in axes]
     dup = {n for n in names if names.count(n) > 1}
     if dup:
