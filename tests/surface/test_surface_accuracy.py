@@ -72,7 +72,7 @@ def test_lens_of_two_spheres_union():
     lens = np.pi * (4 * R + d) * (2 * R - d) ** 2 / 12
     v_exact = 2 * 4 / 3 * np.pi * R ** 3 - lens
     a_exact = 2 * (4 * np.pi * R ** 2 - 2 * np.pi * R * (R - d / 2))
-    # the crease of the union adds O(h) error along one circle only; measured < 0.3 %; 1 % bound
+    # the crease of the union adds O(h) error along one circle only; measured -0.16 % / -0.55 %; 1 % bound
     assert abs(v / v_exact - 1) < 0.01
     assert abs(a / a_exact - 1) < 0.01
     assert check_watertight(mesh)
@@ -137,7 +137,7 @@ def test_advected_ellipsoid_volume_area():
     v, a = volume_area(mesh)
     v_exact = 4 / 3 * np.pi * 1.3 * 1.0 / 1.3
     a_exact = ellipsoid_area(1.3, 1.0, 1 / 1.3)
-    # measured -0.3 % (volume) and -0.1 % (area) at h = R/16; 1 % bound (the paper's accuracy target)
+    # measured -0.63 % (volume) and -0.50 % (area) at h = R/16 (validation/surfaces/accuracy.md); 1 % bound
     assert abs(v / v_exact - 1) < 0.01
     assert abs(a / a_exact - 1) < 0.01
     assert check_watertight(mesh)
@@ -162,7 +162,7 @@ def test_rigid_motion_keeps_volume_over_500_frames():
     _advect(ls, frame, n, 0.175, 2.5 * 0.35)
     mesh = _mesh(ls)
     v, a = volume_area(mesh)
-    # measured -0.13 % after 500 frames; the requirement is 1 %
+    # measured +0.01 % after 500 frames at h = R/10; the requirement is 1 %
     assert abs(v / v0 - 1) < 0.01
     assert abs(a / a0 - 1) < 0.01
     assert check_watertight(mesh)
