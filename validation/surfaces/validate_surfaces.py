@@ -63,7 +63,7 @@ def main():
         x = lattice_ball()
         origin, shape = grid([-1.6, -1.3, -1.3], [1.6, 1.3, 1.3], h)
         ls = LevelSet(origin, h, shape, 3, np.zeros(3), 1.0)
-        _advect(ls, lambda f: x * np.array([1 + 0.3 * f / 30, 1.0, 1 / (1 + 0.3 * f / 30)]), 30, 0.175, 0.875)
+        _advect(ls, lambda f, x=x: x * np.array([1 + 0.3 * f / 30, 1.0, 1 / (1 + 0.3 * f / 30)]), 30, 0.175, 0.875)
         m = _mesh(ls)
         v, a = volume_area(m)
         rows.append((f"ellipsoid (1.3, 1, 1/1.3) advected, h = R/{n}", pct(v, v_ex),
