@@ -20,32 +20,15 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "surface"))
 
 
 def synthetic_doublet(run_dir: Path, n_frames: int = 500) -> Path:
-    from surface_synth import lattice_ball, write_trajectory
+    from surface_synth import fusing_doublet_frames, write_trajectory
 
-    a = lattice_ball(centre=(-1.05, 0, 0))
-    b = lattice_ball(centre=(1.05, 0, 0))
-    x0 = np.concatenate([a, b])
-    sph = np.concatenate([np.zeros(len(a), int), np.ones(len(b), int)])
-    frames = []
-    for f in range(n_frames):
-        s = f / (n_frames - 1)
-        x = x0.copy()
-        sign = np.where(sph == 0, 1.0, -1.0)
-        x[:, 0] += sign * 0.35 * s                           # approach
-        local = x0 - np.where(sph[:, None] == 0, a.mean(0), b.mean(0))
-        x += local * np.array([-0.1 * s, 0.05 * s, 0.05 * s])  # flatten along the axis, bulge sideways
-        th = 0.3 * s
-        c, si = np.cos(th), np.sin(th)
-        x = x @ np.array([[c, -si, 0], [si, c, 0], [0, 0, 1]]).T
-        frames.append(x)
+    frames, sph = fusing_doublet_frames(n_frames=n_frames)
     run_dir.mkdir(parents=True, exist_ok=True)
-    write_trajectory(run_dir / "trajectory.h5", np.stack(frames), sph, [1.0, 1.0], [(-1.05, 0, 0), (1.05, 0, 0)],
+    write_trajectory(run_dir / "trajectory.h5", frames, sph, [1.0, 1.0], [(-1.05, 0, 0), (1.05, 0, 0)],
                      fields=("density",))
     return run_dir
 

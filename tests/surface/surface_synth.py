@@ -51,3 +51,23 @@ def doublet_run(run_dir, n_frames=6, gap=0.1, approach=0.02, units=None, fields=
     write_trajectory(run_dir / "trajectory.h5", frames, spheroid, [1.0, 1.0],
                      [(-1.0 - gap / 2, 0, 0), (1.0 + gap / 2, 0, 0)], units=units, fields=fields)
     return run_dir
+
+
+def fusing_doublet_frames(n_frames=60, approach=0.35, gap=0.1):
+    """Two lattice balls that approach, flatten against each other and spin slowly (a smooth non-rigid motion)."""
+    a = lattice_ball(centre=(-1.0 - gap / 2, 0, 0))
+    b = lattice_ball(centre=(1.0 + gap / 2, 0, 0))
+    x0 = np.concatenate([a, b])
+    sph = np.concatenate([np.zeros(len(a), int), np.ones(len(b), int)])
+    local = x0 - np.where(sph[:, None] == 0, a.mean(0), b.mean(0))
+    sign = np.where(sph == 0, 1.0, -1.0)
+    frames = []
+    for f in range(n_frames):
+        s = f / (n_frames - 1)
+        x = x0.copy()
+        x[:, 0] += sign * approach * s
+        x += local * np.array([-0.1 * s, 0.05 * s, 0.05 * s])
+        th = 0.3 * s
+        c, si = np.cos(th), np.sin(th)
+        frames.append(x @ np.array([[c, -si, 0], [si, c, 0], [0, 0, 1]]).T)
+    return np.stack(frames), sph

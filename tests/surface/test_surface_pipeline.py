@@ -149,3 +149,18 @@ def test_global_field_and_simplify(tmp_path):
     m = result["metrics"]
     assert m["watertight"].all()
     assert abs(m.loc[0, "volume_0"] / (4 / 3 * np.pi) - 1) < 0.02
+
+
+def test_fusing_doublet_stays_closed_and_becomes_one_body(tmp_path):
+    from surface_synth import fusing_doublet_frames
+
+    frames, sph = fusing_doublet_frames(n_frames=40)
+    run = tmp_path / "fuse"
+    run.mkdir()
+    write_trajectory(run / "trajectory.h5", frames, sph, [1.0, 1.0], [(-1.05, 0, 0), (1.05, 0, 0)])
+    m = reconstruct(run, spacing=0.1, frames="0:40:3", formats="ply")["metrics"]
+    assert m["watertight"].all() and m["watertight_0"].all() and m["watertight_1"].all()
+    assert m["n_bodies"].iloc[0] == 2 and m["n_bodies"].iloc[-1] == 1
+    assert (np.diff(m["n_bodies"].to_numpy()) <= 0).all()        # bodies only merge
+    # each spheroid is squeezed by (0.9, 1.05, 1.05): volume x 0.99; the surface follows within 2 %
+    assert abs(m["volume_0"].iloc[-1] / m["volume_0"].iloc[0] - 0.99225) < 0.02
