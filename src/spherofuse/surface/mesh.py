@@ -41,19 +41,46 @@ def extract_isosurface(phi: np.ndarray, origin, h: float, pad_value: float) -> M
     return Mesh(verts, faces.astype(np.int64))
 
 
+@njit(cache=True, nogil=True)
+def _volume_area(v, f):
+    c0 = 0.0
+    c1 = 0.0
+    c2 = 0.0
+    nv = v.shape[0]
+    for i in range(nv):
+        c0 += v[i, 0]
+        c1 += v[i, 1]
+        c2 += v[i, 2]
+    c0 /= nv
+    c1 /= nv
+    c2 /= nv
+    vol = 0.0
+    area = 0.0
+    for t in range(f.shape[0]):
+        a0, a1, a2 = v[f[t, 0], 0] - c0, v[f[t, 0], 1] - c1, v[f[t, 0], 2] - c2
+        b0, b1, b2 = v[f[t, 1], 0] - c0, v[f[t, 1], 1] - c1, v[f[t, 1], 2] - c2
+        d0, d1, d2 = v[f[t, 2], 0] - c0, v[f[t, 2], 1] - c1, v[f[t, 2], 2] - c2
+        vol += a0 * (b1 * d2 - b2 * d1) + a1 * (b2 * d0 - b0 * d2) + a2 * (b0 * d1 - b1 * d0)
+        u0, u1, u2 = b0 - a0, b1 - a1, b2 - a2
+        w0, w1, w2 = d0 - a0, d1 - a1, d2 - a2
+        x0 = u1 * w2 - u2 * w1
+        x1 = u2 * w0 - u0 * w2
+        x2 = u0 * w1 - u1 * w0
+        area += np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    return vol / 6.0, 0.5 * area
+
+
 def volume_area(mesh: Mesh) -> tuple[float, float]:
-    """Enclosed volume (divergence theorem, signed: positive for outward normals) and surface area."""
+    """Enclosed volume (divergence theorem, signed: positive for outward normals) and surface area.
+
+    Vertices are taken relative to their centroid (less round-off; a closed mesh's volume does not depend on it).
+    """
     if mesh.n_faces == 0:
         return 0.0, 0.0
-    v = mesh.vertices
-    f = mesh.faces
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    centre = v.mean(axis=0)          # reduces round-off; the volume of a closed mesh does not depend on it
-    a, b, c = a - centre, b - centre, c - centre
-    cross = np.cross(b - a, c - a)
-    volume = float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
-    area = float(0.5 * np.linalg.norm(cross, axis=1).sum())
-    return volume, area
+    v = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
+    f = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+    vol, area = _volume_area(v, f)
+    return float(vol), float(area)
 
 
 @njit(cache=True, nogil=True)

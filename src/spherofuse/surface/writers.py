@@ -11,6 +11,7 @@ import base64
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from .mesh import Mesh
 
@@ -23,18 +24,82 @@ _VTK_TYPES = {
 }
 
 
+@njit(cache=True, nogil=True)
+def _put_int(buf, pos, n):
+    """Write the decimal digits of the non-negative integer n into buf at pos; returns the new position."""
+    if n == 0:
+        buf[pos] = 48
+        return pos + 1
+    start = pos
+    while n > 0:
+        buf[pos] = 48 + n % 10
+        n //= 10
+        pos += 1
+    # reverse the digits in place
+    i, j = start, pos - 1
+    while i < j:
+        buf[i], buf[j] = buf[j], buf[i]
+        i += 1
+        j -= 1
+    return pos
+
+
+@njit(cache=True, nogil=True)
+def _obj_bytes(v, f, decimals):
+    """The ``v``/``f`` lines of an OBJ as bytes: fixed-point vertices with ``decimals`` digits, 1-based faces."""
+    scale = 10.0 ** decimals
+    ndig = 20 + decimals
+    buf = np.empty(v.shape[0] * (4 + 3 * ndig) + f.shape[0] * (4 + 3 * 21) + 16, np.uint8)
+    pos = 0
+    for i in range(v.shape[0]):
+        buf[pos] = 118      # v
+        pos += 1
+        for c in range(3):
+            buf[pos] = 32
+            pos += 1
+            x = v[i, c]
+            q = np.int64(np.round(abs(x) * scale))
+            if x < 0 and q != 0:
+                buf[pos] = 45   # -
+                pos += 1
+            whole = q // np.int64(scale)
+            frac = q - whole * np.int64(scale)
+            pos = _put_int(buf, pos, whole)
+            if decimals > 0:
+                buf[pos] = 46   # .
+                pos += 1
+                div = np.int64(scale) // 10
+                for _ in range(decimals):
+                    buf[pos] = 48 + (frac // div) % 10
+                    pos += 1
+                    div //= 10
+        buf[pos] = 10
+        pos += 1
+    for t in range(f.shape[0]):
+        buf[pos] = 102      # f
+        pos += 1
+        for c in range(3):
+            buf[pos] = 32
+            pos += 1
+            pos = _put_int(buf, pos, f[t, c] + 1)
+        buf[pos] = 10
+        pos += 1
+    return buf[:pos]
+
+
 def write_obj(path, mesh: Mesh, comment: str = "") -> None:
-    """Wavefront OBJ (as the paper exports): ``v x y z`` lines then 1-based ``f a b c`` lines."""
-    v = np.asarray(mesh.vertices, np.float64)
-    f = np.asarray(mesh.faces, np.int64) + 1
-    parts = []
-    if comment:
-        parts.append("".join(f"# {line}\n" for line in comment.splitlines()))
-    if len(v):
-        parts.append(("v %.7g %.7g %.7g\n" * len(v)) % tuple(v.ravel().tolist()))
-    if len(f):
-        parts.append(("f %d %d %d\n" * len(f)) % tuple(f.ravel().tolist()))
-    Path(path).write_text("".join(parts))
+    """Wavefront OBJ (as the paper exports): ``v x y z`` lines then 1-based ``f a b c`` lines.
+
+    Coordinates are written in fixed point with 7 significant digits of the mesh's largest coordinate.
+    """
+    v = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
+    f = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+    big = float(np.abs(v).max()) if v.size else 1.0
+    decimals = int(min(max(7 - np.ceil(np.log10(big)) if big > 0 else 6, 0), 12))
+    head = "".join(f"# {line}\n" for line in comment.splitlines()).encode() if comment else b""
+    with open(path, "wb") as fh:
+        fh.write(head)
+        fh.write(_obj_bytes(v, f, decimals).tobytes())
 
 
 def read_obj(path) -> Mesh:
