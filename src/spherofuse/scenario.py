@@ -117,6 +117,8 @@ PULL_KEYS = {
                     "f_i = G m_i M_B (c_B - x_i) / (|c_B - x_i|^2 + s^2)^(3/2).", lo=0.0),
     "softening": Key("float", 1.0, "length", "Softening length s (keeps the pull finite as centres meet).",
                      lo=0.0, lo_open=True),
+    "range": Key("float", 0.0, "length", "Largest centre-of-mass distance at which two spheroids attract (smoothly "
+                 "switched off between 0.8 and 1 times it); 0 = every pair attracts.", lo=0.0),
 }
 
 LJ_KEYS = {

@@ -103,6 +103,8 @@ class Simulation:
             t["first"].append(first)
             t["last"].append(first + len(pts))
             first += len(pts)
+        self.group_first = np.asarray(self.spheroid_table["first"], np.int64)
+        self.group_last = np.asarray(self.spheroid_table["last"], np.int64)
         self.x0 = np.ascontiguousarray(np.vstack(pos))
         self.spheroid = np.concatenate(group).astype(np.int64)
         self.m = np.concatenate(mass)
@@ -261,7 +263,8 @@ class Simulation:
             self._overlay_fluid()
         if self.pull_on:
             p = self.scenario.interactions["pull"]
-            pull_forces(self.x, self.m, self.spheroid, self.n_spheroids, p["strength"], p["softening"], f)
+            pull_forces(self.x, self.m, self.spheroid, self.n_spheroids, p["strength"], p["softening"], f,
+                        self.group_first, self.group_last, p["range"])
         if self.pairs is not None:
             self.pairs.update(self.x)
             if self.lj_on:

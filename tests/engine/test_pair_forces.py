@@ -92,3 +92,18 @@ def test_pull_conserves_momentum_and_attracts():
     f0 = f[group == 0].sum(0)
     assert f0[0] > 0  # spheroid 0 is pulled toward +x (spheroid 1) and +y (spheroid 2)
     assert f0[1] > 0
+
+
+def test_pull_range_limits_partners_and_keeps_momentum():
+    rng = np.random.default_rng(2)
+    centres = np.array([[0.0, 0, 0], [2.0, 0, 0], [10.0, 0, 0]])
+    x = np.vstack([rng.normal(size=(30, 3)) * 0.3 + c for c in centres])
+    group = np.repeat([0, 1, 2], 30).astype(np.int64)
+    m = np.ones(len(x))
+    f = np.zeros_like(x)
+    pull_forces(x, m, group, 3, 0.2, 0.5, f, pull_range=4.0)
+    assert np.all(f[group == 2] == 0.0)  # spheroid 2 is out of range of both others
+    np.testing.assert_allclose(f.sum(0), 0.0, atol=1e-14 * len(x) * np.abs(f).max())
+    full = np.zeros_like(x)
+    pull_forces(x, m, group, 3, 0.2, 0.5, full)
+    assert np.abs(full[group == 2]).max() > 0

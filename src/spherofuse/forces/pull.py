@@ -1,19 +1,25 @@
-"""Pull of each particle toward the centre of mass of every other spheroid (paper §1 assumption vi).
+"""Pull of each particle toward the centre of mass of the other spheroids (paper §1 assumption vi).
 
 The paper's pull (and the authors' code) is distance independent, switches off at a fixed distance and acts on
 one side only; here it is a softened inverse-square attraction between particle i (mass m_i) of spheroid A and
 the total mass M_B of spheroid B placed at B's centre of mass c_B:
 
-    f_i = G m_i M_B (c_B - x_i) / (|c_B - x_i|^2 + s^2)^(3/2),
+    f_i = G w_AB m_i M_B (c_B - x_i) / (|c_B - x_i|^2 + s^2)^(3/2),
 
 and the reaction -sum_{i in A} f_i acts on B, shared among B's particles in proportion to their mass, so the
-total momentum is conserved exactly and the pull is smooth everywhere (s is the softening length).
+total momentum is conserved exactly and the pull is smooth everywhere (s is the softening length).  The weight
+w_AB is 1, or, with a finite range R, 1 below 0.8 R, a smoothstep down to 0 at R in the distance |c_A - c_B|
+and 0 beyond, so that in large constructs only neighbouring spheroids attract (cost: particles x neighbours).
+
+Particles of a spheroid are contiguous (``first[s]:last[s]``); both loops are parallel gathers.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True)
@@ -34,35 +40,121 @@ def centres_of_mass(x, m, group, n_groups):
 
 
 @njit(cache=True)
-def pull_forces(x, m, group, n_groups, strength, softening, force):
-    """Add the softened centre-of-mass pull and its reaction (see module docstring); returns the energy."""
-    if strength == 0.0 or n_groups < 2:
-        return 0.0
-    c, mass = centres_of_mass(x, m, group, n_groups)
-    s2 = softening * softening
-    total = np.zeros((n_groups, 3))  # force on group b exerted by particles of other groups
-    energy = 0.0
-    for i in range(x.shape[0]):
-        a = group[i]
-        for b in range(n_groups):
-            if b == a:
+def pull_partners(c, pull_range):
+    """CSR list of the spheroids that pull each spheroid, with the smooth range weight w_AB (symmetric)."""
+    n = c.shape[0]
+    counts = np.zeros(n + 1, np.int64)
+    weights = np.zeros((n, n))
+    for a in range(n):
+        for b in range(n):
+            if a == b:
                 continue
+            w = 1.0
+            if pull_range > 0.0:
+                d = math.sqrt((c[a, 0] - c[b, 0]) ** 2 + (c[a, 1] - c[b, 1]) ** 2 + (c[a, 2] - c[b, 2]) ** 2)
+                t = (d - 0.8 * pull_range) / (0.2 * pull_range)
+                if t >= 1.0:
+                    w = 0.0
+                elif t > 0.0:
+                    w = 1.0 - t * t * (3.0 - 2.0 * t)
+            if w > 0.0:
+                weights[a, b] = w
+                counts[a + 1] += 1
+    start = np.cumsum(counts)
+    index = np.empty(start[-1], np.int64)
+    weight = np.empty(start[-1])
+    for a in range(n):
+        k = start[a]
+        for b in range(n):
+            if weights[a, b] > 0.0:
+                index[k] = b
+                weight[k] = weights[a, b]
+                k += 1
+    return start, index, weight
+
+
+@njit(parallel=True, cache=True)
+def _pull_on_particles(x, m, group, c, mass, pstart, pindex, pweight, strength, s2, force):
+    for i in prange(x.shape[0]):
+        a = group[i]
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        for q in range(pstart[a], pstart[a + 1]):
+            b = pindex[q]
             d0 = c[b, 0] - x[i, 0]
             d1 = c[b, 1] - x[i, 1]
             d2 = c[b, 2] - x[i, 2]
-            q = d0 * d0 + d1 * d1 + d2 * d2 + s2
-            k = strength * m[i] * mass[b] / (q * np.sqrt(q))
-            force[i, 0] += k * d0
-            force[i, 1] += k * d1
-            force[i, 2] += k * d2
-            total[b, 0] -= k * d0
-            total[b, 1] -= k * d1
-            total[b, 2] -= k * d2
-            energy -= strength * m[i] * mass[b] / np.sqrt(q)
-    for i in range(x.shape[0]):
+            r2 = d0 * d0 + d1 * d1 + d2 * d2 + s2
+            k = strength * pweight[q] * m[i] * mass[b] / (r2 * math.sqrt(r2))
+            f0 += k * d0
+            f1 += k * d1
+            f2 += k * d2
+        force[i, 0] += f0
+        force[i, 1] += f1
+        force[i, 2] += f2
+
+
+@njit(parallel=True, cache=True)
+def _pull_reactions(x, m, first, last, c, mass, pstart, pindex, pweight, strength, s2, total, energy):
+    """Reaction on each spheroid b: minus the pull it exerts on the particles of its partners (same terms)."""
+    for b in prange(c.shape[0]):
+        t0 = 0.0
+        t1 = 0.0
+        t2 = 0.0
+        e = 0.0
+        for a in range(c.shape[0]):
+            # find w_ab in a's partner row (rows are short: neighbouring spheroids)
+            w = 0.0
+            for q in range(pstart[a], pstart[a + 1]):
+                if pindex[q] == b:
+                    w = pweight[q]
+            if w == 0.0:
+                continue
+            for i in range(first[a], last[a]):
+                d0 = c[b, 0] - x[i, 0]
+                d1 = c[b, 1] - x[i, 1]
+                d2 = c[b, 2] - x[i, 2]
+                r2 = d0 * d0 + d1 * d1 + d2 * d2 + s2
+                k = strength * w * m[i] * mass[b] / (r2 * math.sqrt(r2))
+                t0 -= k * d0
+                t1 -= k * d1
+                t2 -= k * d2
+                e -= strength * w * m[i] * mass[b] / math.sqrt(r2)
+        total[b, 0] = t0
+        total[b, 1] = t1
+        total[b, 2] = t2
+        energy[b] = e
+
+
+@njit(parallel=True, cache=True)
+def _share_reactions(m, group, mass, total, force):
+    for i in prange(m.shape[0]):
         g = group[i]
         share = m[i] / mass[g]
         force[i, 0] += share * total[g, 0]
         force[i, 1] += share * total[g, 1]
         force[i, 2] += share * total[g, 2]
-    return energy
+
+
+def pull_forces(x, m, group, n_groups, strength, softening, force, first=None, last=None, pull_range=0.0):
+    """Add the softened centre-of-mass pull and its reaction (see module docstring); returns the energy.
+
+    ``first``/``last`` give each group's contiguous particle range (computed from ``group`` if omitted; the
+    particles of a group must then be contiguous).  ``pull_range`` 0 means every pair of spheroids attracts.
+    """
+    if strength == 0.0 or n_groups < 2:
+        return 0.0
+    if first is None:
+        first = np.searchsorted(group, np.arange(n_groups), side="left")
+        last = np.searchsorted(group, np.arange(n_groups), side="right")
+    c, mass = centres_of_mass(x, m, group, n_groups)
+    pstart, pindex, pweight = pull_partners(c, float(pull_range))
+    s2 = float(softening) ** 2
+    _pull_on_particles(x, m, group, c, mass, pstart, pindex, pweight, float(strength), s2, force)
+    total = np.zeros((n_groups, 3))
+    energy = np.zeros(n_groups)
+    _pull_reactions(x, m, np.asarray(first, np.int64), np.asarray(last, np.int64), c, mass, pstart, pindex,
+                    pweight, float(strength), s2, total, energy)
+    _share_reactions(m, group, mass, total, force)
+    return float(energy.sum())
