@@ -649,10 +649,11 @@ def sphere_distance(origin, h, shape, centre, radius, stored, box=None):
 
 
 def estimate_memory(shape, n_spheroids: int) -> int:
-    """Bytes the ``advect`` method needs for a grid of ``shape``: one float64 field per spheroid, the advection
-    buffer, the union field, and about four field-sized work arrays of the isosurface extraction."""
+    """Bytes the ``advect`` method needs for a grid of ``shape``: two float64 fields per spheroid (the level set
+    and its advection buffer), the union field and about three field-sized work arrays of the isosurface
+    extraction (the coarse velocity grids are a few per cent of this)."""
     nodes = int(np.prod(np.asarray(shape, dtype=np.float64)))
-    return int(nodes * 8 * (n_spheroids + 6))
+    return int(nodes * 8 * (2 * n_spheroids + 4))
 
 
 class LevelSet:
