@@ -6,9 +6,9 @@ Usage::
 
 Without RUN_DIR a synthetic doublet is written to a temporary folder: two lattice balls of radius 1 (~100
 particles each, spacing 0.35, 0.1 apart) that approach, flatten against each other and spin slowly over 500
-frames (a smooth non-rigid motion).  With RUN_DIR (e.g. ``spherofuse demo --out /tmp/demo``) that run is meshed
-into a temporary output folder.  Prints the wall time, the time per stage and frames per second; the first
-run of a fresh checkout also pays the Numba compilation (run it twice for the steady figure).
+frames (a smooth non-rigid motion).  With RUN_DIR (e.g. ``spherofuse demo --out /tmp/demo``) that run is
+meshed into a temporary output folder.  Prints the wall time, the time per stage and frames per second; the
+first run of a fresh checkout also pays the Numba compilation (run it twice for the steady figure).
 """
 
 from __future__ import annotations
@@ -47,7 +47,8 @@ def main() -> None:
         reconstruct(run, frames="0:2", out=Path(tmp) / "warm", formats=args.formats, force=True)
         t0 = time.perf_counter()
         c0 = time.process_time()
-        result = reconstruct(run, spacing=args.spacing, out=Path(tmp) / "out", formats=args.formats, force=True)
+        result = reconstruct(run, spacing=args.spacing, out=Path(tmp) / "out", formats=args.formats,
+                             force=True)
         wall = time.perf_counter() - t0
         cpu = time.process_time() - c0
         m = result["metrics"]

@@ -50,9 +50,11 @@ def main() -> None:
     m = result["metrics"].iloc[0]
     print(f"particles benchmark: {len(x)} particles, voxel {result['spacing']:.4g}, load average "
           f"{os.getloadavg()[0]:.1f}")
-    print(f"  full frame (construct + 2 spheroids + metrics + OBJ/PLY/VTK): {wall:.2f} s wall, {cpu:.2f} s CPU")
+    print(f"  full frame (construct + 2 spheroids + metrics + OBJ/PLY/VTK): {wall:.2f} s wall, "
+          f"{cpu:.2f} s CPU")
     print(f"  splashsurf alone on the construct: {alone:.2f} s ({mesh.n_faces} triangles)")
-    print(f"  volume {m['volume']:.4f} (particle volume {len(x) * spacing ** 3:.4f}), bodies {int(m['n_bodies'])}, "
+    print(f"  volume {m['volume']:.4f} (particle volume {len(x) * spacing ** 3:.4f}), "
+          f"bodies {int(m['n_bodies'])}, "
           f"watertight {bool(m['watertight'])}")
     for key, val in sorted(result["timings"].items(), key=lambda kv: -kv[1]):
         print(f"  {key:<11s} {val:7.2f} s")

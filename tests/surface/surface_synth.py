@@ -8,7 +8,7 @@ from spherofuse.io.trajectory import TrajectoryWriter
 
 
 def lattice_ball(radius=1.0, spacing=0.35, centre=(0.0, 0.0, 0.0)):
-    """Cubic-lattice particles inside a ball (the outer layer sits about half a spacing inside the surface)."""
+    """Cubic-lattice particles inside a ball (the outer layer sits about half a spacing inside it)."""
     n = int(np.ceil(radius / spacing)) + 1
     g = np.arange(-n, n + 1) * spacing
     p = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3)
@@ -29,7 +29,8 @@ def write_trajectory(path, frames_positions, spheroid, radii, centres, times=Non
             path, spheroid=spheroid, mass=np.ones(n), support_radius=np.full(n, 0.7),
             rest_position=frames_positions[0] if n_frames else np.zeros((n, 3)),
             spheroids={"centre": np.asarray(centres, float), "radius": np.asarray(radii, float),
-                       "material": ["cells"] * n_sph, "model": ["solid"] * n_sph, "first": first, "last": last},
+                       "material": ["cells"] * n_sph, "model": ["solid"] * n_sph,
+                       "first": first, "last": last},
             attrs={"units": units or {"system": "simulation"}, "seed": 0}, dtype=np.float64,
             fields=tuple(fields)) as w:
         for f in range(n_frames):
@@ -54,7 +55,8 @@ def doublet_run(run_dir, n_frames=6, gap=0.1, approach=0.02, units=None, fields=
 
 
 def fusing_doublet_frames(n_frames=60, approach=0.35, gap=0.1):
-    """Two lattice balls that approach, flatten against each other and spin slowly (a smooth non-rigid motion)."""
+    """Two lattice balls that approach, flatten against each other and spin slowly (a smooth non-rigid
+    motion)."""
     a = lattice_ball(centre=(-1.0 - gap / 2, 0, 0))
     b = lattice_ball(centre=(1.0 + gap / 2, 0, 0))
     x0 = np.concatenate([a, b])

@@ -45,7 +45,8 @@ def ellipsoid_area(a, b, c):
 def test_sphere_volume_area_default_resolution():
     mesh = sphere_mesh(H_DEFAULT)
     v, a = volume_area(mesh)
-    # marching cubes cuts chords inside a convex surface: error ~ (h/R)^2; measured -0.23 % / -0.12 %; 1 % bound
+    # marching cubes cuts chords inside a convex surface: error ~ (h/R)^2; measured -0.23 % / -0.12 %; 1 %
+    # bound
     assert abs(v / (4 / 3 * np.pi) - 1) < 0.01
     assert abs(a / (4 * np.pi) - 1) < 0.01
     assert check_watertight(mesh)
@@ -66,7 +67,8 @@ def test_lens_of_two_spheres_union():
     h = H_DEFAULT
     origin, shape = grid([-1.9, -1.2, -1.2], [1.9, 1.2, 1.2], h)
     c1, c2 = np.array([-d / 2, 0, 0]), np.array([d / 2, 0, 0])
-    phi = np.minimum(sphere_distance(origin, h, shape, c1, R, 5 * h), sphere_distance(origin, h, shape, c2, R, 5 * h))
+    phi = np.minimum(sphere_distance(origin, h, shape, c1, R, 5 * h),
+                     sphere_distance(origin, h, shape, c2, R, 5 * h))
     mesh = extract_isosurface(phi, origin, h, 5 * h)
     v, a = volume_area(mesh)
     lens = np.pi * (4 * R + d) * (2 * R - d) ** 2 / 12

@@ -120,7 +120,8 @@ def test_truncated_and_empty_trajectories(tmp_path):
     run = tmp_path / "empty"
     run.mkdir()
     x = lattice_ball()
-    write_trajectory(run / "trajectory.h5", np.zeros((0, len(x), 3)), np.zeros(len(x), int), [1.0], [(0, 0, 0)])
+    write_trajectory(run / "trajectory.h5", np.zeros((0, len(x), 3)), np.zeros(len(x), int), [1.0],
+                     [(0, 0, 0)])
     with pytest.raises(InputError, match="no frames"):
         reconstruct(run)
     bad = tmp_path / "bad"

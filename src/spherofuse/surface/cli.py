@@ -1,4 +1,5 @@
-"""The ``mesh`` verb: ``spherofuse mesh RUN_DIR`` writes surfaces per frame, per spheroid and for the construct."""
+"""The ``mesh`` verb: ``spherofuse mesh RUN_DIR`` writes surfaces per frame, per spheroid and for the
+construct."""
 
 from __future__ import annotations
 
@@ -14,14 +15,16 @@ def register(subparsers) -> None:
     p.add_argument("--method", choices=("advect", "particles"), default="advect",
                    help="advect: the paper's level-set advection (default); particles: splashsurf per frame")
     p.add_argument("--spacing", type=float, default=None,
-                   help="grid spacing / voxel size in simulation length units (default: smallest radius / 16)")
+                   help="grid spacing / voxel size in simulation length units "
+                        "(default: smallest radius / 16)")
     p.add_argument("--band", type=int, default=3, help="narrow-band half-width in voxels (advect; default 3)")
     p.add_argument("--simplify", type=float, default=0.0,
                    help="fraction of triangles to remove by edge collapse, 0..1 (default 0: none)")
     p.add_argument("--frames", default="all", help="frames to mesh: all, N, A:B[:C] or i,j,k (default all)")
     p.add_argument("--format", default="obj,ply,vtk",
                    help="comma-separated outputs among obj, ply, vtk (default obj,ply,vtk)")
-    p.add_argument("--out", default=None, help="folder for surfaces/ and surface_metrics.csv (default RUN_DIR)")
+    p.add_argument("--out", default=None,
+                   help="folder for surfaces/ and surface_metrics.csv (default RUN_DIR)")
     p.add_argument("--max-memory-gb", type=float, default=None,
                    help="refuse grids needing more memory than this (default 80%% of the available memory)")
     p.add_argument("--force", action="store_true", help="replace existing surfaces")

@@ -30,8 +30,8 @@ import numpy as np
 from numba import njit, prange
 
 #: guard layers (voxels) stored beyond the active band: the tricubic stencil of a node next to the interface
-#: reads nodes up to about 3.5 voxels away; with two guard layers stray sign flips appeared in long fusion runs
-#: (measured on the default doublet), three keep every mesh closed
+#: reads nodes up to about 3.5 voxels away; with two guard layers stray sign flips appeared in long fusion
+#: runs (measured on the default doublet), three keep every mesh closed
 GUARD = 3
 
 # ----------------------------------------------------------------------------------------------------------
@@ -51,7 +51,7 @@ def _wendland(q):
 
 @njit(cache=True, nogil=True)
 def _cell_list(x, origin, cell, dims):
-    """Sort particles into cubic cells; returns (order, start) with cell c holding order[start[c]:start[c+1]]."""
+    """Sort particles into cubic cells: (order, start), cell c holds order[start[c]:start[c+1]]."""
     n = x.shape[0]
     ncell = dims[0] * dims[1] * dims[2]
     key = np.empty(n, np.int64)
@@ -71,7 +71,7 @@ def _cell_list(x, origin, cell, dims):
 
 @njit(cache=True, nogil=True)
 def _jacobi3(a00, a01, a02, a11, a12, a22, evals, evecs):
-    """Eigen-decomposition of a symmetric 3x3 matrix by cyclic Jacobi rotations (into evals, evecs columns)."""
+    """Eigen-decomposition of a symmetric 3x3 matrix by cyclic Jacobi rotations (evals, evecs columns)."""
     A = np.empty((3, 3))
     A[0, 0], A[0, 1], A[0, 2] = a00, a01, a02
     A[1, 0], A[1, 1], A[1, 2] = a01, a11, a12
@@ -129,8 +129,8 @@ def mls_displacement_grid(x, d, origin, hv, shape, support, D, node_box, need):
     Notes
     -----
     The weighted least-squares fit ``d(x_j) ~ d_mean + B (x_j - x_mean)`` over the neighbours of each node
-    reproduces affine fields (rigid motions, uniform strains) exactly.  ``B`` uses only the directions in which
-    the neighbours spread (covariance eigenvalue above ``(0.01 H)**2``), so one-sided or nearly coplanar
+    reproduces affine fields (rigid motions, uniform strains) exactly.  ``B`` uses only the directions in
+    which the neighbours spread (covariance eigenvalue above ``(0.01 H)**2``), so one-sided or nearly coplanar
     neighbourhoods at the edge of the particle cloud extrapolate constantly along the unsampled directions
     instead of blowing up, and the value is limited to two neighbour ranges beyond the neighbours' values.
     Fewer than four neighbours give the Shepard average; nodes with no particle within ``support`` get zero.
@@ -278,7 +278,7 @@ def coarse_need(phi, box, stored, h, vorigin_offset, hv, need, node_box):
 
 @njit(cache=True, nogil=True)
 def row_ranges(phi, box, stored, margin):
-    """Per (i, j) row of ``box``, the k range [lo, hi) holding nodes within ``margin`` nodes of ``|phi| < stored``.
+    """Per (i, j) row of ``box``, the k range [lo, hi) within ``margin`` nodes of ``|phi| < stored``.
 
     Rows with nothing get an empty range.  Used to skip the clamped bulk of the bounding box.
     """
@@ -364,7 +364,7 @@ def _cell(f, n):
 
 @njit(cache=True, nogil=True)
 def _tricubic(phi, fx, fy, fz):
-    """Tricubic Lagrange interpolation of ``phi`` at fractional index (fx, fy, fz), clamped to the 8-node range.
+    """Tricubic Lagrange interpolation of ``phi`` at fractional index (fx, fy, fz), clamped to the cell range.
 
     Where the eight nodes of the cell all hold the same clamped value the result is that value (no stencil).
     """
@@ -513,7 +513,7 @@ def _tricubic_grad(phi, fx, fy, fz):
 
 @njit(cache=True, nogil=True)
 def _solve_eikonal(a, b, c, h):
-    """Godunov upwind solution of |grad u| = 1 from the smallest neighbour value on each axis (a <= b <= c)."""
+    """Godunov upwind solution of |grad u| = 1 from the smallest neighbour per axis (a <= b <= c)."""
     u = a + h
     if u <= b:
         return u
@@ -533,10 +533,10 @@ def reinitialise(phi, box, h, band, stored):
 
     Nodes of the active band (``|phi| < band``) get the distance to the closest point of the zero set of the
     tricubic interpolant of ``phi``, found by Newton projection along the gradient (``p <- p - phi grad phi /
-    |grad phi|**2``).  This is fourth-order accurate and leaves the interface where it is: a field that already
-    is a distance is a fixed point, so repeated re-initialisation does not drift.  The remaining nodes of the box
-    (the guard layers read by the interpolation stencils) are solved by fast sweeping of ``|grad u| = 1``
-    (Zhao 2005, Godunov upwind, eight orderings) from the active band; signs are kept.
+    |grad phi|**2``).  This is fourth-order accurate and leaves the interface where it is: a field that
+    already is a distance is a fixed point, so repeated re-initialisation does not drift.  The remaining nodes
+    of the box (the guard layers read by the interpolation stencils) are solved by fast sweeping of
+    ``|grad u| = 1`` (Zhao 2005, Godunov upwind, eight orderings) from the active band; signs are kept.
     """
     i0, i1, j0, j1, k0, k1 = box[0], box[1], box[2], box[3], box[4], box[5]
     ni, nj, nk = i1 - i0, j1 - j0, k1 - k0
@@ -605,7 +605,7 @@ def reinitialise(phi, box, h, band, stored):
 
 @njit(cache=True, nogil=True)
 def band_box(phi, box, band, margin):
-    """Index box of the nodes with ``|phi| < band`` inside ``box``, dilated by ``margin`` and clipped to the grid.
+    """Index box of the nodes with ``|phi| < band`` in ``box``, dilated by ``margin``, clipped to the grid.
 
     Returns (6,) int64 [i0, i1, j0, j1, k0, k1); an empty band gives an empty box (i0 >= i1).
     """
@@ -649,8 +649,8 @@ def sphere_distance(origin, h, shape, centre, radius, stored, box=None):
 
 
 def estimate_memory(shape, n_spheroids: int) -> int:
-    """Bytes the ``advect`` method needs for a grid of ``shape``: two float64 fields per spheroid (the level set
-    and its advection buffer), the union field and about three field-sized work arrays of the isosurface
+    """Bytes the ``advect`` method needs for a grid of ``shape``: two float64 fields per spheroid (the level
+    set and its advection buffer), the union field and about three field-sized work arrays of the isosurface
     extraction (the coarse velocity grids are a few per cent of this)."""
     nodes = int(np.prod(np.asarray(shape, dtype=np.float64)))
     return int(nodes * 8 * (2 * n_spheroids + 4))
@@ -688,7 +688,7 @@ class LevelSet:
             self.origin, self.h, self.shape, centre, radius, self.stored, b)
 
     def step(self, D, vorigin, hv, max_disp, iterations=3):
-        """Advect by the displacement grid ``D`` (one frame); re-initialise once it has travelled far enough."""
+        """Advect by the displacement grid ``D`` (one frame); re-initialise once travelled far enough."""
         margin = 2 + int(np.ceil(max_disp / self.h))
         box = band_box(self.phi, self.box, self.stored, margin)
         if box[1] <= box[0]:
@@ -706,7 +706,8 @@ class LevelSet:
         self.box = band_box(self.phi, box, self.stored, 1)
 
     def reinitialise(self, box=None):
-        """Re-initialise to a signed distance (see :func:`reinitialise`) inside ``box`` (default: current box)."""
+        """Re-initialise to a signed distance (see :func:`reinitialise`) inside ``box`` (default: current
+        box)."""
         b = self.box if box is None else box
         reinitialise(self.phi, b, self.h, self.band, self.stored)
         self._tmp[b[0]:b[1], b[2]:b[3], b[4]:b[5]] = self.phi[b[0]:b[1], b[2]:b[3], b[4]:b[5]]

@@ -10,7 +10,8 @@ from numba import njit
 
 @dataclass
 class Mesh:
-    """A triangle mesh: ``vertices`` (V, 3) float64, ``faces`` (F, 3) int64, counter-clockwise seen from outside."""
+    """A triangle mesh: ``vertices`` (V, 3) float64, ``faces`` (F, 3) int64, counter-clockwise seen from
+    outside."""
 
     vertices: np.ndarray
     faces: np.ndarray
@@ -27,8 +28,8 @@ class Mesh:
 def extract_isosurface(phi: np.ndarray, origin, h: float, pad_value: float) -> Mesh:
     """Zero isosurface of a level set (negative inside) by marching cubes (scikit-image, Lewiner's variant).
 
-    The field is padded by one node of ``pad_value`` (> 0, outside) on every side so the surface is closed even
-    where it reaches the edge of the array; the faces come out oriented with outward normals.
+    The field is padded by one node of ``pad_value`` (> 0, outside) on every side so the surface is closed
+    even where it reaches the edge of the array; the faces come out oriented with outward normals.
     """
     from skimage.measure import marching_cubes
 
@@ -73,7 +74,8 @@ def _volume_area(v, f):
 def volume_area(mesh: Mesh) -> tuple[float, float]:
     """Enclosed volume (divergence theorem, signed: positive for outward normals) and surface area.
 
-    Vertices are taken relative to their centroid (less round-off; a closed mesh's volume does not depend on it).
+    Vertices are taken relative to their centroid (less round-off; a closed mesh's volume does not depend on
+    it).
     """
     if mesh.n_faces == 0:
         return 0.0, 0.0
@@ -207,7 +209,7 @@ def _face_normal(p0, p1, p2):
 
 @njit(cache=True, nogil=True)
 def _simplify_pass(verts, faces, alive, target):
-    """One pass of independent edge collapses in order of quadric cost; returns the number of faces removed."""
+    """One pass of independent edge collapses by quadric cost; returns the number of faces removed."""
     nv = verts.shape[0]
     nf = faces.shape[0]
     start, adj = _vertex_faces(faces, alive, nv)
@@ -369,11 +371,11 @@ def _simplify_pass(verts, faces, alive, target):
 
 
 def simplify(mesh: Mesh, reduction: float, max_passes: int = 50) -> Mesh:
-    """Remove about ``reduction`` (0..1) of the faces by quadric-error edge collapses (Garland & Heckbert 1997).
+    """Remove about ``reduction`` (0..1) of the faces by quadric-error edge collapses (Garland, Heckbert).
 
-    Each pass collapses an independent set of the cheapest edges; collapses that would break the link condition
-    (and so the manifold, watertight structure) or flip a face are skipped.  This is the mesh-adaptivity knob of
-    the paper's quality-versus-time trade-off (§2.4).
+    Each pass collapses an independent set of the cheapest edges; collapses that would break the link
+    condition (and so the manifold, watertight structure) or flip a face are skipped.  This is the
+    mesh-adaptivity knob of the paper's quality-versus-time trade-off (§2.4).
     """
     if reduction <= 0.0 or mesh.n_faces < 8:
         return mesh

@@ -17,7 +17,7 @@ ISO_THRESHOLD = 0.6
 
 
 def particle_radius(spacing: float) -> float:
-    """Radius of the sphere with the volume of one particle of a lattice of ``spacing``: (3/(4 pi))^(1/3) s."""
+    """Radius of a sphere with the volume of one lattice particle of ``spacing``: (3/(4 pi))^(1/3) s."""
     return float(spacing) * (3.0 / (4.0 * np.pi)) ** (1.0 / 3.0)
 
 
@@ -26,7 +26,8 @@ def estimate_memory(n_particles: int, radius: float, cube: float) -> int:
     a few float64 values each, plus the particle neighbour lists."""
     support = 2.0 * SMOOTHING_LENGTH * radius
     per_particle_points = (2.0 * support / cube) ** 3
-    # each point is shared by many particles: the sparse grid holds about the particle volume dilated by the support
+    # each point is shared by many particles: the sparse grid holds about the particle volume dilated by the
+    # support
     points = n_particles * max(1.0, (4.0 / 3.0 * np.pi * (radius + support) ** 3) / cube ** 3)
     points = min(points, n_particles * per_particle_points)
     return int(points * 32 + n_particles * 60 * 8)

@@ -4,12 +4,11 @@ Output layout (read by the morphology code; see ``docs/surfaces.md``)::
 
     OUT/surfaces/construct_{frame:05d}.{obj,ply}      union of all spheroids
     OUT/surfaces/spheroid{s}_{frame:05d}.{obj,ply}    one surface per spheroid
-    OUT/surfaces/surfaces_{frame:05d}.vtp             the spheroid surfaces of a frame (cell field ``spheroid``)
-    OUT/surfaces/construct_{frame:05d}.vtp
-    OUT/surfaces/surfaces.pvd                         ParaView time series (part 0 spheroids, part 1 construct)
-    OUT/surfaces/particles_{frame:05d}.vtp, particles.pvd   the particles with their fields
-    OUT/surfaces/parameters.json                      how the meshes were made
-    OUT/surface_metrics.csv                           one row per meshed frame
+    OUT/surfaces/surfaces_{frame:05d}.vtp             the spheroid surfaces of a frame (cell field
+    ``spheroid``) OUT/surfaces/construct_{frame:05d}.vtp OUT/surfaces/surfaces.pvd
+    ParaView time series (part 0 spheroids, part 1 construct) OUT/surfaces/particles_{frame:05d}.vtp,
+    particles.pvd   the particles with their fields OUT/surfaces/parameters.json                      how the
+    meshes were made OUT/surface_metrics.csv                           one row per meshed frame
 
 ``OUT`` is the run folder unless told otherwise.  Everything is written into a hidden temporary folder and
 renamed into place only when complete, so an interrupted or failed run leaves no half-written results.
@@ -35,7 +34,7 @@ DEFAULT_CELLS_PER_RADIUS = 16
 
 
 def parse_frames(spec, n_frames: int) -> np.ndarray:
-    """Frame selection: None/"all", an int, "A:B[:C]" (Python slice), or "i,j,k"; returns sorted unique indices.
+    """Frame selection: None/"all", an int, "A:B[:C]" (a slice) or "i,j,k"; returns sorted unique indices.
 
     Raises
     ------
@@ -61,7 +60,8 @@ def parse_frames(spec, n_frames: int) -> np.ndarray:
             else:
                 idx = np.array([int(p) for p in text.split(",") if p.strip()], dtype=np.int64)
         except ValueError:
-            raise InputError(f"--frames: {spec!r} is not a frame selection; use all, N, A:B[:C] or i,j,k") from None
+            raise InputError(f"--frames: {spec!r} is not a frame selection; "
+                             "use all, N, A:B[:C] or i,j,k") from None
     idx = np.where(idx < 0, idx + n_frames, idx)
     if len(idx) and (idx.min() < 0 or idx.max() >= n_frames):
         raise InputError(f"--frames: {spec!r} is out of range; the trajectory holds frames 0..{n_frames - 1}")
@@ -102,7 +102,7 @@ def _particle_spacing(x: np.ndarray) -> float:
 
 
 def _spheroid_geometry(reader, x0):
-    """Labels, number of spheroids, initial centres (particle centroids) and radii (stored, else estimated)."""
+    """Labels, number of spheroids, initial centres (centroids) and radii (stored, else estimated)."""
     labels = np.asarray(reader.spheroid, np.int64)
     n_sph = max(int(labels.max()) + 1 if len(labels) else 0, len(reader.spheroids["radius"]))
     centres = np.zeros((n_sph, 3))
@@ -150,7 +150,7 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
     simplify_ratio : fraction of the triangles to remove by quadric edge collapse (0 keeps every triangle)
     frames : frames to mesh (see :func:`parse_frames`); ``advect`` still advects through every frame before
         the last selected one
-    formats : subset of ``("obj", "ply", "vtk")``; ``vtk`` writes the .vtp/.pvd series (surfaces and particles)
+    formats : subset of ``("obj", "ply", "vtk")``; ``vtk`` writes the .vtp/.pvd series (surfaces, particles)
     out : folder receiving ``surfaces/`` and ``surface_metrics.csv`` (default: the run folder)
     force : replace existing surface outputs
     progress : show a progress bar on stderr
@@ -182,7 +182,8 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
     formats = tuple(formats)
     bad = [f for f in formats if f not in FORMATS]
     if bad or not formats:
-        raise InputError(f"--format: {','.join(bad) or 'nothing'} not allowed; choose among {', '.join(FORMATS)}")
+        raise InputError(f"--format: {','.join(bad) or 'nothing'} not allowed; "
+                         f"choose among {', '.join(FORMATS)}")
     if spacing is not None and not (np.isfinite(spacing) and spacing > 0):
         raise InputError(f"--spacing: {spacing} must be a positive length (simulation units)")
     if int(band) != band or band < 2:
@@ -195,7 +196,10 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
     if velocity not in ("difference", "stored"):
         raise InputError(f"velocity: {velocity!r} must be 'difference' or 'stored'")
 
-    out_dir = Path(out) if out is not None else (Path(run_dir) if Path(run_dir).is_dir() else Path(run_dir).parent)
+    if out is not None:
+        out_dir = Path(out)
+    else:
+        out_dir = Path(run_dir) if Path(run_dir).is_dir() else Path(run_dir).parent
     with TrajectoryReader(run_dir) as reader:
         n_frames = reader.n_frames
         if n_frames == 0:
@@ -211,7 +215,8 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
         try:
             x0 = reader.positions(0)
         except (OSError, KeyError) as exc:
-            raise InputError(f"trajectory: {reader.path} frame 0 cannot be read ({exc}); truncated file?") from None
+            raise InputError(f"trajectory: {reader.path} frame 0 cannot be read ({exc}); "
+                             "truncated file?") from None
         labels, n_sph, centres, radii = _spheroid_geometry(reader, x0)
         if n_sph == 0 or not np.all(radii[np.bincount(labels, minlength=n_sph) > 0] > 0):
             raise InputError(f"trajectory: {reader.path} has no spheroid with particles")
@@ -272,7 +277,8 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
             shutil.rmtree(tmp)
         tmp.mkdir()
         try:
-            result = _run(reader, method, sel, last, times, labels, n_sph, present, centres, radii, pspacing, h,
+            result = _run(reader, method, sel, last, times, labels, n_sph, present, centres, radii, pspacing,
+                          h,
                           band, shape if method == "advect" else None, origin if method == "advect" else None,
                           simplify_ratio, formats, tmp, progress, velocity, reinit_distance, write_particles,
                           units, physical, field)
@@ -423,7 +429,8 @@ def _run(reader, method, sel, last, times, labels, n_sph, present, centres, radi
                 timer.add("velocity", _time.perf_counter() - t0)
                 for s in sph_ids:
                     if field == "spheroid":
-                        # the spheroid's own particles drive its level set, on the coarse nodes around its band
+                        # the spheroid's own particles drive its level set, on the coarse nodes around its
+                        # band
                         t0 = _time.perf_counter()
                         nb = boxes[s]
                         mine = labels == s
@@ -516,7 +523,8 @@ def _read_positions(reader, f):
     try:
         x = reader.positions(f)
     except (OSError, KeyError) as exc:
-        raise InputError(f"trajectory: frame {f} of {reader.path} cannot be read ({exc}); truncated file?") from None
+        raise InputError(f"trajectory: frame {f} of {reader.path} cannot be read ({exc}); "
+                         "truncated file?") from None
     if not np.all(np.isfinite(x)):
         raise InputError(f"trajectory: frame {f} of {reader.path} holds non-finite positions")
     return x

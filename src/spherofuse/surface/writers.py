@@ -1,8 +1,9 @@
-"""Small, dependency-free writers: Wavefront OBJ, binary PLY, VTK XML PolyData (.vtp) and ParaView .pvd series.
+"""Small, dependency-free writers: Wavefront OBJ, binary PLY, VTK XML PolyData (.vtp), ParaView .pvd.
 
-The VTK files use the XML format with inline base64 binary arrays (``header_type="UInt64"``), which ParaView and
-the VTK readers open; each array is written as base64(byte count) followed by base64(data), as VTK itself does.
-Every writer writes to the path it is given; callers write into a temporary folder and rename when complete.
+The VTK files use the XML format with inline base64 binary arrays (``header_type="UInt64"``), which ParaView
+and the VTK readers open; each array is written as base64(byte count) followed by base64(data), as VTK itself
+does. Every writer writes to the path it is given; callers write into a temporary folder and rename when
+complete.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ def _put_int(buf, pos, n):
 
 @njit(cache=True, nogil=True)
 def _obj_bytes(v, f, decimals):
-    """The ``v``/``f`` lines of an OBJ as bytes: fixed-point vertices with ``decimals`` digits, 1-based faces."""
+    """The ``v``/``f`` lines of an OBJ as bytes: fixed-point vertices (``decimals`` digits), 1-based faces."""
     scale = 10.0 ** decimals
     ndig = 20 + decimals
     buf = np.empty(v.shape[0] * (4 + 3 * ndig) + f.shape[0] * (4 + 3 * 21) + 16, np.uint8)
