@@ -6,7 +6,9 @@ A target file (TOML) has
     ``name``, ``base`` (scenario file; or an inline ``[scenario]``; default the default doublet), ``trials``
     (default 40), ``parallel`` (trials in flight; default the number of worker threads), ``sampler`` (``tpe``,
     the default, ``random`` or ``qmc``), ``seed``, ``time_column`` (``time`` or ``time_h``, for times of targets),
-    ``delta_chi2`` (default 1, see below), ``morphology`` (run ``spherofuse analyze`` on each trial so targets
+    ``delta_chi2`` (default 1, see below), ``refine`` (fraction of the trials spent refining locally around the
+    best after the global search, default 0.4: Gaussian steps in normalised parameters with the 1/5 success
+    rule; 0 = Optuna's sampler throughout), ``morphology`` (run ``spherofuse analyze`` on each trial so targets
     may name morphology.csv columns), ``morphology_args`` (extra options of ``analyze``).
 ``[fixed]``
     As in a study.
@@ -49,7 +51,7 @@ from .table import fmt_time, read_record, run_tables, series_value
 from .worker import POINT_FILE
 
 CAL_KEYS = ("name", "description", "base", "trials", "parallel", "sampler", "seed", "time_column", "delta_chi2",
-            "morphology", "morphology_args")
+            "morphology", "morphology_args", "refine")
 TARGET_KEYS = ("metric", "times", "values", "final", "file", "sd")
 TOP = ("calibration", "scenario", "fixed", "parameters", "targets")
 SAMPLERS = ("tpe", "random", "qmc")
@@ -80,6 +82,7 @@ class Calibration:
     delta_chi2: float
     morphology: bool
     morphology_args: list
+    refine: float
     source: Path
     raw: dict
 
@@ -187,6 +190,9 @@ def load_calibration(path, trials: int | None = None) -> Calibration:
     d = c.get("delta_chi2", 1.0)
     if isinstance(d, bool) or not isinstance(d, int | float) or d <= 0:
         raise InputError(f"calibration.delta_chi2: expected a number > 0, got {d!r}")
+    refine = c.get("refine", 0.4)
+    if isinstance(refine, bool) or not isinstance(refine, int | float) or not 0 <= refine < 1:
+        raise InputError(f"calibration.refine: expected a fraction in [0, 1), got {refine!r}")
     seed = c.get("seed", 1)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InputError(f"calibration.seed: expected an integer >= 0, got {seed!r}")
@@ -203,7 +209,8 @@ def load_calibration(path, trials: int | None = None) -> Calibration:
         _check_metric_names(base, targets, tc)
     return Calibration(name=str(c.get("name", path.stem)), base=base, params=params, targets=targets, trials=n,
                        parallel=par, sampler=sampler, seed=seed, time_column=tc, delta_chi2=float(d),
-                       morphology=morph, morphology_args=list(margs), source=path, raw=raw)
+                       morphology=morph, morphology_args=list(margs), refine=float(refine), source=path,
+                       raw=raw)
 
 
 def _check_metric_names(base, targets: list[Target], time_column: str) -> None:
@@ -312,10 +319,19 @@ def run_calibration(target_path, out, *, trials: int | None = None, scheduler: s
                        dynamic_ncols=True)
             asked = 0
             live: dict[int, object] = {}
+            refiner = _Refiner(cal)
+            n_explore = max(1, int(round(cal.trials * (1.0 - cal.refine))))
             try:
                 while asked < remaining or executor.in_flight:
                     while asked < remaining and executor.in_flight < parallel:
+                        best_now = _best_value(study)
+                        refining = (refiner.params and best_now is not None
+                                    and len(study.trials) >= n_explore)
+                        if refining:
+                            study.enqueue_trial(refiner.propose(study.best_params))
                         trial = study.ask(dists)
+                        if refining:
+                            refiner.origin[trial.number] = best_now
                         asked += 1
                         try:
                             sc = cal.base.with_overrides(_overrides(cal, trial.params))
@@ -341,6 +357,9 @@ def run_calibration(target_path, out, *, trials: int | None = None, scheduler: s
                     spec, rec = executor.next_done()
                     trial = live.pop(spec["index"])
                     failed += _tell(study, trial, Path(spec["run_dir"]), cal, log)
+                    if trial.number in refiner.origin:
+                        v = study.trials[trial.number].value
+                        refiner.update(v is not None and v < refiner.origin.pop(trial.number))
                     bar.update(1)
                     best = _best_value(study)
                     bar.set_postfix_str(f"failed {failed} best chi2 {best:.4g}" if best is not None else
@@ -459,6 +478,38 @@ def constraints(trials_df, cal: Calibration, best_chi2: float) -> dict:
     return out
 
 
+def _to_u(a: Axis, v):
+    """A continuous parameter's value(s) normalised to its search range (log axes on a log scale)."""
+    v = np.asarray(v, float)
+    if a.scale == "log":
+        return (np.log(v) - math.log(a.lo)) / (math.log(a.hi) - math.log(a.lo))
+    return (v - a.lo) / (a.hi - a.lo)
+
+
+class _Refiner:
+    """Local refinement after the global search: Gaussian steps of size sigma (normalised units) around the best
+    trial (sigma starts at 0.05), adapted by the 1/5 success rule (x2 on an improvement, x2^(-1/4) otherwise)."""
+
+    def __init__(self, cal: Calibration):
+        self.params = [a for a in cal.params if not a.discrete]
+        self.sigma = 0.05
+        self.rng = np.random.default_rng(cal.seed + 7919)
+        self.origin: dict[int, float] = {}  # trial number -> best chi2 when it was proposed
+
+    def propose(self, best_params: dict) -> dict:
+        p = dict(best_params)
+        for a in self.params:
+            u = float(_to_u(a, best_params[a.name])) + self.sigma * self.rng.standard_normal()
+            u = abs(u) % 2.0
+            u = 2.0 - u if u > 1.0 else u  # reflect into [0, 1]
+            v = a.from_unit(u)
+            p[a.name] = min(max(v, a.lo), a.hi) if not a.integer else min(max(v, math.ceil(a.lo)), math.floor(a.hi))
+        return p
+
+    def update(self, improved: bool) -> None:
+        self.sigma = min(0.3, max(1e-4, self.sigma * (2.0 if improved else 2.0 ** -0.25)))
+
+
 def quadratic_fit(trials_df, cal: Calibration) -> dict | None:
     """Fit chi^2 ~ c + (u - u0)^T A (u - u0) to the best trials (u: parameters normalised to [0, 1], log ones on
     a log axis); with A positive definite, the 1-sigma covariance is A^-1 (delta chi^2 = 1).  None if the fit is
@@ -473,18 +524,16 @@ def quadratic_fit(trials_df, cal: Calibration) -> dict | None:
         return None
     ok = ok.iloc[:m]
 
-    def to_u(a, v):
-        v = np.asarray(v, float)
-        if a.scale == "log":
-            return (np.log(v) - math.log(a.lo)) / (math.log(a.hi) - math.log(a.lo))
-        return (v - a.lo) / (a.hi - a.lo)
-
-    u = np.column_stack([to_u(a, ok[f"param_{a.name}"]) for a in cal.params])
+    u = np.column_stack([_to_u(a, ok[f"param_{a.name}"]) for a in cal.params])
     y = ok.chi2.to_numpy(float)
     cols = [np.ones(m)] + [u[:, i] for i in range(d)]
     pairs = [(i, j) for i in range(d) for j in range(i, d)]
     cols += [u[:, i] * u[:, j] for i, j in pairs]
-    coef, *_ = np.linalg.lstsq(np.column_stack(cols), y, rcond=None)
+    # weighted least squares, weights 1 / (1 + chi2 - chi2_best): the fit follows the trials near the minimum,
+    # where chi^2 is closest to quadratic, rather than the far ones, whose chi^2 is large
+    wt = 1.0 / (1.0 + y - y[0])
+    design = np.column_stack(cols)
+    coef, *_ = np.linalg.lstsq(design * wt[:, None], y * wt, rcond=None)
     b = coef[1:1 + d]
     a_mat = np.zeros((d, d))
     for k, (i, j) in enumerate(pairs):
@@ -498,6 +547,16 @@ def quadratic_fit(trials_df, cal: Calibration) -> dict | None:
         return None
     u0 = np.linalg.solve(2 * a_mat, -b)
     cov = np.linalg.inv(a_mat)
+    # trust the fit only where it describes the trials: a good fit (weighted R^2 >= 0.9), a minimum inside the search
+    # box and not below zero by more than the noise of the fit, near the best trials
+    pred = design @ coef
+    ybar = float(np.sum(wt * y) / np.sum(wt))
+    r2 = 1.0 - float(np.sum(wt * (y - pred) ** 2)) / max(float(np.sum(wt * (y - ybar) ** 2)), 1e-300)
+    chi2_min = float(coef[0] + b @ u0 / 2)
+    rms = math.sqrt(float(np.sum(wt * (y - pred) ** 2) / np.sum(wt)))
+    if r2 < 0.9 or np.any(u0 < -0.05) or np.any(u0 > 1.05) or chi2_min < -max(1.0, 2 * rms) \
+            or float(np.max(np.abs(u0 - u[0]))) > 0.25:
+        return None
     out = {}
     for i, a in enumerate(cal.params):
         su = math.sqrt(cov[i, i])
