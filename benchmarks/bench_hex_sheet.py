@@ -23,6 +23,8 @@ import sys
 import tempfile
 import time
 
+PULL_RANGE = 0.0  # set by --pull-range
+
 
 def scenario(spheroids: int, particles: int, frames: int, steps: int, model: str = "solid"):
     from spherofuse.scenario import Scenario
@@ -35,7 +37,8 @@ def scenario(spheroids: int, particles: int, frames: int, steps: int, model: str
         # the pull is summed over all other spheroids: scaled down as in examples/hexagonal_sheet.toml; the
         # Lennard-Jones well depth is per particle pair, so it is scaled with the particle mass (the default 0.001
         # suits 100-particle spheroids; with 1,000 particles and dt 0.01 it inverts elements at contact, frame ~22)
-        "interactions": {"pull": {"strength": 0.003}, "lennard_jones": {"epsilon": 0.001 * 100 / particles}},
+        "interactions": {"pull": {"strength": 0.003, "range": PULL_RANGE},
+                         "lennard_jones": {"epsilon": 0.001 * 100 / particles}},
         "layout": {"kind": "hexagonal", "count": spheroids, "radius": 1.0, "particles": particles, "gap": 0.1,
                    "material": "cells"},
     })
@@ -136,8 +139,12 @@ def main():
     ap.add_argument("--memory-only", action="store_true")
     ap.add_argument("--no-memory", action="store_true")
     ap.add_argument("--memory-sizes", default="10,25,50,100", help="spheroid counts (x 1,000 particles)")
+    ap.add_argument("--pull-range", type=float, default=0.0, help="interactions.pull.range (0 = every pair; 3.0 = "
+                    "nearest neighbours of the 2.1-spaced sheet only)")
     ap.add_argument("--child", nargs=3, type=int, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    global PULL_RANGE
+    PULL_RANGE = args.pull_range
     if args.child:
         print(json.dumps(child_memory(*args.child)))
         return
