@@ -12,8 +12,16 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q -e '.[dev]'
 	touch $(STAMP)
 
+# The default doublet, then its surfaces, morphology, plots, video and report page (runs/demo/report.html).
+DEMO := runs/demo
 demo: $(STAMP)
-	$(BIN)/spherofuse demo --out runs/demo --force
+	$(BIN)/spherofuse demo --out $(DEMO) --force
+	$(BIN)/spherofuse mesh $(DEMO) --format ply --force
+	$(BIN)/spherofuse analyze $(DEMO) --every 5 --force
+	$(BIN)/spherofuse plot $(DEMO) --force
+	$(BIN)/spherofuse render $(DEMO) --no-png --size 960x540 --force
+	$(BIN)/spherofuse report $(DEMO) --force
+	@echo "results in $(DEMO)/ -- open $(DEMO)/report.html"
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks validation

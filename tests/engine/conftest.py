@@ -1,8 +1,21 @@
+import contextlib
+
+import numba
 import numpy as np
 import pytest
 
 from spherofuse.forces.elastic import lame, mls_forces, mls_stress, mls_weights, reverse_neighbourhoods
 from spherofuse.geometry import rest_neighbourhoods, sample_sphere, support_radii
+
+
+@contextlib.contextmanager
+def single_thread():
+    previous = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(previous)
 
 
 class MLSBody:
@@ -35,6 +48,10 @@ class MLSBody:
 
     def forces(self, x):
         x = np.ascontiguousarray(x, dtype=np.float64)
+        with single_thread():  # small bodies: thread start-up would dominate (and stall on a busy machine)
+            return self._forces(x)
+
+    def _forces(self, x):
         mls_stress(x, self.x0, self.start, self.index, self.d, self.vol, self.lam, self.mu, self.kv, self.g1,
                    self.g2, self.alpha, self.plastic, self.pv, self.det_f, self.sn, self.pn)
         f = np.zeros_like(x)
