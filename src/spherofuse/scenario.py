@@ -43,6 +43,8 @@ SOLVER_KEYS = {
     "fields": Key("str_list", ["density", "stress_norm", "plastic_strain", "volume_ratio"], "",
                   "Per-particle fields stored with every frame.",
                   choices=("density", "stress_norm", "plastic_strain", "volume_ratio")),
+    "threads": Key("int", 0, "", "CPU threads of the Numba kernels; 0 = automatic (one below 4,000 particles, "
+                   "where thread start-up costs more than it saves, else all cores).", lo=0),
     "max_kinetic_energy": Key("float_or_auto", "auto", "energy",
                               "Stop as unstable when the kinetic energy exceeds this; auto = Young's modulus x "
                               "total volume (the energy of a unit strain everywhere).", lo=0.0, lo_open=True),

@@ -127,7 +127,11 @@ class Simulation:
         self.time = 0.0
         self.steps_done = 0
         self.collision_count = 0
-        self.threads = 1 if self.n < PARALLEL_MIN_PARTICLES else numba.config.NUMBA_NUM_THREADS
+        wanted = sc.solver["threads"]
+        if wanted == 0:
+            self.threads = 1 if self.n < PARALLEL_MIN_PARTICLES else numba.config.NUMBA_NUM_THREADS
+        else:
+            self.threads = min(wanted, numba.config.NUMBA_NUM_THREADS)
         self._set_fluid_and_medium()
         total_volume = float(np.sum(self.vol))
         e_max = max(m["youngs_modulus"] for m in sc.materials.values())
