@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
-from .schema import Key, resolve_table
+from .schema import Key, markdown_table, resolve_table
 
 #: Default volume of one cell (µm³): a sphere of 9.4 µm diameter.
 CELL_VOLUME_UM3 = 440.0
@@ -645,25 +645,13 @@ def fusion_class(contact_over_diameter: float) -> str:
 
 def reference_markdown() -> str:
     """The ``[layout]`` key reference (the end of ``docs/layouts.md``), generated from the tables above."""
-    import json
-
-    def fmt(v):
-        if v is None:
-            return "required"
-        return "`" + (json.dumps(v) if isinstance(v, str | list) else str(v).lower() if isinstance(v, bool)
-                      else repr(v)) + "`"
-
     lines = ["## `[layout]` key reference", "",
              "Generated from `src/spherofuse/layouts.py` (`python -m spherofuse.layouts`); a test checks that it is",
              "current.",
              ""]
     for title, table in [("common keys (every kind)", COMMON_KEYS)] + [(f"kind = \"{k}\"", KIND_KEYS[k])
                                                                       for k in KINDS]:
-        lines += [f"### {title}", "", "| key | default | unit | allowed | meaning |", "|---|---|---|---|---|"]
-        for key, spec in table.items():
-            doc = spec.doc.replace("|", "\\|")
-            lines.append(f"| `{key}` | {fmt(spec.default)} | {spec.unit or '-'} | {spec.allowed()} | {doc} |")
-        lines.append("")
+        lines += [f"### {title}", "", *markdown_table(table), ""]
     return "\n".join(lines)
 
 

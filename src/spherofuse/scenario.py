@@ -20,7 +20,7 @@ from typing import Any
 
 from .errors import InputError
 from .forces.hydrogel_presets import PRESET_NAMES as HYDROGEL_PRESETS
-from .schema import Key, resolve_table
+from .schema import Key, markdown_table, resolve_table
 
 MIN_PARTICLES = 20  # the MLS neighbourhoods need the 15 nearest neighbours (errata 8) and a full-rank moment matrix
 
@@ -469,11 +469,6 @@ def reference_markdown() -> str:
     Every module-level ``*_KEYS`` table of this module is listed, in definition order.
     """
 
-    def fmt(v):
-        if v is None:
-            return "required"
-        return f"`{_toml_value(v)}`"
-
     lines = ["# Scenario file reference", "",
              "Generated from the schema in `src/spherofuse/scenario.py` by `python -m spherofuse.scenario`;",
              "a test checks that this page is current. Units are simulation units unless the table says",
@@ -482,11 +477,9 @@ def reference_markdown() -> str:
         if not name.endswith("_KEYS") or not isinstance(table, dict):
             continue
         title = TABLE_TITLES.get(name, f"[{name[:-5].lower()}]")
-        lines += [f"## {title}", "", "| key | default | unit | allowed | meaning |", "|---|---|---|---|---|"]
-        for key, spec in table.items():
-            doc = spec.doc.replace("|", "\\|")
-            lines.append(f"| `{key}` | {fmt(spec.default)} | {spec.unit or '-'} | {spec.allowed()} | {doc} |")
-        lines.append("")
+        lines += [f"## {title}", "", *markdown_table(table), ""]
+    lines += ["## [layout]", "",
+              "Arrangements of many spheroids: see the generated key reference in `docs/layouts.md`.", ""]
     return "\n".join(lines)
 
 

@@ -146,3 +146,25 @@ def resolve_table(path: str, given: Any, keys: dict[str, Key]) -> dict:
         else:
             out[name] = key.default
     return out
+
+
+def _markdown_default(value: Any) -> str:
+    if value is None:
+        return "required"
+    if isinstance(value, bool):
+        return f"`{str(value).lower()}`"
+    if isinstance(value, str | list | tuple):
+        import json
+
+        return f"`{json.dumps(list(value) if isinstance(value, tuple) else value, ensure_ascii=False)}`"
+    return f"`{value!r}`"
+
+
+def markdown_table(keys: dict[str, Key]) -> list[str]:
+    """Rows of a reference table (key, default, unit, allowed values, meaning) for a schema table."""
+    lines = ["| key | default | unit | allowed | meaning |", "|---|---|---|---|---|"]
+    for name, spec in keys.items():
+        doc = spec.doc.replace("|", "\\|")
+        default = _markdown_default(spec.default)
+        lines.append(f"| `{name}` | {default} | {spec.unit or '-'} | {spec.allowed()} | {doc} |")
+    return lines
