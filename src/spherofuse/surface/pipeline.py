@@ -236,13 +236,7 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
             lo = np.min(centres[present] - radii[present, None], axis=0)
             hi = np.max(centres[present] + radii[present, None], axis=0)
             for f in range(last + 1):
-                try:
-                    x = reader.positions(f)
-                except (OSError, KeyError) as exc:
-                    raise InputError(f"trajectory: frame {f} of {reader.path} cannot be read ({exc}); "
-                                     "truncated file?") from None
-                if not np.all(np.isfinite(x)):
-                    raise InputError(f"trajectory: frame {f} of {reader.path} holds non-finite positions")
+                x = _read_positions(reader, f)
                 lo = np.minimum(lo, x.min(axis=0))
                 hi = np.maximum(hi, x.max(axis=0))
             margin = max(pspacing, 0.25 * r_max) + stored + 2 * h
