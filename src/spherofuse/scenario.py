@@ -10,6 +10,7 @@ is written beside results by :meth:`Scenario.to_toml`.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import json
 import math
@@ -18,8 +19,8 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from . import registry
 from .errors import InputError
-from .forces.hydrogel_presets import PRESET_NAMES as HYDROGEL_PRESETS
 from .schema import Key, markdown_table, resolve_table
 
 MIN_PARTICLES = 20  # the MLS neighbourhoods need the 15 nearest neighbours (errata 8) and a full-rank moment matrix
@@ -48,20 +49,6 @@ SOLVER_KEYS = {
     "max_kinetic_energy": Key("float_or_auto", "auto", "energy",
                               "Stop as unstable when the kinetic energy exceeds this; auto = Young's modulus x "
                               "total volume (the energy of a unit strain everywhere).", lo=0.0, lo_open=True),
-}
-
-MEDIUM_KEYS = {
-    "damping": Key("float", 0.01, "1", "Velocity damping: fraction of each particle's velocity removed per step "
-                   "(paper §2.3: 0.01; equivalent rate -ln(1-d)/dt).", lo=0.0, hi=1.0, hi_open=True),
-    "hydrogel": Key("str", "none", "", "Hydrogel around the spheroids (paper §4.2): a named preset giving the "
-                    "viscosity and yield stress below; hydrogel1-4 are aliases of the paper's numbering "
-                    "(alginate/gelatin + 0/1/2/3 % silk, stiffer with more silk). See docs/physics.md.",
-                    choices=HYDROGEL_PRESETS),
-    "viscosity": Key("float_or_auto", "auto", "stress time", "Hydrogel viscosity eta: Stokes drag "
-                     "-6 pi eta R V on each spheroid, shared by its particles; auto = the preset's value.",
-                     lo=0.0),
-    "yield_stress": Key("float_or_auto", "auto", "stress", "Hydrogel yield stress tau_y: a spheroid whose net "
-                        "force is below tau_y pi R^2 does not move; auto = the preset's value.", lo=0.0),
 }
 
 UNITS_KEYS = {
@@ -112,56 +99,10 @@ SPHEROID_KEYS = {
     "material": Key("str", None, "", "Name of a table under [materials]."),
 }
 
-PULL_KEYS = {
-    "enabled": Key("bool", True, "", "Pull every particle toward the centre of mass of each other spheroid "
-                   "(paper assumption vi), with the reaction on that spheroid, so momentum is conserved."),
-    "strength": Key("float", 0.03, "length^3/(mass time^2)", "Coupling G of the softened pull "
-                    "f_i = G m_i M_B (c_B - x_i) / (|c_B - x_i|^2 + s^2)^(3/2).", lo=0.0),
-    "softening": Key("float", 1.0, "length", "Softening length s (keeps the pull finite as centres meet).",
-                     lo=0.0, lo_open=True),
-    "range": Key("float", 0.0, "length", "Largest centre-of-mass distance at which two spheroids attract (smoothly "
-                 "switched off between 0.8 and 1 times it); 0 = every pair attracts.", lo=0.0),
-}
-
-LJ_KEYS = {
-    "enabled": Key("bool", True, "", "Lennard-Jones forces between particles of different spheroids (eq. 9)."),
-    "epsilon": Key("float", 0.001, "energy", "Well depth epsilon (the repulsive core stiffens with epsilon: "
-                    "larger values need a smaller dt).", lo=0.0),
-    "sigma": Key("float_or_auto", "auto", "length", "Zero crossing sigma, V(sigma) = 0 (errata 1; the minimum is "
-                 "at 2^(1/6) sigma); auto = median rest nearest-neighbour spacing / 2^(1/6).",
-                 lo=0.0, lo_open=True),
-    "cutoff": Key("float", 2.5, "sigma", "Cutoff radius in units of sigma; the potential is shifted to zero "
-                  "there.", lo=1.0, lo_open=True, hi=5.0),
-}
-
-COLLISION_KEYS = {
-    "enabled": Key("bool", False, "", "Elastic collisions between approaching particles of different spheroids "
-                   "(eq. 12, corrected: errata 2)."),
-    "distance": Key("float_or_auto", "auto", "length", "Contact distance; auto = median rest nearest-neighbour "
-                    "spacing.", lo=0.0, lo_open=True),
-}
-
-LINK_KEYS = {
-    "enabled": Key("bool", False, "", "Adhesion links (integrin bonds, paper §1, §2.3): a spring forms between "
-                   "particles of different spheroids that come within the contact distance."),
-    "distance": Key("float_or_auto", "auto", "length", "Contact distance at which a link forms; auto = median "
-                    "rest nearest-neighbour spacing.", lo=0.0, lo_open=True),
-    "stiffness": Key("float", 0.1, "force/length", "Spring constant of a link (its rest length is the distance "
-                     "at formation).", lo=0.0, lo_open=True),
-    "creep_time": Key("float", 0.0, "time", "Time constant of the plastic creep of a link's rest length toward "
-                      "its current length; 0 = no creep.", lo=0.0),
-    "breaking_strain": Key("float", 0.5, "1", "A link breaks when (r - L0) / max(L0, distance/2) exceeds this.",
-                           lo=0.0, lo_open=True),
-}
-
+#: the core sections; the physical terms' tables ([medium], [interactions.*]) come from spherofuse.registry
 SECTIONS = {
     "solver": SOLVER_KEYS,
-    "medium": MEDIUM_KEYS,
     "sampling": SAMPLING_KEYS,
-    "interactions.pull": PULL_KEYS,
-    "interactions.lennard_jones": LJ_KEYS,
-    "interactions.collisions": COLLISION_KEYS,
-    "interactions.links": LINK_KEYS,
 }
 
 
@@ -333,14 +274,19 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
     """
     if not isinstance(raw, dict):
         raise InputError("scenario: expected a TOML table at the top level")
-    top_allowed = list(TOP_KEYS) + ["solver", "medium", "sampling", "units", "materials", "spheroids",
+    term_tables = registry.tables()
+    top_terms = [t for t in term_tables if "." not in t]
+    top_allowed = list(TOP_KEYS) + ["solver", *top_terms, "sampling", "units", "materials", "spheroids",
                                     "interactions", "layout"]
     for name in raw:
         if name not in top_allowed:
             raise InputError(f"{name}: unknown key; allowed top-level keys: {', '.join(top_allowed)}")
     out = resolve_table("", {k: v for k, v in raw.items() if k in TOP_KEYS}, TOP_KEYS)
-    for section in ("solver", "medium", "sampling"):
-        out[section] = resolve_table(section, raw.get(section), SECTIONS[section])
+    out["solver"] = resolve_table("solver", raw.get("solver"), solver_keys())
+    for table in top_terms:  # e.g. [medium]; a plug-in's table only when given
+        if table in raw or term_tables[table].source is None:
+            out[table] = resolve_table(table, raw.get(table), term_tables[table].keys)
+    out["sampling"] = resolve_table("sampling", raw.get("sampling"), SAMPLING_KEYS)
     if raw.get("units") is not None:
         out["units"] = resolve_table("units", raw["units"], UNITS_KEYS)
 
@@ -382,15 +328,27 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
     _check_overlap(out["spheroids"])
 
     inter = raw.get("interactions", {})
+    allowed = registry.interaction_names()
     if not isinstance(inter, dict):
-        raise InputError("interactions: expected a table with pull, lennard_jones, collisions, links")
-    allowed = ("pull", "lennard_jones", "collisions", "links")
+        raise InputError(f"interactions: expected a table with {', '.join(allowed)}")
     for name in inter:
         if name not in allowed:
             raise InputError(f"interactions.{name}: unknown interaction; allowed: {', '.join(allowed)}")
-    out["interactions"] = {name: resolve_table(f"interactions.{name}", inter.get(name),
-                                               SECTIONS[f"interactions.{name}"]) for name in allowed}
+    out["interactions"] = {}
+    for name in allowed:  # a plug-in's table only when given: other scenarios resolve as without the plug-in
+        term = term_tables[f"interactions.{name}"]
+        if name in inter or term.source is None:
+            out["interactions"][name] = resolve_table(f"interactions.{name}", inter.get(name), term.keys)
     return out
+
+
+def solver_keys() -> dict[str, Key]:
+    """The ``[solver]`` keys; ``fields`` also accepts the per-particle fields of the registered terms."""
+    extra = tuple(f for cls in registry.terms() for f in cls.field_names if f not in SOLVER_KEYS["fields"].choices)
+    if not extra:
+        return SOLVER_KEYS
+    fields = dataclasses.replace(SOLVER_KEYS["fields"], choices=SOLVER_KEYS["fields"].choices + extra)
+    return {**SOLVER_KEYS, "fields": fields}
 
 
 def _check_overlap(spheroids: list[dict]) -> None:
@@ -449,35 +407,33 @@ def to_toml(data: dict) -> str:
 
 
 # ---- reference page --------------------------------------------------------------------------------------
-TABLE_TITLES = {
-    "TOP_KEYS": "top level",
-    "SOLVER_KEYS": "[solver]",
-    "MEDIUM_KEYS": "[medium]",
-    "UNITS_KEYS": "[units] (optional: give all three to report outputs in physical units)",
-    "SAMPLING_KEYS": "[sampling]",
-    "MATERIAL_KEYS": "[materials.NAME]",
-    "SPHEROID_KEYS": "[[spheroids]]",
-    "PULL_KEYS": "[interactions.pull]",
-    "LJ_KEYS": "[interactions.lennard_jones]",
-    "COLLISION_KEYS": "[interactions.collisions]",
-}
+#: the core tables of the reference page, in order (the terms' tables follow, from the registry)
+CORE_TABLES = (
+    ("top level", TOP_KEYS),
+    ("[solver]", SOLVER_KEYS),
+    ("[units] (optional: give all three to report outputs in physical units)", UNITS_KEYS),
+    ("[sampling]", SAMPLING_KEYS),
+    ("[materials.NAME]", MATERIAL_KEYS),
+    ("[[spheroids]]", SPHEROID_KEYS),
+)
 
 
-def reference_markdown() -> str:
-    """The scenario reference page (``docs/scenario-reference.md``), generated from the schema tables.
-
-    Every module-level ``*_KEYS`` table of this module is listed, in definition order.
-    """
-
+def reference_markdown(include_plugins: bool = False) -> str:
+    """The scenario reference page (``docs/scenario-reference.md``): the core tables, then the table of every
+    registered term (built-in only, unless ``include_plugins``), each generated from its keys."""
     lines = ["# Scenario file reference", "",
-             "Generated from the schema in `src/spherofuse/scenario.py` by `python -m spherofuse.scenario`;",
-             "a test checks that this page is current. Units are simulation units unless the table says",
-             "otherwise (`length`, `time`, `stress`, `mass`; `1` = dimensionless).", ""]
-    for name, table in list(globals().items()):
-        if not name.endswith("_KEYS") or not isinstance(table, dict):
-            continue
-        title = TABLE_TITLES.get(name, f"[{name[:-5].lower()}]")
+             "Generated from the schema (`src/spherofuse/scenario.py` and the terms registered in",
+             "`src/spherofuse/registry.py`) by `python -m spherofuse.scenario`; a test checks that this page is",
+             "current. Units are simulation units unless the table says otherwise (`length`, `time`, `stress`,",
+             "`mass`; `1` = dimensionless).", ""]
+    for title, table in CORE_TABLES:
         lines += [f"## {title}", "", *markdown_table(table), ""]
+    for cls in registry.terms():
+        if cls.table is None or (cls.source is not None and not include_plugins):
+            continue
+        title = cls.title or f"[{cls.table}]"
+        doc = " ".join((cls.__doc__ or "").split())
+        lines += [f"## {title}", "", f"Term `{cls.name}`: {doc}", "", *markdown_table(cls.keys), ""]
     lines += ["## [layout]", "",
               "Arrangements of many spheroids: see the generated key reference in `docs/layouts.md`.", ""]
     return "\n".join(lines)

@@ -1,45 +1,47 @@
-"""The simulation: initial state from a scenario and stepping (the run folder is written by :mod:`.io.runfolder`).
+"""The simulation: a :class:`~spherofuse.state.State` and the active physical terms, stepped by algorithm 1.
 
 Typical use from a notebook::
 
     from spherofuse import Scenario, Simulation, load_trajectory
     sim = Simulation(Scenario.from_toml("examples/doublet.toml"))
     sim.step(100)                     # advance 100 steps, inspect sim.x, sim.v, sim.metrics()
-    sim.run(out="runs/doublet")       # or write a whole run folder
+    Simulation(sim.scenario).run(out="runs/doublet")   # a run folder starts from the initial state
     traj = load_trajectory("runs/doublet")
 
-The per-step work (algorithm 1) goes through the Numba kernels of :mod:`spherofuse.forces`,
-:mod:`spherofuse.neighbors` and :mod:`spherofuse.integrate` only, the module boundary behind which another
-backend (e.g. a GPU one) can be placed.
+The terms (:mod:`spherofuse.forces.base`, listed by :mod:`spherofuse.registry`) are set up from the scenario;
+:meth:`Simulation.step` calls their hooks in their ``order``.  The per-step work goes through the Numba kernels
+of :mod:`spherofuse.forces`, :mod:`spherofuse.neighbors` and :mod:`spherofuse.integrate` only, the module
+boundary behind which another backend (e.g. a GPU one) can be placed.  The run folder is written by
+:mod:`spherofuse.io.runfolder`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import itertools
-import math
 import os
 from pathlib import Path
 
 import numba
 import numpy as np
 
-from .errors import InputError, SimulationUnstable
+from . import registry
+from .errors import InputError, SimulationUnstable, SpherofuseError
+from .forces.base import Term
 from .forces.density import sph_density
-from .forces.elastic import lame, mls_forces, mls_stress, mls_weights, reverse_neighbourhoods
-from .forces.fluid import FluidModel
-from .forces.hydrogel import Hydrogel
-from .forces.links import Links
-from .forces.pairwise import elastic_collisions, lennard_jones_forces
-from .forces.pull import centres_of_mass, pull_forces
-from .geometry import nearest_spacing, rest_neighbourhoods, sample_sphere, support_radii
+from .forces.pull import centres_of_mass
 from .integrate import kinetic_energy, update_positions, update_velocities
 from .io.runfolder import git_commit, run_simulation  # noqa: F401 (git_commit: kept importable from here)
 from .neighbors import VerletList, neighbour_list
 from .scenario import Scenario
+from .state import initial_state
 
 #: Below this many particles the kernels run on one thread: thread wake-up costs more than it saves.
 PARALLEL_MIN_PARTICLES = 4000
+
+
+class TermError(SpherofuseError):
+    """A plug-in term failed in one of its hooks; the message names the term, its file and the hook."""
 
 
 class Simulation:
@@ -47,170 +49,102 @@ class Simulation:
 
     Attributes
     ----------
-    x, v : (N, 3) float64 positions and velocities (modified in place by :meth:`step`)
-    x0 : (N, 3) rest positions; spheroid : (N,) spheroid index; m : (N,) masses; h : (N,) support radii
-    time : simulated time; steps_done : number of steps taken
+    scenario : the validated scenario
+    state : the :class:`~spherofuse.state.State` (``sim.x``, ``sim.v``, ``sim.m``, ... are its arrays)
+    terms : the active terms, in stage order
     """
 
     def __init__(self, scenario: Scenario):
         if not isinstance(scenario, Scenario):
             raise TypeError("Simulation expects a Scenario (use Scenario.from_toml or Scenario.from_dict)")
-        self.scenario = scenario
-        sc = scenario
-        rng = np.random.default_rng(sc.seed)
-        jitter = sc["sampling"]["jitter"]
-        pos, group, mass, h = [], [], [], []
-        self.spheroid_table = {"centre": [], "radius": [], "material": [], "model": [], "first": [], "last": []}
-        first = 0
-        for s_index, s in enumerate(sc.spheroids):
-            mat = sc.materials[s["material"]]
-            pts, _ = sample_sphere(s["radius"], s["particles"], jitter, rng)
-            pts = pts + np.asarray(s["centre"])
-            pos.append(pts)
-            group.append(np.full(len(pts), s_index))
-            volume = 4.0 / 3.0 * math.pi * s["radius"] ** 3
-            mass.append(np.full(len(pts), mat["rest_density"] * volume / len(pts)))
-            h.append(sc["sampling"]["support_scale"] * support_radii(pts))
-            t = self.spheroid_table
-            t["centre"].append(s["centre"])
-            t["radius"].append(s["radius"])
-            t["material"].append(s["material"])
-            t["model"].append(mat["model"])
-            t["first"].append(first)
-            t["last"].append(first + len(pts))
-            first += len(pts)
-        self.group_first = np.asarray(self.spheroid_table["first"], np.int64)
-        self.group_last = np.asarray(self.spheroid_table["last"], np.int64)
-        self.x0 = np.ascontiguousarray(np.vstack(pos))
-        self.spheroid = np.concatenate(group).astype(np.int64)
-        self.m = np.concatenate(mass)
-        self.h = np.concatenate(h)
-        self.n = len(self.x0)
-        self.n_spheroids = len(sc.spheroids)
-        self._set_materials()
-        self._build_rest_neighbourhoods()
-        self.spacing = float(np.median(np.concatenate(
-            [nearest_spacing(self.x0[self.spheroid == s]) for s in range(self.n_spheroids)])))
-        self._set_interactions()
-        self.x = self.x0.copy()
-        self.v = np.zeros_like(self.x)
-        self.force = np.zeros_like(self.x)
-        self.plastic = np.zeros((self.n, 9))
-        self.pv = np.zeros((self.n, 9))
-        self.det_f = np.ones(self.n)
-        self.stress_norm = np.zeros(self.n)
-        self.plastic_norm = np.zeros(self.n)
-        self.time = 0.0
-        self.steps_done = 0
-        self.collision_count = 0
+        self.scenario = sc = scenario
+        self.state = st = initial_state(sc)
         wanted = sc.solver["threads"]
         if wanted == 0:
-            self.threads = 1 if self.n < PARALLEL_MIN_PARTICLES else numba.config.NUMBA_NUM_THREADS
+            self.threads = 1 if st.n < PARALLEL_MIN_PARTICLES else numba.config.NUMBA_NUM_THREADS
         else:
             self.threads = min(wanted, numba.config.NUMBA_NUM_THREADS)
-        self._set_fluid_and_medium()
-        total_volume = float(np.sum(self.vol))
+        self.terms = []
+        for cls in registry.stage_order():
+            term = self._guard(cls, "setup", cls.setup, sc, st)
+            if term is not None:
+                self.terms.append(term)
+        cutoff = max([t.cutoff for t in self.terms] + [0.0])
+        if cutoff > 0:  # one cross-spheroid pair list for every term with a cutoff
+            st.pairs = VerletList(cutoff, sc.solver["neighbor_skin"] * cutoff, st.spheroid, cross_only=True)
+
+        def using(hook):  # the active terms that implement a hook, in stage order
+            return [t for t in self.terms if getattr(type(t), hook) is not getattr(Term, hook)]
+
+        self._prepare, self._forces, self._commit = using("prepare"), using("add_forces"), using("commit")
+        self._correct, self._check = using("correct_velocities"), using("check")
+        self.force = np.zeros_like(st.x)
+        total_volume = float(np.sum(st.vol))
         e_max = max(m["youngs_modulus"] for m in sc.materials.values())
         ke = sc.solver["max_kinetic_energy"]
         self.max_kinetic_energy = e_max * total_volume if ke == "auto" else float(ke)
-        self._compute_stress()  # fields of the initial frame
 
-    # ---- set-up ----------------------------------------------------------------------------------------
-    def _set_materials(self):
-        sc = self.scenario
-        n = self.n
-        self.lam = np.empty(n)
-        self.mu = np.empty(n)
-        self.kv = np.empty(n)
-        self.gamma1 = np.empty(n)
-        self.gamma2 = np.empty(n)
-        self.alpha = np.empty(n)
-        self.rho0 = np.empty(n)
-        self.k_eos = np.zeros(n)
-        self.visc = np.zeros(n)
-        self.is_fluid = np.zeros(n, np.bool_)
-        dt = sc.solver["dt"]
-        for s_index, s in enumerate(sc.spheroids):
-            mat = sc.materials[s["material"]]
-            sel = self.spheroid == s_index
-            lam, mu = lame(mat["youngs_modulus"], mat["poisson_ratio"])
-            self.lam[sel] = lam
-            self.mu[sel] = mu
-            self.kv[sel] = mat["volume_constant"]
-            self.gamma1[sel] = mat["elastic_limit"]
-            self.gamma2[sel] = mat["plastic_limit"]
-            tau = mat["creep_time"]
-            self.alpha[sel] = 1.0 if tau == 0 else -math.expm1(-dt / tau)
-            self.rho0[sel] = mat["rest_density"]
-            if mat["model"] == "fluid":
-                self.is_fluid[sel] = True
-                self.k_eos[sel] = mat["stiffness"]
-                self.visc[sel] = mat["viscosity"]
-        self.has_solid = not bool(self.is_fluid.all())
-        self.vol = self.m / self.rho0  # rest volumes: they sum to each spheroid's volume
+    @staticmethod
+    def _guard(term, hook, call, *args):
+        """Call a term's hook; a plug-in's failure (other than a spherofuse error) names the plug-in."""
+        try:
+            return call(*args)
+        except SpherofuseError:
+            raise
+        except Exception as exc:
+            source = getattr(term, "source", None)
+            if source is None:
+                raise
+            raise TermError(f"term {term.name!r} (plugin {source}) failed in {hook}: "
+                            f"{type(exc).__name__}: {exc}") from exc
 
-    def _build_rest_neighbourhoods(self):
-        solid = np.flatnonzero(~self.is_fluid)
-        if len(solid) == self.n:
-            self.nb_start, self.nb_index = rest_neighbourhoods(self.x0, self.h, self.spheroid)
-        else:  # fluid particles have no fixed rest neighbourhoods (forces.fluid rebuilds theirs every step)
-            start_s, index_s = rest_neighbourhoods(self.x0[solid], self.h[solid], self.spheroid[solid])
-            counts = np.zeros(self.n, np.int64)
-            counts[solid] = np.diff(start_s)
-            self.nb_start = np.zeros(self.n + 1, np.int64)
-            np.cumsum(counts, out=self.nb_start[1:])
-            self.nb_index = solid[index_s].astype(np.int64)
-        self.mls_d, bad = mls_weights(self.x0, self.h, self.nb_start, self.nb_index)
-        bad = bad[~self.is_fluid[bad]]
-        if len(bad):
-            s = int(self.spheroid[bad[0]])
-            raise InputError(f"spheroids.{s}.particles: {len(bad)} particles have degenerate MLS "
-                             "neighbourhoods; use more particles (or less sampling jitter)")
-        self.rev_start, self.rev_pair, self.rev_owner = reverse_neighbourhoods(self.nb_start, self.nb_index,
-                                                                                self.n)
+    # ---- the state's arrays ----------------------------------------------------------------------------
+    x = property(lambda self: self.state.x, lambda self, value: setattr(self.state, "x", value),
+                 doc="(N, 3) positions (modified in place by step)")
+    v = property(lambda self: self.state.v, lambda self, value: setattr(self.state, "v", value),
+                 doc="(N, 3) velocities (modified in place by step)")
+    x0 = property(lambda self: self.state.x0, doc="(N, 3) rest positions")
+    m = property(lambda self: self.state.m, doc="(N,) masses")
+    h = property(lambda self: self.state.h, doc="(N,) support radii")
+    vol = property(lambda self: self.state.vol, doc="(N,) rest volumes")
+    spheroid = property(lambda self: self.state.spheroid, doc="(N,) spheroid index of every particle")
+    spheroid_table = property(lambda self: self.state.spheroid_table, doc="per-spheroid table of the trajectory")
+    n = property(lambda self: self.state.n, doc="number of particles")
+    n_spheroids = property(lambda self: self.state.n_spheroids, doc="number of spheroids")
+    spacing = property(lambda self: self.state.spacing, doc="median rest nearest-neighbour spacing")
+    time = property(lambda self: self.state.time, doc="simulated time")
+    steps_done = property(lambda self: self.state.steps_done, doc="steps taken")
+    det_f = property(lambda self: self.state.fields["volume_ratio"], doc="(N,) det F of every particle")
+    pairs = property(lambda self: self.state.pairs, doc="the cross-spheroid Verlet list (None when unused)")
 
-    def _set_interactions(self):
-        inter = self.scenario.interactions
-        lj = inter["lennard_jones"]
-        self.lj_on = lj["enabled"] and lj["epsilon"] > 0 and self.n_spheroids > 1
-        self.lj_epsilon = lj["epsilon"]
-        self.lj_sigma = self.spacing / 2 ** (1 / 6) if lj["sigma"] == "auto" else float(lj["sigma"])
-        self.lj_cut = lj["cutoff"] * self.lj_sigma
-        col = inter["collisions"]
-        self.collisions_on = col["enabled"] and self.n_spheroids > 1
-        self.contact = self.spacing if col["distance"] == "auto" else float(col["distance"])
-        pull = inter["pull"]
-        self.pull_on = pull["enabled"] and pull["strength"] > 0 and self.n_spheroids > 1
-        lk = inter["links"]
-        self.links_on = lk["enabled"] and self.n_spheroids > 1
-        self.link_distance = self.spacing if lk["distance"] == "auto" else float(lk["distance"])
-        self.links = None
-        if self.links_on:
-            self.links = Links(self.n, self.link_distance, lk["stiffness"], lk["creep_time"],
-                               lk["breaking_strain"], self.scenario.solver["dt"])
-        cutoff = max(self.lj_cut if self.lj_on else 0.0, self.contact if self.collisions_on else 0.0,
-                     self.link_distance if self.links_on else 0.0)
-        self.pairs = None
-        if cutoff > 0:
-            skin = self.scenario.solver["neighbor_skin"] * cutoff
-            self.pairs = VerletList(cutoff, skin, self.spheroid, cross_only=True)
+    def term(self, name: str):
+        """The active term called ``name`` (None when it is registered but inactive in this scenario)."""
+        registry.get_term(name)  # unknown names are errors
+        return next((t for t in self.terms if t.name == name), None)
 
-    def _set_fluid_and_medium(self):
-        """The fluid model's state (particles of 'fluid' materials) and the hydrogel medium."""
-        self.fluid = None
-        if self.is_fluid.any():
-            self.fluid = FluidModel(np.flatnonzero(self.is_fluid), self.x0, self.m, self.h, self.spheroid,
-                                    self.k_eos, self.mu, self.visc, self.gamma1, self.gamma2, self.alpha, self.rho0)
-        self.hydrogel = Hydrogel(self.scenario.medium, self.spheroid, self.m, self.spheroid_table["radius"],
-                                 self.n_spheroids)
+    @property
+    def fluid(self):
+        """The :class:`~spherofuse.forces.fluid.FluidModel` of the fluid particles (None without any)."""
+        t = self.term("fluid")
+        return t.model if t is not None else None
 
-    def _overlay_fluid(self):
-        """Copy the fluid particles' det F_e, stress norm and plastic strain into the per-particle fields."""
-        fl = self.fluid
-        if fl is not None:
-            self.det_f[fl.idx] = fl.det
-            self.stress_norm[fl.idx] = fl.stress_norm
-            self.plastic_norm[fl.idx] = fl.plastic_norm
+    @property
+    def links(self):
+        """The :class:`~spherofuse.forces.links.Links` of the adhesion links (None when they are off)."""
+        t = self.term("links")
+        return t.links if t is not None else None
+
+    @property
+    def hydrogel(self):
+        """The :class:`~spherofuse.forces.hydrogel.Hydrogel` medium (also when inactive: no gel)."""
+        t = self.term("hydrogel")
+        return t.gel if t is not None else registry.get_term("hydrogel").model(self.scenario, self.state)
+
+    @property
+    def collision_count(self) -> int:
+        """Elastic collisions applied so far (0 when collisions are off)."""
+        t = self.term("collisions")
+        return t.count if t is not None else 0
 
     @property
     def link_pairs(self) -> np.ndarray:
@@ -223,60 +157,36 @@ class Simulation:
         return self.links.rest.copy() if self.links is not None else np.zeros(0)
 
     # ---- stepping --------------------------------------------------------------------------------------
-    def _compute_stress(self):
-        if not self.has_solid:
-            return
-        mls_stress(self.x, self.x0, self.nb_start, self.nb_index, self.mls_d, self.vol, self.lam, self.mu,
-                   self.kv, self.gamma1, self.gamma2, self.alpha, self.plastic, self.pv, self.det_f,
-                   self.stress_norm, self.plastic_norm)
-
     def compute_forces(self) -> np.ndarray:
         """Total force on every particle at the current state (also updates plastic strain and stress)."""
+        st = self.state
         f = self.force
         f[:] = 0.0
-        self._compute_stress()
-        if self.has_solid:
-            mls_forces(self.nb_start, self.nb_index, self.mls_d, self.rev_start, self.rev_pair, self.rev_owner,
-                       self.pv, f)
-        if self.fluid is not None:
-            self.fluid.compute(self.x, self.v, self.scenario.solver["dt"], f)
-            self._overlay_fluid()
-        if self.pull_on:
-            p = self.scenario.interactions["pull"]
-            pull_forces(self.x, self.m, self.spheroid, self.n_spheroids, p["strength"], p["softening"], f,
-                        self.group_first, self.group_last, p["range"])
-        if self.pairs is not None:
-            self.pairs.update(self.x)
-            if self.lj_on:
-                lennard_jones_forces(self.x, self.pairs.start, self.pairs.index, self.lj_epsilon, self.lj_sigma,
-                                     self.lj_cut, f)
-        if self.links is not None:
-            self.links.add_forces(self.x, f)
-        if self.hydrogel.active:
-            self.hydrogel.add_resistance(f, self.v, self.m, self.scenario.solver["dt"])
+        if st.pairs is not None:
+            st.pairs.update(st.x)
+        for t in self._forces:
+            self._guard(t, "add_forces", t.add_forces, st, f)
         return f
 
     def step(self, n: int = 1) -> None:
         """Advance ``n`` steps of algorithm 1 (semi-implicit Euler, a = F/m, velocity damping)."""
-        dt = self.scenario.solver["dt"]
+        st = self.state
+        dt = st.dt
         keep = 1.0 - self.scenario.medium["damping"]
+        guard = self._guard
         with self._threads():
             for _ in range(n):
-                if self.links is not None:  # adhesion links: creep, break, form on contact (forces.links)
-                    self.pairs.update(self.x)
-                    self.links.update(self.x, self.pairs.start, self.pairs.index)
+                for t in self._prepare:
+                    guard(t, "prepare", t.prepare, st)
                 f = self.compute_forces()
-                if self.fluid is not None:
-                    self.fluid.commit()
-                update_velocities(self.v, f, self.m, dt, keep)
-                if self.hydrogel.active:
-                    self.hydrogel.drag(self.v, dt)
-                if self.collisions_on:
-                    self.collision_count += elastic_collisions(self.x, self.v, self.m, self.pairs.start,
-                                                               self.pairs.index, self.contact)
-                update_positions(self.x, self.v, dt)
-                self.steps_done += 1
-                self.time = self.steps_done * dt
+                for t in self._commit:
+                    guard(t, "commit", t.commit, st)
+                update_velocities(st.v, f, st.m, dt, keep)
+                for t in self._correct:
+                    guard(t, "correct_velocities", t.correct_velocities, st, dt)
+                update_positions(st.x, st.v, dt)
+                st.steps_done += 1
+                st.time = st.steps_done * dt
 
     @contextlib.contextmanager
     def _threads(self):
@@ -290,9 +200,10 @@ class Simulation:
     # ---- observables -----------------------------------------------------------------------------------
     def density(self) -> np.ndarray:
         """SPH density (eq. 11) of every particle over all particles within its support radius."""
+        st = self.state
         with self._threads():
-            start, index = neighbour_list(self.x, float(self.h.max()))
-            return sph_density(self.x, self.m, self.h, start, index)
+            start, index = neighbour_list(st.x, float(st.h.max()))
+            return sph_density(st.x, st.m, st.h, start, index)
 
     def volume_ratio(self, s: int) -> float:
         """Deformed over rest volume of spheroid ``s``: sum_i v_i det F_i / sum_i v_i (MLS volume)."""
@@ -300,17 +211,20 @@ class Simulation:
         return float(np.sum(self.vol[sel] * self.det_f[sel]) / np.sum(self.vol[sel]))
 
     def fields(self) -> dict[str, np.ndarray]:
-        """Per-particle fields stored with each frame."""
+        """Per-particle fields stored with each frame (those named in ``solver.fields``)."""
         out = {}
         wanted = self.scenario.solver["fields"]
+        st = self.state
         if "density" in wanted:
             out["density"] = self.density()
-        if "stress_norm" in wanted:
-            out["stress_norm"] = self.stress_norm.copy()
-        if "plastic_strain" in wanted:
-            out["plastic_strain"] = self.plastic_norm.copy()
-        if "volume_ratio" in wanted:
-            out["volume_ratio"] = self.det_f.copy()
+        for name, key in (("stress_norm", "stress_norm"), ("plastic_strain", "plastic_strain"),
+                          ("volume_ratio", "volume_ratio")):
+            if name in wanted:
+                out[name] = st.fields[key].copy()
+        for t in self.terms:
+            if set(type(t).field_names) & set(wanted):
+                extra = self._guard(t, "fields", t.fields, st)
+                out.update({k: np.asarray(extra[k], np.float64) for k in type(t).field_names if k in wanted})
         return out
 
     def pair_columns(self) -> list[tuple[int, int]]:
@@ -325,52 +239,64 @@ class Simulation:
 
     def metrics(self, density: np.ndarray | None = None) -> dict[str, float]:
         """Engine-level quantities of the current state (one row of metrics.csv)."""
-        c, _ = centres_of_mass(self.x, self.m, self.spheroid, self.n_spheroids)
-        row = {"time": self.time}
+        st = self.state
+        c, _ = centres_of_mass(st.x, st.m, st.spheroid, st.n_spheroids)
+        row = {"time": st.time}
         for i, j in self.pair_columns():
             row[f"com_distance_{i}_{j}"] = float(np.linalg.norm(c[i] - c[j]))
-        row["kinetic_energy"] = kinetic_energy(self.v, self.m)
+        row["kinetic_energy"] = kinetic_energy(st.v, st.m)
         rho = self.density() if density is None else density
         row["mean_density"] = float(rho.mean())
         row["max_abs_J_minus_1"] = float(np.max(np.abs(self.det_f - 1.0)))
         if self.n_spheroids <= 5:
             for s in range(self.n_spheroids):
                 row[f"volume_ratio_{s}"] = self.volume_ratio(s)
-        row["collisions"] = self.collision_count
-        row["n_links"] = len(self.links) if self.links is not None else 0
+        active = {type(t): t for t in self.terms}
+        for cls in registry.terms():  # every registered term's columns, active or not: a stable header
+            if not cls.metric_defaults:
+                continue
+            values = self._guard(cls, "metrics", active[cls].metrics, st) if cls in active else {}
+            for column, default in cls.metric_defaults.items():
+                row[column] = values.get(column, default)
         return row
 
     def check_stable(self, frame: int) -> None:
         """Raise :class:`SimulationUnstable` naming the frame and the likely cause."""
-        dt = self.scenario.solver["dt"]
-        if not (np.isfinite(self.x).all() and np.isfinite(self.v).all()):
+        st = self.state
+        dt = st.dt
+        if not (np.isfinite(st.x).all() and np.isfinite(st.v).all()):
             raise SimulationUnstable(f"frame {frame}: positions became NaN/inf; dt = {dt:g} is likely too large "
                                      "for this stiffness (try a smaller solver.dt or more damping)")
-        if self.det_f.min() <= 0.0:
-            if self.fluid is not None and self.fluid.bad.any():
-                raise SimulationUnstable(f"frame {frame}: fluid particles inverted (det F_e <= 0 at "
-                                         f"{int(self.fluid.bad.sum())} particles); dt = {dt:g} too large for the "
-                                         "fluid stiffness/shear modulus (try a smaller solver.dt)")
-            raise SimulationUnstable(f"frame {frame}: inverted elements (det F <= 0 at {int(np.sum(self.det_f <= 0))}"
-                                     f" particles); dt = {dt:g} too large or the volume constant too small")
-        if self.fluid is not None:
-            ratio = self.fluid.rho / self.fluid.rho0
-            if ratio.max() > 3.0 or ratio.min() < 0.2:
-                raise SimulationUnstable(f"frame {frame}: fluid density ratio left [0.2, 3] ({ratio.min():.3g}-"
-                                         f"{ratio.max():.3g}); the fluid stiffness is too small for the attraction, "
-                                         f"or dt = {dt:g} too large")
-        ke = kinetic_energy(self.v, self.m)
+        for t in self._check:
+            self._guard(t, "check", t.check, st, frame)
+        ke = kinetic_energy(st.v, st.m)
         if ke > self.max_kinetic_energy:
             raise SimulationUnstable(f"frame {frame}: runaway kinetic energy {ke:.3g} > {self.max_kinetic_energy:.3g};"
                                      f" dt = {dt:g} is likely too large for this stiffness")
 
+    def describe(self) -> list[str]:
+        """Lines for run.log: the rest spacing, the models, and one line per active term."""
+        models = ", ".join(sorted(set(self.spheroid_table["model"])))
+        lines = [f"rest spacing {self.spacing:.5g}; models {models}; "
+                 f"active terms {', '.join(t.name for t in self.terms) or 'none'}"]
+        for t in self.terms:
+            source = type(t).source
+            lines.append(t.describe() + (f" (plugin {source})" if source else ""))
+        return lines
+
     # ---- the run folder --------------------------------------------------------------------------------
     def run(self, out: str | os.PathLike, force: bool = False, progress: bool = True) -> Path:
-        """Run the scenario to the end and write a run folder (see ``docs/formats.md``).
+        """Run the scenario from its initial state to the end and write a run folder (see ``docs/formats.md``).
 
-        Returns the folder.  Raises :class:`InputError` if ``out`` holds results and ``force`` is false, and
-        :class:`SimulationUnstable` (after keeping the frames written so far) if the run goes unstable.
+        Returns the folder.  Raises :class:`InputError` if ``out`` holds results and ``force`` is false, or if this
+        simulation has already been stepped (a run folder must reproduce from its ``scenario.toml``, which
+        describes the initial state: run a fresh ``Simulation(sim.scenario)``), and :class:`SimulationUnstable`
+        (after keeping the frames written so far) if the run goes unstable.
         """
+        if self.state.steps_done:
+            raise InputError(f"Simulation.run: this simulation has already taken {self.state.steps_done} steps "
+                             f"(time {self.state.time:g}); a run folder starts from the scenario's initial state "
+                             "so that its scenario.toml reproduces it: run Simulation(sim.scenario).run(out)")
         return run_simulation(self, out, force=force, progress=progress)
 
 

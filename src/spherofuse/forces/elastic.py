@@ -30,7 +30,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from ..errors import InputError, SimulationUnstable
+from ..geometry import rest_neighbourhoods
 from ..kernels import poly6
+from .base import Term
 
 
 def lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
@@ -286,4 +289,79 @@ def elastic_energy(det_f: np.ndarray, green: np.ndarray, vol, lam, mu, kv) -> fl
     return float(np.sum(vol * psi))
 
 
-__all__ = ["lame", "mls_weights", "reverse_neighbourhoods", "mls_stress", "mls_forces", "elastic_energy"]
+
+
+class SolidTerm(Term):
+    """The MLS elastic-plastic solid (paper §2.1) over fixed rest neighbourhoods, on the particles of every
+    material with ``model = "solid"``; its parameters are the material's keys (``[materials.NAME]``)."""
+
+    name = "solid"
+    order = 10
+
+    @classmethod
+    def setup(cls, scenario, state):
+        fluid = np.zeros(state.n, np.bool_)
+        fluid[state.particles_of_model("fluid")] = True
+        if fluid.all():
+            return None
+        return cls(scenario, state, fluid)
+
+    def __init__(self, scenario, state, fluid):
+        self.fluid = fluid
+        self.lam = state.per_particle(scenario, lambda mat: lame(mat["youngs_modulus"], mat["poisson_ratio"])[0])
+        self.mu = state.per_particle(scenario, lambda mat: lame(mat["youngs_modulus"], mat["poisson_ratio"])[1])
+        self.kv = state.per_particle(scenario, lambda mat: mat["volume_constant"])
+        self.gamma1 = state.per_particle(scenario, lambda mat: mat["elastic_limit"])
+        self.gamma2 = state.per_particle(scenario, lambda mat: mat["plastic_limit"])
+        self.alpha = state.per_particle(scenario, lambda mat: creep_fraction(mat["creep_time"], state.dt))
+        solid = np.flatnonzero(~fluid)
+        n = state.n
+        if len(solid) == n:
+            self.nb_start, self.nb_index = rest_neighbourhoods(state.x0, state.h, state.spheroid)
+        else:  # fluid particles have no fixed rest neighbourhoods (forces.fluid rebuilds theirs every step)
+            start_s, index_s = rest_neighbourhoods(state.x0[solid], state.h[solid], state.spheroid[solid])
+            counts = np.zeros(n, np.int64)
+            counts[solid] = np.diff(start_s)
+            self.nb_start = np.zeros(n + 1, np.int64)
+            np.cumsum(counts, out=self.nb_start[1:])
+            self.nb_index = solid[index_s].astype(np.int64)
+        self.mls_d, bad = mls_weights(state.x0, state.h, self.nb_start, self.nb_index)
+        bad = bad[~fluid[bad]]
+        if len(bad):
+            s = int(state.spheroid[bad[0]])
+            raise InputError(f"spheroids.{s}.particles: {len(bad)} particles have degenerate MLS "
+                             "neighbourhoods; use more particles (or less sampling jitter)")
+        self.rev_start, self.rev_pair, self.rev_owner = reverse_neighbourhoods(self.nb_start, self.nb_index, n)
+        self.plastic = np.zeros((n, 9))
+        self.pv = np.zeros((n, 9))
+        self.stress(state)  # fields of the initial frame
+
+    def stress(self, state):
+        """F, plastic flow and stress of every particle (fills the state's per-particle fields)."""
+        f = state.fields
+        mls_stress(state.x, state.x0, self.nb_start, self.nb_index, self.mls_d, state.vol, self.lam, self.mu,
+                   self.kv, self.gamma1, self.gamma2, self.alpha, self.plastic, self.pv, f["volume_ratio"],
+                   f["stress_norm"], f["plastic_strain"])
+
+    def add_forces(self, state, force):
+        self.stress(state)
+        mls_forces(self.nb_start, self.nb_index, self.mls_d, self.rev_start, self.rev_pair, self.rev_owner,
+                   self.pv, force)
+
+    def check(self, state, frame):
+        det = state.fields["volume_ratio"][~self.fluid]
+        if det.min() <= 0.0:
+            raise SimulationUnstable(f"frame {frame}: inverted elements (det F <= 0 at {int(np.sum(det <= 0))}"
+                                     f" particles); dt = {state.dt:g} too large or the volume constant too small")
+
+    def describe(self):
+        return f"solid: {int(np.sum(~self.fluid))} particles, {len(self.nb_index)} rest pairs"
+
+
+def creep_fraction(creep_time: float, dt: float) -> float:
+    """Fraction of the plastic return applied per step: 1 for tau = 0, else 1 - exp(-dt / tau)."""
+    return 1.0 if creep_time == 0 else -math.expm1(-dt / creep_time)
+
+
+__all__ = ["lame", "mls_weights", "reverse_neighbourhoods", "mls_stress", "mls_forces", "elastic_energy", "SolidTerm",
+           "creep_fraction"]

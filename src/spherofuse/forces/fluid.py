@@ -45,7 +45,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from ..errors import SimulationUnstable
 from ..kernels import POLY6_NORM, SPIKY_NORM, poly6
+from .base import Term
 
 SPIKY_GRAD_NORM = 3.0 * SPIKY_NORM  # 45 / pi: |grad W_spiky| and lap W_visc prefactor (errata 7)
 
@@ -598,5 +600,61 @@ class FluidModel:
         self.ep, self.ep_trial = self.ep_trial, self.ep
 
 
+
+
+class FluidTerm(Term):
+    """The fluid-based model (paper §2.2) on the particles of every material with ``model = "fluid"``: SPH
+    pressure, viscosity and elastic-plastic stress over neighbourhoods rebuilt every step (:class:`FluidModel`)."""
+
+    name = "fluid"
+    order = 20
+
+    @classmethod
+    def setup(cls, scenario, state):
+        idx = state.particles_of_model("fluid")
+        if len(idx) == 0:
+            return None
+        return cls(scenario, state, idx)
+
+    def __init__(self, scenario, state, idx):
+        from .elastic import creep_fraction, lame
+
+        def per_particle(key):
+            return state.per_particle(scenario, lambda mat: mat[key])
+
+        mu = state.per_particle(scenario, lambda mat: lame(mat["youngs_modulus"], mat["poisson_ratio"])[1])
+        alpha = state.per_particle(scenario, lambda mat: creep_fraction(mat["creep_time"], state.dt))
+        self.model = FluidModel(idx, state.x0, state.m, state.h, state.spheroid, per_particle("stiffness"), mu,
+                                per_particle("viscosity"), per_particle("elastic_limit"),
+                                per_particle("plastic_limit"), alpha, state.rho0)
+
+    def add_forces(self, state, force):
+        fl = self.model
+        fl.compute(state.x, state.v, state.dt, force)
+        f = state.fields  # the fluid particles' det F_e, stress norm and plastic strain
+        f["volume_ratio"][fl.idx] = fl.det
+        f["stress_norm"][fl.idx] = fl.stress_norm
+        f["plastic_strain"][fl.idx] = fl.plastic_norm
+
+    def commit(self, state):
+        self.model.commit()
+
+    def check(self, state, frame):
+        fl = self.model
+        dt = state.dt
+        if fl.bad.any():
+            raise SimulationUnstable(f"frame {frame}: fluid particles inverted (det F_e <= 0 at "
+                                     f"{int(fl.bad.sum())} particles); dt = {dt:g} too large for the "
+                                     "fluid stiffness/shear modulus (try a smaller solver.dt)")
+        ratio = fl.rho / fl.rho0
+        if ratio.max() > 3.0 or ratio.min() < 0.2:
+            raise SimulationUnstable(f"frame {frame}: fluid density ratio left [0.2, 3] ({ratio.min():.3g}-"
+                                     f"{ratio.max():.3g}); the fluid stiffness is too small for the attraction, "
+                                     f"or dt = {dt:g} too large")
+
+    def describe(self):
+        return f"fluid: {self.model.n} particles (neighbourhoods rebuilt every step)"
+
+
 __all__ = ["bin_particles", "dilate_max", "forward_neighbours", "mirror_pairs", "fluid_density", "fluid_state",
-           "fluid_forces", "FluidModel"]
+           "fluid_forces", "FluidModel", "FluidTerm"]

@@ -30,6 +30,8 @@ import math
 import numpy as np
 from numba import njit
 
+from ..schema import Key
+from .base import Term
 from .hydrogel_presets import ALIASES, PRESET_NAMES, PRESETS, resolve_medium
 
 
@@ -105,4 +107,55 @@ class Hydrogel:
             implicit_drag(v, self.rate, dt)
 
 
-__all__ = ["PRESETS", "ALIASES", "PRESET_NAMES", "resolve_medium", "yield_resistance", "implicit_drag", "Hydrogel"]
+MEDIUM_KEYS = {
+    "damping": Key("float", 0.01, "1", "Velocity damping: fraction of each particle's velocity removed per step "
+                   "(paper §2.3: 0.01; equivalent rate -ln(1-d)/dt).", lo=0.0, hi=1.0, hi_open=True),
+    "hydrogel": Key("str", "none", "", "Hydrogel around the spheroids (paper §4.2): a named preset giving the "
+                    "viscosity and yield stress below; hydrogel1-4 are aliases of the paper's numbering "
+                    "(alginate/gelatin + 0/1/2/3 % silk, stiffer with more silk). See docs/physics.md.",
+                    choices=PRESET_NAMES),
+    "viscosity": Key("float_or_auto", "auto", "stress time", "Hydrogel viscosity eta: Stokes drag "
+                     "-6 pi eta R V on each spheroid, shared by its particles; auto = the preset's value.",
+                     lo=0.0),
+    "yield_stress": Key("float_or_auto", "auto", "stress", "Hydrogel yield stress tau_y: a spheroid whose net "
+                        "force is below tau_y pi R^2 does not move; auto = the preset's value.", lo=0.0),
+}
+
+
+class HydrogelTerm(Term):
+    """The hydrogel medium around the spheroids (Bingham: Stokes drag and a yield threshold; see
+    spherofuse.forces.hydrogel). The table also holds the velocity damping the integrator applies to every
+    particle."""
+
+    name = "hydrogel"
+    table = "medium"
+    title = "[medium]"
+    keys = MEDIUM_KEYS
+    order = 80  # after every force: the yield resistance balances their sum
+
+    @classmethod
+    def setup(cls, scenario, state):
+        gel = cls.model(scenario, state)
+        return cls(gel) if gel.active else None
+
+    @staticmethod
+    def model(scenario, state) -> Hydrogel:
+        """The medium's per-spheroid drag rates and yield forces (also for an inactive medium)."""
+        return Hydrogel(scenario.medium, state.spheroid, state.m, state.spheroid_table["radius"], state.n_spheroids)
+
+    def __init__(self, gel):
+        self.gel = gel
+
+    def add_forces(self, state, force):
+        self.gel.add_resistance(force, state.v, state.m, state.dt)
+
+    def correct_velocities(self, state, dt):
+        self.gel.drag(state.v, dt)
+
+    def describe(self):
+        g = self.gel
+        return f"hydrogel {g.name}: viscosity {g.viscosity:.5g}, yield stress {g.yield_stress:.5g}"
+
+
+__all__ = ["PRESETS", "ALIASES", "PRESET_NAMES", "resolve_medium", "yield_resistance", "implicit_drag", "Hydrogel",
+           "HydrogelTerm", "MEDIUM_KEYS"]

@@ -19,6 +19,9 @@ import math
 import numpy as np
 from numba import njit
 
+from ..schema import Key
+from .base import Term
+
 
 @njit(cache=True)
 def contact_pairs(x, start, index, distance):
@@ -179,4 +182,55 @@ class Links:
         return bool(_sorted_by_key(self.i, self.j, self.n))
 
 
-__all__ = ["contact_pairs", "update_links", "link_forces", "Links"]
+LINK_KEYS = {
+    "enabled": Key("bool", False, "", "Adhesion links (integrin bonds, paper §1, §2.3): a spring forms between "
+                   "particles of different spheroids that come within the contact distance."),
+    "distance": Key("float_or_auto", "auto", "length", "Contact distance at which a link forms; auto = median "
+                    "rest nearest-neighbour spacing.", lo=0.0, lo_open=True),
+    "stiffness": Key("float", 0.1, "force/length", "Spring constant of a link (its rest length is the distance "
+                     "at formation).", lo=0.0, lo_open=True),
+    "creep_time": Key("float", 0.0, "time", "Time constant of the plastic creep of a link's rest length toward "
+                      "its current length; 0 = no creep.", lo=0.0),
+    "breaking_strain": Key("float", 0.5, "1", "A link breaks when (r - L0) / max(L0, distance/2) exceeds this.",
+                           lo=0.0, lo_open=True),
+}
+
+
+class LinksTerm(Term):
+    """Adhesion links: springs that form on contact between particles of different spheroids, creep and break
+    (see spherofuse.forces.links)."""
+
+    name = "links"
+    table = "interactions.links"
+    keys = LINK_KEYS
+    order = 50
+    metric_defaults = {"n_links": 0}
+
+    @classmethod
+    def setup(cls, scenario, state):
+        lk = cls.options(scenario)
+        if not (lk["enabled"] and state.n_spheroids > 1):
+            return None
+        distance = state.spacing if lk["distance"] == "auto" else float(lk["distance"])
+        return cls(Links(state.n, distance, lk["stiffness"], lk["creep_time"], lk["breaking_strain"], state.dt))
+
+    def __init__(self, links):
+        self.links = links
+        self.cutoff = links.distance
+
+    def prepare(self, state):
+        state.pairs.update(state.x)
+        self.links.update(state.x, state.pairs.start, state.pairs.index)
+
+    def add_forces(self, state, force):
+        self.links.add_forces(state.x, force)
+
+    def metrics(self, state):
+        return {"n_links": len(self.links)}
+
+    def describe(self):
+        lk = self.links
+        return f"links: contact distance {lk.distance:.5g}, stiffness {lk.stiffness:.5g}"
+
+
+__all__ = ["contact_pairs", "update_links", "link_forces", "Links", "LinksTerm"]

@@ -20,6 +20,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from ..schema import Key
+from .base import Term
+
 
 @njit(cache=True, inline="always")
 def lj_force_scalar(r: float, epsilon: float, sigma: float) -> float:
@@ -124,4 +127,84 @@ def lj_potential(r, epsilon: float, sigma: float):
     return 4.0 * epsilon * (s6 * s6 - s6)
 
 
-__all__ = ["lennard_jones_forces", "elastic_collisions", "lj_force", "lj_potential"]
+LJ_KEYS = {
+    "enabled": Key("bool", True, "", "Lennard-Jones forces between particles of different spheroids (eq. 9)."),
+    "epsilon": Key("float", 0.001, "energy", "Well depth epsilon (the repulsive core stiffens with epsilon: "
+                    "larger values need a smaller dt).", lo=0.0),
+    "sigma": Key("float_or_auto", "auto", "length", "Zero crossing sigma, V(sigma) = 0 (errata 1; the minimum is "
+                 "at 2^(1/6) sigma); auto = median rest nearest-neighbour spacing / 2^(1/6).",
+                 lo=0.0, lo_open=True),
+    "cutoff": Key("float", 2.5, "sigma", "Cutoff radius in units of sigma; the potential is shifted to zero "
+                  "there.", lo=1.0, lo_open=True, hi=5.0),
+}
+
+COLLISION_KEYS = {
+    "enabled": Key("bool", False, "", "Elastic collisions between approaching particles of different spheroids "
+                   "(eq. 12, corrected: errata 2)."),
+    "distance": Key("float_or_auto", "auto", "length", "Contact distance; auto = median rest nearest-neighbour "
+                    "spacing.", lo=0.0, lo_open=True),
+}
+
+
+class LennardJonesTerm(Term):
+    """Lennard-Jones forces between particles of different spheroids (eq. 9, errata 1), over the shared
+    cross-spheroid pair list."""
+
+    name = "lennard_jones"
+    table = "interactions.lennard_jones"
+    keys = LJ_KEYS
+    order = 40
+
+    @classmethod
+    def setup(cls, scenario, state):
+        lj = cls.options(scenario)
+        if not (lj["enabled"] and lj["epsilon"] > 0 and state.n_spheroids > 1):
+            return None
+        return cls(lj, state.spacing)
+
+    def __init__(self, lj, spacing):
+        self.epsilon = lj["epsilon"]
+        self.sigma = spacing / 2 ** (1 / 6) if lj["sigma"] == "auto" else float(lj["sigma"])
+        self.cutoff = lj["cutoff"] * self.sigma
+
+    def add_forces(self, state, force):
+        pairs = state.pairs
+        lennard_jones_forces(state.x, pairs.start, pairs.index, self.epsilon, self.sigma, self.cutoff, force)
+
+    def describe(self):
+        return f"lennard_jones: epsilon {self.epsilon:.5g}, sigma {self.sigma:.5g}, cutoff {self.cutoff:.5g}"
+
+
+class CollisionsTerm(Term):
+    """Elastic collisions of approaching particles of different spheroids (eq. 12, errata 2), on the velocities."""
+
+    name = "collisions"
+    table = "interactions.collisions"
+    keys = COLLISION_KEYS
+    order = 90  # after the hydrogel drag: the collisions act on the final velocities of the step
+    metric_defaults = {"collisions": 0}
+
+    @classmethod
+    def setup(cls, scenario, state):
+        col = cls.options(scenario)
+        if not (col["enabled"] and state.n_spheroids > 1):
+            return None
+        return cls(state.spacing if col["distance"] == "auto" else float(col["distance"]))
+
+    def __init__(self, contact):
+        self.cutoff = self.contact = contact
+        self.count = 0
+
+    def correct_velocities(self, state, dt):
+        pairs = state.pairs
+        self.count += elastic_collisions(state.x, state.v, state.m, pairs.start, pairs.index, self.contact)
+
+    def metrics(self, state):
+        return {"collisions": self.count}
+
+    def describe(self):
+        return f"collisions: contact distance {self.contact:.5g}"
+
+
+__all__ = ["lennard_jones_forces", "elastic_collisions", "lj_force", "lj_potential", "LennardJonesTerm",
+           "CollisionsTerm"]

@@ -21,6 +21,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from ..schema import Key
+from .base import Term
+
 
 @njit(cache=True)
 def centres_of_mass(x, m, group, n_groups):
@@ -158,3 +161,42 @@ def pull_forces(x, m, group, n_groups, strength, softening, force, first=None, l
                     pweight, float(strength), s2, total, energy)
     _share_reactions(m, group, mass, total, force)
     return float(energy.sum())
+
+
+PULL_KEYS = {
+    "enabled": Key("bool", True, "", "Pull every particle toward the centre of mass of each other spheroid "
+                   "(paper assumption vi), with the reaction on that spheroid, so momentum is conserved."),
+    "strength": Key("float", 0.03, "length^3/(mass time^2)", "Coupling G of the softened pull "
+                    "f_i = G m_i M_B (c_B - x_i) / (|c_B - x_i|^2 + s^2)^(3/2).", lo=0.0),
+    "softening": Key("float", 1.0, "length", "Softening length s (keeps the pull finite as centres meet).",
+                     lo=0.0, lo_open=True),
+    "range": Key("float", 0.0, "length", "Largest centre-of-mass distance at which two spheroids attract (smoothly "
+                 "switched off between 0.8 and 1 times it); 0 = every pair attracts.", lo=0.0),
+}
+
+
+class PullTerm(Term):
+    """The softened pull of every particle toward the other spheroids' centres of mass, with its reaction on
+    them (momentum conserved; see spherofuse.forces.pull)."""
+
+    name = "pull"
+    table = "interactions.pull"
+    keys = PULL_KEYS
+    order = 30
+
+    @classmethod
+    def setup(cls, scenario, state):
+        p = cls.options(scenario)
+        if not (p["enabled"] and p["strength"] > 0 and state.n_spheroids > 1):
+            return None
+        return cls(p)
+
+    def __init__(self, p):
+        self.strength, self.softening, self.range = p["strength"], p["softening"], p["range"]
+
+    def add_forces(self, state, force):
+        pull_forces(state.x, state.m, state.spheroid, state.n_spheroids, self.strength, self.softening, force,
+                    state.group_first, state.group_last, self.range)
+
+    def describe(self):
+        return f"pull: strength {self.strength:.5g}, softening {self.softening:.5g}, range {self.range:.5g}"

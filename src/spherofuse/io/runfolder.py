@@ -70,13 +70,7 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
         f"command {' '.join(sys.argv)}",
         f"scenario {sc['name']}: {sim.n_spheroids} spheroids, {sim.n} particles, seed {sc.seed}",
         f"frames {frames} x {per_frame} steps, dt {solver['dt']:g}, threads {sim.threads}",
-        f"lennard-jones sigma {sim.lj_sigma:.5g} cutoff {sim.lj_cut:.5g}; contact distance {sim.contact:.5g}; "
-        f"rest spacing {sim.spacing:.5g}",
-        f"models {', '.join(sorted(set(sim.spheroid_table['model'])))}; "
-        f"fluid particles {int(sim.is_fluid.sum())} (neighbourhoods rebuilt every step)",
-        f"hydrogel {sim.hydrogel.name}: viscosity {sim.hydrogel.viscosity:.5g}, yield stress "
-        f"{sim.hydrogel.yield_stress:.5g}",
-        f"links {'on' if sim.links_on else 'off'}: contact distance {sim.link_distance:.5g}",
+        *sim.describe(),  # rest spacing, models, one line per active term
     ]
     attrs = {
         "spherofuse_version": __version__,
