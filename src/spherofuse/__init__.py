@@ -18,6 +18,8 @@ _LAZY = {
     "run_scenario": "spherofuse.simulation",
     "load_trajectory": "spherofuse.io.trajectory",
     "TrajectoryReader": "spherofuse.io.trajectory",
+    "register_term": "spherofuse.registry",
+    "load_plugin": "spherofuse.plugins",
 }
 
 __all__ = ["__version__", *_LAZY]

@@ -5,10 +5,23 @@ from __future__ import annotations
 import sys
 
 
+def add_plugin_option(p):
+    """``--plugin FILE.py`` (repeatable): load a user's own physical term before reading the scenario."""
+    p.add_argument("--plugin", action="append", default=[], metavar="FILE.py",
+                   help="load the physical terms defined in a Python file (repeatable; see docs/architecture.md)")
+
+
 def _add_run_options(p):
     p.add_argument("--out", required=True, help="output folder (refused if it holds results, unless --force)")
     p.add_argument("--force", action="store_true", help="replace the results already in --out")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    add_plugin_option(p)
+
+
+def _load_plugins(args) -> None:
+    from .plugins import load_plugins
+
+    load_plugins(args.plugin)
 
 
 def register(sub) -> None:
@@ -22,6 +35,7 @@ def register(sub) -> None:
     p = sub.add_parser("check", help="validate a scenario and print it resolved (runs nothing)")
     p.add_argument("scenario", metavar="SCENARIO.toml")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing; only the exit status tells")
+    add_plugin_option(p)
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("demo", help="run the default doublet (two equal solid spheroids)")
@@ -42,18 +56,21 @@ def _run(scenario, args) -> int:
 def cmd_run(args) -> int:
     from .scenario import Scenario
 
+    _load_plugins(args)
     return _run(Scenario.from_toml(args.scenario), args)
 
 
 def cmd_demo(args) -> int:
     from .scenario import Scenario
 
+    _load_plugins(args)
     return _run(Scenario.default(), args)
 
 
 def cmd_check(args) -> int:
     from .scenario import Scenario
 
+    _load_plugins(args)
     sc = Scenario.from_toml(args.scenario)
     if not args.quiet:
         sys.stdout.write(sc.to_toml())

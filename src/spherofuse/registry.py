@@ -25,6 +25,7 @@ import re
 from .errors import InputError
 
 _TERMS: list[type] = []
+_BUILTIN: set[type] = set()
 _BUILTINS_LOADED = False
 _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 #: top-level scenario tables that belong to the core schema (a term may not claim them)
@@ -74,11 +75,14 @@ def _problem(cls) -> str | None:
     return None
 
 
-def register_term(cls: type, *, source: str | None = None, replace: bool = False) -> type:
+def register_term(cls: type, *, source: str | None = None, replace: bool = False,
+                  builtin: bool = False) -> type:
     """Register a term class (usable as a decorator); returns it.
 
     Raises :class:`~spherofuse.errors.InputError` naming the term (and ``source``, the plug-in file, if given) when
     the class is incomplete, or its name or table is taken (unless ``replace``: then the old term is dropped).
+    ``builtin`` is for spherofuse's own terms: their tables are resolved (with defaults) in every scenario, a
+    user's term's table only where a scenario gives it.
     """
     where = f"plugin {source}: " if source else ""
     why = _problem(cls)
@@ -93,21 +97,29 @@ def register_term(cls: type, *, source: str | None = None, replace: bool = False
             return cls
         clash = other.name == cls.name or (cls.table is not None and other.table == cls.table)
         if clash:
-            if replace and other.source is not None:
+            if replace and other not in _BUILTIN:
                 _TERMS.remove(other)
                 continue
             what = f"name {cls.name!r}" if other.name == cls.name else f"table [{cls.table}]"
-            owner = f"plugin {other.source}" if other.source else "spherofuse"
+            owner = ("spherofuse" if other in _BUILTIN
+                     else f"plugin {other.source}" if other.source else "Python code")
             raise InputError(f"{where}term {cls.name!r}: {what} is already registered by {owner}")
     _TERMS.append(cls)
+    if builtin:
+        _BUILTIN.add(cls)
     return cls
+
+
+def is_builtin(cls: type) -> bool:
+    """True for spherofuse's own terms (registered by :mod:`spherofuse.forces.terms`)."""
+    return cls in _BUILTIN
 
 
 def unregister_term(name: str) -> None:
     """Remove a plug-in term (built-in terms cannot be removed)."""
     for cls in list(_TERMS):
         if cls.name == name:
-            if cls.source is None:
+            if cls in _BUILTIN:
                 raise InputError(f"term {name!r}: built-in terms cannot be unregistered")
             _TERMS.remove(cls)
             return
@@ -143,4 +155,5 @@ def interaction_names() -> list[str]:
     return [t.split(".", 1)[1] for t in tables() if t.startswith("interactions.")]
 
 
-__all__ = ["register_term", "unregister_term", "terms", "stage_order", "get_term", "tables", "interaction_names"]
+__all__ = ["register_term", "unregister_term", "is_builtin", "terms", "stage_order", "get_term", "tables",
+           "interaction_names"]

@@ -284,7 +284,7 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
     out = resolve_table("", {k: v for k, v in raw.items() if k in TOP_KEYS}, TOP_KEYS)
     out["solver"] = resolve_table("solver", raw.get("solver"), solver_keys())
     for table in top_terms:  # e.g. [medium]; a plug-in's table only when given
-        if table in raw or term_tables[table].source is None:
+        if table in raw or registry.is_builtin(term_tables[table]):
             out[table] = resolve_table(table, raw.get(table), term_tables[table].keys)
     out["sampling"] = resolve_table("sampling", raw.get("sampling"), SAMPLING_KEYS)
     if raw.get("units") is not None:
@@ -333,11 +333,12 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
         raise InputError(f"interactions: expected a table with {', '.join(allowed)}")
     for name in inter:
         if name not in allowed:
-            raise InputError(f"interactions.{name}: unknown interaction; allowed: {', '.join(allowed)}")
+            raise InputError(f"interactions.{name}: unknown interaction; allowed: {', '.join(allowed)} (a plug-in's "
+                             "table is known once the plug-in is loaded)")
     out["interactions"] = {}
     for name in allowed:  # a plug-in's table only when given: other scenarios resolve as without the plug-in
         term = term_tables[f"interactions.{name}"]
-        if name in inter or term.source is None:
+        if name in inter or registry.is_builtin(term):
             out["interactions"][name] = resolve_table(f"interactions.{name}", inter.get(name), term.keys)
     return out
 
@@ -429,7 +430,7 @@ def reference_markdown(include_plugins: bool = False) -> str:
     for title, table in CORE_TABLES:
         lines += [f"## {title}", "", *markdown_table(table), ""]
     for cls in registry.terms():
-        if cls.table is None or (cls.source is not None and not include_plugins):
+        if cls.table is None or (not registry.is_builtin(cls) and not include_plugins):
             continue
         title = cls.title or f"[{cls.table}]"
         doc = " ".join((cls.__doc__ or "").split())

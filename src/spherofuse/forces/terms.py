@@ -13,6 +13,6 @@ from .pull import PullTerm
 
 BUILTIN_TERMS = (SolidTerm, FluidTerm, PullTerm, LennardJonesTerm, CollisionsTerm, LinksTerm, HydrogelTerm)
 for _term in BUILTIN_TERMS:
-    register_term(_term)
+    register_term(_term, builtin=True)
 
 __all__ = ["BUILTIN_TERMS"]

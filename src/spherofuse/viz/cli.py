@@ -73,6 +73,9 @@ def register(subparsers) -> None:
     p.add_argument("--open", action="store_true", help="also open the page in a web browser")
     p.add_argument("--seconds", type=float, default=None, help="stop serving after this many seconds")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--plugin", action="append", default=[], metavar="FILE.py",
+                   help="with a SCENARIO.toml: load the physical terms of a Python file for the live run "
+                        "(repeatable; see docs/architecture.md)")
     p.set_defaults(func=_view)
 
     p = subparsers.add_parser(
@@ -177,6 +180,7 @@ def _view(args) -> int:
         seconds=args.seconds,
         quiet=args.quiet,
         stream=sys.stdout,
+        plugins=args.plugin,
     )
     return 0
 

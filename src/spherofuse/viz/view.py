@@ -37,9 +37,10 @@ _CHUNK = 200  # most frames per /api/frames answer ...
 _CHUNK_BYTES = 16e6  # ... and at most about this much base64 text
 
 
-def default_run_command(scenario: Path, out: Path) -> list[str]:
-    """The child process of a live view: ``spherofuse run SCENARIO --out OUT -q``."""
-    return [sys.executable, "-m", "spherofuse", "run", str(scenario), "--out", str(out), "-q"]
+def default_run_command(scenario: Path, out: Path, plugins=()) -> list[str]:
+    """The child process of a live view: ``spherofuse run SCENARIO --out OUT -q [--plugin FILE.py ...]``."""
+    extra = [a for p in plugins for a in ("--plugin", str(Path(p).resolve()))]
+    return [sys.executable, "-m", "spherofuse", "run", str(scenario), "--out", str(out), "-q", *extra]
 
 
 # ------------------------------------------------------------ scenario edits
@@ -443,8 +444,22 @@ def serve(
     quiet: bool = False,
     stream=None,
     run_command=default_run_command,
+    plugins=(),
 ) -> None:
-    """Serve the viewer until interrupted (or for ``seconds``)."""
+    """Serve the viewer until interrupted (or for ``seconds``).
+
+    ``plugins``: plug-in files (``--plugin``) the live run of a scenario loads (the viewer itself never imports
+    them: the run is a child ``spherofuse run``).
+    """
+    if plugins:
+        for p in plugins:
+            if not Path(p).is_file():
+                raise InputError(f"plugin {p}: does not exist")
+        base_command = run_command
+
+        def run_command(scenario, out):
+            return base_command(scenario, out, plugins=plugins)
+
     state = make_state(target, out=out, force=force, run_command=run_command)
     server = start_server(state, port)
     url = f"http://127.0.0.1:{server.server_address[1]}/"

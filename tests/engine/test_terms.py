@@ -1,0 +1,199 @@
+"""Physical terms: the registry, a half-registered term, plug-ins (the uniform field), run after step."""
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from spherofuse import registry
+from spherofuse.cli import main
+from spherofuse.errors import InputError
+from spherofuse.forces.base import HOOKS, Term
+from spherofuse.plugins import load_plugin
+from spherofuse.scenario import Scenario, reference_markdown
+from spherofuse.schema import Key
+from spherofuse.simulation import Simulation, TermError
+
+ROOT = Path(__file__).resolve().parents[2]
+PLUGIN = ROOT / "examples" / "plugins" / "uniform_field.py"
+PLUGIN_SCENARIO = ROOT / "examples" / "plugins" / "uniform_field.toml"
+
+
+@pytest.fixture
+def clean_registry():
+    """Restore the registry (and the plug-ins loaded) after the test."""
+    from spherofuse import plugins
+
+    registry.terms()
+    terms, loaded = list(registry._TERMS), dict(plugins._LOADED)
+    yield
+    registry._TERMS[:] = terms
+    plugins._LOADED.clear()
+    plugins._LOADED.update(loaded)
+
+
+def test_every_registered_term_is_complete_and_documented():
+    page = reference_markdown()
+    default = Scenario.default()
+    names, tables = set(), set()
+    for cls in registry.terms():
+        assert registry._problem(cls) is None, cls
+        assert cls.name not in names and cls.table not in tables or cls.table is None
+        names.add(cls.name)
+        tables.add(cls.table)
+        if cls.table is None:
+            continue
+        assert f"## {cls.title or '[' + cls.table + ']'}\n" in page  # on the reference page ...
+        assert cls.options(default) is not None  # ... and resolved with its defaults in every scenario
+        assert set(cls.options(default)) == set(cls.keys)
+        for key in cls.keys:
+            assert f"| `{key}` |" in page
+    assert {"solid", "fluid", "pull", "lennard_jones", "collisions", "links", "hydrogel"} <= names
+
+
+def test_reference_page_names_the_tables_the_parser_accepts():
+    # the [link] heading bug: every "## [interactions.X]" heading must be a table the scenario accepts
+    page = reference_markdown()
+    for line in page.splitlines():
+        if line.startswith("## [interactions."):
+            name = line[len("## [interactions."):].split("]")[0]
+            Scenario.from_dict({**Scenario.default().to_dict(), "interactions": {name: {}}})
+    assert "## [link]" not in page
+    with pytest.raises(InputError, match="link: unknown key"):
+        Scenario.from_dict({**Scenario.default().to_dict(), "link": {"enabled": True}})
+    with pytest.raises(InputError, match="interactions.link: unknown interaction; allowed: pull, lennard_jones"):
+        Scenario.from_dict({**Scenario.default().to_dict(), "interactions": {"link": {"enabled": True}}})
+
+
+class _Complete(Term):
+    name = "complete_term"
+    table = "interactions.complete_term"
+    keys = {"strength": Key("float", 0.0, "1", "A strength.")}
+
+    @classmethod
+    def setup(cls, scenario, state):
+        return None
+
+    def add_forces(self, state, force):
+        pass
+
+
+@pytest.mark.parametrize("change, why", [
+    ({"setup": None}, "does not implement setup"),
+    ({"add_forces": None}, "implements none of the stage hooks"),
+    ({"name": "Bad Name"}, "must be lower-case"),
+    ({"table": "forces.x"}, "must be 'interactions.NAME' or a top-level NAME"),
+    ({"table": "solver"}, "belongs to the core scenario schema"),
+    ({"keys": {}}, "declares no keys"),
+    ({"keys": {"strength": 1.0}}, "keys must be a dict of spherofuse.schema.Key"),
+    ({"table": None}, "declares keys but no table"),
+    ({"metric_defaults": {"my_column": 0.0}}, "does not implement metrics"),
+    ({"field_names": ("my_field",)}, "does not implement fields"),
+    ({"name": "links"}, "name 'links' is already registered by spherofuse"),
+    ({"table": "interactions.links"}, "table [interactions.links] is already registered"),
+])
+def test_a_half_registered_term_is_refused(clean_registry, change, why):
+    attrs = {}
+    for k, v in change.items():
+        if v is None:  # drop the hook: fall back to the base class
+            attrs[k] = getattr(Term, k) if k != "setup" else Term.__dict__["setup"]
+        else:
+            attrs[k] = v
+    cls = type("Broken", (_Complete,), attrs)
+    with pytest.raises(InputError, match=re.escape(why)):
+        registry.register_term(cls)
+    assert cls not in registry.terms()
+
+
+def test_a_registered_term_becomes_a_scenario_section(clean_registry):
+    registry.register_term(_Complete)
+    raw = {**Scenario.default().to_dict(), "interactions": {"complete_term": {"strength": 2.0}}}
+    assert Scenario.from_dict(raw).interactions["complete_term"] == {"strength": 2.0}
+    with pytest.raises(InputError, match="interactions.complete_term.strength: got 'x'"):
+        Scenario.from_dict({**raw, "interactions": {"complete_term": {"strength": "x"}}})
+    # a plug-in's table is resolved only where given: other scenarios are unchanged by loading it
+    assert "complete_term" not in Scenario.default().interactions
+    assert "## [interactions.complete_term]" in reference_markdown(include_plugins=True)
+    assert "complete_term" not in reference_markdown()
+    assert HOOKS[1] == "add_forces"
+
+
+def test_uniform_field_plugin_moves_the_centre_of_mass_by_g_t2_over_2(clean_registry):
+    assert load_plugin(PLUGIN) == ["uniform_field"]
+    assert load_plugin(PLUGIN) == ["uniform_field"]  # loading again is harmless
+    sc = Scenario.from_toml(PLUGIN_SCENARIO)
+    g = np.asarray(sc.interactions["uniform_field"]["acceleration"])
+
+    def fall(scenario, steps):
+        sim = Simulation(scenario)
+        assert [t.name for t in sim.terms] == ["solid", "uniform_field"]
+        c0 = (sim.m[:, None] * sim.x).sum(0) / sim.m.sum()
+        sim.step(steps)
+        return sim, (sim.m[:, None] * sim.x).sum(0) / sim.m.sum() - c0
+
+    # the integrator's exact discrete law (semi-implicit Euler): g dt^2 n (n + 1) / 2
+    sim, moved = fall(sc, 500)
+    dt = sc.solver["dt"]
+    np.testing.assert_allclose(moved, g * dt * dt * 500 * 501 / 2, rtol=1e-10, atol=1e-15)
+    # the continuum law g t^2 / 2 to 1e-6 (the discrete one differs by g t dt / 2: take a small dt)
+    g2 = [0.3, -0.2, -1.0]
+    fine = sc.with_overrides({"solver.dt": 2e-5, "interactions.uniform_field.acceleration": g2})
+    sim, moved = fall(fine, 2000)
+    t = sim.time
+    assert np.abs(moved[2]) > 5e-4
+    np.testing.assert_allclose(moved, np.asarray(g2) * t * t / 2, atol=1e-6, rtol=0)
+
+
+def test_plugin_errors_name_the_file(clean_registry, tmp_path):
+    missing = tmp_path / "nowhere.py"
+    with pytest.raises(InputError, match=f"plugin {missing}: does not exist"):
+        load_plugin(missing)
+    broken = tmp_path / "broken.py"
+    broken.write_text("import math\n\nx = 1 / 0\n")
+    with pytest.raises(InputError, match=rf"plugin {broken}, line 3: ZeroDivisionError"):
+        load_plugin(broken)
+    empty = tmp_path / "empty.py"
+    empty.write_text("X = 1\n")
+    with pytest.raises(InputError, match=f"plugin {empty}: defines no term"):
+        load_plugin(empty)
+    clash = tmp_path / "clash.py"
+    clash.write_text(PLUGIN.read_text().replace('name = "uniform_field"', 'name = "pull"'))
+    with pytest.raises(InputError, match=f"plugin {clash}: term 'pull': name 'pull' is already registered"):
+        load_plugin(clash)
+    failing = tmp_path / "failing.py"
+    failing.write_text(PLUGIN.read_text().replace("add_uniform_field(state.m,", "raise ValueError('bad field')\n"
+                                                  "        add_uniform_field(state.m,"))
+    load_plugin(failing)
+    sim = Simulation(Scenario.from_toml(PLUGIN_SCENARIO))
+    with pytest.raises(TermError, match=f"term 'uniform_field' \\(plugin {failing}\\) failed in add_forces: "
+                                        "ValueError: bad field"):
+        sim.step(1)
+
+
+def test_cli_plugin_flag_on_check_and_run(clean_registry, tmp_path, capsys):
+    assert main(["check", str(PLUGIN_SCENARIO), "-q"]) == 2  # without the plug-in its table is unknown
+    assert "interactions.uniform_field: unknown interaction" in capsys.readouterr().err
+    assert main(["check", str(PLUGIN_SCENARIO), "--plugin", str(PLUGIN)]) == 0
+    assert "[interactions.uniform_field]" in capsys.readouterr().out
+    out = tmp_path / "run"
+    small = tmp_path / "small.toml"
+    small.write_text(PLUGIN_SCENARIO.read_text().replace("frames = 50", "frames = 2"))
+    assert main(["run", str(small), "--out", str(out), "-q", "--plugin", str(PLUGIN)]) == 0
+    log = (out / "run.log").read_text()
+    assert f"uniform_field: acceleration [0.0, 0.0, -0.01] (plugin {PLUGIN})" in log
+    assert "[interactions.uniform_field]" in (out / "scenario.toml").read_text()
+    assert main(["run", str(small), "--out", str(tmp_path / "r2"), "-q", "--plugin", str(tmp_path / "no.py")]) == 2
+    assert f"plugin {tmp_path / 'no.py'}: does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "r2").exists()
+
+
+def test_run_after_step_is_refused(tmp_path):
+    sc = Scenario.default().with_overrides({"solver.frames": 1, "solver.steps_per_frame": 2,
+                                            "spheroids.0.particles": 30, "spheroids.1.particles": 30})
+    sim = Simulation(sc)
+    sim.step(3)
+    with pytest.raises(InputError, match="already taken 3 steps .* run Simulation\\(sim.scenario\\).run"):
+        sim.run(tmp_path / "out", progress=False)
+    assert not (tmp_path / "out").exists()
+    assert Simulation(sim.scenario).run(tmp_path / "fresh", progress=False).is_dir()
