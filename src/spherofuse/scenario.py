@@ -364,47 +364,12 @@ def _check_overlap(spheroids: list[dict]) -> None:
 
 
 # ---- TOML writing ---------------------------------------------------------------------------------------
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
 def to_toml(data: dict) -> str:
-    """Serialise a resolved scenario dict to TOML text (tables, arrays of tables, scalars, lists)."""
-    lines: list[str] = []
+    """Serialise a resolved scenario dict to TOML text (tomli-w: any material or spheroid name is quoted as
+    TOML needs, so the text parses back to the same dict)."""
+    import tomli_w
 
-    def scalars(table: dict):
-        for k, v in table.items():
-            if not isinstance(v, dict) and not (isinstance(v, list) and v and isinstance(v[0], dict)):
-                lines.append(f"{k} = {_toml_value(v)}")
-
-    def tables(prefix: str, table: dict):
-        for k, v in table.items():
-            name = f"{prefix}.{k}" if prefix else k
-            if isinstance(v, dict):
-                lines.append("")
-                lines.append(f"[{name}]")
-                scalars(v)
-                tables(name, v)
-            elif isinstance(v, list) and v and isinstance(v[0], dict):
-                for item in v:
-                    lines.append("")
-                    lines.append(f"[[{name}]]")
-                    scalars(item)
-                    tables(name, item)
-
-    scalars(data)
-    tables("", data)
-    return "\n".join(lines).lstrip("\n") + "\n"
+    return tomli_w.dumps(data)
 
 
 # ---- reference page --------------------------------------------------------------------------------------

@@ -189,3 +189,20 @@ def test_version_and_help():
     assert done.returncode == 0 and done.stdout.strip() == f"spherofuse {__version__}"
     done = subprocess.run([sys.executable, "-m", "spherofuse", "run"], capture_output=True, text=True)
     assert done.returncode == 2 and "Traceback" not in done.stderr
+
+
+def test_resolved_scenario_with_awkward_names_parses_back_and_reproduces(tmp_path):
+    from spherofuse.simulation import run_scenario
+
+    names = ["my cells", "a.b", 'q"uote', "Zellen ü 細胞"]
+    raw = {"name": "names: \"quoted\" & ü", "solver": {"frames": 2, "steps_per_frame": 2},
+           "materials": {n: {"youngs_modulus": 1.0 + k} for k, n in enumerate(names)},
+           "spheroids": [{"name": f"s {n}", "centre": [3.0 * k, 0.0, 0.0], "radius": 1.0, "particles": 30,
+                          "material": n} for k, n in enumerate(names)]}
+    sc = Scenario.from_dict(raw)
+    first = run_scenario(sc, tmp_path / "a")
+    back = Scenario.from_toml(first / "scenario.toml")
+    assert back.data == sc.data and list(back.materials) == names
+    second = run_scenario(back, tmp_path / "b")
+    ta, tb = load_trajectory(first), load_trajectory(second)
+    assert np.array_equal(ta.positions, tb.positions) and np.array_equal(ta.velocities, tb.velocities)
