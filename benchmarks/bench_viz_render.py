@@ -43,10 +43,7 @@ def main() -> None:
             text=True,
         )
         if r.returncode != 0:
-            from spherofuse.viz.synthetic import write_synthetic_run
-
-            print(f"(demo not available: {r.stderr.strip()[-120:]}; using a synthetic doublet)")
-            write_synthetic_run(run, n_frames=501, spacing=0.3)
+            raise SystemExit(f"spherofuse demo failed: {r.stderr.strip()[-200:]}")
     with RunData(run) as rd:
         print(f"run: {run}  {rd.n_frames} frames, {len(rd.spheroid)} particles, fields {rd.field_names}")
     print(f"cores: {os.cpu_count()}, load average at start: {os.getloadavg()[0]:.1f}")

@@ -107,8 +107,3 @@ def rest_neighbourhoods(points: np.ndarray, h: np.ndarray, group: np.ndarray):
     start = np.cumsum(counts)
     index = np.concatenate(flat) if flat else np.zeros(0, np.int64)
     return start, index
-
-
-def cell_volume_radius(cells: float, cell_volume: float, packing_fraction: float) -> float:
-    """Radius of a ball holding ``cells`` cells of ``cell_volume`` at ``packing_fraction``."""
-    return (3.0 * cells * cell_volume / (4.0 * math.pi * packing_fraction)) ** (1.0 / 3.0)

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from numba import njit, vectorize
 
 POLY6_NORM = 315.0 / (64.0 * math.pi)
@@ -86,13 +85,3 @@ def viscosity_v(r, h):
 def viscosity_laplacian_v(r, h):
     """Vectorised :func:`viscosity_laplacian`."""
     return viscosity_laplacian(r, h)
-
-
-def radial_integral(kernel, h: float, n: int = 20001) -> float:
-    """4 pi int_0^h W(r) r^2 dr by Simpson's rule (a quadrature check of normalisation)."""
-    from scipy.integrate import simpson
-
-    r = np.linspace(0.0, h, n)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        w = kernel(r, np.full_like(r, h))
-    return float(4.0 * np.pi * simpson(w * r * r, x=r))

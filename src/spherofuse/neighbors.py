@@ -175,21 +175,4 @@ class VerletList:
         return True
 
 
-def brute_force_pairs(x: np.ndarray, radius: float, group=None, cross_only=False) -> set[tuple[int, int]]:
-    """Reference O(N^2) pair set (tests only)."""
-    d = np.sqrt(((x[:, None, :] - x[None, :, :]) ** 2).sum(-1))
-    i, j = np.nonzero(d < radius)
-    keep = i != j
-    if cross_only and group is not None:
-        keep &= np.asarray(group)[i] != np.asarray(group)[j]
-    return {(int(a), int(b)) for a, b in zip(i[keep], j[keep], strict=True)}
-
-
-def csr_pairs(start: np.ndarray, index: np.ndarray) -> set[tuple[int, int]]:
-    """The pair set held by a CSR neighbour list (tests only)."""
-    counts = np.diff(start)
-    rows = np.repeat(np.arange(len(counts)), counts)
-    return {(int(a), int(b)) for a, b in zip(rows, index, strict=True)}
-
-
-__all__ = ["neighbour_list", "VerletList", "max_displacement_sq", "brute_force_pairs", "csr_pairs"]
+__all__ = ["neighbour_list", "VerletList", "max_displacement_sq"]

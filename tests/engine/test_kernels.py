@@ -3,7 +3,17 @@
 import numpy as np
 import pytest
 
-from spherofuse.kernels import poly6_v, radial_integral, spiky_grad_v, spiky_v, viscosity_laplacian_v, viscosity_v
+from spherofuse.kernels import poly6_v, spiky_grad_v, spiky_v, viscosity_laplacian_v, viscosity_v
+
+
+def radial_integral(kernel, h: float, n: int = 20001) -> float:
+    """4 pi int_0^h W(r) r^2 dr by Simpson's rule (a quadrature check of normalisation)."""
+    from scipy.integrate import simpson
+
+    r = np.linspace(0.0, h, n)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = kernel(r, np.full_like(r, h))
+    return float(4.0 * np.pi * simpson(w * r * r, x=r))
 
 
 @pytest.mark.parametrize("kernel", [poly6_v, spiky_v, viscosity_v])

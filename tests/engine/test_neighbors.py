@@ -3,8 +3,9 @@
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from pair_sets import brute_force_pairs, csr_pairs
 
-from spherofuse.neighbors import VerletList, brute_force_pairs, csr_pairs, neighbour_list
+from spherofuse.neighbors import VerletList, neighbour_list
 
 
 @settings(max_examples=40, deadline=None)

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from spherofuse.io import TrajectoryWriter
-from spherofuse.viz.synthetic import write_synthetic_run
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from synthetic_run import write_synthetic_run  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -13,7 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from spherofuse.io import TrajectoryWriter
-from spherofuse.viz.synthetic import ball_lattice, synthetic_positions
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # run as a script: find the fixtures beside it
+from synthetic_run import ball_lattice, synthetic_positions  # noqa: E402
 
 scenario, out = Path(sys.argv[1]), Path(sys.argv[3])
 n_frames, pause = int(sys.argv[4]), float(sys.argv[5])

@@ -282,15 +282,6 @@ def mls_forces(start, index, d, rev_start, rev_pair, rev_owner, pv, force):
         force[k, 2] += f2
 
 
-def elastic_energy(det_f: np.ndarray, green: np.ndarray, vol, lam, mu, kv) -> float:
-    """Sum_i v_i [mu E:E + lambda/2 tr(E)^2 + k_v/2 (det F - 1)^2] for (N, 3, 3) elastic strains (tests)."""
-    tr = np.trace(green, axis1=1, axis2=2)
-    psi = mu * np.einsum("nij,nij->n", green, green) + 0.5 * lam * tr**2 + 0.5 * kv * (det_f - 1.0) ** 2
-    return float(np.sum(vol * psi))
-
-
-
-
 class SolidTerm(Term):
     """The MLS elastic-plastic solid (paper §2.1) over fixed rest neighbourhoods, on the particles of every
     material with ``model = "solid"``; its parameters are the material's keys (``[materials.NAME]``)."""
@@ -363,5 +354,5 @@ def creep_fraction(creep_time: float, dt: float) -> float:
     return 1.0 if creep_time == 0 else -math.expm1(-dt / creep_time)
 
 
-__all__ = ["lame", "mls_weights", "reverse_neighbourhoods", "mls_stress", "mls_forces", "elastic_energy", "SolidTerm",
+__all__ = ["lame", "mls_weights", "reverse_neighbourhoods", "mls_stress", "mls_forces", "SolidTerm",
            "creep_fraction"]

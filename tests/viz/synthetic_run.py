@@ -1,4 +1,4 @@
-"""Synthetic run folders for the viewers' tests, benchmarks and docs (no solver involved).
+"""Synthetic run folders for the viewers' tests (no solver involved; a test fixture, not installed).
 
 :func:`write_synthetic_run` writes a folder that follows the run-folder contract (``scenario.toml``,
 ``trajectory.h5``, ``metrics.csv``, ``run.log``) for a doublet (or more spheroids in a row) whose centres
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io import TrajectoryWriter
+from spherofuse.io import TrajectoryWriter
 
 
 def ball_lattice(radius: float, spacing: float) -> np.ndarray:
@@ -82,7 +82,7 @@ def write_synthetic_run(
         else {"system": "simulation"}
     )
     scenario = (
-        "# synthetic run written by spherofuse.viz.synthetic (kinematic, not a simulation)\n"
+        "# synthetic run written by tests/viz/synthetic_run.py (kinematic, not a simulation)\n"
         f"seed = {seed}\n\n[units]\nlength_um = 200.0\ntime_h = 0.05\n\n"
         '[materials.cells]\nmodel = "solid"\nyoung_modulus = 1.0\npoisson_ratio = 0.3\n'
         "volume_constant = 1.0\nelastic_limit = 0.1\nplastic_limit = 0.5\nrest_density = 1.0\n\n"
@@ -158,7 +158,7 @@ def write_synthetic_run(
         wr = csv.DictWriter(fh, fieldnames=list(rows[0]))
         wr.writeheader()
         wr.writerows(rows)
-    (path / "run.log").write_text("synthetic run (spherofuse.viz.synthetic)\n")
+    (path / "run.log").write_text("synthetic run (tests/viz/synthetic_run.py)\n")
     return path
 
 
