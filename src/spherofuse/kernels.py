@@ -15,12 +15,20 @@ VISC_NORM = 15.0 / (2.0 * math.pi)
 
 
 @njit(cache=True, inline="always")
+def poly6_sq(r2: float, h: float) -> float:
+    """Poly6 kernel, eq. (10), of the squared distance ``r2``: 315/(64 pi h^9) (h^2 - r^2)^3 for r < h, else 0."""
+    q = h * h - r2
+    if q <= 0.0:
+        return 0.0
+    return POLY6_NORM / h**9 * q * q * q
+
+
+@njit(cache=True, inline="always")
 def poly6(r: float, h: float) -> float:
     """Poly6 kernel, eq. (10): W = 315/(64 pi h^9) (h^2 - r^2)^3 for r <= h, else 0."""
     if r >= h:
         return 0.0
-    q = h * h - r * r
-    return POLY6_NORM / h**9 * q * q * q
+    return poly6_sq(r * r, h)
 
 
 @njit(cache=True, inline="always")

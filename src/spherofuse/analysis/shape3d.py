@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..kernels import poly6_sq
 from .profile import DEFAULT_THRESHOLDS, derived_measures, find_neck
 
 
@@ -172,7 +173,6 @@ def mesh_volume_area(path) -> tuple[float, float]:
 def _scatter_poly6(points, lo, voxel, shape0, shape1, shape2, h):
     """Sum of poly6 kernels of support ``h`` centred on ``points``, on a regular grid (paper eq. 10)."""
     phi = np.zeros((shape0, shape1, shape2))
-    norm = 315.0 / (64.0 * np.pi * h ** 9)       # integrates to 1 over the ball of radius h (errata 7)
     reach = int(np.ceil(h / voxel))
     h2 = h * h
     for p in range(points.shape[0]):
@@ -188,8 +188,7 @@ def _scatter_poly6(points, lo, voxel, shape0, shape1, shape2, h):
                     dz = (c - fz) * voxel
                     r2 = dx * dx + dy * dy + dz * dz
                     if r2 < h2:
-                        q = h2 - r2
-                        phi[a, b, c] += norm * q * q * q
+                        phi[a, b, c] += poly6_sq(r2, h)
     return phi
 
 

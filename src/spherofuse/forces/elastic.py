@@ -34,6 +34,7 @@ from ..errors import InputError, SimulationUnstable
 from ..geometry import rest_neighbourhoods
 from ..kernels import poly6
 from .base import Term
+from .plasticity import deviator, plastic_return
 
 
 def lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
@@ -156,28 +157,11 @@ def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, 
         a02 = e02 - pl[2]
         a12 = e12 - pl[5]
         if gamma2[i] > 0.0:
-            t3 = (a00 + a11 + a22) / 3.0
-            v00 = a00 - t3
-            v11 = a11 - t3
-            v22 = a22 - t3
-            dn = math.sqrt(v00 * v00 + v11 * v11 + v22 * v22 + 2.0 * (a01 * a01 + a02 * a02 + a12 * a12))
+            v00, v11, v22, dn = deviator(a00, a11, a22, a01, a02, a12)
             if dn > gamma1[i]:
-                s = alpha[i] * (dn - gamma1[i]) / dn
-                q00 = pl[0] + s * v00
-                q11 = pl[4] + s * v11
-                q22 = pl[8] + s * v22
-                q01 = pl[1] + s * a01
-                q02 = pl[2] + s * a02
-                q12 = pl[5] + s * a12
-                qn = math.sqrt(q00 * q00 + q11 * q11 + q22 * q22 + 2.0 * (q01 * q01 + q02 * q02 + q12 * q12))
-                if qn > gamma2[i]:
-                    sc = gamma2[i] / qn
-                    q00 *= sc
-                    q11 *= sc
-                    q22 *= sc
-                    q01 *= sc
-                    q02 *= sc
-                    q12 *= sc
+                q00, q11, q22, q01, q02, q12 = plastic_return(pl[0], pl[4], pl[8], pl[1], pl[2], pl[5], v00, v11,
+                                                              v22, a01, a02, a12, dn, gamma1[i], gamma2[i],
+                                                              alpha[i])
                 pl[0] = q00
                 pl[4] = q11
                 pl[8] = q22

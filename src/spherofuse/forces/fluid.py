@@ -48,6 +48,7 @@ from numba import njit, prange
 from ..errors import SimulationUnstable
 from ..kernels import POLY6_NORM, SPIKY_NORM, poly6
 from .base import Term
+from .plasticity import deviator, plastic_return
 
 SPIKY_GRAD_NORM = 3.0 * SPIKY_NORM  # 45 / pi: |grad W_spiky| and lap W_visc prefactor (errata 7)
 
@@ -339,29 +340,11 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_rest, rho0, k, mu, visc, gamma1
         e01 = 0.5 * s2 * (f00 * f01 + f10 * f11 + f20 * f21)
         e02 = 0.5 * s2 * (f00 * f02 + f10 * f12 + f20 * f22)
         e12 = 0.5 * s2 * (f01 * f02 + f11 * f12 + f21 * f22)
-        tr3 = (e00 + e11 + e22) / 3.0
-        d00 = e00 - tr3
-        d11 = e11 - tr3
-        d22 = e22 - tr3
-        dn = math.sqrt(d00 * d00 + d11 * d11 + d22 * d22 + 2.0 * (e01 * e01 + e02 * e02 + e12 * e12))
+        d00, d11, d22, dn = deviator(e00, e11, e22, e01, e02, e12)
         if gamma2[i] > 0.0 and dn > gamma1[i] and jac > 0.0:
             # algorithm 2 lines 27-29: return toward the elastic limit, plastic strain capped at gamma2
-            sc = alpha[i] * (dn - gamma1[i]) / dn
-            n00 = q00 + sc * d00
-            n11 = q11 + sc * d11
-            n22 = q22 + sc * d22
-            n01 = q01 + sc * e01
-            n02 = q02 + sc * e02
-            n12 = q12 + sc * e12
-            nn = math.sqrt(n00 * n00 + n11 * n11 + n22 * n22 + 2.0 * (n01 * n01 + n02 * n02 + n12 * n12))
-            if nn > gamma2[i]:
-                pcap = gamma2[i] / nn
-                n00 *= pcap
-                n11 *= pcap
-                n22 *= pcap
-                n01 *= pcap
-                n02 *= pcap
-                n12 *= pcap
+            n00, n11, n22, n01, n02, n12 = plastic_return(q00, q11, q22, q01, q02, q12, d00, d11, d22, e01, e02,
+                                                          e12, dn, gamma1[i], gamma2[i], alpha[i])
             # the applied increment moves the reference shape: F_e <- F_e (I - dE_p), made isochoric
             z00 = 1.0 - (n00 - q00)
             z11 = 1.0 - (n11 - q11)
