@@ -1,4 +1,7 @@
-"""Neighbour search: a uniform-grid cell list in Numba and a Verlet pair list with a skin.
+"""Neighbour search: the engine's one uniform-grid cell list in Numba, and a Verlet pair list with a skin.
+
+:func:`grid_shape` and :func:`bin_into_cells` are the grid (also used by the fluid model's per-step search,
+:mod:`spherofuse.forces.fluid`, with variable support radii and :func:`dilate_max`).
 
 The cell list bins particles into cubic cells at least as large as the search radius (counting sort), then
 each particle scans the 27 surrounding cells in parallel: O(N) per build, no O(N^2) loop anywhere.  The result
@@ -13,7 +16,13 @@ from numba import njit, prange
 
 
 @njit(cache=True)
-def _bin_particles(x, group, lo, cell, dims):
+def bin_into_cells(x, lo, cell, dims):
+    """Uniform-grid cell list: stable counting sort of the particles by cell (O(N), deterministic).
+
+    Cells are numbered (cx * ny + cy) * nz + cz.  Returns ``cxyz`` (N, 3) each particle's cell coordinates,
+    ``cid`` (N,) its cell number, ``cstart`` (ncell + 1,) and ``order`` (N,): the particles of cell c are
+    ``order[cstart[c]:cstart[c+1]]``, in increasing index.
+    """
     n = x.shape[0]
     nx, ny, nz = dims[0], dims[1], dims[2]
     cid = np.empty(n, np.int64)
@@ -27,25 +36,81 @@ def _bin_particles(x, group, lo, cell, dims):
         cxyz[i, 2] = cz
         cid[i] = (cx * ny + cy) * nz + cz
     ncell = nx * ny * nz
-    start = np.zeros(ncell + 1, np.int64)
+    cstart = np.zeros(ncell + 1, np.int64)
     for i in range(n):
-        start[cid[i] + 1] += 1
+        cstart[cid[i] + 1] += 1
     for c in range(ncell):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    # group range per cell: lets a cross-group search skip cells (and particles) that hold one group only
-    gmin = np.full(ncell, np.iinfo(np.int64).max)
-    gmax = np.full(ncell, np.iinfo(np.int64).min)
-    for i in range(n):
-        c = cid[i]
-        gmin[c] = min(gmin[c], group[i])
-        gmax[c] = max(gmax[c], group[i])
+        cstart[c + 1] += cstart[c]
+    fill = cstart[:-1].copy()
     order = np.empty(n, np.int64)
     for i in range(n):  # stable counting sort: deterministic order
         c = cid[i]
         order[fill[c]] = i
         fill[c] += 1
-    return cxyz, start, order, gmin, gmax
+    return cxyz, cid, cstart, order
+
+
+@njit(cache=True)
+def _group_ranges(group, cid, ncell):
+    """Smallest and largest group label in each cell: lets a cross-group search skip cells holding one group."""
+    gmin = np.full(ncell, np.iinfo(np.int64).max)
+    gmax = np.full(ncell, np.iinfo(np.int64).min)
+    for i in range(group.shape[0]):
+        c = cid[i]
+        gmin[c] = min(gmin[c], group[i])
+        gmax[c] = max(gmax[c], group[i])
+    return gmin, gmax
+
+
+def grid_shape(x: np.ndarray, cell: float, budget: int, fit_budget: bool = False):
+    """Origin, cell size and cell counts of a grid of cubic cells of at least ``cell`` over ``x``'s bounding box.
+
+    Cells grow (by 1.25 at a time) until there are at most ``budget`` of them, keeping memory linear in N for
+    sparse layouts; ``fit_budget`` first jumps to the cell size that fills the budget exactly.
+    Returns ``(lo, cell, dims)``.
+    """
+    lo = x.min(axis=0) - 1e-9
+    extent = np.maximum(x.max(axis=0) - lo, 1e-12)
+    if fit_budget and np.prod(np.ceil(extent / cell)) > budget:
+        cell = max(cell, float((np.prod(extent) / budget) ** (1.0 / 3.0)) * 1.01)
+    dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
+    while int(np.prod(dims)) > budget:  # guard for very flat boxes
+        cell *= 1.25
+        dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
+    return lo, cell, dims
+
+
+@njit(cache=True)
+def dilate_max(hc, dims, k):
+    """Max filter of half-width ``k`` cells over the grid (separable): hd[c] = max of hc over the
+    (2k+1)^3 block around c.  A neighbour j of i (r < h_ij <= h_max) lies within k = ceil(h_max / cell) cells
+    of i's cell, so h_j <= hd[cell of i] and the search reach (h_i + hd)/2 is safe."""
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    a = hc.copy()
+    b = np.empty_like(hc)
+    for ax in range(nx):  # along z
+        for ay in range(ny):
+            base = (ax * ny + ay) * nz
+            for az in range(nz):
+                m = 0.0
+                for t in range(max(az - k, 0), min(az + k + 1, nz)):
+                    m = max(m, a[base + t])
+                b[base + az] = m
+    for ax in range(nx):  # along y
+        for az in range(nz):
+            for ay in range(ny):
+                m = 0.0
+                for t in range(max(ay - k, 0), min(ay + k + 1, ny)):
+                    m = max(m, b[(ax * ny + t) * nz + az])
+                a[(ax * ny + ay) * nz + az] = m
+    for ay in range(ny):  # along x
+        for az in range(nz):
+            for ax in range(nx):
+                m = 0.0
+                for t in range(max(ax - k, 0), min(ax + k + 1, nx)):
+                    m = max(m, a[(t * ny + ay) * nz + az])
+                b[(ax * ny + ay) * nz + az] = m
+    return b
 
 
 @njit(parallel=True, cache=True)
@@ -111,17 +176,9 @@ def neighbour_list(x: np.ndarray, radius: float, group: np.ndarray | None = None
     group = np.ascontiguousarray(group, dtype=np.int64)
     if n == 0:
         return np.zeros(1, np.int64), np.zeros(0, np.int64)
-    lo = x.min(axis=0) - 1e-9
-    extent = np.maximum(x.max(axis=0) - lo, 1e-12)
-    cell = float(radius)
-    budget = max(max_cells_per_particle * n, 27)
-    if np.prod(np.ceil(extent / cell)) > budget:
-        cell = max(cell, float((np.prod(extent) / budget) ** (1.0 / 3.0)) * 1.01)
-    dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
-    while int(np.prod(dims)) > budget:  # guard for very flat boxes
-        cell *= 1.25
-        dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
-    cxyz, cstart, order, gmin, gmax = _bin_particles(x, group, lo, cell, dims)
+    lo, cell, dims = grid_shape(x, float(radius), max(max_cells_per_particle * n, 27), fit_budget=True)
+    cxyz, cid, cstart, order = bin_into_cells(x, lo, cell, dims)
+    gmin, gmax = _group_ranges(group, cid, len(cstart) - 1)
     counts = np.zeros(n, np.int64)
     dummy = np.zeros(1, np.int64)
     r2 = float(radius) ** 2
@@ -175,4 +232,4 @@ class VerletList:
         return True
 
 
-__all__ = ["neighbour_list", "VerletList", "max_displacement_sq"]
+__all__ = ["neighbour_list", "VerletList", "max_displacement_sq", "grid_shape", "bin_into_cells", "dilate_max"]

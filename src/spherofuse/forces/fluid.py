@@ -47,6 +47,7 @@ from numba import njit, prange
 
 from ..errors import SimulationUnstable
 from ..kernels import POLY6_NORM, SPIKY_NORM, poly6
+from ..neighbors import bin_into_cells, dilate_max, grid_shape, neighbour_list
 from .base import Term
 from .plasticity import deviator, plastic_return
 
@@ -61,38 +62,17 @@ CELL_FRACTION = 0.5
 
 
 @njit(cache=True)
-def bin_particles(x, v, m, h, group, lo, cell, dims):
-    """Uniform-grid cell list (as in :mod:`spherofuse.neighbors`): stable counting sort of particles by cell.
-
-    Returns ``cstart`` (ncell + 1,), ``order`` (N,): the particles of cell c are ``order[cstart[c]:cstart[c+1]]``,
-    cells numbered (cx * ny + cy) * nz + cz; in that order ("slots") ``packed`` (N, 4) = (x, y, z, h),
-    ``pv`` (N, 4) = (vx, vy, vz, m) and ``gs`` (N,) = group, so the neighbour loops read neighbouring particles
-    from nearby memory; and ``hc`` (ncell,), the largest support radius in each cell.
-    """
+def pack_cells(x, v, m, h, group, order, cid, ncell):
+    """The particles in cell order ("slots", :func:`spherofuse.neighbors.bin_into_cells`): ``packed`` (N, 4) =
+    (x, y, z, h), ``pv`` (N, 4) = (vx, vy, vz, m) and ``gs`` (N,) = group, so the neighbour loops read
+    neighbouring particles from nearby memory; and ``hc`` (ncell,), the largest support radius in each cell."""
     n = x.shape[0]
-    nx, ny, nz = dims[0], dims[1], dims[2]
-    cid = np.empty(n, np.int64)
-    for i in range(n):
-        cx = min(max(int((x[i, 0] - lo[0]) / cell), 0), nx - 1)
-        cy = min(max(int((x[i, 1] - lo[1]) / cell), 0), ny - 1)
-        cz = min(max(int((x[i, 2] - lo[2]) / cell), 0), nz - 1)
-        cid[i] = (cx * ny + cy) * nz + cz
-    ncell = nx * ny * nz
-    cstart = np.zeros(ncell + 1, np.int64)
-    for i in range(n):
-        cstart[cid[i] + 1] += 1
-    for c in range(ncell):
-        cstart[c + 1] += cstart[c]
-    fill = cstart[:-1].copy()
-    order = np.empty(n, np.int64)
     packed = np.empty((n, 4))
     pv = np.empty((n, 4))
     gs = np.empty(n, np.int64)
-    hc = np.zeros(ncell)  # largest support radius in each cell
-    for i in range(n):
-        c = cid[i]
-        q = fill[c]
-        order[q] = i
+    hc = np.zeros(ncell)
+    for q in range(n):
+        i = order[q]
         packed[q, 0] = x[i, 0]
         packed[q, 1] = x[i, 1]
         packed[q, 2] = x[i, 2]
@@ -102,42 +82,9 @@ def bin_particles(x, v, m, h, group, lo, cell, dims):
         pv[q, 2] = v[i, 2]
         pv[q, 3] = m[i]
         gs[q] = group[i]
-        fill[c] += 1
+        c = cid[i]
         hc[c] = max(hc[c], h[i])
-    return cstart, order, packed, pv, gs, hc
-
-
-@njit(cache=True)
-def dilate_max(hc, dims, k):
-    """Max filter of half-width ``k`` cells over the grid (separable): hd[c] = max of hc over the
-    (2k+1)^3 block around c.  A neighbour j of i (r < h_ij <= h_max) lies within k = ceil(h_max / cell) cells
-    of i's cell, so h_j <= hd[cell of i] and the search reach (h_i + hd)/2 is safe."""
-    nx, ny, nz = dims[0], dims[1], dims[2]
-    a = hc.copy()
-    b = np.empty_like(hc)
-    for ax in range(nx):  # along z
-        for ay in range(ny):
-            base = (ax * ny + ay) * nz
-            for az in range(nz):
-                m = 0.0
-                for t in range(max(az - k, 0), min(az + k + 1, nz)):
-                    m = max(m, a[base + t])
-                b[base + az] = m
-    for ax in range(nx):  # along y
-        for az in range(nz):
-            for ay in range(ny):
-                m = 0.0
-                for t in range(max(ay - k, 0), min(ay + k + 1, ny)):
-                    m = max(m, b[(ax * ny + t) * nz + az])
-                a[(ax * ny + ay) * nz + az] = m
-    for ay in range(ny):  # along x
-        for az in range(nz):
-            for ax in range(nx):
-                m = 0.0
-                for t in range(max(ax - k, 0), min(ax + k + 1, nx)):
-                    m = max(m, a[(t * ny + ay) * nz + az])
-                b[(ax * ny + ay) * nz + az] = m
-    return b
+    return packed, pv, gs, hc
 
 
 @njit(parallel=True, cache=True)
@@ -233,7 +180,7 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_rest, rho0, k, mu, visc, gamma1
                 ep_out, rho_out, p_out, qs, det_out, stress_norm, plastic_norm, bad):
     """First pass: density, pressure, trial F_e (with plastic return) and sigma / rho~^2 of every particle.
 
-    Works in slots (cell order, :func:`bin_particles`): ``nbr[s, :cnt[s]]`` are the slots of the neighbours
+    Works in slots (cell order, :func:`pack_cells`): ``nbr[s, :cnt[s]]`` are the slots of the neighbours
     (same group, r < h_ij) of slot s, found by :func:`forward_neighbours` and :func:`mirror_pairs`, and
     particle i = ``order[s]``.  ``fe``/``ep`` (N, 9, by particle) are the committed elastic deformation
     gradient and plastic strain; the trial values go to ``fe_out``/``ep_out`` (committed by the caller once
@@ -482,8 +429,6 @@ class FluidModel:
     """
 
     def __init__(self, idx, x0, m, h, group, k, mu, visc, gamma1, gamma2, alpha, rho0):
-        from ..neighbors import neighbour_list
-
         self.idx = np.ascontiguousarray(idx, np.int64)
         self.n = len(self.idx)
         self.all = self.n == len(m) and bool(np.all(self.idx == np.arange(len(m))))
@@ -531,16 +476,11 @@ class FluidModel:
         return a if self.all else np.ascontiguousarray(a[self.idx])
 
     def _grid(self, x, v):
-        """Bin the particles into cells of half the largest support radius (counting sort, O(N))."""
-        lo = x.min(axis=0) - 1e-9
-        extent = np.maximum(x.max(axis=0) - lo, 1e-12)
-        cell = CELL_FRACTION * self.radius
-        budget = max(8 * len(x), 27)  # sparse layouts: grow the cells, keep memory linear in N
-        dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
-        while int(np.prod(dims)) > budget:
-            cell *= 1.25
-            dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
-        cstart, order, packed, pv, gs, hc = bin_particles(x, v, self.m, self.h, self.group, lo, cell, dims)
+        """Bin the particles into cells of half the largest support radius (the engine's grid,
+        :mod:`spherofuse.neighbors`; sparse layouts grow the cells, keeping memory linear in N)."""
+        lo, cell, dims = grid_shape(x, CELL_FRACTION * self.radius, max(8 * len(x), 27))
+        _, cid, cstart, order = bin_into_cells(x, lo, cell, dims)
+        packed, pv, gs, hc = pack_cells(x, v, self.m, self.h, self.group, order, cid, len(cstart) - 1)
         hd = dilate_max(hc, dims, int(math.ceil(self.radius / cell)))
         return lo, cell, dims, cstart, order, packed, pv, gs, hd
 
@@ -639,5 +579,5 @@ class FluidTerm(Term):
         return f"fluid: {self.model.n} particles (neighbourhoods rebuilt every step)"
 
 
-__all__ = ["bin_particles", "dilate_max", "forward_neighbours", "mirror_pairs", "fluid_density", "fluid_state",
+__all__ = ["pack_cells", "forward_neighbours", "mirror_pairs", "fluid_density", "fluid_state",
            "fluid_forces", "FluidModel", "FluidTerm"]
