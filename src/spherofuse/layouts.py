@@ -596,8 +596,9 @@ def contact_length(x: np.ndarray, group: np.ndarray, a: int, b: int, spacing: fl
     particle toward ``b`` and ``b``'s furthest toward ``a`` (the middle of their overlap, or of the gap).  Pairs
     of particles, one of each spheroid, both within ``spacing`` of that plane and at most ``reach x spacing``
     apart, are in contact; the contact length is twice the largest distance of such a pair's midpoint from the
-    axis, or 0 when no pair touches.  Divided by the current width it is the errata-9 ``sin(theta)`` of §4.7.
-    On doublets of the engine's 100-particle spheroids it agrees within about 0.07 diameters with the neck
+    axis, or 0 when no pair touches.  A quick engine-side neck length; the fusion class is defined on the
+    analysis's 3D measure (:mod:`spherofuse.fusion`, ``spherofuse analyze``), not on this.  On doublets of the
+    engine's 100-particle spheroids it agrees within about 0.07 diameters with the neck
     ``2 sqrt(R^2 - (d/2)^2)`` of two spheres of the initial radius R whose centres of mass are d apart.
     """
     from scipy.spatial import cKDTree
@@ -626,21 +627,6 @@ def contact_length(x: np.ndarray, group: np.ndarray, a: int, b: int, spacing: fl
     rel = 0.5 * (x[ii] + x[jj]) - ca
     perp = rel - np.outer(rel @ axis, axis)
     return float(2.0 * np.linalg.norm(perp, axis=1).max())
-
-
-def fusion_class(contact_over_diameter: float) -> str:
-    """Fusion class of a doublet from its final contact length over the initial diameter (mean of the two).
-
-    none: < 0.05 (no contact); low: < 0.45; medium: 0.45-0.8; complete: >= 0.8.  The thresholds split the
-    errata-9 ``sin(theta)`` range: low fusion leaves a narrow neck (theta < 27 deg), complete fusion a neck
-    about as wide as the spheroids (theta > 53 deg).
-    """
-    r = contact_over_diameter
-    if r < 0.05:
-        return "none"
-    if r < 0.45:
-        return "low"
-    return "medium" if r < 0.8 else "complete"
 
 
 def reference_markdown() -> str:

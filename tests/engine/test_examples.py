@@ -6,7 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from spherofuse.layouts import contact_length, fusion_class
+from spherofuse.analysis.shape3d import measure_pair
+from spherofuse.geometry import nearest_spacing
+from spherofuse.layouts import contact_length
 from spherofuse.scenario import Scenario
 from spherofuse.simulation import Simulation
 
@@ -50,6 +52,10 @@ def test_example_runs_a_few_steps(path, tmp_path):
     assert (out / "trajectory.h5").is_file() and (out / "scenario.toml").is_file()
 
 
+#: rows whose measured class differs from their name (listed in examples/README.md): the spheroids of fig 15a sit
+#: at the Lennard-Jones distance with a neck too thin for "low" (sin^2 theta 0.008)
+MEASURED_OTHERWISE = {"table2_fig15a_low": "none"}
+
 SOLID_ROWS = [f for f in FILES if f.stem.startswith("table")
               and all(m["model"] == "solid" for m in Scenario.from_toml(f).materials.values())]
 
@@ -63,6 +69,9 @@ def test_solid_table_rows_show_their_fusion_class(path):
     sc = Scenario.from_toml(path)
     sim = Simulation(sc)
     sim.step(sc.solver["frames"] * sc.solver["steps_per_frame"])
+    # the one fusion classification (spherofuse.fusion): sin^2(theta) of the 3D neck, as `analyze` measures it
+    m = measure_pair(sim.x, sim.spheroid, 0.5 * float(np.median(nearest_spacing(sim.x0))))
+    named = path.stem.rsplit("_", 1)[-1]
+    assert m["fusion_class"] == MEASURED_OTHERWISE.get(path.stem, named), m["sin2_theta"]
     diameter = sc.spheroids[0]["radius"] + sc.spheroids[1]["radius"]
-    ratio = contact_length(sim.x, sim.spheroid, 0, 1, sim.spacing, sim.m) / diameter
-    assert fusion_class(ratio) == path.stem.rsplit("_", 1)[-1]
+    assert contact_length(sim.x, sim.spheroid, 0, 1, sim.spacing, sim.m) / diameter > 0.25  # they touch

@@ -327,8 +327,6 @@ def test_contact_length_of_ideal_doublets():
         assert abs(layouts.contact_length(x, grp, 0, 1, h) - expect) < 2 * h
     far = np.vstack([ball, ball + [2.5, 0, 0]])
     assert layouts.contact_length(far, np.r_[np.zeros(len(ball)), np.ones(len(ball))], 0, 1, h) == 0.0
-    assert layouts.fusion_class(0.0) == "none" and layouts.fusion_class(0.3) == "low"
-    assert layouts.fusion_class(0.6) == "medium" and layouts.fusion_class(0.9) == "complete"
 
 
 def test_docs_key_reference_is_current():

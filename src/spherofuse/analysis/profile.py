@@ -23,11 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-
-#: Default fusion-class thresholds on sin^2(theta): none < 0.02 <= low < 0.25 <= medium < 0.75 <= complete
-#: (half-angles 8.1 deg, 30 deg, 60 deg).
-DEFAULT_THRESHOLDS = (0.02, 0.25, 0.75)
-FUSION_CLASSES = ("none", "low", "medium", "complete")
+from ..fusion import DEFAULT_THRESHOLDS, FUSION_CLASSES, fusion_class  # noqa: F401 (the one definition)
 
 
 def parse_thresholds(text: str | tuple | list | None) -> tuple[float, float, float]:
@@ -52,20 +48,6 @@ def parse_thresholds(text: str | tuple | list | None) -> tuple[float, float, flo
         raise InputError(f"--thresholds: {text!r} must be three increasing sin^2(theta) values in (0, 1], "
                          "e.g. 0.02,0.25,0.75 (none|low|medium|complete)")
     return values  # type: ignore[return-value]
-
-
-def fusion_class(sin2_theta: float, thresholds=DEFAULT_THRESHOLDS) -> str:
-    """The paper's fusion categories from sin^2(theta): ``none``, ``low``, ``medium`` or ``complete``."""
-    if not np.isfinite(sin2_theta):
-        return ""
-    t0, t1, t2 = thresholds
-    if sin2_theta < t0:
-        return "none"
-    if sin2_theta < t1:
-        return "low"
-    if sin2_theta < t2:
-        return "medium"
-    return "complete"
 
 
 @dataclass

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, SpherofuseError
+from ..fusion import FUSION_CLASSES
 from .scene import (
     CAMERA_PRESETS,
     COLORMAPS,
@@ -36,7 +37,6 @@ from .scene import (
 )
 
 TABLE_FILES = ("metrics.csv", "morphology.csv", "surface_metrics.csv")
-_FUSION_CLASSES = ("none", "low", "medium", "complete")
 _MAX_PLOT_ROWS = 2000
 
 
@@ -184,8 +184,8 @@ def read_tables(run_dir: Path, units: dict | None = None) -> list[dict]:
         for c in list(df.columns):  # fusion classes (paper: none, low, medium, complete) as ordinal codes
             if c != group_col and _is_text(df[c]):
                 vals = set(df[c].dropna().astype(str).str.lower())
-                if vals and vals <= set(_FUSION_CLASSES):
-                    codes = df[c].astype(str).str.lower().map({k: i for i, k in enumerate(_FUSION_CLASSES)})
+                if vals and vals <= set(FUSION_CLASSES):
+                    codes = df[c].astype(str).str.lower().map({k: i for i, k in enumerate(FUSION_CLASSES)})
                     df[f"{c} (0 none, 1 low, 2 medium, 3 complete)"] = codes.astype(float)
         numeric = [
             c
