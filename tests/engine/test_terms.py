@@ -197,3 +197,21 @@ def test_run_after_step_is_refused(tmp_path):
         sim.run(tmp_path / "out", progress=False)
     assert not (tmp_path / "out").exists()
     assert Simulation(sim.scenario).run(tmp_path / "fresh", progress=False).is_dir()
+
+
+def test_how_to_add_a_force_in_the_architecture_page_works(clean_registry):
+    # the dozen lines of docs/architecture.md register and push the centre of mass as the plug-in example does
+    page = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    code = page.split("## How to add a force", 1)[1].split("```python", 1)[1].split("```", 1)[0]
+    namespace = {}
+    exec(compile(code.replace('name = "uniform_field"', 'name = "doc_field"')
+                 .replace("interactions.uniform_field", "interactions.doc_field"), "architecture.md", "exec"),
+         namespace)
+    registry.register_term(namespace["UniformField"])
+    text = PLUGIN_SCENARIO.read_text().replace("uniform_field]", "doc_field]")
+    sim = Simulation(Scenario.from_toml_string(text))
+    assert [t.name for t in sim.terms] == ["solid", "doc_field"]
+    sim.step(10)
+    c = (sim.m[:, None] * sim.x).sum(0) / sim.m.sum()
+    dt = sim.scenario.solver["dt"]
+    np.testing.assert_allclose(c[2], -0.01 * dt * dt * 10 * 11 / 2, rtol=1e-9)
