@@ -215,3 +215,16 @@ def test_how_to_add_a_force_in_the_architecture_page_works(clean_registry):
     c = (sim.m[:, None] * sim.x).sum(0) / sim.m.sum()
     dt = sim.scenario.solver["dt"]
     np.testing.assert_allclose(c[2], -0.01 * dt * dt * 10 * 11 / 2, rtol=1e-9)
+
+
+def test_plugin_flag_on_demo_and_view(tmp_path):
+    from spherofuse.cli import build_parser
+    from spherofuse.viz.view import default_run_command
+
+    parser = build_parser()
+    for argv in (["demo", "--out", "x", "--plugin", "a.py", "--plugin", "b.py"],
+                 ["view", "s.toml", "--plugin", "a.py", "--plugin", "b.py"]):
+        assert parser.parse_args(argv).plugin == ["a.py", "b.py"]
+    # the live view's child run loads the same plug-ins (the viewer itself never imports them)
+    cmd = default_run_command(Path("s.toml"), Path("out"), plugins=[str(PLUGIN)])
+    assert cmd[-2:] == ["--plugin", str(PLUGIN.resolve())] and cmd[2:4] == ["spherofuse", "run"]
