@@ -49,7 +49,7 @@ def test_unknown_parameter_lists_valid_ones(tmp_path, capsys):
     ("min = 2.0\nmax = 1.0\nstep = 0.5", "empty range"),
     ("values = []", "empty list"),
     ("min = 1.0\nmax = 1.0", "empty range"),
-    ("min = 1.0\nmax = 2.0\nstep = 0.0", "step: must be > 0"),
+    ("min = 1.0\nmax = 2.0\nstep = 0.0", "axes.0.step: got 0.0; allowed: a finite number > 0"),
     ("min = 1.0\nmax = 2.0", "continuous range"),     # factorial needs levels
 ])
 def test_empty_or_bad_ranges(tmp_path, capsys, axis, message):
@@ -104,12 +104,12 @@ def test_unreachable_scheduler_fails_fast(tmp_path, capsys):
     finally:
         mute.close()
     for bad in ("nonsense", "http://host:1", "tcp://host"):
-        with pytest.raises(InputError, match="--scheduler"):
+        with pytest.raises(InputError, match="^scheduler: "):
             check_reachable(bad)
 
 
 def test_unknown_keys_and_designs(tmp_path):
-    with pytest.raises(InputError, match="study.sampling: unknown design 'grid'; allowed: factorial"):
+    with pytest.raises(InputError, match="study.sampling: unknown value 'grid'; allowed: one of 'factorial'"):
         load_study(write(tmp_path, '[study]\nsampling = "grid"\n'))
     with pytest.raises(InputError, match="axes.0.stepp: unknown key"):
         load_study(write(tmp_path, '[[axes]]\nparameter = "medium.damping"\nmin = 0.0\nmax = 0.1\nstepp = 1\n'))

@@ -47,7 +47,24 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_calibrate)
 
 
+#: The flag that sets each argument of the studies' API, for messages (the library names the argument).
+FLAGS = {"out": "--out", "force": "--force", "scheduler": "--scheduler", "workers": "--workers",
+         "in_process": "--in-process", "method": "--method", "samples": "--samples", "trials": "--trials"}
+
+
+def _flagged(call):
+    """Run ``call()``; an :class:`ArgumentError` is shown with the flag that set the argument."""
+    from ..errors import InputError
+    from .keys import ArgumentError
+
+    try:
+        return call()
+    except ArgumentError as exc:
+        raise InputError(f"{FLAGS.get(exc.argument, exc.argument)}: {exc.detail}") from None
+
+
 def cmd_sweep(args) -> int:
+    from .keys import plural
     from .spec import load_study
     from .sweep import run_sweep
 
@@ -60,25 +77,33 @@ def cmd_sweep(args) -> int:
             vals = [str(a.label_of(p.values[a.name] if a.name in p.values else p.scenario.get(a.paths[0])))
                     for a in study.axes]
             sys.stdout.write(f"{p.index},{p.replicate},{p.seed},{p.digest}," + ",".join(vals) + "\n")
-        sys.stderr.write(f"{args.study}: {len(points)} runs ({study.sampling}, {len(study.axes)} axes, "
-                         f"{study.replicates} replicate(s)); nothing run\n")
+        sys.stderr.write(f"{args.study}: {plural(len(points), 'run')} ({study.sampling}, "
+                         f"{plural(len(study.axes), 'axis', 'axes')}, {plural(study.replicates, 'replicate')}); "
+                         "nothing run\n")
         return 0
-    run_sweep(study, args.out, scheduler=args.scheduler, workers=args.workers, in_process=args.in_process,
-              force=args.force, retry_failed=args.retry_failed, quiet=args.quiet)
+    _, summary = _flagged(lambda: run_sweep(study, args.out, scheduler=args.scheduler, workers=args.workers,
+                                            in_process=args.in_process, force=args.force,
+                                            retry_failed=args.retry_failed, quiet=args.quiet))
+    if summary.failed_rows:
+        if args.quiet:  # the summary said it otherwise
+            sys.stderr.write(f"spherofuse sweep: {summary.failures}\n")
+        return 1
     return 0
 
 
 def cmd_sensitivity(args) -> int:
     from .sensitivity import run_sensitivity
 
-    run_sensitivity(args.study, args.out, method=args.method, samples=args.samples, scheduler=args.scheduler,
-                    workers=args.workers, in_process=args.in_process, force=args.force, quiet=args.quiet)
+    _flagged(lambda: run_sensitivity(args.study, args.out, method=args.method, samples=args.samples,
+                                     scheduler=args.scheduler, workers=args.workers, in_process=args.in_process,
+                                     force=args.force, quiet=args.quiet))
     return 0
 
 
 def cmd_calibrate(args) -> int:
     from .calibrate import run_calibration
 
-    run_calibration(args.target, args.out, trials=args.trials, scheduler=args.scheduler, workers=args.workers,
-                    in_process=args.in_process, force=args.force, quiet=args.quiet)
+    _flagged(lambda: run_calibration(args.target, args.out, trials=args.trials, scheduler=args.scheduler,
+                                     workers=args.workers, in_process=args.in_process, force=args.force,
+                                     quiet=args.quiet))
     return 0

@@ -18,10 +18,12 @@ import time
 from pathlib import Path
 from urllib.parse import urlparse
 
-from ..errors import InputError
-from .worker import POINT_FILE, run_point, warm_up, write_json_atomic
+from .keys import ArgumentError
+from .worker import POINT_FILE, WorkerSettings, run_point, warm_up, write_json_atomic
 
 CONNECT_TIMEOUT_S = 3.0
+#: At most this many worker processes of a local cluster (``workers``).
+MAX_LOCAL_WORKERS = 256
 #: Bounded diagnostics of the local cluster, so that memory stays flat over studies of many thousand points.
 LEAN_DASK_CONFIG = {"distributed.admin.log-length": 1000, "distributed.admin.low-level-log-length": 200,
                     "distributed.admin.system-monitor.log-length": 120,
@@ -36,11 +38,11 @@ def parse_address(address: str) -> tuple[str, int]:
         u = urlparse(text)
         host, port = u.hostname, u.port
     except ValueError as exc:
-        raise InputError(f"--scheduler: {address!r} is not a scheduler address ({exc}); expected "
-                         "tcp://HOST:PORT") from None
+        raise ArgumentError("scheduler", f"{address!r} is not a scheduler address ({exc}); expected "
+                            "tcp://HOST:PORT") from None
     if u.scheme not in ("tcp", "tls") or not host or port is None:
-        raise InputError(f"--scheduler: {address!r} is not a scheduler address; expected tcp://HOST:PORT "
-                         "(or tls://HOST:PORT)")
+        raise ArgumentError("scheduler", f"{address!r} is not a scheduler address; expected tcp://HOST:PORT "
+                            "(or tls://HOST:PORT)")
     return host, port
 
 
@@ -48,7 +50,8 @@ def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S):
     """Connect to the Dask scheduler at ``address`` and return a ``distributed.Client``.
 
     Fails within about ``timeout`` seconds for the TCP connection plus ``timeout`` for the Dask handshake
-    (InputError, one line) if nothing listens there, or what listens is not a Dask scheduler.
+    (:class:`~spherofuse.studies.keys.ArgumentError` naming ``scheduler``, one line) if nothing listens there,
+    or what listens is not a Dask scheduler.
     """
     host, port = parse_address(address)
     try:
@@ -56,17 +59,17 @@ def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S):
             pass
     except OSError as exc:
         reason = "timed out" if isinstance(exc, TimeoutError | socket.timeout) else (exc.strerror or str(exc))
-        raise InputError(f"--scheduler: cannot reach a Dask scheduler at {address} ({reason} after at most "
-                         f"{timeout:g} s); start it or check the address") from None
+        raise ArgumentError("scheduler", f"cannot reach a Dask scheduler at {address} ({reason} after at most "
+                            f"{timeout:g} s); start it or check the address") from None
     full = address if "://" in address else f"tcp://{address}"
     try:
         kind = asyncio.run(asyncio.wait_for(_identity(full, timeout), 2 * timeout))
     except (OSError, TimeoutError, ValueError, TypeError) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise InputError(f"--scheduler: cannot reach a Dask scheduler at {address} (something listens there but "
-                         f"did not answer as a Dask scheduler within {2 * timeout:g} s: {reason})") from None
+        raise ArgumentError("scheduler", f"cannot reach a Dask scheduler at {address} (something listens there "
+                            f"but did not answer as a Dask scheduler within {2 * timeout:g} s: {reason})") from None
     if kind != "Scheduler":
-        raise InputError(f"--scheduler: {address} answers as a Dask {kind!r}, not a scheduler")
+        raise ArgumentError("scheduler", f"{address} answers as a Dask {kind!r}, not a scheduler")
     from distributed import Client
 
     return Client(full, timeout=f"{4 * timeout}s")
@@ -89,17 +92,23 @@ class Executor:
     """Run study points in process (``in_process=True``), on a new LocalCluster, or at ``scheduler``.
 
     Use as a context manager.  The LocalCluster has ``workers`` processes (default: this machine's cores) with
-    one thread each; Numba inside each worker gets ``cores // workers`` threads (at least 1).
+    one thread each; Numba inside each worker gets ``cores // workers`` threads (at least 1).  ``settings``
+    (:class:`~spherofuse.studies.worker.WorkerSettings`) go with every point to its worker.
     """
 
     def __init__(self, scheduler: str | None = None, workers: int | None = None, in_process: bool = False,
-                 quiet: bool = True):
+                 quiet: bool = True, settings: WorkerSettings | None = None):
         if scheduler and in_process:
-            raise InputError("--scheduler: not allowed together with --in-process")
+            raise ArgumentError("scheduler", "a scheduler address and in-process execution exclude each other")
         if workers is not None and (scheduler or in_process):
-            raise InputError("--workers: sizes the local cluster only; not allowed with --scheduler or --in-process")
-        if workers is not None and workers < 1:
-            raise InputError(f"--workers: expected an integer >= 1, got {workers}")
+            raise ArgumentError("workers", "sizes the local cluster only; not allowed with a scheduler address "
+                                           "or in-process execution")
+        if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+            raise ArgumentError("workers", f"expected an integer >= 1, got {workers!r}")
+        if workers is not None and workers > MAX_LOCAL_WORKERS:
+            raise ArgumentError("workers", f"{workers} worker processes on one machine; at most "
+                                           f"{MAX_LOCAL_WORKERS} allowed (each holds its own interpreter, ~0.3 GB)")
+        self.settings = settings or WorkerSettings()
         self.scheduler = scheduler
         self.workers = workers
         self.in_process = in_process
@@ -161,7 +170,7 @@ class Executor:
         if self.client is None:
             self._queue.append(spec)
             return
-        fut = self.client.submit(run_point, spec, pure=False, key=f"spherofuse-point-{spec['digest']}-"
+        fut = self.client.submit(run_point, spec, self.settings, pure=False, key=f"spherofuse-point-{spec['digest']}-"
                                  f"{time.monotonic_ns()}")
         self._pending[fut.key] = spec
         self._ac.add(fut)
@@ -174,7 +183,7 @@ class Executor:
         """Wait for a point to finish; return ``(spec, record)`` (a lost task gives a failed record)."""
         if self.client is None:
             spec = self._queue.popleft()
-            return spec, run_point(spec)
+            return spec, run_point(spec, self.settings)
         fut = next(self._ac)
         spec = self._pending.pop(fut.key)
         try:

@@ -27,26 +27,55 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError, SpherofuseError
-from .spec import _check_keys, load_toml, parse_study, resolve_points, unit_to_values
-from .sweep import run_sweep
+from ..schema import Key
+from .keys import MAX_SEED, check_run_count, check_table, plural
+from .spec import bytes_per_point, load_toml, parse_study, resolve_points, unit_to_values
+from .sweep import result_columns, run_sweep
 
-SENS_KEYS = ("method", "samples", "seed", "second_order", "levels", "outputs")
+SENS_KEYS = {
+    "method": Key("str", "sobol", choices=("sobol", "morris"), doc="Sobol indices or Morris elementary effects"),
+    "samples": Key("int", 16, lo=2, doc="Sobol base samples N (N (d + 2) runs) or Morris trajectories"),
+    "seed": Key("int", 1, lo=0, hi=MAX_SEED, doc="seed of the SALib sample"),
+    "second_order": Key("bool", False, doc="Sobol second-order indices (N (2 d + 2) runs)"),
+    "levels": Key("int", 4, lo=2, hi=1000, doc="Morris grid levels"),
+    "outputs": Key("str_list", None, doc="results-table columns to analyse (default: every varying one)"),
+}
 
 
 def sensitivity_settings(raw: dict, method: str | None, samples: int | None) -> dict:
-    t = _check_keys(raw.get("sensitivity", {}), SENS_KEYS, "sensitivity")
-    s = {"method": method or t.get("method", "sobol"), "samples": samples if samples is not None else
-         t.get("samples", 16), "seed": t.get("seed", 1), "second_order": bool(t.get("second_order", False)),
-         "levels": t.get("levels", 4), "outputs": t.get("outputs")}
-    if s["method"] not in ("sobol", "morris"):
-        raise InputError(f"sensitivity.method: unknown method {s['method']!r}; allowed: sobol, morris")
-    for k, lo in (("samples", 2), ("seed", 0), ("levels", 2)):
-        v = s[k]
-        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-            raise InputError(f"sensitivity.{k}: expected an integer >= {lo}, got {v!r}")
-    if s["outputs"] is not None and (not isinstance(s["outputs"], list) or not s["outputs"]):
-        raise InputError("sensitivity.outputs: expected a non-empty list of results-table columns")
+    """The validated ``[sensitivity]`` table; ``method`` and ``samples``, when given, replace its values."""
+    table = raw.get("sensitivity", {})
+    if isinstance(table, dict):
+        table = {**table, **({"method": method} if method is not None else {}),
+                 **({"samples": samples} if samples is not None else {})}
+    s = check_table("sensitivity", table, SENS_KEYS)
+    if s["outputs"] is not None and not s["outputs"]:
+        raise InputError("sensitivity.outputs: got []; allowed: a non-empty list of results-table columns")
     return s
+
+
+def design_runs(method: str, d: int, settings: dict) -> tuple[int, str]:
+    """Runs of a SALib design of ``d`` parameters (before replicates) and how they come about."""
+    n = settings["samples"]
+    if method == "sobol":
+        per = 2 * d + 2 if settings["second_order"] else d + 2
+        return n * per, f"{n} Sobol base samples x {per} ({'2 d + 2' if settings['second_order'] else 'd + 2'})"
+    return n * (d + 1), f"{plural(n, 'Morris trajectory', 'Morris trajectories')} x {d + 1} (d + 1)"
+
+
+def check_outputs(study, points, outputs: list[str]) -> None:
+    """Refuse output names that are not columns of the results table, before any point runs."""
+    known = result_columns(study, points, morphology=False)
+    if known is None:
+        return
+    unknown = [c for c in outputs if c not in known]
+    if unknown and study.outputs.morphology and study.outputs.final is None:
+        known = result_columns(study, points)  # measures the morphology of a one-step probe run
+        unknown = [c for c in outputs if c not in known]
+    if unknown:
+        measured = sorted(c for c in known if c.startswith("final_") or "_at_" in c)
+        raise InputError(f"sensitivity.outputs: {unknown[0]}: not a column of the results table; available: "
+                         f"{', '.join(measured)}")
 
 
 def sample_unit(method: str, d: int, settings: dict) -> np.ndarray:
@@ -94,9 +123,14 @@ def run_sensitivity(study_path, out, *, method: str | None = None, samples: int 
     if not study.axes:
         raise InputError("axes: a sensitivity study needs at least 1 axis")
     names = [a.name for a in study.axes]
+    runs, how = design_runs(settings["method"], len(names), settings)
+    check_run_count("sensitivity.samples", runs * study.replicates,
+                    f"{how} x {plural(study.replicates, 'replicate')}", bytes_per_point(study.base))
     x = sample_unit(settings["method"], len(names), settings)
     design = unit_to_values(study.axes, x)
     points = resolve_points(study.base, study.axes, design, study.replicates)
+    if settings["outputs"] is not None:
+        check_outputs(study, points, settings["outputs"])
     df, summary = run_sweep(study, out, scheduler=scheduler, workers=workers, in_process=in_process, force=force,
                             quiet=quiet, points=points, desc=f"sensitivity {study.name}")
     study_dir = Path(out)

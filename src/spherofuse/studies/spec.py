@@ -20,11 +20,16 @@ A study file (TOML) has the sections
 ``[outputs]``
     ``final`` (metrics.csv / morphology.csv columns reported at the end of each run; default every metrics.csv
     column), ``series`` and ``times`` (columns sampled at these times, linear interpolation on ``time_column``,
-    default ``time``), ``morphology`` (run ``spherofuse analyze`` on each run and report its columns too),
-    ``morphology_args`` (extra options of ``analyze``, e.g. ``["--every", "10", "--no-silhouette"]``).
+    default ``time``), ``morphology`` (measure each run's morphology, as ``spherofuse analyze`` does, and report
+    its columns too).
+``[outputs.analyze]``
+    Settings of the morphology (:data:`ANALYZE_KEYS`: ``every``, ``view``, ``silhouette``...).
 
-Every point is resolved to a validated :class:`~spherofuse.scenario.Scenario` before anything runs, so a bad
-axis or an invalid combination is an :class:`~spherofuse.errors.InputError` and nothing is started.
+Every table is validated with :class:`spherofuse.schema.Key` (:data:`STUDY_KEYS`, :data:`AXIS_KEYS`,
+:data:`OUTPUT_KEYS`, :data:`ANALYZE_KEYS`), and every point is resolved to a validated
+:class:`~spherofuse.scenario.Scenario` before anything runs, so a bad key, an invalid combination or a study
+too large to run (more than :data:`~spherofuse.studies.keys.MAX_RUNS` runs) is an
+:class:`~spherofuse.errors.InputError` and nothing is started.
 """
 
 from __future__ import annotations
@@ -43,12 +48,53 @@ import numpy as np
 
 from ..errors import InputError
 from ..scenario import Scenario
+from ..schema import Key
+from .keys import MAX_RUNS, MAX_SEED, MAX_SERIES_COLUMNS, check_run_count, check_table, plural
 
 SAMPLINGS = ("factorial", "latin_hypercube", "sobol", "one_at_a_time")
-STUDY_KEYS = ("name", "description", "base", "sampling", "samples", "seed", "replicates")
-AXIS_KEYS = ("parameter", "parameters", "values", "min", "max", "step", "num", "include_max", "scale", "name",
-             "labels")
-OUTPUT_KEYS = ("final", "series", "times", "time_column", "morphology", "morphology_args")
+TIME_COLUMNS = ("time", "time_h", "frame")
+STUDY_KEYS = {
+    "name": Key("str", None, doc="label of the study (default: the study file's name)"),
+    "description": Key("str", "", doc="free text"),
+    "base": Key("str", None, doc="base scenario file, relative to the study file (default: [scenario] or the "
+                                 "default doublet)"),
+    "sampling": Key("str", "factorial", choices=SAMPLINGS, doc="design of the points"),
+    "samples": Key("int", None, lo=1, doc="points of a latin_hypercube or sobol design"),
+    "seed": Key("int", 1, lo=0, hi=MAX_SEED, doc="seed of the design (not of the runs)"),
+    "replicates": Key("int", 1, lo=1, doc="runs per point, with scenario seeds base seed + 0, 1, ..."),
+}
+#: The scalar keys of an ``[[axes]]`` table; ``parameter``, ``parameters``, ``values`` and ``labels`` are
+#: structured and checked by :func:`parse_axis`.
+AXIS_KEYS = {
+    "min": Key("float", None, doc="lower end of a range"),
+    "max": Key("float", None, doc="upper end of a range"),
+    "step": Key("float", None, lo=0.0, lo_open=True, doc="spacing of the levels of a range"),
+    "num": Key("int", None, lo=1, doc="number of evenly spaced levels of a range"),
+    "include_max": Key("bool", False, doc="append max when the step misses it"),
+    "scale": Key("str", "linear", choices=("linear", "log"), doc="spacing of num levels and of random samples"),
+    "name": Key("str", None, doc="column label (default: the parameter path)"),
+}
+AXIS_STRUCTURED = ("parameter", "parameters", "values", "labels")
+OUTPUT_KEYS = {
+    "final": Key("str_list", None, doc="end-of-run columns (default: every metrics.csv [and morphology] column)"),
+    "series": Key("str_list", [], doc="columns sampled at the times"),
+    "time_column": Key("str", "time", choices=TIME_COLUMNS, doc="the clock of times"),
+    "morphology": Key("bool", False, doc="measure each run's morphology (as spherofuse analyze does)"),
+}
+OUTPUT_STRUCTURED = ("times", "analyze")
+#: Settings of the morphology of each run (the options of ``spherofuse analyze``, as study keys).
+ANALYZE_KEYS = {
+    "every": Key("int", 1, lo=1, doc="analyse every N-th frame"),
+    "silhouette": Key("bool", True, doc="also measure the silhouette seen along view"),
+    "silhouette_pixels": Key("int", 400, lo=32, hi=8192, doc="pixels across the silhouette's largest extent"),
+    "particle_radius": Key("float", None, lo=0.0, lo_open=True, unit="length",
+                           doc="ball radius of a particle (default: half the median spacing at rest)"),
+    "radius_um": Key("float", None, lo=0.0, lo_open=True, unit="µm",
+                     doc="spheroid radius in µm: adds µm columns for a run in simulation units"),
+    "hours_per_time": Key("float", None, lo=0.0, lo_open=True, unit="h",
+                          doc="hours per simulation time unit (default: the run's own, else 1)"),
+}
+ANALYZE_STRUCTURED = ("view", "thresholds")
 TOP_SECTIONS = ("study", "scenario", "fixed", "axes", "outputs", "sensitivity", "calibration", "parameters",
                 "targets")
 
@@ -107,7 +153,7 @@ class Outputs:
     times: list[float] = field(default_factory=list)
     time_column: str = "time"
     morphology: bool = False
-    morphology_args: list[str] = field(default_factory=list)
+    analyze: dict = field(default_factory=dict)   # validated ANALYZE_KEYS (+ view, thresholds) of the morphology
 
 
 @dataclass
@@ -159,25 +205,19 @@ def load_toml(path: str | Path, what: str = "study") -> dict:
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"{what}: cannot read {path} ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML ({exc})") from None
-
-
-def _check_keys(table: Any, allowed: tuple, where: str) -> dict:
-    if not isinstance(table, dict):
-        raise InputError(f"{where}: expected a table with keys {', '.join(allowed)}")
-    for k in table:
-        if k not in allowed:
-            raise InputError(f"{where}.{k}: unknown key; allowed: {', '.join(allowed)}")
-    return table
+        raise InputError(f"{path}: not valid TOML ({' '.join(str(exc).split())})") from None
+    except RecursionError:
+        raise InputError(f"{path}: not valid TOML (nested too deeply)") from None
 
 
 def load_base(raw: dict, section: dict, source: Path | None, where: str = "study") -> Scenario:
-    """The base scenario: ``base`` file, inline ``[scenario]`` table, or the default doublet; plus ``[fixed]``."""
-    if "base" in section and "scenario" in raw:
+    """The base scenario: ``base`` file, inline ``[scenario]`` table, or the default doublet; plus ``[fixed]``.
+
+    ``section`` is the validated ``[study]`` (or ``[calibration]``) table, whose ``base`` is None when absent.
+    """
+    if section.get("base") is not None and "scenario" in raw:
         raise InputError(f"{where}.base: give a base scenario file or an inline [scenario] table, not both")
-    if "base" in section:
-        if not isinstance(section["base"], str):
-            raise InputError(f"{where}.base: expected the path of a scenario file")
+    if section.get("base") is not None:
         p = Path(section["base"])
         if not p.is_absolute() and source is not None:
             p = source.parent / p
@@ -227,55 +267,54 @@ def expand_parameter(base: Scenario, pattern: str, where: str) -> list[str]:
 
 
 def _number(v: Any, where: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise InputError(f"{where}: expected a finite number, got {v!r}")
-    return float(v)
+    return Key("float", None).coerce(where, v)
 
 
-def _grid(lo: float, hi: float, step: float, include_max: bool, where: str) -> list[float]:
-    if step <= 0:
-        raise InputError(f"{where}.step: must be > 0, got {step:g}")
-    if hi < lo:
-        raise InputError(f"{where}: empty range (max {hi:g} < min {lo:g})")
-    n = int(math.floor((hi - lo) / step + 1e-9)) + 1
+def _level_count(lo: float, hi: float, step: float) -> float:
+    """Levels of the range [lo, hi] in steps of ``step`` (a float: may be astronomically large)."""
+    return math.floor((hi - lo) / step + 1e-9) + 1
+
+
+def _grid(lo: float, hi: float, step: float, include_max: bool) -> list[float]:
+    n = int(_level_count(lo, hi, step))
     vals = [round(lo + k * step, 12) for k in range(n)]
     if include_max and abs(vals[-1] - hi) > 1e-9 * max(1.0, abs(hi)):
         vals.append(hi)
     return vals
 
 
-def parse_axis(table: Any, i: int, base: Scenario, continuous_ok: bool = True) -> Axis:
-    where = f"axes.{i}"
-    table = _check_keys(table, AXIS_KEYS, where)
-    if ("parameter" in table) == ("parameters" in table):
+def parse_axis(table: Any, i: int, base: Scenario, continuous_ok: bool = True, where: str | None = None) -> Axis:
+    """Validate one ``[[axes]]`` table (``where``: its name in messages, default ``axes.<i>``)."""
+    where = where or f"axes.{i}"
+    given = table
+    t = check_table(where, table, AXIS_KEYS, AXIS_STRUCTURED)
+    if ("parameter" in t) == ("parameters" in t):
         raise InputError(f"{where}: give exactly one of parameter (a dotted path) or parameters (a list of paths)")
     shared = False
-    if "parameter" in table:
-        paths = expand_parameter(base, table["parameter"], f"{where}.parameter")
+    if "parameter" in t:
+        paths = expand_parameter(base, t["parameter"], f"{where}.parameter")
         shared = True
-        name = table.get("name", table["parameter"])
+        name = t["name"] if t["name"] is not None else t["parameter"]
     else:
-        plist = table["parameters"]
+        plist = t["parameters"]
         if not isinstance(plist, list) or not plist:
             raise InputError(f"{where}.parameters: expected a non-empty list of dotted parameter paths")
         paths = [p for j, pat in enumerate(plist) for p in expand_parameter(base, pat, f"{where}.parameters.{j}")]
         if len(paths) != len(plist):
             raise InputError(f"{where}.parameters: wildcards are not allowed in a list of parameters")
-        name = table.get("name", "+".join(paths))
-    if not isinstance(name, str) or not name:
+        name = t["name"] if t["name"] is not None else "+".join(paths)
+    if not name:
         raise InputError(f"{where}.name: expected a non-empty string")
     sample = base.get(paths[0])
     integer = isinstance(sample, int) and not isinstance(sample, bool)
-    scale = table.get("scale", "linear")
-    if scale not in ("linear", "log"):
-        raise InputError(f"{where}.scale: must be 'linear' or 'log', got {scale!r}")
+    scale = t["scale"]
     axis = Axis(name=name, paths=paths, scale=scale, integer=integer)
     axis._shared = shared
-    if "values" in table:
+    if "values" in t:
         for k in ("min", "max", "step", "num", "include_max"):
-            if k in table:
+            if k in given:
                 raise InputError(f"{where}.{k}: not allowed together with values")
-        vals = table["values"]
+        vals = t["values"]
         if not isinstance(vals, list):
             raise InputError(f"{where}.values: expected a list")
         if not vals:
@@ -287,26 +326,29 @@ def parse_axis(table: Any, i: int, base: Scenario, continuous_ok: bool = True) -
                                      f"parameter ({', '.join(paths)})")
         axis.levels = list(vals)
     else:
-        if "min" not in table or "max" not in table:
+        if t["min"] is None or t["max"] is None:
             raise InputError(f"{where}: give values = [...], or min and max (with step or num, or alone for "
                              "continuous sampling)")
         if not shared:
             raise InputError(f"{where}: a range needs a single parameter (or a wildcard); use values for several")
-        lo = _number(table["min"], f"{where}.min")
-        hi = _number(table["max"], f"{where}.max")
+        lo, hi = t["min"], t["max"]
         if hi < lo:
             raise InputError(f"{where}: empty range (max {hi:g} < min {lo:g})")
-        if "step" in table and "num" in table:
+        if t["step"] is not None and t["num"] is not None:
             raise InputError(f"{where}: give step or num, not both")
         if scale == "log" and lo <= 0:
             raise InputError(f"{where}.min: a log scale needs min > 0, got {lo:g}")
-        if "step" in table:
-            axis.levels = _grid(lo, hi, _number(table["step"], f"{where}.step"), bool(table.get("include_max")),
-                                where)
-        elif "num" in table:
-            num = table["num"]
-            if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-                raise InputError(f"{where}.num: expected an integer >= 1, got {num!r}")
+        if t["step"] is not None:
+            n = _level_count(lo, hi, t["step"]) + bool(t["include_max"])
+            if n > MAX_RUNS:
+                raise InputError(f"{where}.step: {t['step']:g} over [{lo:g}, {hi:g}] makes {n:.4g} levels, more "
+                                 f"than the {MAX_RUNS} runs allowed in one study; use a larger step")
+            axis.levels = _grid(lo, hi, t["step"], t["include_max"])
+        elif t["num"] is not None:
+            num = t["num"]
+            if num > MAX_RUNS:
+                raise InputError(f"{where}.num: {num} levels, more than the {MAX_RUNS} runs allowed in one "
+                                 "study; use fewer levels")
             if scale == "log":
                 axis.levels = [float(v) for v in np.geomspace(lo, hi, num)]
             else:
@@ -320,42 +362,69 @@ def parse_axis(table: Any, i: int, base: Scenario, continuous_ok: bool = True) -
             axis.lo, axis.hi = lo, hi
         if axis.levels is not None and integer:
             axis.levels = [int(round(v)) for v in axis.levels]
-    if "labels" in table:
-        labs = table["labels"]
+    if "labels" in t:
+        labs = t["labels"]
         if axis.levels is None or not isinstance(labs, list) or len(labs) != len(axis.levels):
             raise InputError(f"{where}.labels: expected one label per value ({len(axis.levels or [])})")
         axis.labels = [str(x) for x in labs]
     return axis
 
 
+def parse_times(value: Any, where: str) -> list[float]:
+    if not isinstance(value, list):
+        raise InputError(f"{where}: expected a list of times")
+    return [_number(t, f"{where}.{j}") for j, t in enumerate(value)]
+
+
+def parse_analyze(table: Any, where: str) -> dict:
+    """Validate the morphology settings (``[outputs.analyze]``, ``[calibration.analyze]``): :data:`ANALYZE_KEYS`,
+    ``view`` (``"x"``, ``"y"``, ``"z"`` or a vector) and ``thresholds`` (three increasing sin²θ values in (0, 1])."""
+    from ..analysis.profile import DEFAULT_THRESHOLDS
+
+    a = check_table(where, table, ANALYZE_KEYS, ANALYZE_STRUCTURED)
+    view = a.get("view", "z")
+    named = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
+    if isinstance(view, str) and view.lower() in named:
+        a["view"] = named[view.lower()]
+    else:
+        vec = Key("vec3", None).coerce(f"{where}.view", view) if not isinstance(view, str) else None
+        if vec is None or not math.hypot(*vec) > 0:
+            raise InputError(f"{where}.view: got {view!r}; allowed: \"x\", \"y\", \"z\" or a non-zero list of 3 "
+                             "numbers")
+        norm = math.hypot(*vec)
+        a["view"] = tuple(v / norm for v in vec)
+    th = a.get("thresholds", list(DEFAULT_THRESHOLDS))
+    ok = isinstance(th, list) and len(th) == 3 and all(
+        isinstance(v, int | float) and not isinstance(v, bool) and 0.0 < v <= 1.0 for v in th)
+    if not ok or not th[0] < th[1] < th[2]:
+        raise InputError(f"{where}.thresholds: got {th!r}; allowed: three increasing sin²θ values in (0, 1] "
+                         "(none|low|medium|complete), e.g. [0.02, 0.25, 0.75]")
+    a["thresholds"] = tuple(float(v) for v in th)
+    return a
+
+
+def reject_morphology_args(table: dict, where: str) -> None:
+    """``morphology_args`` (options of the analyze command line) became the table ``[<where>.analyze]``."""
+    if "morphology_args" in table:
+        raise InputError(f"{where}.morphology_args: replaced by the table [{where}.analyze] with keys "
+                         f"{', '.join([*ANALYZE_KEYS, *ANALYZE_STRUCTURED])} (e.g. every = 10, silhouette = false)")
+
+
 def parse_outputs(table: Any) -> Outputs:
-    table = _check_keys(table if table is not None else {}, OUTPUT_KEYS, "outputs")
-    out = Outputs()
-    if "final" in table:
-        if not isinstance(table["final"], list) or not all(isinstance(x, str) for x in table["final"]):
-            raise InputError("outputs.final: expected a list of column names (of metrics.csv or morphology.csv)")
-        out.final = list(table["final"])
-    series = table.get("series", [])
-    if not isinstance(series, list) or not all(isinstance(x, str) for x in series):
-        raise InputError("outputs.series: expected a list of column names")
-    out.series = list(series)
-    times = table.get("times", [])
-    if not isinstance(times, list):
-        raise InputError("outputs.times: expected a list of times")
-    out.times = [_number(t, f"outputs.times.{j}") for j, t in enumerate(times)]
+    if isinstance(table, dict):
+        reject_morphology_args(table, "outputs")
+    t = check_table("outputs", table, OUTPUT_KEYS, OUTPUT_STRUCTURED)
+    out = Outputs(final=t["final"], series=list(t["series"]), time_column=t["time_column"],
+                  morphology=t["morphology"])
+    out.times = parse_times(t.get("times", []), "outputs.times")
     if out.series and not out.times:
         raise InputError("outputs.times: series need the times to sample them at, e.g. times = [10.0, 50.0]")
-    out.time_column = table.get("time_column", "time")
-    if out.time_column not in ("time", "time_h", "frame"):
-        raise InputError(f"outputs.time_column: must be one of 'time', 'time_h', 'frame', got {out.time_column!r}")
-    out.morphology = bool(table.get("morphology", False))
-    margs = table.get("morphology_args", [])
-    if not isinstance(margs, list) or not all(isinstance(x, str) for x in margs):
-        raise InputError("outputs.morphology_args: expected a list of strings, e.g. [\"--every\", \"10\"]")
-    out.morphology_args = list(margs)
-    if out.morphology and not morphology_available():
-        raise InputError("outputs.morphology: the analyze verb (spherofuse.analysis.cli) is not available in this "
-                         "installation; set morphology = false")
+    if len(out.series) * len(out.times) > MAX_SERIES_COLUMNS:
+        raise InputError(f"outputs.times: {len(out.series)} series x {len(out.times)} times make "
+                         f"{len(out.series) * len(out.times)} columns, more than the {MAX_SERIES_COLUMNS} allowed")
+    if "analyze" in t and not out.morphology:
+        raise InputError("outputs.analyze: settings of the morphology; set outputs.morphology = true to measure it")
+    out.analyze = parse_analyze(t.get("analyze"), "outputs.analyze")
     return out
 
 
@@ -363,18 +432,25 @@ def morphology_available() -> bool:
     import importlib.util
 
     try:
-        return importlib.util.find_spec("spherofuse.analysis.cli") is not None
+        return importlib.util.find_spec("spherofuse.analysis.morphology") is not None
     except (ImportError, ValueError):
         return False
 
 
-def _int(section: dict, key: str, default: int | None, lo: int, where: str) -> int | None:
-    v = section.get(key, default)
-    if v is None:
-        return None
-    if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-        raise InputError(f"{where}.{key}: expected an integer >= {lo}, got {v!r}")
-    return v
+def design_size(axes: list[Axis], sampling: str, samples: int | None) -> int:
+    """The number of design points (before replicates), computed without building the design."""
+    if not axes:
+        return 1
+    if sampling == "factorial":
+        return math.prod(len(a.levels) if a.discrete else 1 for a in axes)
+    if sampling == "one_at_a_time":
+        return 1 + sum(len(a.levels) if a.discrete else 0 for a in axes)
+    return int(samples or 0)
+
+
+def bytes_per_point(base: Scenario) -> int:
+    """A rough memory cost of one resolved point (its scenario and digest): ~3 times its JSON text."""
+    return 3 * len(json.dumps(base.to_dict(), default=str)) + 500
 
 
 def parse_study(raw: dict, source: Path | None = None) -> Study:
@@ -384,18 +460,17 @@ def parse_study(raw: dict, source: Path | None = None) -> Study:
     for k in raw:
         if k not in TOP_SECTIONS:
             raise InputError(f"{k}: unknown section; allowed: {', '.join(TOP_SECTIONS)}")
-    section = _check_keys(raw.get("study", {}), STUDY_KEYS, "study")
+    section = check_table("study", raw.get("study"), STUDY_KEYS)
     base = load_base(raw, section, source)
-    sampling = section.get("sampling", "factorial")
-    if sampling not in SAMPLINGS:
-        raise InputError(f"study.sampling: unknown design {sampling!r}; allowed: {', '.join(SAMPLINGS)}")
-    samples = _int(section, "samples", None, 1, "study")
+    sampling = section["sampling"]
+    samples = section["samples"]
     if sampling in ("latin_hypercube", "sobol") and samples is None:
         raise InputError(f"study.samples: sampling = {sampling} needs the number of samples")
     axes_raw = raw.get("axes", [])
     if not isinstance(axes_raw, list):
         raise InputError("axes: expected [[axes]] tables")
-    continuous_ok = sampling in ("latin_hypercube", "sobol") or "sensitivity" in raw  # SALib samples them
+    sensitivity = "sensitivity" in raw
+    continuous_ok = sampling in ("latin_hypercube", "sobol") or sensitivity  # SALib samples them
     axes = [parse_axis(t, i, base, continuous_ok=continuous_ok) for i, t in enumerate(axes_raw)]
     names = [a.name for a in axes]
     dup = {n for n in names if names.count(n) > 1}
@@ -407,11 +482,17 @@ def parse_study(raw: dict, source: Path | None = None) -> Study:
             if p in seen:
                 raise InputError(f"axes: {p} is set by both axis {seen[p]!r} and axis {a.name!r}")
             seen[p] = a.name
-    return Study(name=str(section.get("name", source.stem if source else "study")),
-                 description=str(section.get("description", "")), base=base, axes=axes, sampling=sampling,
-                 samples=samples, seed=_int(section, "seed", 1, 0, "study"),
-                 replicates=_int(section, "replicates", 1, 1, "study"), outputs=parse_outputs(raw.get("outputs")),
-                 raw=raw, source=source)
+    replicates = section["replicates"]
+    if not sensitivity:  # a sensitivity study's size is that of its SALib design (checked there)
+        n = design_size(axes, sampling, samples)
+        what = (f"{plural(n, 'design point')} ({sampling}) x {plural(replicates, 'replicate')}")
+        check_run_count("study.samples" if sampling in ("latin_hypercube", "sobol") else
+                        ("study.replicates" if n <= MAX_RUNS else "axes"), n * replicates, what,
+                        bytes_per_point(base))
+    return Study(name=section["name"] if section["name"] is not None else (source.stem if source else "study"),
+                 description=section["description"], base=base, axes=axes, sampling=sampling,
+                 samples=samples, seed=section["seed"], replicates=replicates,
+                 outputs=parse_outputs(raw.get("outputs")), raw=raw, source=source)
 
 
 def load_study(path: str | Path) -> Study:

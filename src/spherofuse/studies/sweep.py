@@ -11,13 +11,15 @@ Study folder layout::
 
 A point is keyed by :meth:`Scenario.digest` of its resolved scenario: rerunning the same (or an extended) study
 into the same folder skips the points whose ``point.json`` exists; failed points are kept as failed unless
-``retry_failed``.
+``retry_failed``.  A sweep whose table holds failed points says how many and why (:func:`failure_summary`);
+the command line then exits with status 1, the table written all the same.
 """
 
 from __future__ import annotations
 
+import collections
 import datetime as _dt
-import shutil
+import re
 import sys
 import time
 from dataclasses import dataclass
@@ -25,8 +27,10 @@ from pathlib import Path
 
 from ..errors import InputError
 from .execute import Executor
+from .keys import ArgumentError, plural
 from .spec import Point, Study
 from .table import assemble, read_record, write_table
+from .worker import WorkerSettings
 
 STUDY_MARK = "study.toml"
 
@@ -41,6 +45,8 @@ class SweepSummary:
     elapsed_s: float
     where: str
     table: Path | None = None
+    failed_rows: int = 0                  # rows of the table whose point failed (also those failed before)
+    failures: str = ""                    # how many failed and why (failure_summary), "" when none did
 
 
 def run_dir_of(study_dir: Path, point: Point) -> Path:
@@ -58,35 +64,85 @@ def known_metric_columns(study: Study) -> set[str]:
     return set(row)
 
 
+def probe_morphology_columns(study: Study) -> set[str]:
+    """The columns morphology.csv will have: measured on a one-step run of the base scenario, with the study's
+    morphology settings, in a temporary folder (about a second; nothing is written beside the study)."""
+    import tempfile
+
+    from ..analysis.morphology import analyze_run
+    from ..simulation import Simulation
+
+    probe = study.base.with_overrides({"solver.frames": 1, "solver.steps_per_frame": 1})
+    with tempfile.TemporaryDirectory(prefix="spherofuse-probe-") as tmp:
+        run = Simulation(probe).run(Path(tmp) / "run", force=True, progress=False)
+        return set(analyze_run(run, worker_settings(study).analyze_options(), progress=False).columns)
+
+
+def _spheroid_counts_vary(study: Study, points: list[Point]) -> bool:
+    return any(len(p.scenario.spheroids) != len(study.base.spheroids) for p in points)
+
+
 def validate_outputs(study: Study, points: list[Point]) -> None:
-    """Outputs must name metrics.csv columns (any name is allowed when morphology.csv is requested too)."""
+    """Outputs must name metrics.csv columns (or morphology.csv ones when the morphology is measured)."""
     o = study.outputs
     names = list(o.final or []) + list(o.series)
-    if not names or o.morphology:
+    if not names:
+        return
+    # several spheroid counts in one study: accept any pair/spheroid column of any point
+    if _spheroid_counts_vary(study, points):
         return
     known = known_metric_columns(study)
-    # several spheroid counts in one study: accept any pair/spheroid column of any point
-    if any(len(p.scenario.spheroids) != len(study.base.spheroids) for p in points):
-        return
-    for n in names:
-        if n not in known:
-            raise InputError(f"outputs: {n}: not a metrics.csv column; available: {', '.join(sorted(known))} "
-                             "(or set outputs.morphology = true for morphology.csv columns)")
     if o.time_column not in known:
         raise InputError(f"outputs.time_column: {o.time_column} is not a metrics.csv column here (time_h needs "
                          "physical [units] in the scenario)")
+    unknown = [n for n in names if n not in known]
+    if unknown and o.morphology:
+        known |= probe_morphology_columns(study)
+        unknown = [n for n in names if n not in known]
+    if unknown:
+        what = "a metrics.csv or morphology.csv column" if o.morphology else "a metrics.csv column"
+        hint = "" if o.morphology else " (or set outputs.morphology = true for morphology.csv columns)"
+        raise InputError(f"outputs: {unknown[0]}: not {what}; available: {', '.join(sorted(known))}{hint}")
+
+
+#: Numeric bookkeeping columns of every results table (see :mod:`spherofuse.studies.table`).
+BOOKKEEPING_COLUMNS = ("frames_done", "final_time", "wall_s", "sim_s", "sim_cpu_s")
+
+
+def result_columns(study: Study, points: list[Point], morphology: bool = True) -> set[str] | None:
+    """The measured columns the results table of ``study`` will have (``final_*``, ``*_at_*`` and
+    :data:`BOOKKEEPING_COLUMNS`), known before anything runs; None where they cannot be (the spheroid count
+    varies).  ``morphology=False`` leaves out the morphology columns (no probe run)."""
+    from .table import TIME_COLUMNS, fmt_time
+
+    if _spheroid_counts_vary(study, points):
+        return None
+    o = study.outputs
+    if o.final is not None:
+        finals = set(o.final)
+    else:
+        finals = known_metric_columns(study)
+        if o.morphology and morphology:
+            finals |= probe_morphology_columns(study)
+        finals -= set(TIME_COLUMNS)
+    cols = {f"final_{c}" for c in finals} | {f"{c}_at_{fmt_time(t)}" for c in o.series for t in o.times}
+    return cols | set(BOOKKEEPING_COLUMNS)
 
 
 def prepare_study_dir(out: str | Path, force: bool, study: Study) -> Path:
-    """Create or reuse the study folder (a folder with other contents is refused unless ``force``)."""
+    """Create or reuse the study folder.
+
+    A study folder (one holding ``study.toml``) is reused, to resume, unless ``force``; anything else goes
+    through :func:`spherofuse.io.files.prepare_output_dir` like every other verb's output (a folder with other
+    contents is refused, ``force`` replaces it on the terms that function sets).
+    """
+    from ..io.files import prepare_output_dir
+
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out: {out} exists and is not a folder")
-    if out.exists() and any(out.iterdir()):
-        if force:
-            shutil.rmtree(out)
-        elif not (out / STUDY_MARK).exists():
-            raise InputError(f"--out: {out} holds files that are not a study; choose another folder or pass --force")
+    if out.is_file():
+        raise ArgumentError("out", f"{out} exists and is not a folder")
+    if force or not (out.is_dir() and (out / STUDY_MARK).is_file()):
+        prepare_output_dir(out, force=force)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     if study.source is not None:
         (out / STUDY_MARK).write_text(study.source.read_text(encoding="utf-8"), encoding="utf-8")
@@ -96,13 +152,40 @@ def prepare_study_dir(out: str | Path, force: bool, study: Study) -> Path:
     return out
 
 
-def point_spec(point: Point, run_dir: Path, morphology: bool, morphology_args: list[str] | None = None) -> dict:
+def point_spec(point: Point, run_dir: Path) -> dict:
+    """What a worker needs to run ``point`` (see :func:`spherofuse.studies.worker.run_point`)."""
     import json
 
     params = json.loads(json.dumps({k: v for k, v in point.values.items()}, default=str))
     return {"digest": point.digest, "scenario": point.scenario.to_dict(), "run_dir": str(run_dir),
-            "params": params, "index": point.index, "replicate": point.replicate, "morphology": morphology,
-            "morphology_args": list(morphology_args or [])}
+            "params": params, "index": point.index, "replicate": point.replicate}
+
+
+def worker_settings(study: Study) -> WorkerSettings:
+    """The settings every point of ``study`` needs on its worker."""
+    return WorkerSettings(morphology=study.outputs.morphology, analyze=dict(study.outputs.analyze))
+
+
+def failure_reason(error: str | None) -> str:
+    """An error message without the numbers that differ from point to point (frames, times, counts), so that
+    points failing for the same reason count together."""
+    text = (error or "no error recorded").splitlines()[0]
+    text = re.sub(r"[-+]?\d+(\.\d+)?(e[-+]?\d+)?", "N", text)
+    return text if len(text) <= 120 else text[:117] + "..."
+
+
+def failure_summary(df, shown: int = 3) -> str:
+    """``6 of 46 points failed: 6 SimulationUnstable: frame N: inverted elements ...`` (the commonest reasons,
+    ``shown`` at most, numbers as ``N``); "" when none failed."""
+    bad = df[df["status"] == "failed"]
+    if not len(bad):
+        return ""
+    counts = collections.Counter(failure_reason(e if isinstance(e, str) else None) for e in bad["error"])
+    parts = [f"{n} {reason}" for reason, n in counts.most_common(shown)]
+    if len(counts) > shown:
+        parts.append(plural(len(counts) - shown, "other reason"))
+    rows = plural(len(df), "row")
+    return f"{len(bad)} of {rows} failed ({'; '.join(parts)}); see the error column of results.csv"
 
 
 def pending_points(points: list[Point], study_dir: Path, retry_failed: bool = False) -> tuple[list[Point], int]:
@@ -121,9 +204,7 @@ def pending_points(points: list[Point], study_dir: Path, retry_failed: bool = Fa
 
 
 def execute_points(queue: list[Point], skipped: int, n_rows: int, study_dir: Path, executor: Executor, *,
-                   morphology: bool = False, morphology_args: list[str] | None = None, quiet: bool = False,
-                   desc: str = "sweep", on_done=None
-                   ) -> tuple[int, int]:
+                   quiet: bool = False, desc: str = "sweep", on_done=None) -> tuple[int, int]:
     """Run ``queue`` on ``executor`` (a bounded window in flight); return (done, failed).
 
     ``on_done(spec, record)``, if given, is called after each finished point (e.g. to sample memory).
@@ -139,7 +220,7 @@ def execute_points(queue: list[Point], skipped: int, n_rows: int, study_dir: Pat
     try:
         nxt = 0
         while nxt < len(queue) and executor.in_flight < window:
-            executor.submit(point_spec(queue[nxt], run_dir_of(study_dir, queue[nxt]), morphology, morphology_args))
+            executor.submit(point_spec(queue[nxt], run_dir_of(study_dir, queue[nxt])))
             nxt += 1
         while executor.in_flight:
             spec, rec = executor.next_done()
@@ -157,7 +238,7 @@ def execute_points(queue: list[Point], skipped: int, n_rows: int, study_dir: Pat
             if on_done is not None:
                 on_done(spec, rec)
             if nxt < len(queue):
-                executor.submit(point_spec(queue[nxt], run_dir_of(study_dir, queue[nxt]), morphology, morphology_args))
+                executor.submit(point_spec(queue[nxt], run_dir_of(study_dir, queue[nxt])))
                 nxt += 1
     finally:
         bar.close()
@@ -181,7 +262,8 @@ def run_sweep(study: Study, out: str | Path, *, scheduler: str | None = None, wo
     if study.replicates > 1 and study.base["sampling"]["jitter"] == 0 and not quiet:
         sys.stderr.write("note: sampling.jitter is 0, so replicates with different seeds give identical runs; "
                          "set it (e.g. [fixed] \"sampling.jitter\" = 0.1) for independent replicates\n")
-    executor = Executor(scheduler=scheduler, workers=workers, in_process=in_process)  # reachability first
+    executor = Executor(scheduler=scheduler, workers=workers, in_process=in_process,
+                        settings=worker_settings(study))  # reachability first
     study_dir = prepare_study_dir(out, force, study)
     queue, skipped = pending_points(points, study_dir, retry_failed)
     ran, done, failed, where = len(queue), 0, 0, "nowhere (every point had finished before)"
@@ -190,10 +272,9 @@ def run_sweep(study: Study, out: str | Path, *, scheduler: str | None = None, wo
             with executor:
                 where = executor.describe()
                 if not quiet:
-                    sys.stderr.write(f"study {study.name}: {len(points)} runs, {len(queue)} to run on {where}\n")
-                done, failed = execute_points(queue, skipped, len(points), study_dir, executor,
-                                              morphology=study.outputs.morphology,
-                                              morphology_args=study.outputs.morphology_args, quiet=quiet,
+                    sys.stderr.write(f"study {study.name}: {plural(len(points), 'run')}, {len(queue)} to run on "
+                                     f"{where}\n")
+                done, failed = execute_points(queue, skipped, len(points), study_dir, executor, quiet=quiet,
                                               desc=desc or f"sweep {study.name}")
         except KeyboardInterrupt:  # keep what is finished: a partial table now, the rest on the next run
             df = assemble(points, [run_dir_of(study_dir, p) for p in points], study_dir, study.axes,
@@ -205,9 +286,13 @@ def run_sweep(study: Study, out: str | Path, *, scheduler: str | None = None, wo
     df = assemble(points, [run_dir_of(study_dir, p) for p in points], study_dir, study.axes, study.outputs)
     pq, csv = write_table(df, study_dir)
     summary = SweepSummary(points=len(points), skipped=skipped, ran=ran, done=done, failed=failed,
-                           elapsed_s=time.perf_counter() - t0, where=where, table=pq)
+                           elapsed_s=time.perf_counter() - t0, where=where, table=pq,
+                           failed_rows=int((df["status"] == "failed").sum()), failures=failure_summary(df))
     if not quiet:
-        n_failed = int((df["status"] != "ok").sum())
-        sys.stderr.write(f"study {study.name}: {ran} run ({done} ok, {failed} failed), {skipped} finished before; "
-                         f"{n_failed} of {len(df)} rows failed; wrote {pq} and {csv} in {summary.elapsed_s:.1f} s\n")
+        this_time = (f"{plural(ran, 'point')} run now ({done} ok, {failed} failed)" if ran else "nothing to run")
+        before = f", {skipped} finished before" if skipped else ""
+        sys.stderr.write(f"study {study.name}: {this_time}{before}; wrote {pq} and {csv} in "
+                         f"{summary.elapsed_s:.1f} s\n")
+        sys.stderr.write(f"study {study.name}: {summary.failures}\n" if summary.failures else
+                         f"study {study.name}: all {plural(len(df), 'row')} ok\n")
     return df, summary

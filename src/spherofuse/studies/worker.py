@@ -3,6 +3,10 @@
 A point is finished when its run folder holds ``point.json`` (written last, atomically): the status (``ok`` or
 ``failed``), the error, the wall time and the point's parameters.  Everything the results table needs is read
 back from the folder, so a worker that dies loses at most the point it was running.
+
+Everything a worker needs besides the point itself travels in one :class:`WorkerSettings`, given to the
+:class:`~spherofuse.studies.execute.Executor` once and passed with every task and to the warm-up, so that a
+new setting (e.g. code a worker must load before it can read a scenario) has one place to go.
 """
 
 from __future__ import annotations
@@ -12,9 +16,32 @@ import os
 import socket
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 POINT_FILE = "point.json"
+MORPHOLOGY_FILE = "morphology.csv"
+
+
+@dataclass(frozen=True)
+class WorkerSettings:
+    """What every point of a study needs on its worker, besides the point's own scenario.
+
+    Attributes
+    ----------
+    morphology : measure each run's morphology into ``morphology.csv`` (what ``spherofuse analyze`` writes)
+    analyze : the validated morphology settings (:data:`spherofuse.studies.spec.ANALYZE_KEYS` plus ``view``
+        and ``thresholds``); empty: the defaults of ``analyze``
+    """
+
+    morphology: bool = False
+    analyze: dict = field(default_factory=dict)
+
+    def analyze_options(self):
+        """The :class:`spherofuse.analysis.morphology.AnalyzeOptions` of these settings."""
+        from ..analysis.morphology import AnalyzeOptions
+
+        return AnalyzeOptions(**self.analyze)
 
 
 def write_json_atomic(path: Path, data: dict) -> None:
@@ -25,15 +52,15 @@ def write_json_atomic(path: Path, data: dict) -> None:
         tmp.write_text(json.dumps(data, indent=1, sort_keys=True, default=str), encoding="utf-8")
 
 
-def run_point(spec: dict) -> dict:
+def run_point(spec: dict, settings: WorkerSettings | None = None) -> dict:
     """Run one study point.
 
     Parameters
     ----------
     spec : dict
         ``digest``, ``scenario`` (the resolved scenario dict), ``run_dir``, ``params`` (the point's axis values,
-        JSON-able), ``index``, ``replicate``, ``morphology`` (run ``spherofuse analyze`` on the run folder, with
-        the options ``morphology_args``).
+        JSON-able), ``index``, ``replicate``.
+    settings : what every point of the study needs (default: no morphology)
 
     Returns
     -------
@@ -43,8 +70,9 @@ def run_point(spec: dict) -> dict:
     """
     from ..errors import SimulationUnstable
     from ..scenario import Scenario
-    from ..simulation import run_scenario
+    from ..simulation import Simulation
 
+    settings = settings or WorkerSettings()
     run_dir = Path(spec["run_dir"])
     t0 = time.perf_counter()
     record = {"digest": spec["digest"], "index": spec.get("index"), "replicate": spec.get("replicate"),
@@ -58,10 +86,10 @@ def run_point(spec: dict) -> dict:
             raise RuntimeError(f"scenario digest {sc.digest()} differs from the study's {spec['digest']} "
                                "(different spherofuse versions on the workers?)")
         t_sim, c_sim = time.perf_counter(), time.process_time()
-        run_scenario(sc, run_dir, force=True, progress=False)
+        Simulation(sc).run(run_dir, force=True, progress=False)
         sim_s, sim_cpu = time.perf_counter() - t_sim, time.process_time() - c_sim
-        if spec.get("morphology"):
-            record["morphology_error"] = _analyze(run_dir, spec.get("morphology_args") or [])
+        if settings.morphology:
+            record["morphology_error"] = measure_morphology(run_dir, settings)
     except SimulationUnstable as exc:
         sim_s, sim_cpu = time.perf_counter() - t_sim, time.process_time() - c_sim
         record.update(status="failed", error=f"SimulationUnstable: {exc}".replace(str(run_dir), "its run folder"))
@@ -75,32 +103,32 @@ def run_point(spec: dict) -> dict:
     return record
 
 
-def _analyze(run_dir: Path, extra: list[str]) -> str | None:
-    """Run ``spherofuse analyze RUN_DIR`` (writes morphology.csv); return an error message or None."""
-    import contextlib
-    import io
+def measure_morphology(run_dir: Path, settings: WorkerSettings) -> str | None:
+    """Write ``run_dir/morphology.csv`` as ``spherofuse analyze`` does; return an error message or None.
 
-    from ..cli import main
+    The table and its number format are those of ``analyze`` (a test compares the two files byte for byte).
+    """
+    from ..analysis.morphology import analyze_run
+    from ..errors import InputError
+    from ..io.files import atomic_path
 
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        try:
-            status = main(["analyze", str(run_dir), "-q", *extra])
-        except SystemExit as exc:  # argparse usage errors
-            status = exc.code
-    if status != 0:
-        return err.getvalue().strip().splitlines()[-1] if err.getvalue().strip() else f"exit status {status}"
+    try:
+        df = analyze_run(run_dir, settings.analyze_options(), progress=False)
+    except InputError as exc:
+        return str(exc).replace(str(run_dir), "its run folder")
+    with atomic_path(run_dir / MORPHOLOGY_FILE) as tmp:
+        df.to_csv(tmp, index=False, float_format="%.6g")
     return None
 
 
-def warm_up() -> float:
+def warm_up(settings: WorkerSettings | None = None) -> float:
     """Compile (or load from the on-disk cache) the Numba kernels by running a tiny doublet; return seconds."""
     from ..scenario import Scenario
-    from ..simulation import run_scenario
+    from ..simulation import Simulation
 
     t0 = time.perf_counter()
     sc = Scenario.default().with_overrides({"spheroids.0.particles": 20, "spheroids.1.particles": 20,
                                             "solver.frames": 1, "solver.steps_per_frame": 2})
     with tempfile.TemporaryDirectory(prefix="spherofuse-warm-") as tmp:
-        run_scenario(sc, Path(tmp) / "run", force=True, progress=False)
+        Simulation(sc).run(Path(tmp) / "run", force=True, progress=False)
     return time.perf_counter() - t0
