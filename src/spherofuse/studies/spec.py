@@ -221,6 +221,8 @@ def load_base(raw: dict, section: dict, source: Path | None, where: str = "study
         p = Path(section["base"])
         if not p.is_absolute() and source is not None:
             p = source.parent / p
+        if not p.is_file():
+            raise InputError(f"{where}.base: {p} {'is not a file' if p.exists() else 'does not exist'}")
         base = Scenario.from_toml(p)
     elif "scenario" in raw:
         base = Scenario.from_dict(raw["scenario"])
