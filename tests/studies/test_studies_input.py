@@ -201,3 +201,28 @@ def test_examples_parse():
 
     cal = load_calibration(EXAMPLES / "calibrate_doublet.toml")
     assert [a.name for a in cal.params] == ["G", "E"] and cal.targets[0].times == [5.0, 10.0, 25.0, 50.0]
+
+
+def test_sensitivity_morphology_output_checked_before_running(tmp_path, capsys):
+    """A misspelled morphology output is refused (from a one-step probe run) before any point runs."""
+    p = write(tmp_path, """
+    [fixed]
+    "spheroids.*.particles" = 20
+    [[axes]]
+    parameter = "materials.cells.youngs_modulus"
+    min = 0.5
+    max = 3.5
+    [outputs]
+    morphology = true
+    [outputs.analyze]
+    silhouette = false
+    [sensitivity]
+    method = "morris"
+    samples = 2
+    outputs = ["final_doublet_lenght"]
+    """)
+    out = tmp_path / "out"
+    status, err = run_cli(["sensitivity", str(p), "--out", str(out), "--in-process"], capsys)
+    assert status == 2 and len(err) == 1
+    assert "final_doublet_lenght: not a column of the results table" in err[0] and "final_doublet_length" in err[0]
+    assert not out.exists()

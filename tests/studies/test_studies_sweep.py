@@ -140,3 +140,54 @@ def test_replicates_use_different_seeds(tmp_path):
     df, _ = run_sweep(load_study(path), tmp_path / "out", in_process=True, quiet=True)
     assert list(df.seed) == [1, 2, 3] and df.digest.nunique() == 3
     assert df.final_com_distance_0_1.nunique() == 3  # jittered lattices differ
+
+
+def test_failed_points_are_summarised_and_exit_1(tmp_path, capsys):
+    from spherofuse.cli import main
+
+    path = write(tmp_path, FAILING)
+    out = tmp_path / "cli"
+    assert main(["sweep", str(path), "--out", str(out), "--in-process"]) == 1
+    err = capsys.readouterr().err
+    assert "4 points run now (2 ok, 2 failed)" in err
+    assert "2 of 4 rows failed (2 SimulationUnstable: frame N" in err and "see the error column" in err
+    table = pd.read_csv(out / "results.csv")
+    assert len(table) == 4 and (table.status == "failed").sum() == 2  # the table is written all the same
+    # resumed: nothing to run, the failures are still said and still exit 1; quiet says them in one line
+    assert main(["sweep", str(path), "--out", str(out), "--in-process", "-q"]) == 1
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("spherofuse sweep: 2 of 4 rows failed")
+    ok = write(tmp_path, GRID, name="ok.toml")
+    assert main(["sweep", str(ok), "--out", str(tmp_path / "ok"), "--in-process"]) == 0
+    err = capsys.readouterr().err
+    assert "4 points run now (4 ok, 0 failed)" in err and "all 4 rows ok" in err
+
+
+def test_morphology_equals_the_analyze_command(tmp_path):
+    """The worker measures the morphology through the analysis API: the same file as `spherofuse analyze`."""
+    from spherofuse.cli import main
+
+    path = write(tmp_path, """
+    [[axes]]
+    parameter = "interactions.pull.strength"
+    values = [0.05]
+
+    [outputs]
+    morphology = true
+    final = ["doublet_length", "silhouette_sin2_theta", "com_distance_0_1"]
+
+    [outputs.analyze]
+    every = 2
+    view = "x"
+    silhouette_pixels = 64
+    thresholds = [0.05, 0.3, 0.8]
+    """)
+    df, _ = run_sweep(load_study(path), tmp_path / "out", in_process=True, quiet=True)
+    run_dir = tmp_path / "out" / df.run_dir[0]
+    assert df.status[0] == "ok" and np.isfinite(df.final_doublet_length[0])
+    assert main(["analyze", str(run_dir), "--out", str(tmp_path / "cli"), "-q", "--every", "2", "--view", "x",
+                 "--silhouette-pixels", "64", "--thresholds", "0.05,0.3,0.8"]) == 0
+    mine = (run_dir / "morphology.csv").read_bytes()
+    assert mine == (tmp_path / "cli" / "morphology.csv").read_bytes()
+    assert len(pd.read_csv(run_dir / "morphology.csv")) == 3  # frames 0, 2, 4 of 5
+    assert df.final_doublet_length[0] == pd.read_csv(run_dir / "morphology.csv").doublet_length.iloc[-1]
