@@ -63,8 +63,8 @@ def test_calibration_recovers_pull_strength(tmp_path, synthetic_target, capsys):
     path = target_file(tmp_path, values, final)
     report = run_calibration(path, tmp_path / "cal", in_process=True, quiet=True)
     best = report["best_parameters"]["interactions.pull.strength"]
-    # 16 TPE trials over a tenfold range: the best trial within 5 % of the truth, and the quadratic fit of
-    # chi^2 over the best trials within 2 % (the target is noise-free, so the fit's centre is near exact)
+    # 16 CMA-ES trials (the default sampler) over a tenfold range: the best trial within 5 % of the truth, and
+    # the quadratic fit of chi^2 over the best trials within 2 % (the target is noise-free: the fit is near exact)
     assert best == pytest.approx(TRUE_PULL, rel=0.05)
     c = report["constraints"]["interactions.pull.strength"]
     assert c["quadratic"]["centre"] == pytest.approx(TRUE_PULL, rel=0.02)
@@ -133,3 +133,32 @@ def test_sensitivity_ranks_pull_above_stiffness(tmp_path):
     assert row.loc["G", "ST"] > 0.3 and row.loc["E", "ST"] < 0.01
     res = pd.read_csv(tmp_path / "sobol" / "results.csv")
     assert len(res) == 4 * (2 + 2)  # Saltelli: N (d + 2) runs without second-order indices
+
+
+def test_search_explores_then_refines_with_cmaes():
+    """Optuna's samplers on a cheap objective: TPE explores, then CMA-ES (warm-started) refines; CMA-ES alone."""
+    import optuna
+
+    from spherofuse.studies.calibrate.search import Search, run_search
+    from spherofuse.studies.spec import Axis
+
+    params = [Axis(name="G", paths=["interactions.pull.strength"], lo=0.01, hi=0.1, scale="log"),
+              Axis(name="E", paths=["materials.cells.youngs_modulus"], lo=0.5, hi=3.5)]
+
+    def chi2(p):  # a narrow valley, minimum 0 at G = 0.03, E = 1
+        return (1e3 * (p["G"] / (0.6 + 0.4 * p["E"]) - 0.03)) ** 2 + (p["E"] - 1.0) ** 2
+
+    mixed = Search(params, 30, "tpe", seed=2, refine=0.4)
+    study = run_search(mixed, chi2, 30, parallel=2)
+    assert mixed.n_explore == 18 and mixed.refining
+    assert isinstance(study.sampler, optuna.samplers.CmaEsSampler) and len(study.trials) == 30
+    cma = Search(params, 30, "cmaes", seed=2)
+    run_search(cma, chi2, 30, parallel=2)
+    assert not cma.refining and cma.best_value < 2.0
+    # a restored trial must lie in the search space; failed ones are kept as failed
+    assert mixed.inside({"G": 0.05, "E": 1.0}) and not mixed.inside({"G": 0.5, "E": 1.0})
+    assert not mixed.inside({"G": 0.05})
+    fresh = Search(params, 5, "tpe", seed=1)
+    fresh.restore({"G": 0.05, "E": 1.0}, 3.0)
+    fresh.restore({"G": 0.02, "E": 2.0}, None)
+    assert fresh.best_value == 3.0 and [t.state.name for t in fresh.study.trials] == ["COMPLETE", "FAIL"]

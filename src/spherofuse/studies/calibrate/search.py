@@ -1,13 +1,13 @@
 """Optimising a calibration: the Optuna search (explore, then refine with CMA-ES) independent of how trials run.
 
 :class:`Search` is driven by ask-and-tell: ``ask()`` a trial, run it anywhere, ``tell()`` its chi^2 (or None for
-a failed trial).  The first ``1 - refine`` of the trials explore with the configured sampler (TPE by default);
+a failed trial).
 ``sampler = "cmaes"`` (the default) is Optuna's :class:`~optuna.samplers.CmaEsSampler` throughout.  With
 ``tpe``, ``random`` or ``qmc``, the first ``1 - refine`` of the trials explore with that sampler and the rest
 refine with CMA-ES warm-started from the exploration's trials (Optuna's ``source_trials``: mean, step and
 covariance from the best of them).  ``benchmarks/bench_studies_calibrate_search.py`` compares these on cheap
 analytic problems with the hand-written (1+1)-ES refiner they replaced: CMA-ES throughout gives the lowest
-median chi^2 on every problem and budget there.
+median chi^2 in 5 of its 6 problem-and-budget cases (docs/studies.md has the table).
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ CAL_KEYS = {
     "name": Key("str", None, doc="label of the calibration (default: the target file's name)"),
     "description": Key("str", "", doc="free text"),
     "base": Key("str", None, doc="base scenario file, relative to the target file"),
-    "trials": Key("int", 40, lo=1, doc="trials in all (--trials overrides)"),
+    "trials": Key("int", 40, lo=1, doc="trials in all"),
     "parallel": Key("int", None, lo=1, hi=4096, doc="trials in flight (default: the workers' threads)"),
     "sampler": Key("str", "cmaes", choices=SAMPLERS, doc="Optuna sampler (cmaes: CMA-ES throughout)"),
     "seed": Key("int", 1, lo=0, hi=MAX_SEED, doc="seed of the samplers"),
