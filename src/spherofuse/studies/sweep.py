@@ -175,7 +175,7 @@ def failure_reason(error: str | None) -> str:
 
 
 def failure_summary(df, shown: int = 3) -> str:
-    """``6 of 46 points failed: 6 SimulationUnstable: frame N: inverted elements ...`` (the commonest reasons,
+    """``6 of 46 rows failed (6 SimulationUnstable: frame N: inverted elements ...); ...`` (the commonest reasons,
     ``shown`` at most, numbers as ``N``); "" when none failed."""
     bad = df[df["status"] == "failed"]
     if not len(bad):
