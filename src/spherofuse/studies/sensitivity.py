@@ -151,16 +151,18 @@ def run_sensitivity(study_path, out, *, method: str | None = None, samples: int 
     keep = np.ones(len(design), dtype=bool)
     if failed:
         if settings["method"] == "sobol":
-            raise SpherofuseError(f"{failed} of {len(design)} sample points failed (see the error column of "
+            raise SpherofuseError(f"{failed} of {plural(len(design), 'sample point')} failed (see the error column of "
                                   f"{study_dir / 'results.csv'}); Sobol indices need every point: narrow the ranges "
                                   "or use method = morris (which drops incomplete trajectories)")
         d1 = len(names) + 1
         bad_traj = means.isna().any(axis=1).to_numpy().reshape(-1, d1).any(axis=1)
         if (~bad_traj).sum() < 2:
-            raise SpherofuseError(f"{failed} sample points failed; fewer than 2 complete Morris trajectories left")
+            raise SpherofuseError(f"{plural(failed, 'sample point')} failed; fewer than 2 complete Morris "
+                                  "trajectories left")
         keep = np.repeat(~bad_traj, d1)
         if not quiet:
-            sys.stderr.write(f"note: {int(bad_traj.sum())} Morris trajectories dropped (a point failed)\n")
+            sys.stderr.write(f"note: {plural(int(bad_traj.sum()), 'Morris trajectory', 'Morris trajectories')} dropped "
+                             "(a point failed)\n")
     rows = []
     for col in outputs:
         y = means[col].to_numpy(float)[keep]
