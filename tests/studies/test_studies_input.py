@@ -49,7 +49,7 @@ def test_unknown_parameter_lists_valid_ones(tmp_path, capsys):
     ("min = 2.0\nmax = 1.0\nstep = 0.5", "empty range"),
     ("values = []", "empty list"),
     ("min = 1.0\nmax = 1.0", "empty range"),
-    ("min = 1.0\nmax = 2.0\nstep = 0.0", "step: must be > 0"),
+    ("min = 1.0\nmax = 2.0\nstep = 0.0", "axes.0.step: got 0.0; allowed: a finite number > 0"),
     ("min = 1.0\nmax = 2.0", "continuous range"),     # factorial needs levels
 ])
 def test_empty_or_bad_ranges(tmp_path, capsys, axis, message):
@@ -104,12 +104,12 @@ def test_unreachable_scheduler_fails_fast(tmp_path, capsys):
     finally:
         mute.close()
     for bad in ("nonsense", "http://host:1", "tcp://host"):
-        with pytest.raises(InputError, match="--scheduler"):
+        with pytest.raises(InputError, match="^scheduler: "):
             check_reachable(bad)
 
 
 def test_unknown_keys_and_designs(tmp_path):
-    with pytest.raises(InputError, match="study.sampling: unknown design 'grid'; allowed: factorial"):
+    with pytest.raises(InputError, match="study.sampling: unknown value 'grid'; allowed: one of 'factorial'"):
         load_study(write(tmp_path, '[study]\nsampling = "grid"\n'))
     with pytest.raises(InputError, match="axes.0.stepp: unknown key"):
         load_study(write(tmp_path, '[[axes]]\nparameter = "medium.damping"\nmin = 0.0\nmax = 0.1\nstepp = 1\n'))
@@ -201,3 +201,28 @@ def test_examples_parse():
 
     cal = load_calibration(EXAMPLES / "calibrate_doublet.toml")
     assert [a.name for a in cal.params] == ["G", "E"] and cal.targets[0].times == [5.0, 10.0, 25.0, 50.0]
+
+
+def test_sensitivity_morphology_output_checked_before_running(tmp_path, capsys):
+    """A misspelled morphology output is refused (from a one-step probe run) before any point runs."""
+    p = write(tmp_path, """
+    [fixed]
+    "spheroids.*.particles" = 20
+    [[axes]]
+    parameter = "materials.cells.youngs_modulus"
+    min = 0.5
+    max = 3.5
+    [outputs]
+    morphology = true
+    [outputs.analyze]
+    silhouette = false
+    [sensitivity]
+    method = "morris"
+    samples = 2
+    outputs = ["final_doublet_lenght"]
+    """)
+    out = tmp_path / "out"
+    status, err = run_cli(["sensitivity", str(p), "--out", str(out), "--in-process"], capsys)
+    assert status == 2 and len(err) == 1
+    assert "final_doublet_lenght: not a column of the results table" in err[0] and "final_doublet_length" in err[0]
+    assert not out.exists()
