@@ -191,3 +191,43 @@ def test_morphology_equals_the_analyze_command(tmp_path):
     assert mine == (tmp_path / "cli" / "morphology.csv").read_bytes()
     assert len(pd.read_csv(run_dir / "morphology.csv")) == 3  # frames 0, 2, 4 of 5
     assert df.final_doublet_length[0] == pd.read_csv(run_dir / "morphology.csv").doublet_length.iloc[-1]
+
+
+def test_sweep_plugin_reaches_the_dask_workers(tmp_path):
+    """`sweep --plugin`: the worker processes load the plug-in too (registration is per process), so every
+    point of a study whose base scenario uses a plug-in term runs, and equals the same run in this process."""
+    import json
+    from pathlib import Path
+
+    from spherofuse.cli import main
+
+    examples = Path(__file__).resolve().parents[2] / "examples" / "plugins"
+    study = tmp_path / "study.toml"
+    study.write_text(textwrap.dedent(f"""
+        [study]
+        name = "falling"
+        base = "{(examples / 'uniform_field.toml').as_posix()}"
+
+        [fixed]
+        "solver.frames" = 3
+
+        [[axes]]
+        parameter = "spheroids.0.particles"
+        values = [30, 40]
+
+        [outputs]
+        series = ["kinetic_energy"]
+        times = [0.3]
+        """), encoding="utf-8")
+    plugin = str(examples / "uniform_field.py")
+    assert main(["sweep", str(study), "--out", str(tmp_path / "dask"), "--workers", "1", "-q",
+                 "--plugin", plugin]) == 0
+    dask = pd.read_csv(tmp_path / "dask" / "results.csv")
+    assert (dask.status == "ok").all() and len(dask) == 2
+    for run in (tmp_path / "dask").rglob("point.json"):
+        assert json.loads(run.read_text())["pid"] != __import__("os").getpid()  # ran in a worker process
+    assert main(["sweep", str(study), "--out", str(tmp_path / "serial"), "--in-process", "-q",
+                 "--plugin", plugin]) == 0
+    serial = pd.read_csv(tmp_path / "serial" / "results.csv")
+    assert (dask["kinetic_energy_at_0.3"] > 0).all()
+    np.testing.assert_array_equal(dask["kinetic_energy_at_0.3"], serial["kinetic_energy_at_0.3"])

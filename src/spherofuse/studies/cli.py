@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 
+from ..commands import add_plugin_option
+
 
 def _exec_options(p, what: str) -> None:
     p.add_argument("--out", required=True, help=f"{what} folder (rerun into it to resume; --force starts afresh)")
@@ -14,6 +16,14 @@ def _exec_options(p, what: str) -> None:
                    help="worker processes of the local Dask cluster (default: this machine's cores)")
     p.add_argument("--in-process", action="store_true", help="run the points one by one in this process (no Dask)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+    add_plugin_option(p)
+
+
+def _load_plugins(args) -> None:
+    """Load the ``--plugin`` files here; the workers load the same files (``WorkerSettings.plugins``)."""
+    from ..plugins import load_plugins
+
+    load_plugins(args.plugin)
 
 
 def register(sub) -> None:
@@ -68,6 +78,7 @@ def cmd_sweep(args) -> int:
     from .spec import load_study
     from .sweep import run_sweep
 
+    _load_plugins(args)
     study = load_study(args.study)
     if args.dry_run:
         points = study.points()
@@ -94,6 +105,7 @@ def cmd_sweep(args) -> int:
 def cmd_sensitivity(args) -> int:
     from .sensitivity import run_sensitivity
 
+    _load_plugins(args)
     _flagged(lambda: run_sensitivity(args.study, args.out, method=args.method, samples=args.samples,
                                      scheduler=args.scheduler, workers=args.workers, in_process=args.in_process,
                                      force=args.force, quiet=args.quiet))
@@ -103,6 +115,7 @@ def cmd_sensitivity(args) -> int:
 def cmd_calibrate(args) -> int:
     from .calibrate import run_calibration
 
+    _load_plugins(args)
     _flagged(lambda: run_calibration(args.target, args.out, trials=args.trials, scheduler=args.scheduler,
                                      workers=args.workers, in_process=args.in_process, force=args.force,
                                      quiet=args.quiet))

@@ -123,7 +123,7 @@ class Executor:
 
     # ---- life cycle --------------------------------------------------------------------------------------
     def __enter__(self) -> Executor:
-        warm_up()  # compile the kernels once, here, so that worker processes load them from the on-disk cache
+        warm_up(self.settings)  # compile the kernels once, here: worker processes then load the on-disk cache
         if self.in_process:
             return self
         from distributed import Client, LocalCluster
@@ -138,7 +138,7 @@ class Executor:
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                             dashboard_address=None, silence_logs=logging.ERROR, env=env)
             self.client = Client(self.cluster)
-        self.client.run(warm_up)
+        self.client.run(warm_up, self.settings)
         from distributed import as_completed
 
         self._ac = as_completed()

@@ -32,16 +32,33 @@ class WorkerSettings:
     morphology : measure each run's morphology into ``morphology.csv`` (what ``spherofuse analyze`` writes)
     analyze : the validated morphology settings (:data:`spherofuse.studies.spec.ANALYZE_KEYS` plus ``view``
         and ``thresholds``); empty: the defaults of ``analyze``
+    plugins : plug-in files (``--plugin``) each worker loads before it reads a scenario; default: the files
+        loaded in the process that makes the settings (registration is per process, so a worker must load them
+        itself)
     """
 
     morphology: bool = False
     analyze: dict = field(default_factory=dict)
+    plugins: tuple[str, ...] = field(default_factory=lambda: _loaded_plugin_files())
+
+    def load_plugins(self) -> None:
+        """Load :attr:`plugins` in this process (a file already loaded is not loaded again)."""
+        if self.plugins:
+            from ..plugins import load_plugins
+
+            load_plugins(self.plugins)
 
     def analyze_options(self):
         """The :class:`spherofuse.analysis.morphology.AnalyzeOptions` of these settings."""
         from ..analysis.morphology import AnalyzeOptions
 
         return AnalyzeOptions(**self.analyze)
+
+
+def _loaded_plugin_files() -> tuple[str, ...]:
+    from ..plugins import loaded_plugins
+
+    return tuple(loaded_plugins())
 
 
 def write_json_atomic(path: Path, data: dict) -> None:
@@ -81,6 +98,7 @@ def run_point(spec: dict, settings: WorkerSettings | None = None) -> dict:
     sim_s = sim_cpu = None
     t_sim, c_sim = t0, time.process_time()
     try:
+        settings.load_plugins()
         sc = Scenario.from_dict(spec["scenario"])
         if sc.digest() != spec["digest"]:
             raise RuntimeError(f"scenario digest {sc.digest()} differs from the study's {spec['digest']} "
@@ -127,6 +145,8 @@ def warm_up(settings: WorkerSettings | None = None) -> float:
     from ..simulation import Simulation
 
     t0 = time.perf_counter()
+    if settings is not None:
+        settings.load_plugins()
     sc = Scenario.default().with_overrides({"spheroids.0.particles": 20, "spheroids.1.particles": 20,
                                             "solver.frames": 1, "solver.steps_per_frame": 2})
     with tempfile.TemporaryDirectory(prefix="spherofuse-warm-") as tmp:
