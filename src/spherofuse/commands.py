@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import sys
 
+from .overrides import add_set_option, apply_overrides
+
 
 def _add_run_options(p):
     p.add_argument("--out", required=True, help="output folder (refused if it holds results, unless --force)")
     p.add_argument("--force", action="store_true", help="replace the results already in --out")
-    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
+    add_set_option(p)
 
 
 def register(sub) -> None:
@@ -19,23 +22,62 @@ def register(sub) -> None:
     _add_run_options(p)
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("check", help="validate a scenario and print it resolved (runs nothing)")
+    p = sub.add_parser("check", help="validate a scenario and print it resolved (runs nothing)",
+                       description="Validate SCENARIO.toml (with any --set applied) and print the resolved "
+                                   "scenario, every default filled in, as the run folder would record it; "
+                                   "nothing is run or written.")
     p.add_argument("scenario", metavar="SCENARIO.toml")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing; only the exit status tells")
+    add_set_option(p)
     p.set_defaults(func=cmd_check)
 
-    p = sub.add_parser("demo", help="run the default doublet (two equal solid spheroids)")
+    p = sub.add_parser("demo", help="run the default doublet (two equal solid spheroids)",
+                       description="Run the built-in default scenario, two equal solid spheroids side by side "
+                                   "(YM 1, PR 0.45, 100 particles each), and write the run folder --out.")
     _add_run_options(p)
     p.set_defaults(func=cmd_demo)
+
+
+def _compile_notice(scenario) -> str:
+    """A line saying the kernels are being compiled when Numba's cache holds none for this scenario yet.
+
+    Numba caches each compiled kernel beside its module (``__pycache__/<module>.<function>-<line>.*.nbi``, or
+    under ``NUMBA_CACHE_DIR``).  Without an index file for the neighbour search or a material's force module,
+    the first steps compile instead of stepping, and the progress bar's rate and ETA mean nothing until then.
+    """
+    import os
+    from pathlib import Path
+
+    package = Path(__file__).parent
+    models = {m.get("model", "solid") for m in scenario.materials.values()}
+    needed = [package / "neighbors.py"] + [package / "forces" / f"{'elastic' if m == 'solid' else m}.py"
+                                           for m in sorted(models)]
+    needed = [p for p in needed if p.exists()]
+    dirs = {p.parent / "__pycache__" for p in needed}
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        dirs.add(Path(os.environ["NUMBA_CACHE_DIR"]))
+    cached = {f.name.split(".")[0] for d in dirs if d.is_dir() for f in d.rglob("*.nbi")}
+    if all(p.stem in cached for p in needed):
+        return ""
+    return ("compiling the numerical kernels once (about half a minute; later runs reuse them), so the progress "
+            "bar's rate and ETA settle only after the first frames")
 
 
 def _run(scenario, args) -> int:
     from .simulation import Simulation
 
+    scenario = apply_overrides(scenario, args.overrides)
+    if not args.quiet:
+        notice = _compile_notice(scenario)
+        if notice:
+            sys.stderr.write(notice + "\n")
     sim = Simulation(scenario)
     out = sim.run(args.out, force=args.force, progress=not args.quiet)
     if not args.quiet:
+        from .analysis.summary import run_summary
+
         sys.stderr.write(f"wrote {out}/ (trajectory.h5, metrics.csv, scenario.toml, run.log)\n")
+        sys.stderr.write(run_summary(out) + "\n")
     return 0
 
 
@@ -54,7 +96,7 @@ def cmd_demo(args) -> int:
 def cmd_check(args) -> int:
     from .scenario import Scenario
 
-    sc = Scenario.from_toml(args.scenario)
+    sc = apply_overrides(Scenario.from_toml(args.scenario), args.overrides)
     if not args.quiet:
         sys.stdout.write(sc.to_toml())
         n = sum(s["particles"] for s in sc.spheroids)

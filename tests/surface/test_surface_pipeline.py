@@ -13,7 +13,7 @@ from spherofuse.cli import main
 from spherofuse.errors import InputError
 from spherofuse.surface import reconstruct
 from spherofuse.surface.mesh import check_watertight, volume_area
-from spherofuse.surface.writers import read_obj, read_ply, read_vtp
+from spherofuse.surface.mesh import Mesh
 
 PHYSICAL = {"system": "physical", "length_um": 100.0, "time_h": 2.0, "stress_pa": 50.0}
 
@@ -21,7 +21,8 @@ PHYSICAL = {"system": "physical", "length_um": 100.0, "time_h": 2.0, "stress_pa"
 @pytest.fixture(scope="module")
 def meshed_run(tmp_path_factory):
     run = doublet_run(tmp_path_factory.mktemp("run") / "run", n_frames=6, units=PHYSICAL)
-    result = reconstruct(run, method="advect", spacing=0.1, frames="0:6:5")
+    result = reconstruct(run, method="advect", spacing=0.1, frames="0:6:5", formats=("obj", "ply", "vtk"),
+                         per_spheroid=True)
     return run, result
 
 
@@ -56,26 +57,77 @@ def test_layout_and_metrics(meshed_run):
     assert params["method"] == "advect" and params["spacing"] == 0.1
 
 
-def test_exports_round_trip(meshed_run):
+def _trimesh(path) -> Mesh:
+    import trimesh
+
+    tm = trimesh.load(str(path), process=False)
+    return Mesh(np.asarray(tm.vertices, np.float64), np.asarray(tm.faces, np.int64))
+
+
+def test_obj_and_ply_open_in_trimesh(meshed_run):
+    """What Blender users get: trimesh reads both files to the same closed mesh with the measured volume."""
     run, _ = meshed_run
     surf = run / "surfaces"
-    obj = read_obj(surf / "spheroid0_00000.obj")
-    ply = read_ply(surf / "spheroid0_00000.ply")
+    obj = _trimesh(surf / "spheroid0_00000.obj")
+    ply = _trimesh(surf / "spheroid0_00000.ply")
     assert obj.faces.shape == ply.faces.shape and np.array_equal(obj.faces, ply.faces)
     assert np.allclose(obj.vertices, ply.vertices, atol=1e-5)
-    assert check_watertight(obj)
+    assert check_watertight(obj) and check_watertight(ply)
     m = pd.read_csv(run / "surface_metrics.csv")
     assert np.isclose(volume_area(obj)[0], m.loc[0, "volume_0"], rtol=1e-5)
-    vtp = read_vtp(surf / "surfaces_00000.vtp")
-    spheroid = vtp["CellData"]["spheroid"]
-    assert set(np.unique(spheroid)) == {0, 1}
-    assert vtp["Polys"]["offsets"][-1] == 3 * len(spheroid)
-    parts = read_vtp(surf / "particles_00005.vtp")
-    assert parts["Points"]["Points"].shape[1] == 3
-    assert set(parts["PointData"]) >= {"spheroid", "velocity", "density"}
-    assert np.all(parts["PointData"]["density"] == 5.0)         # the synthetic field holds the frame index
-    pvd = (surf / "surfaces.pvd").read_text()
-    assert pvd.count("<DataSet") == 4 and 'file="construct_00005.vtp"' in pvd
+    construct = _trimesh(surf / "construct_00005.ply")
+    assert np.isclose(volume_area(construct)[0], m.loc[1, "volume"], rtol=1e-5)
+    assert b"frame 5" in (surf / "construct_00005.ply").read_bytes()[:400]      # the header's comment
+
+
+def _vtk_array(data, name):
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    return vtk_to_numpy(data.GetArray(name))
+
+
+def test_vtk_series_opens_in_vtk_readers(meshed_run):
+    """What ParaView users get: VTK's own XML PolyData and .pvd readers open every file of the series."""
+    vtk = pytest.importorskip("vtk")
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    run, _ = meshed_run
+    surf = run / "surfaces"
+    m = pd.read_csv(run / "surface_metrics.csv")
+    reader = vtk.vtkXMLPolyDataReader()
+    reader.SetFileName(str(surf / "construct_00005.vtp"))
+    reader.Update()
+    poly = reader.GetOutput()
+    assert poly.GetNumberOfPolys() > 0 and poly.GetNumberOfPoints() > 0
+    cells = vtk_to_numpy(poly.GetPolys().GetConnectivityArray()).reshape(-1, 3)
+    points = vtk_to_numpy(poly.GetPoints().GetData())
+    assert np.isclose(volume_area(points, cells)[0], m.loc[1, "volume"], rtol=1e-4)
+
+    reader.SetFileName(str(surf / "surfaces_00000.vtp"))
+    reader.Update()
+    spheroid = _vtk_array(reader.GetOutput().GetCellData(), "spheroid")
+    assert set(np.unique(spheroid)) == {0, 1} and len(spheroid) == reader.GetOutput().GetNumberOfPolys()
+
+    reader.SetFileName(str(surf / "particles_00005.vtp"))
+    reader.Update()
+    parts = reader.GetOutput()
+    assert parts.GetNumberOfVerts() == parts.GetNumberOfPoints() > 0
+    density = _vtk_array(parts.GetPointData(), "density")
+    assert np.all(density == 5.0)                               # the synthetic field holds the frame index
+    assert _vtk_array(parts.GetPointData(), "velocity").shape == (parts.GetNumberOfPoints(), 3)
+
+    # a .pvd is VTK XML too (its reader is ParaView's): VTK's XML parser reads it, and every file it names opens
+    for pvd, n_sets in (("surfaces.pvd", 4), ("particles.pvd", 2)):      # 2 frames: construct + spheroids
+        parser = vtk.vtkXMLDataParser()
+        parser.SetFileName(str(surf / pvd))
+        assert parser.Parse() == 1
+        collection = parser.GetRootElement().GetNestedElement(0)
+        assert collection.GetName() == "Collection" and collection.GetNumberOfNestedElements() == n_sets
+        for i in range(n_sets):
+            name = collection.GetNestedElement(i).GetAttribute("file")
+            reader.SetFileName(str(surf / name))
+            reader.Update()
+            assert reader.GetOutput().GetNumberOfPoints() > 0, name
 
 
 def test_existing_outputs_kept_without_force(meshed_run):
@@ -109,7 +161,7 @@ def test_cli_bad_input_exit_2(tmp_path, capsys):
 def test_memory_estimate_refuses_before_allocating(tmp_path):
     run = doublet_run(tmp_path / "r", n_frames=2)
     with pytest.raises(InputError, match="GiB") as info:
-        reconstruct(run, spacing=1e-4)          # ~2e11 nodes: far beyond any memory
+        reconstruct(run, method="advect", spacing=1e-4)          # ~2e11 nodes: far beyond any memory
     assert "--spacing" in str(info.value)
     assert not (run / "surfaces").exists() and not list(run.glob(".surface*"))
     with pytest.raises(InputError, match="GiB"):
@@ -134,7 +186,7 @@ def test_truncated_and_empty_trajectories(tmp_path):
 
 def test_particles_method(tmp_path):
     run = doublet_run(tmp_path / "p", n_frames=3, gap=0.5)
-    result = reconstruct(run, method="particles", frames="0,2", formats="obj")
+    result = reconstruct(run, method="particles", frames="0,2", formats="obj", per_spheroid=True)
     m = result["metrics"]
     assert list(m["frame"]) == [0, 2]
     assert (run / "surfaces" / "spheroid1_00002.obj").is_file()
@@ -146,7 +198,8 @@ def test_particles_method(tmp_path):
 
 def test_global_field_and_simplify(tmp_path):
     run = doublet_run(tmp_path / "g", n_frames=3)
-    result = reconstruct(run, spacing=0.1, field="global", simplify_ratio=0.5, frames="2", formats="ply")
+    result = reconstruct(run, method="advect", spacing=0.1, field="global", simplify_ratio=0.5, frames="2",
+                         formats="ply", per_spheroid=True)
     m = result["metrics"]
     assert m["watertight"].all()
     assert abs(m.loc[0, "volume_0"] / (4 / 3 * np.pi) - 1) < 0.02
@@ -159,9 +212,26 @@ def test_fusing_doublet_stays_closed_and_becomes_one_body(tmp_path):
     run = tmp_path / "fuse"
     run.mkdir()
     write_trajectory(run / "trajectory.h5", frames, sph, [1.0, 1.0], [(-1.05, 0, 0), (1.05, 0, 0)])
-    m = reconstruct(run, spacing=0.1, frames="0:40:3", formats="ply")["metrics"]
+    m = reconstruct(run, method="advect", spacing=0.1, frames="0:40:3", formats="ply",
+                    per_spheroid=True)["metrics"]
     assert m["watertight"].all() and m["watertight_0"].all() and m["watertight_1"].all()
     assert m["n_bodies"].iloc[0] == 2 and m["n_bodies"].iloc[-1] == 1
     assert (np.diff(m["n_bodies"].to_numpy()) <= 0).all()        # bodies only merge
     # each spheroid is squeezed by (0.9, 1.05, 1.05): volume x 0.99; the surface follows within 2 %
     assert abs(m["volume_0"].iloc[-1] / m["volume_0"].iloc[0] - 0.99225) < 0.02
+
+
+def test_default_output_is_lean(tmp_path):
+    """Defaults a lab can live with: particles, one binary PLY of the construct a frame, no per-spheroid files."""
+    run = doublet_run(tmp_path / "lean", n_frames=4)
+    result = main(["mesh", str(run), "-q"])
+    assert result == 0
+    files = sorted(p.name for p in (run / "surfaces").iterdir())
+    assert files == ["construct_00000.ply", "construct_00001.ply", "construct_00002.ply", "construct_00003.ply",
+                     "parameters.json"]
+    params = json.loads((run / "surfaces" / "parameters.json").read_text())
+    assert params["method"] == "particles" and params["formats"] == ["ply"] and not params["per_spheroid"]
+    m = pd.read_csv(run / "surface_metrics.csv")
+    assert "volume_0" not in m.columns and m["watertight"].all()
+    size = sum((run / "surfaces" / f).stat().st_size for f in files)
+    assert size < 4 * (run / "trajectory.h5").stat().st_size      # a few times the trajectory at most

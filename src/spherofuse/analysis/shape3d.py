@@ -165,7 +165,10 @@ def mesh_volume_area(path) -> tuple[float, float]:
         raise InputError(f"surface: {path} could not be read ({exc})") from None
     if len(mesh.faces) == 0:
         raise InputError(f"surface: {path} holds no triangles")
-    return float(abs(mesh.volume)), float(mesh.area)
+    from ..surface.mesh import volume_area
+
+    vol, area = volume_area(mesh.vertices, mesh.faces)
+    return abs(vol), area
 
 
 @njit(cache=True)
@@ -213,7 +216,9 @@ def particle_volume_area(points: np.ndarray, spacing: float, *, volume_per_parti
         spheroids' initial volume divided by the number of particles.
     max_voxels : the voxel grows (x1.25 steps) until the grid has at most this many voxels
     """
-    from skimage.measure import marching_cubes, mesh_surface_area
+    from skimage.measure import marching_cubes
+
+    from ..surface.mesh import volume_area
 
     points = np.asarray(points, np.float64)
     h = support or 1.8 * spacing
@@ -229,7 +234,5 @@ def particle_volume_area(points: np.ndarray, spacing: float, *, volume_per_parti
     if phi.max() <= level:
         return 0.0, 0.0
     verts, faces, _, _ = marching_cubes(phi, level, spacing=(voxel, voxel, voxel))
-    area = float(mesh_surface_area(verts, faces))
-    tri = verts[faces]
-    vol = float(abs(np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum()) / 6.0)
-    return vol, area
+    vol, area = volume_area(verts, faces)
+    return abs(vol), area

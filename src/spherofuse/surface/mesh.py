@@ -71,16 +71,19 @@ def _volume_area(v, f):
     return vol / 6.0, 0.5 * area
 
 
-def volume_area(mesh: Mesh) -> tuple[float, float]:
+def volume_area(mesh, faces=None) -> tuple[float, float]:
     """Enclosed volume (divergence theorem, signed: positive for outward normals) and surface area.
 
-    Vertices are taken relative to their centroid (less round-off; a closed mesh's volume does not depend on
-    it).
+    The one volume/area routine of the package (surfaces, morphology, particle iso-surfaces).  Takes a
+    :class:`Mesh`, anything with ``vertices`` and ``faces`` (a trimesh mesh), or the two arrays.  Vertices are
+    taken relative to their centroid (less round-off; a closed mesh's volume does not depend on it).
     """
-    if mesh.n_faces == 0:
+    vertices = mesh if faces is not None else mesh.vertices
+    faces = faces if faces is not None else mesh.faces
+    if len(faces) == 0:
         return 0.0, 0.0
-    v = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
-    f = np.ascontiguousarray(mesh.faces, dtype=np.int64)
+    v = np.ascontiguousarray(vertices, dtype=np.float64)
+    f = np.ascontiguousarray(faces, dtype=np.int64)
     vol, area = _volume_area(v, f)
     return float(vol), float(area)
 

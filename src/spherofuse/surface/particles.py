@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh import Mesh
+from .mesh import Mesh, volume_area
 
 #: splashsurf's usual settings, in multiples of the particle radius (its documentation's defaults)
 SMOOTHING_LENGTH = 2.0
@@ -54,9 +54,6 @@ def reconstruct_particles(x: np.ndarray, radius: float, cube: float, threads: bo
     verts = np.asarray(m.vertices, dtype=np.float64)
     faces = np.asarray(m.triangles, dtype=np.int64).reshape(-1, 3)
     mesh = Mesh(verts, faces)
-    if len(faces):
-        a, b, c = verts[faces[:, 0]], verts[faces[:, 1]], verts[faces[:, 2]]
-        signed = np.einsum("ij,ij->i", a - a.mean(0), np.cross(b - a.mean(0), c - a.mean(0))).sum()
-        if signed < 0:
-            mesh = Mesh(verts, faces[:, ::-1].copy())
+    if len(faces) and volume_area(mesh)[0] < 0:      # inward normals: flip every triangle
+        mesh = Mesh(verts, faces[:, ::-1].copy())
     return mesh

@@ -1,14 +1,16 @@
-"""``reconstruct``: meshes for every frame of a run, per spheroid and for the whole construct, with metrics.
+"""``reconstruct``: a mesh of the construct for every frame of a run (per spheroid on request), with metrics.
 
-Output layout (read by the morphology code; see ``docs/surfaces.md``)::
+Output layout (read by the morphology code and the viewers; see ``docs/surfaces.md``)::
 
-    OUT/surfaces/construct_{frame:05d}.{obj,ply}      union of all spheroids
-    OUT/surfaces/spheroid{s}_{frame:05d}.{obj,ply}    one surface per spheroid
-    OUT/surfaces/surfaces_{frame:05d}.vtp             the spheroid surfaces of a frame (cell field
-    ``spheroid``) OUT/surfaces/construct_{frame:05d}.vtp OUT/surfaces/surfaces.pvd
-    ParaView time series (part 0 spheroids, part 1 construct) OUT/surfaces/particles_{frame:05d}.vtp,
-    particles.pvd   the particles with their fields OUT/surfaces/parameters.json                      how the
-    meshes were made OUT/surface_metrics.csv                           one row per meshed frame
+    OUT/surfaces/construct_{frame:05d}.ply            union of all spheroids (binary PLY: the default)
+    OUT/surfaces/construct_{frame:05d}.obj            the same as Wavefront OBJ (format obj)
+    OUT/surfaces/spheroid{s}_{frame:05d}.{ply,obj}    one surface per spheroid (per_spheroid only)
+    OUT/surfaces/construct_{frame:05d}.vtp            format vtk: VTK XML PolyData of the construct,
+    OUT/surfaces/surfaces_{frame:05d}.vtp               the spheroid surfaces (cell field ``spheroid``,
+    OUT/surfaces/surfaces.pvd                           per_spheroid only) and a ParaView time series
+    OUT/surfaces/particles_{frame:05d}.vtp, .pvd        (part 0 construct, part 1 spheroids); the particles
+    OUT/surfaces/parameters.json                      how the meshes were made
+    OUT/surface_metrics.csv                           one row per meshed frame
 
 ``OUT`` is the run folder unless told otherwise.  Everything is written into a hidden temporary folder and
 renamed into place only when complete, so an interrupted or failed run leaves no half-written results.
@@ -27,9 +29,11 @@ import numpy as np
 from ..errors import InputError, SpherofuseError
 from .mesh import Mesh, check_watertight, connected_bodies, extract_isosurface, merge, simplify, volume_area
 
-METHODS = ("advect", "particles")
+METHODS = ("particles", "advect")
 FORMATS = ("obj", "ply", "vtk")
-#: default grid spacing as a fraction of the smallest spheroid radius
+#: what ``mesh`` writes unless told otherwise: one binary file a frame, the construct only
+DEFAULT_FORMATS = ("ply",)
+#: default ``advect`` grid spacing as a fraction of the smallest spheroid radius
 DEFAULT_CELLS_PER_RADIUS = 16
 
 
@@ -134,23 +138,26 @@ class _Timer:
         self.t[key] = self.t.get(key, 0.0) + dt
 
 
-def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, band: int = 3,
-                simplify_ratio: float = 0.0, frames=None, formats=FORMATS, out=None, force: bool = False,
+def reconstruct(run_dir, method: str = "particles", spacing: float | None = None, band: int = 3,
+                simplify_ratio: float = 0.0, frames=None, formats=DEFAULT_FORMATS, out=None, force: bool = False,
                 progress: bool = False, max_memory: float | None = None, velocity: str = "difference",
-                reinit_distance: float = 1.0, write_particles: bool = True, field: str = "spheroid") -> dict:
+                reinit_distance: float = 1.0, write_particles: bool = True, field: str = "spheroid",
+                per_spheroid: bool = False) -> dict:
     """Mesh the frames of a run folder and write surfaces, VTK series and ``surface_metrics.csv``.
 
     Parameters
     ----------
     run_dir : run folder holding ``trajectory.h5`` (or the trajectory file itself)
-    method : ``"advect"`` (the paper's level-set advection, §2.4) or ``"particles"`` (pysplashsurf per frame)
-    spacing : grid spacing (``advect``) or marching-cubes voxel size (``particles``), simulation length units;
-        default: the smallest spheroid radius / 16 (and, for ``particles``, at most the particle radius)
+    method : ``"particles"`` (pysplashsurf per frame, the default) or ``"advect"`` (the paper's level-set
+        advection, §2.4)
+    spacing : marching-cubes voxel size (``particles``) or grid spacing (``advect``), simulation length units;
+        default: the particle radius (``particles``), the smallest spheroid radius / 16 (``advect``)
     band : narrow-band half-width in voxels (``advect``; OpenVDB's default 3; at least 2)
     simplify_ratio : fraction of the triangles to remove by quadric edge collapse (0 keeps every triangle)
     frames : frames to mesh (see :func:`parse_frames`); ``advect`` still advects through every frame before
         the last selected one
-    formats : subset of ``("obj", "ply", "vtk")``; ``vtk`` writes the .vtp/.pvd series (surfaces, particles)
+    formats : subset of ``("obj", "ply", "vtk")`` (default ``("ply",)``); ``vtk`` writes the .vtp/.pvd
+        series (surfaces, particles)
     out : folder receiving ``surfaces/`` and ``surface_metrics.csv`` (default: the run folder)
     force : replace existing surface outputs
     progress : show a progress bar on stderr
@@ -160,6 +167,8 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
     write_particles : also write the particle .vtp series (with ``vtk`` in formats)
     field : ``"spheroid"`` (each level set is carried by the velocity field of its own particles, the
         default) or ``"global"`` (one field interpolated from all particles, as the paper words it)
+    per_spheroid : also mesh, measure and write each spheroid's own surface (``spheroid{s}_*`` files and the
+        ``volume_{s}``, ``area_{s}``, ``watertight_{s}`` columns)
 
     Returns
     -------
@@ -254,8 +263,9 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
             from .particles import estimate_memory as est_p
             from .particles import particle_radius
             rp = particle_radius(pspacing)
-            h = float(spacing) if spacing is not None else min(rp, r_min / DEFAULT_CELLS_PER_RADIUS)
-            need = 2 * est_p(reader.n_particles, rp, h)    # construct and the spheroids in turn
+            h = float(spacing) if spacing is not None else rp
+            # the construct, and the spheroids in turn
+            need = (2 if per_spheroid else 1) * est_p(reader.n_particles, rp, h)
             if need > limit:
                 factor = (need / limit) ** (1.0 / 3.0)
                 raise InputError(
@@ -275,10 +285,11 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
                           h,
                           band, shape if method == "advect" else None, origin if method == "advect" else None,
                           simplify_ratio, formats, tmp, progress, velocity, reinit_distance, write_particles,
-                          units, physical, field)
+                          units, physical, field, per_spheroid)
             params = {"method": method, "spacing": h, "band": band, "simplify": simplify_ratio,
                       "frames": [int(f) for f in sel], "formats": list(formats), "velocity": velocity,
                       "reinit_distance": reinit_distance, "particle_spacing": pspacing, "field": field,
+                      "per_spheroid": per_spheroid,
                       "grid_shape": list(shape) if shape else None, "units": units,
                       "trajectory": str(reader.path)}
             (tmp / "parameters.json").write_text(json.dumps(params, indent=2))
@@ -309,7 +320,7 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
 
 def _run(reader, method, sel, last, times, labels, n_sph, present, centres, radii, pspacing, h, band, shape,
          origin, simplify_ratio, formats, tmp, progress, velocity, reinit_distance, write_particles, units,
-         physical, field):
+         physical, field, per_spheroid):
     from concurrent.futures import ThreadPoolExecutor
 
     import pandas as pd
@@ -340,14 +351,17 @@ def _run(reader, method, sel, last, times, labels, n_sph, present, centres, radi
         from .particles import particle_radius
         rp = particle_radius(pspacing)
         frame_iter = [int(f) for f in sel]
-    bar = tqdm(frame_iter, desc=f"mesh ({method})", unit="frame", disable=not progress, leave=False)
+    # the bar counts frames meshed and written (the work a user waits for), so it ends at its total
+    bar = tqdm(total=len(sel), desc=f"mesh ({method})", unit="frame", disable=not progress, leave=False)
     x_next = None
     # meshing, metrics and writing of a frame run in a worker thread while the main thread advects on (the
     # Numba kernels release the GIL), which puts the second core to work
     pool = ThreadPoolExecutor(max_workers=1)
     pending = []
     try:
-        for f in bar:
+        for f in frame_iter:
+            if method == "advect" and progress:
+                bar.set_postfix_str(f"advecting frame {f}/{last}", refresh=False)
             t0 = _time.perf_counter()
             x = x_next if x_next is not None else _read_positions(reader, f)
             x_next = None
@@ -357,7 +371,7 @@ def _run(reader, method, sel, last, times, labels, n_sph, present, centres, radi
                 t0 = _time.perf_counter()
                 if method == "advect":
                     crops = {}
-                    for s in sph_ids:
+                    for s in (sph_ids if per_spheroid else ()):
                         phi, o = sets[s].crop()
                         crops[s] = (phi.copy(), o, sets[s].stored)
                     pad = sets[sph_ids[0]].stored
@@ -388,9 +402,9 @@ def _run(reader, method, sel, last, times, labels, n_sph, present, centres, radi
                 job.update(frame=f, time=float(times[f]), x=x, pdata=pdata)
                 timer.add("gather", _time.perf_counter() - t0)
                 while len(pending) >= 2:                 # bound the memory held by queued frames
-                    _collect(pending.pop(0), rows, pvd_surf, pvd_part)
+                    _collect(pending.pop(0), rows, pvd_surf, pvd_part, bar)
                 pending.append(pool.submit(_mesh_frame, job, method, sph_ids, n_sph, labels, h, rp,
-                                           simplify_ratio, formats, tmp, units, physical, timer))
+                                           simplify_ratio, formats, tmp, units, physical, timer, per_spheroid))
             if method == "advect" and f < last:
                 t0 = _time.perf_counter()
                 x_next = _read_positions(reader, f + 1)
@@ -438,7 +452,7 @@ def _run(reader, method, sel, last, times, labels, n_sph, present, centres, radi
                     sets[s].step(D, origin, hv, max_disp)
                     timer.add("advect", _time.perf_counter() - t0)
         while pending:
-            _collect(pending.pop(0), rows, pvd_surf, pvd_part)
+            _collect(pending.pop(0), rows, pvd_surf, pvd_part, bar)
     finally:
         for fut in pending:
             fut.cancel()
@@ -451,15 +465,16 @@ def _run(reader, method, sel, last, times, labels, n_sph, present, centres, radi
     return {"metrics": pd.DataFrame(rows), "timings": timer.t}
 
 
-def _collect(future, rows, pvd_surf, pvd_part):
+def _collect(future, rows, pvd_surf, pvd_part, bar):
     row, surf, part = future.result()
     rows.append(row)
     pvd_surf.extend(surf)
     pvd_part.extend(part)
+    bar.update(1)
 
 
 def _mesh_frame(job, method, sph_ids, n_sph, labels, h, rp, simplify_ratio, formats, tmp, units, physical,
-                timer):
+                timer, per_spheroid):
     """Meshes, metrics and files of one frame (runs in the worker thread)."""
     from .writers import write_obj, write_ply, write_vtp
 
@@ -467,14 +482,13 @@ def _mesh_frame(job, method, sph_ids, n_sph, labels, h, rp, simplify_ratio, form
     t0 = _time.perf_counter()
     meshes = {}
     if method == "advect":
-        for s in sph_ids:
-            phi, o, stored = job["crops"][s]
+        for s, (phi, o, stored) in job["crops"].items():
             meshes[s] = extract_isosurface(phi, o, h, stored)
         union, o, pad = job["union"]
         construct = extract_isosurface(union, o, h, pad)
     else:
         from .particles import reconstruct_particles
-        for s in sph_ids:
+        for s in (sph_ids if per_spheroid else ()):
             meshes[s] = reconstruct_particles(x[labels == s], rp, h)
         construct = reconstruct_particles(x, rp, h)
     timer.add("isosurface", _time.perf_counter() - t0)
@@ -484,28 +498,25 @@ def _mesh_frame(job, method, sph_ids, n_sph, labels, h, rp, simplify_ratio, form
         construct = simplify(construct, simplify_ratio)
         timer.add("simplify", _time.perf_counter() - t0)
     t0 = _time.perf_counter()
-    row = _metrics_row(f, t, construct, meshes, n_sph, units, physical)
+    row = _metrics_row(f, t, construct, meshes, n_sph if per_spheroid else 0, units, physical)
     timer.add("metrics", _time.perf_counter() - t0)
     t0 = _time.perf_counter()
     comment = f"spherofuse mesh ({method}): frame {f}, time {t:.9g}"
     name = f"{f:05d}"
+    writers = [(ext, fn) for ext, fn in (("obj", write_obj), ("ply", write_ply)) if ext in formats]
+    for ext, write in writers:
+        write(tmp / f"construct_{name}.{ext}", construct, f"{comment}, construct")
+        for s in (range(n_sph) if per_spheroid else ()):
+            write(tmp / f"spheroid{s}_{name}.{ext}", meshes.get(s, Mesh.empty()), f"{comment}, spheroid {s}")
     surf, part = [], []
-    for s in range(n_sph):
-        m = meshes.get(s, Mesh.empty())
-        if "obj" in formats:
-            write_obj(tmp / f"spheroid{s}_{name}.obj", m, f"{comment}, spheroid {s}")
-        if "ply" in formats:
-            write_ply(tmp / f"spheroid{s}_{name}.ply", m, f"{comment}, spheroid {s}")
-    if "obj" in formats:
-        write_obj(tmp / f"construct_{name}.obj", construct, f"{comment}, construct")
-    if "ply" in formats:
-        write_ply(tmp / f"construct_{name}.ply", construct, f"{comment}, construct")
     if "vtk" in formats:
-        merged, owner = merge([meshes.get(s, Mesh.empty()) for s in range(n_sph)])
-        write_vtp(tmp / f"surfaces_{name}.vtp", merged.vertices, merged.faces,
-                  cell_data={"spheroid": owner.astype(np.int32)})
         write_vtp(tmp / f"construct_{name}.vtp", construct.vertices, construct.faces)
-        surf = [(t, 0, f"surfaces_{name}.vtp"), (t, 1, f"construct_{name}.vtp")]
+        surf = [(t, 0, f"construct_{name}.vtp")]
+        if per_spheroid:
+            merged, owner = merge([meshes.get(s, Mesh.empty()) for s in range(n_sph)])
+            write_vtp(tmp / f"surfaces_{name}.vtp", merged.vertices, merged.faces,
+                      cell_data={"spheroid": owner.astype(np.int32)})
+            surf.append((t, 1, f"surfaces_{name}.vtp"))
         if job["pdata"] is not None:
             write_vtp(tmp / f"particles_{name}.vtp", x, None, point_data=job["pdata"])
             part = [(t, 0, f"particles_{name}.vtp")]
@@ -525,6 +536,7 @@ def _read_positions(reader, f):
 
 
 def _metrics_row(frame, t, construct, meshes, n_sph, units, physical):
+    """One row of surface_metrics.csv: the construct, and ``n_sph`` spheroids' own meshes (0: none)."""
     volume, area = volume_area(construct)
     row = {"frame": frame, "time": t, "volume": volume, "area": area, "n_bodies": connected_bodies(construct),
            "watertight": bool(check_watertight(construct))}

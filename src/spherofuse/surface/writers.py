@@ -1,9 +1,13 @@
-"""Small, dependency-free writers: Wavefront OBJ, binary PLY, VTK XML PolyData (.vtp), ParaView .pvd.
+"""Mesh writers: binary PLY (by trimesh), Wavefront OBJ, VTK XML PolyData (.vtp) and ParaView .pvd.
 
-The VTK files use the XML format with inline base64 binary arrays (``header_type="UInt64"``), which ParaView
-and the VTK readers open; each array is written as base64(byte count) followed by base64(data), as VTK itself
-does. Every writer writes to the path it is given; callers write into a temporary folder and rename when
-complete.
+PLY goes through trimesh's exporter, as fast as a hand-written one (0.6-1 ms for 1,000-13,000 triangles).
+OBJ keeps its own Numba writer: trimesh's OBJ export took 11 ms (1,140 triangles) and 65 ms (13,020)
+against 1.4 and 2.2 ms here (measured for issue 14, loaded 2-core machine).  Neither trimesh nor the
+project's other dependencies write VTK XML PolyData, so that writer is our own; the tests open its files
+with VTK's own readers.  The VTK files use the XML format with inline base64 binary arrays
+(``header_type="UInt64"``), which ParaView and the VTK readers open; each array is written as
+base64(byte count) followed by base64(data), as VTK itself does.  Every writer writes to the path it is
+given; callers write into a temporary folder and rename when complete.
 """
 
 from __future__ import annotations
@@ -103,48 +107,23 @@ def write_obj(path, mesh: Mesh, comment: str = "") -> None:
         fh.write(_obj_bytes(v, f, decimals).tobytes())
 
 
-def read_obj(path) -> Mesh:
-    """Read back an OBJ written by :func:`write_obj` (triangles only)."""
-    verts, faces = [], []
-    for line in Path(path).read_text().splitlines():
-        if line.startswith("v "):
-            verts.append([float(t) for t in line.split()[1:4]])
-        elif line.startswith("f "):
-            faces.append([int(t.split("/")[0]) - 1 for t in line.split()[1:4]])
-    return Mesh(np.asarray(verts, np.float64).reshape(-1, 3), np.asarray(faces, np.int64).reshape(-1, 3))
-
-
 def write_ply(path, mesh: Mesh, comment: str = "") -> None:
-    """Binary little-endian PLY: float32 vertices, faces as ``list uchar int``."""
-    v = np.ascontiguousarray(mesh.vertices, dtype="<f4")
-    f = np.asarray(mesh.faces, np.int64)
-    header = ["ply", "format binary_little_endian 1.0"]
+    """Binary little-endian PLY (trimesh's exporter): float32 vertices, triangles as ``list uchar int``.
+
+    ``comment`` goes into the header's comment lines.
+    """
+    import trimesh
+
+    tm = trimesh.Trimesh(np.asarray(mesh.vertices, np.float64).reshape(-1, 3),
+                         np.asarray(mesh.faces, np.int64).reshape(-1, 3), process=False)
+    data = trimesh.exchange.ply.export_ply(tm, encoding="binary", vertex_normal=False, include_attributes=False)
     if comment:
-        header += [f"comment {line}" for line in comment.splitlines()]
-    header += [f"element vertex {len(v)}", "property float x", "property float y", "property float z",
-               f"element face {len(f)}", "property list uchar int vertex_indices", "end_header"]
-    rec = np.empty(len(f), dtype=[("n", "u1"), ("idx", "<i4", (3,))])
-    rec["n"] = 3
-    rec["idx"] = f
+        # after the format line, as the PLY header grammar wants it
+        magic, fmt, rest = data.split(b"\n", 2)
+        lines = "".join(f"comment {line}\n" for line in comment.splitlines()).encode("ascii", "replace")
+        data = magic + b"\n" + fmt + b"\n" + lines + rest
     with open(path, "wb") as fh:
-        fh.write(("\n".join(header) + "\n").encode("ascii"))
-        fh.write(v.tobytes())
-        fh.write(rec.tobytes())
-
-
-def read_ply(path) -> Mesh:
-    """Read back a PLY written by :func:`write_ply`."""
-    data = Path(path).read_bytes()
-    end = data.index(b"end_header\n") + len(b"end_header\n")
-    nv = nf = 0
-    for line in data[:end].decode("ascii").splitlines():
-        if line.startswith("element vertex"):
-            nv = int(line.split()[2])
-        elif line.startswith("element face"):
-            nf = int(line.split()[2])
-    v = np.frombuffer(data, dtype="<f4", count=3 * nv, offset=end).reshape(nv, 3).astype(np.float64)
-    rec = np.frombuffer(data, dtype=[("n", "u1"), ("idx", "<i4", (3,))], count=nf, offset=end + 12 * nv)
-    return Mesh(v, rec["idx"].astype(np.int64))
+        fh.write(data)
 
 
 def _b64_array(a: np.ndarray) -> str:
@@ -204,31 +183,6 @@ def write_vtp(path, points: np.ndarray, faces: np.ndarray | None = None,
                    + _data_array("offsets", 3 * np.arange(1, len(faces) + 1, dtype=np.int64)) + "</Polys>\n")
     out.append("</Piece>\n</PolyData>\n</VTKFile>\n")
     Path(path).write_text("".join(out))
-
-
-def read_vtp(path) -> dict:
-    """Parse a .vtp written by :func:`write_vtp` (used by the tests): arrays by name, grouped by section."""
-    import re
-
-    text = Path(path).read_text()
-    types = {v: k for k, v in _VTK_TYPES.items()}
-    result: dict = {"PointData": {}, "CellData": {}, "Points": {}, "Polys": {}, "Verts": {}}
-    for section in result:
-        m = re.search(f"<{section}>(.*?)</{section}>", text, re.S)
-        if not m:
-            continue
-        for da in re.finditer(r'<DataArray type="(\w+)" Name="([^"]+)" NumberOfComponents="(\d+)" '
-                              r'format="binary">([^<]*)</DataArray>', m.group(1)):
-            dtype = types[da.group(1)].newbyteorder("<")
-            blob = da.group(4)
-            head = base64.b64decode(blob[:12])          # 8 bytes -> 12 base64 characters
-            nbytes = int(np.frombuffer(head, "<u8")[0])
-            raw = base64.b64decode(blob[12:])
-            assert len(raw) == nbytes, "byte count mismatch"
-            arr = np.frombuffer(raw, dtype)
-            ncomp = int(da.group(3))
-            result[section][da.group(2)] = arr.reshape(-1, ncomp) if ncomp > 1 else arr
-    return result
 
 
 def write_pvd(path, entries: list[tuple[float, int, str]]) -> None:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 
+from ..errors import InputError
+from ..overrides import add_set_option, apply_overrides
 from .scene import CAMERA_PRESETS, COLORMAPS, SHOW_CHOICES
 
 
@@ -73,6 +75,7 @@ def register(subparsers) -> None:
     p.add_argument("--open", action="store_true", help="also open the page in a web browser")
     p.add_argument("--seconds", type=float, default=None, help="stop serving after this many seconds")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    add_set_option(p)
     p.set_defaults(func=_view)
 
     p = subparsers.add_parser(
@@ -165,11 +168,31 @@ def _render(args) -> int:
     return 0
 
 
+def _view_target(args):
+    """The scenario to view with the ``--set`` values applied: its resolved TOML in a temporary folder."""
+    if not args.overrides:
+        return args.target
+    import tempfile
+    from pathlib import Path
+
+    from ..scenario import Scenario
+
+    target = Path(args.target)
+    if not (target.is_file() and target.suffix == ".toml"):
+        raise InputError(f"--set: changes a SCENARIO.toml; {target} is not a scenario file")
+    scenario = apply_overrides(Scenario.from_toml(target), args.overrides)
+    resolved = Path(tempfile.mkdtemp(prefix="spherofuse-view-")) / target.name
+    resolved.write_text(scenario.to_toml(), encoding="utf-8")
+    if args.out is None:                # the default workspace is named after the file, as without --set
+        args.out = str(Path("view_runs") / target.stem)
+    return resolved
+
+
 def _view(args) -> int:
     from .view import serve
 
     serve(
-        args.target,
+        _view_target(args),
         out=args.out,
         force=args.force,
         port=args.port,

@@ -1,0 +1,99 @@
+"""The result of a run in one line: what ``spherofuse run`` and ``analyze`` say when they finish.
+
+A lab user's first question after a run is "did they fuse, and how far?": the final centre distance (from
+``metrics.csv``), the contact (neck) length, the fusion class and the volume of the construct (from the
+morphology of the last frame, :func:`.morphology.analyze_run`, so the numbers are the ones ``analyze`` writes).
+"""
+
+from __future__ import annotations
+
+import os
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+
+def _number(v) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return float("nan")
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
+def final_row(run_dir: str | os.PathLike) -> dict:
+    """Morphology of the last frame of a run (3D measures only, no silhouette) plus the final centre distances.
+
+    Returns a dict with the morphology columns of :func:`.morphology.analyze_frame` for the last frame, ``time``,
+    ``frame``, ``n_spheroids`` and ``com_distance_<i>_<j>`` from the last row of ``metrics.csv`` (when written).
+    """
+    import pandas as pd
+
+    from ..io import TrajectoryReader
+    from .morphology import AnalyzeOptions, analyze_run
+
+    run_dir = Path(run_dir)
+    with TrajectoryReader(run_dir) as traj:
+        n_frames = traj.n_frames
+        n_spheroids = int(np.max(traj.spheroid)) + 1 if len(traj.spheroid) else 0
+    # frames 0 and last only: analyze_run samples range(0, n, every)
+    df = analyze_run(run_dir, AnalyzeOptions(silhouette=False, every=max(1, n_frames - 1)))
+    row = df.iloc[-1].to_dict()
+    row["n_spheroids"] = n_spheroids
+    metrics = run_dir / "metrics.csv"
+    if metrics.exists():
+        last = pd.read_csv(metrics).iloc[-1]
+        row.update({k: float(v) for k, v in last.items() if str(k).startswith("com_distance_")})
+    row["units"] = dict(df.attrs.get("units", {})) if hasattr(df, "attrs") else {}
+    return row
+
+
+def _length(row: dict, key: str, unit: str) -> str:
+    if f"{key}_um" in row and np.isfinite(_number(row[f"{key}_um"])):
+        return f"{_number(row[f'{key}_um']):.4g} µm"
+    return f"{_number(row.get(key)):.4g} {unit}"
+
+
+def describe(row: dict, unit: str = "length units") -> str:
+    """One sentence of the fusion state in ``row`` (see :func:`final_row` or a row of ``morphology.csv``)."""
+    n = int(row.get("n_spheroids", 2))
+    volume = _number(row.get("volume"))
+    if "volume_um3" in row and np.isfinite(_number(row["volume_um3"])):
+        vol = f"volume {_number(row['volume_um3']):.4g} µm³"
+    else:
+        vol = f"volume {volume:.4g} {unit}³"
+    if n == 2 and "fusion_class" in row:
+        parts = []
+        if "com_distance_0_1" in row:
+            parts.append(f"centre distance {_number(row['com_distance_0_1']):.4g} {unit}")
+        parts.append(f"contact {_length(row, 'contact_length', unit)}")
+        angle = _number(row.get("fusion_angle_deg"))
+        if np.isfinite(angle):
+            parts.append(f"fusion angle {angle:.1f}°")
+        parts.append(f"fusion class {row['fusion_class'] or 'unknown'}")
+        parts.append(vol)
+        return ", ".join(parts)
+    if n == 1:
+        return f"one spheroid, {vol}"
+    classes = Counter(str(row[k]) for k in row
+                      if k.startswith("pair_") and k.endswith("_fusion_class") and "silhouette" not in k)
+    touching = int(_number(row.get("n_touching_pairs", 0)) or 0)
+    dists = [_number(v) for k, v in row.items() if k.startswith("com_distance_")]
+    parts = [f"{n} spheroids", f"{_plural(touching, 'pair')} in contact"]
+    fused = {c: k for c, k in classes.items() if c not in ("none", "")}
+    if fused:
+        parts.append("fusion classes " + ", ".join(f"{k} {c}" for c, k in sorted(fused.items())))
+    if dists:
+        parts.append(f"closest centre distance {min(dists):.4g} {unit}")
+    parts.append(vol)
+    return ", ".join(parts)
+
+
+def run_summary(run_dir: str | os.PathLike) -> str:
+    """``"final state (time T): centre distance D, contact C, fusion class K, volume V"`` of a run folder."""
+    row = final_row(run_dir)
+    return f"final state (frame {int(row['frame'])}, time {_number(row['time']):.4g}): {describe(row)}"

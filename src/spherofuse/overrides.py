@@ -1,0 +1,74 @@
+"""``--set PATH=VALUE``: change a scenario's parameters on the command line without editing its file.
+
+The paths are the dotted paths of the study files (``materials.cells.youngs_modulus``, ``spheroids.0.radius``,
+``solver.frames``); ``*`` matches every index or name of one component (``spheroids.*.particles``), resolved
+by :func:`spherofuse.studies.spec.expand_parameter` exactly as a study's ``parameter`` is.  ``VALUE`` is read
+as a TOML value (``400``, ``2.5``, ``true``, ``[0, 0, 1]``, ``"text"``); anything that is not TOML is taken
+as a bare string (``--set name=my_run``).  The new values go through the scenario's own validation
+(:meth:`spherofuse.scenario.Scenario.with_overrides`), so a bad value is refused with the key and the allowed
+values, and they are what the run folder's resolved ``scenario.toml`` records.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from typing import Any
+
+from .errors import InputError
+
+OPTION = "--set"
+
+
+def add_set_option(parser) -> None:
+    """Add the repeatable ``--set PATH=VALUE`` option to a verb's parser."""
+    parser.add_argument(OPTION, dest="overrides", action="append", default=[], metavar="PATH=VALUE",
+                        help="replace one scenario value (repeatable), e.g. --set spheroids.*.particles=400 "
+                             "--set materials.cells.youngs_modulus=2; paths as in study files")
+
+
+def parse_value(text: str) -> Any:
+    """A TOML value (number, boolean, array, inline table, quoted string), else the text itself."""
+    try:
+        return tomllib.loads(f"value = {text}")["value"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def parse_assignments(items: list[str]) -> list[tuple[str, Any]]:
+    """``["PATH=VALUE", ...]`` -> ``[(PATH, value), ...]`` in the order given.
+
+    Raises
+    ------
+    InputError
+        If an item has no ``=`` or an empty path.
+    """
+    out = []
+    for item in items:
+        path, sep, value = item.partition("=")
+        path = path.strip()
+        if not sep or not path:
+            raise InputError(f"{OPTION}: {item!r} is not PATH=VALUE (e.g. {OPTION} materials.cells.youngs_modulus=2)")
+        out.append((path, parse_value(value.strip())))
+    return out
+
+
+def apply_overrides(scenario, items: list[str]):
+    """The scenario with every ``PATH=VALUE`` of ``items`` applied (later items win), validated.
+
+    Raises
+    ------
+    InputError
+        Unknown paths (the message lists the valid ones) or values the scenario refuses.
+    """
+    if not items:
+        return scenario
+    from .studies.spec import expand_parameter
+
+    overrides: dict[str, Any] = {}
+    for pattern, value in parse_assignments(items):
+        for path in expand_parameter(scenario, pattern, OPTION):
+            overrides[path] = value
+    try:
+        return scenario.with_overrides(overrides)
+    except InputError as exc:
+        raise InputError(f"{OPTION}: {exc}") from None
