@@ -12,8 +12,7 @@ from surface_synth import doublet_run, lattice_ball, write_trajectory
 from spherofuse.cli import main
 from spherofuse.errors import InputError
 from spherofuse.surface import reconstruct
-from spherofuse.surface.mesh import check_watertight, volume_area
-from spherofuse.surface.mesh import Mesh
+from spherofuse.surface.mesh import Mesh, check_watertight, volume_area
 
 PHYSICAL = {"system": "physical", "length_um": 100.0, "time_h": 2.0, "stress_pa": 50.0}
 

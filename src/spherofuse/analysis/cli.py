@@ -83,6 +83,7 @@ def register(sub) -> None:
 
 # ----------------------------------------------------------------------------------------------- analyze
 def cmd_analyze(args) -> int:
+    from ..io import TrajectoryReader
     from ..io.files import atomic_path
     from .morphology import AnalyzeOptions, analyze_run, parse_view
     from .profile import parse_thresholds
@@ -111,6 +112,13 @@ def cmd_analyze(args) -> int:
         df.to_csv(tmp, index=False, float_format="%.6g")
     if not args.quiet:
         sys.stderr.write(f"wrote {final} ({len(df)} frames, particle radius {df.attrs['particle_radius']:.4g})\n")
+        from .summary import describe
+
+        last = df.iloc[-1].to_dict()
+        with TrajectoryReader(run_dir) as traj:
+            last["n_spheroids"] = int(traj.spheroid.max()) + 1 if len(traj.spheroid) else 0
+        sys.stderr.write(f"last frame analysed ({int(last['frame'])}, time {last['time']:.4g}): "
+                         f"{describe(last)}\n")
     return 0
 
 

@@ -86,7 +86,7 @@ def describe(row: dict, unit: str = "length units") -> str:
     parts = [f"{n} spheroids", f"{_plural(touching, 'pair')} in contact"]
     fused = {c: k for c, k in classes.items() if c not in ("none", "")}
     if fused:
-        parts.append("fusion classes " + ", ".join(f"{k} {c}" for c, k in sorted(fused.items())))
+        parts.append("fused pairs: " + ", ".join(f"{k} {c}" for c, k in sorted(fused.items())))
     if dists:
         parts.append(f"closest centre distance {min(dists):.4g} {unit}")
     parts.append(vol)

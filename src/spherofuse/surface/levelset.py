@@ -29,6 +29,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from ..neighbors import _bin_particles
+
 #: guard layers (voxels) stored beyond the active band: the tricubic stencil of a node next to the interface
 #: reads nodes up to about 3.5 voxels away; with two guard layers stray sign flips appeared in long fusion
 #: runs (measured on the default doublet), three keep every mesh closed
@@ -47,26 +49,6 @@ def _wendland(q):
     a = 1.0 - q
     a2 = a * a
     return a2 * a2 * (4.0 * q + 1.0)
-
-
-@njit(cache=True, nogil=True)
-def _cell_list(x, origin, cell, dims):
-    """Sort particles into cubic cells: (order, start), cell c holds order[start[c]:start[c+1]]."""
-    n = x.shape[0]
-    ncell = dims[0] * dims[1] * dims[2]
-    key = np.empty(n, np.int64)
-    for p in range(n):
-        i = min(max(int((x[p, 0] - origin[0]) / cell), 0), dims[0] - 1)
-        j = min(max(int((x[p, 1] - origin[1]) / cell), 0), dims[1] - 1)
-        k = min(max(int((x[p, 2] - origin[2]) / cell), 0), dims[2] - 1)
-        key[p] = (i * dims[1] + j) * dims[2] + k
-    order = np.argsort(key, kind="mergesort")
-    start = np.zeros(ncell + 1, np.int64)
-    for p in range(n):
-        start[key[p] + 1] += 1
-    for c in range(ncell):
-        start[c + 1] += start[c]
-    return order, start
 
 
 @njit(cache=True, nogil=True)
@@ -143,7 +125,8 @@ def mls_displacement_grid(x, d, origin, hv, shape, support, D, node_box, need):
     cdims = np.empty(3, np.int64)
     for a in range(3):
         cdims[a] = max(1, int((hi[a] - lo[a]) / support) + 1)
-    order, start = _cell_list(x, lo, support, cdims)
+    # the engine's cell list (one neighbour grid for the package): cell c holds order[start[c]:start[c+1]]
+    _cxyz, start, order, _gmin, _gmax = _bin_particles(x, np.zeros(x.shape[0], np.int64), lo, support, cdims)
     tau = 1e-4 * support * support
     b = node_box
     for i in prange(b[0], b[1]):

@@ -164,6 +164,35 @@ def connected_bodies(mesh: Mesh) -> int:
     return int(_count_components(np.ascontiguousarray(mesh.faces, dtype=np.int64), mesh.vertices.shape[0]))
 
 
+def surface_defects(mesh: Mesh, fold_deg: float = 60.0) -> dict:
+    """How far a closed surface is from a smooth body: folds, flaps and stray pieces.
+
+    A smooth surface meshed at a voxel size well below its curvature radius bends by a few degrees between
+    neighbouring triangles; a crinkle, a thin flap or a tail folds the surface over (dihedral angles of 60 to
+    180 degrees), and a stray piece is a second component.
+
+    Returns
+    -------
+    dict with ``fold_fraction`` (share of interior edges whose two faces' normals differ by more than
+    ``fold_deg`` degrees), ``max_fold_deg``, ``p99_fold_deg``, ``n_components`` and ``small_components``
+    (components holding under 5 % of the total area)
+    """
+    import trimesh
+
+    if mesh.n_faces == 0:
+        return {"fold_fraction": 0.0, "max_fold_deg": 0.0, "p99_fold_deg": 0.0, "n_components": 0,
+                "small_components": 0}
+    tm = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
+    angles = np.degrees(tm.face_adjacency_angles)
+    labels = trimesh.graph.connected_component_labels(tm.face_adjacency, node_count=len(tm.faces))
+    areas = np.bincount(labels, weights=tm.area_faces)
+    return {"fold_fraction": float(np.mean(angles > fold_deg)) if len(angles) else 0.0,
+            "max_fold_deg": float(angles.max()) if len(angles) else 0.0,
+            "p99_fold_deg": float(np.percentile(angles, 99)) if len(angles) else 0.0,
+            "n_components": int(len(areas)),
+            "small_components": int(np.sum(areas < 0.05 * areas.sum()))}
+
+
 def merge(meshes: list[Mesh]) -> tuple[Mesh, np.ndarray]:
     """Concatenate meshes; returns the merged mesh and the index of the source mesh of each face."""
     verts, faces, owner = [], [], []

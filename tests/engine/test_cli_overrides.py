@@ -1,0 +1,116 @@
+"""``--set PATH=VALUE`` on run, check, demo and view, and what ``run`` says when it finishes."""
+
+from __future__ import annotations
+
+import tomllib
+
+import pytest
+
+from spherofuse.cli import main
+from spherofuse.errors import InputError
+from spherofuse.overrides import apply_overrides, parse_value
+from spherofuse.scenario import Scenario
+
+TINY = """
+name = "tiny"
+[solver]
+frames = 3
+steps_per_frame = 2
+[materials.cells]
+youngs_modulus = 1.0
+[[spheroids]]
+centre = [-1.05, 0, 0]
+radius = 1.0
+particles = 30
+material = "cells"
+[[spheroids]]
+centre = [1.05, 0, 0]
+radius = 1.0
+particles = 30
+material = "cells"
+"""
+
+SETS = ["--set", "spheroids.*.particles=40", "--set", "materials.cells.youngs_modulus=2",
+        "--set", "solver.frames=2"]
+
+
+@pytest.fixture
+def tiny(tmp_path):
+    path = tmp_path / "tiny.toml"
+    path.write_text(TINY)
+    return path
+
+
+def test_values_are_read_as_toml():
+    assert parse_value("400") == 400 and parse_value("2.5") == 2.5 and parse_value("true") is True
+    assert parse_value("[0, 0, 1]") == [0, 0, 1] and parse_value('"a b"') == "a b"
+    assert parse_value("my_run") == "my_run"          # not TOML: a bare string
+
+
+def test_wildcards_resolve_like_study_files(tiny):
+    sc = apply_overrides(Scenario.from_toml(tiny), ["spheroids.*.radius=0.9", "spheroids.1.radius=0.8"])
+    assert [s["radius"] for s in sc.spheroids] == [0.9, 0.8]      # later items win
+
+
+def test_run_records_the_values_and_round_trips(tiny, tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", str(tiny), "--out", str(out), *SETS]) == 0
+    err = capsys.readouterr().err
+    resolved = tomllib.loads((out / "scenario.toml").read_text())
+    assert [s["particles"] for s in resolved["spheroids"]] == [40, 40]
+    assert resolved["materials"]["cells"]["youngs_modulus"] == 2
+    assert resolved["solver"]["frames"] == 2
+    # the run folder's scenario.toml reproduces the overridden scenario exactly; check --set prints the same
+    assert Scenario.from_toml(out / "scenario.toml").data == apply_overrides(
+        Scenario.from_toml(tiny), [SETS[i] for i in range(1, len(SETS), 2)]).data
+    assert main(["check", str(tiny), *SETS]) == 0
+    printed = capsys.readouterr().out
+    assert tomllib.loads(printed) == resolved
+    # the run says its result: centre distance, contact, class and volume
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("final state (frame 2, time ")
+    for word in ("centre distance", "contact", "fusion class", "volume"):
+        assert word in last, last
+
+
+def test_demo_takes_set(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "-q", "--set", "solver.frames=1", "--set", "spheroids.*.particles=20"]) == 0
+    resolved = tomllib.loads((out / "scenario.toml").read_text())
+    assert resolved["solver"]["frames"] == 1 and resolved["spheroids"][0]["particles"] == 20
+
+
+@pytest.mark.parametrize("item, message", [
+    ("materials.cells.youngs_moduls=2", "--set: materials.cells.youngs_moduls: no such parameter; valid:"),
+    ("spheroids.*.particlez=4", "--set: spheroids.*.particlez: no such parameter"),
+    ("materials.cells.youngs_modulus=-1", "materials.cells.youngs_modulus"),
+    ("solver.frames=many", "solver.frames"),
+    ("solver.frames", "--set: 'solver.frames' is not PATH=VALUE"),
+])
+def test_bad_values_exit_2_and_write_nothing(tiny, tmp_path, capsys, item, message):
+    out = tmp_path / "run"
+    assert main(["run", str(tiny), "--out", str(out), "-q", "--set", item]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+    assert not out.exists()
+    with pytest.raises(InputError):
+        apply_overrides(Scenario.from_toml(tiny), [item])
+
+
+def test_view_set_needs_a_scenario(tmp_path, capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    assert main(["view", str(run), "--set", "solver.frames=2", "--seconds", "0"]) == 2
+    assert "--set" in capsys.readouterr().err
+
+
+def test_view_set_runs_the_overridden_scenario(tiny, tmp_path):
+    import argparse
+
+    from spherofuse.viz.cli import _view_target
+
+    args = argparse.Namespace(target=str(tiny), overrides=["materials.cells.youngs_modulus=3"], out=None)
+    resolved = _view_target(args)
+    assert resolved.name == "tiny.toml" and resolved.parent != tiny.parent
+    assert Scenario.from_toml(resolved).materials["cells"]["youngs_modulus"] == 3
+    assert args.out.endswith("tiny")                 # the workspace is still named after the user's file
