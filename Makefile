@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 DEMO := runs/demo
 demo: $(STAMP)
 	$(BIN)/spherofuse demo --out $(DEMO) --force
-	$(BIN)/spherofuse mesh $(DEMO) --format ply --force
+	$(BIN)/spherofuse mesh $(DEMO) --force
 	$(BIN)/spherofuse analyze $(DEMO) --every 5 --force
 	$(BIN)/spherofuse plot $(DEMO) --force
 	$(BIN)/spherofuse render $(DEMO) --no-png --size 960x540 --force

@@ -44,11 +44,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         run = Path(args.run_dir) if args.run_dir else synthetic_doublet(Path(tmp) / "run")
         # warm-up (Numba compilation, cached on disk afterwards) on two frames
-        reconstruct(run, frames="0:2", out=Path(tmp) / "warm", formats=args.formats, force=True)
+        reconstruct(run, method="advect", frames="0:2", out=Path(tmp) / "warm", formats=args.formats, force=True,
+                    per_spheroid=True)
         t0 = time.perf_counter()
         c0 = time.process_time()
-        result = reconstruct(run, spacing=args.spacing, out=Path(tmp) / "out", formats=args.formats,
-                             force=True)
+        result = reconstruct(run, method="advect", spacing=args.spacing, out=Path(tmp) / "out",
+                             formats=args.formats, force=True, per_spheroid=True)
         wall = time.perf_counter() - t0
         cpu = time.process_time() - c0
         m = result["metrics"]

@@ -41,7 +41,8 @@ def main() -> None:
         reconstruct_particles(x[:2000], particle_radius(spacing), particle_radius(spacing))   # warm-up
         t0 = time.perf_counter()
         c0 = time.process_time()
-        result = reconstruct(run, method="particles", out=Path(tmp) / "out")
+        result = reconstruct(run, method="particles", out=Path(tmp) / "out", formats=("obj", "ply", "vtk"),
+                             per_spheroid=True)
         wall = time.perf_counter() - t0
         cpu = time.process_time() - c0
         t0 = time.perf_counter()
