@@ -169,3 +169,32 @@ def test_payload_frames_fit_the_size_budget(viz_run):
         p = build_payload(run, max_particle_mb=0.02, max_mesh_mb=0)
         assert p["particles"]["frames"] == [0, 3, 6, 8, 11]
         assert len(build_payload(run, max_mesh_mb=0)["particles"]["frames"]) == 12
+
+
+def test_embedded_meshes_are_decimated(tmp_path):
+    """A fine surface (20,480 triangles) is embedded with at most MAX_EMBEDDED_FACES, still closed."""
+    import trimesh
+
+    from spherofuse.surface.mesh import Mesh, check_watertight, volume_area
+    from spherofuse.viz.report import MAX_EMBEDDED_FACES, mesh_payload
+    from spherofuse.viz.scene import MeshSet
+
+    sphere = trimesh.creation.icosphere(subdivisions=5)
+    assert len(sphere.faces) > 4 * MAX_EMBEDDED_FACES
+    path = tmp_path / "construct_00000.ply"
+    sphere.export(path)
+
+    class Run:
+        meshes = {0: MeshSet(path, {})}
+
+        def positions(self, frame):
+            return np.asarray(sphere.vertices[::50], np.float64)
+
+    payload = mesh_payload(Run(), [0], 8e6)
+    part = payload["items"][0]["parts"][0]
+    assert 0.8 * MAX_EMBEDDED_FACES <= part["n_faces"] <= MAX_EMBEDDED_FACES
+    verts = dequantise(part["vertices"], 3).reshape(-1, 3)
+    faces = dequantise(part["faces"]).astype(np.int64).reshape(-1, 3)
+    small = Mesh(verts, faces)
+    assert check_watertight(small)
+    assert abs(volume_area(small)[0] / sphere.volume - 1) < 0.01          # the shape is kept

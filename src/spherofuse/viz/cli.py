@@ -99,8 +99,9 @@ def register(subparsers) -> None:
     p.add_argument(
         "--max-mesh-mb",
         type=float,
-        default=8.0,
-        help="budget for embedded surface meshes in MB; meshes of evenly picked frames fit it",
+        default=2.0,
+        help="budget for embedded surface meshes in MB (default 2); meshes of evenly picked frames, "
+        "decimated to at most 4000 triangles each, fit it",
     )
     p.add_argument(
         "--field", default="spheroid", help="field the 3D view starts coloured by (default spheroid)"

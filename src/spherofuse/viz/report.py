@@ -103,9 +103,21 @@ def particles_chunk(run: RunData, frames, *, quantised: bool = True) -> dict:
     }
 
 
+#: triangles per embedded surface at most: finer meshes are decimated (quadric edge collapse) before embedding,
+#: so that the page shows surfaces of many frames within its budget; the page draws them a few hundred pixels
+#: across, where a few thousand triangles look the same as tens of thousands
+MAX_EMBEDDED_FACES = 4000
+
+
 def mesh_payload(run: RunData, frames, budget_bytes: float) -> dict | None:
-    """Meshes of evenly picked ``frames`` that have some, within ``budget_bytes`` of base64 text."""
+    """Meshes of evenly picked ``frames`` that have some, within ``budget_bytes`` of base64 text.
+
+    Each surface holds at most :data:`MAX_EMBEDDED_FACES` triangles (decimated by
+    :func:`spherofuse.surface.mesh.simplify`, which keeps it closed).
+    """
     from scipy.spatial import cKDTree
+
+    from ..surface.mesh import Mesh, simplify
 
     candidates = [int(f) for f in frames if int(f) in run.meshes]
     if not candidates or budget_bytes <= 0:
@@ -121,6 +133,9 @@ def mesh_payload(run: RunData, frames, budget_bytes: float) -> dict | None:
             v, f, _ = load_mesh(p)
             if len(f) == 0:
                 continue
+            if len(f) > MAX_EMBEDDED_FACES:
+                small = simplify(Mesh(v, f), 1.0 - MAX_EMBEDDED_FACES / len(f))
+                v, f = small.vertices, small.faces
             nearest = tree.query(v)[1] if tree is not None else np.zeros(len(v), np.int64)
             part = {
                 "spheroid": int(s),
@@ -356,7 +371,7 @@ def build_payload(
     run: RunData,
     *,
     max_frames: int = 1000,
-    max_mesh_mb: float = 8.0,
+    max_mesh_mb: float = 2.0,
     field: str = "spheroid",
     cmap: str = "viridis",
     camera: str = "oblique",
@@ -499,7 +514,7 @@ def write_report(
     *,
     force: bool = False,
     max_frames: int = 1000,
-    max_mesh_mb: float = 8.0,
+    max_mesh_mb: float = 2.0,
     field: str = "spheroid",
     cmap: str = "viridis",
     camera: str = "oblique",
