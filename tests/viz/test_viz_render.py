@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from PIL import Image
@@ -224,3 +226,21 @@ def test_cli_render_ok(viz_run, tmp_path, capsys):
         == 0
     )
     assert len(list((out / "frames").glob("*.png"))) == 4 and (out / "fusion.mp4").stat().st_size > 0
+
+
+def test_neighbours_never_share_a_colour_on_the_19_spheroid_sheet():
+    from spherofuse.scenario import Scenario
+    from spherofuse.viz.scene import spheroid_colours
+
+    examples = Path(__file__).resolve().parents[2] / "examples"
+    sheet = Scenario.from_toml(examples / "hexagonal_sheet.toml").spheroids
+    centres = np.array([s["centre"] for s in sheet], float)
+    radii = np.array([s["radius"] for s in sheet], float)
+    assert len(sheet) == 19
+    colours = spheroid_colours(len(sheet), centres, radii)
+    d = np.linalg.norm(centres[:, None] - centres[None], axis=2)
+    touching = (d < 1.25 * (radii[:, None] + radii[None])) & ~np.eye(len(sheet), dtype=bool)
+    assert touching.sum() >= 2 * 42                     # the 42 contacts of a 19-disc hexagon
+    for i, j in zip(*np.nonzero(touching), strict=True):
+        assert not np.allclose(colours[i], colours[j]), (i, j)
+    assert np.allclose(spheroid_colours(2), [[0.84, 0.15, 0.16], [0.17, 0.63, 0.17]])   # the paper's two

@@ -110,7 +110,7 @@ class FrameRenderer:
         self.frames, self.show = self._resolve_show(np.asarray(frames), opts.show)
         self.n = len(self.frames)
         self.table = colormap_table(opts.cmap)
-        self.colours = spheroid_colours(run.n_spheroids)
+        self.colours = spheroid_colours(run.n_spheroids, *run.spheroid_geometry())
         if self.field != "spheroid":
             if opts.vrange is not None:
                 lo, hi = opts.vrange
@@ -306,7 +306,7 @@ class FrameRenderer:
         px = length / factor * self.scale
         y = H - pad - small.size * 1.6
         d.rectangle([pad, y, pad + px, y + max(3, H // 180)], fill=ink)
-        label = f"{length:g} {unit}"
+        label = f"{length:g} {unit[:-1] if length == 1 and unit.endswith('units') else unit}"   # 1 sim. unit
         d.text((pad, y - small.size * 1.4), label, fill=ink, font=small)
         if self.field == "spheroid":
             n = self.run.n_spheroids

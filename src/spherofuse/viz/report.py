@@ -405,7 +405,8 @@ def build_payload(
         "n_frames_run": int(run.n_frames),
         "meshes": meshes,
         "spheroids": [{"index": s} for s in range(run.n_spheroids)],
-        "spheroid_colours": spheroid_colours(max(run.n_spheroids, 2)).round(4).tolist(),
+        "spheroid_colours": (spheroid_colours(run.n_spheroids, *run.spheroid_geometry()) if run.n_spheroids > 2
+                             else spheroid_colours(2)).round(4).tolist(),
         "colormaps": {c: colormap_table(c, 64).round(4).tolist() for c in COLORMAPS},
         "units": run.units,
         "length": {"factor": factor, "unit": unit},

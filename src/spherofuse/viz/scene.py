@@ -57,10 +57,27 @@ _CONSTRUCT_RE = re.compile(r"^construct_(\d+)\.ply$")
 _SPHEROID_RE = re.compile(r"^spheroid(\d+)_(\d+)\.ply$")
 
 
-def spheroid_colours(n: int) -> np.ndarray:
-    """Colours (n, 3) for ``n`` spheroids: the paper's red and green, then a palette, cycled past ten."""
-    idx = np.arange(n) % len(SPHEROID_COLOURS)
-    return SPHEROID_COLOURS[idx].copy()
+def spheroid_colours(n: int, centres=None, radii=None) -> np.ndarray:
+    """Colours (n, 3) for ``n`` spheroids: the paper's red and green, then a palette.
+
+    Up to ten spheroids take the palette in order.  Past ten, given the spheroids' (initial) ``centres`` and
+    ``radii``, neighbours (centres closer than 1.25 times the sum of their radii) never share a colour: each
+    spheroid takes the first palette colour that no earlier neighbour has (a sheet or a ring has at most six
+    neighbours, so ten colours always suffice); without them the palette is cycled.
+    """
+    k = len(SPHEROID_COLOURS)
+    if n <= k or centres is None or radii is None:
+        return SPHEROID_COLOURS[np.arange(n) % k].copy()
+    c = np.asarray(centres, np.float64).reshape(n, 3)
+    r = np.asarray(radii, np.float64).reshape(n)
+    d = np.linalg.norm(c[:, None, :] - c[None, :, :], axis=2)
+    near = d < 1.25 * (r[:, None] + r[None, :])
+    colour = np.zeros(n, np.int64)
+    for i in range(n):
+        taken = {int(colour[j]) for j in range(i) if near[i, j]}
+        free = [q for q in range(k) if q not in taken]
+        colour[i] = free[0] if free else i % k
+    return SPHEROID_COLOURS[colour].copy()
 
 
 def colormap_table(name: str, n: int = 256) -> np.ndarray:
@@ -186,6 +203,21 @@ class RunData:
         self.time = self.reader.time()
         self.meshes = find_meshes(run_dir)
         self._cache: dict[tuple[str, int], np.ndarray] = {}
+
+    def spheroid_geometry(self) -> tuple[np.ndarray, np.ndarray]:
+        """Initial centres (n, 3) and radii (n,) of the spheroids: the stored ones, else from frame 0."""
+        x0 = self.positions(0)
+        centres = np.zeros((self.n_spheroids, 3))
+        radii = np.zeros(self.n_spheroids)
+        stored_r = np.asarray(self.reader.spheroids["radius"], np.float64)
+        for s in range(self.n_spheroids):
+            pts = x0[self.spheroid == s]
+            if len(pts):
+                centres[s] = pts.mean(axis=0)
+                radii[s] = np.sqrt(5.0 / 3.0 * np.mean(np.sum((pts - centres[s]) ** 2, axis=1)))
+            if s < len(stored_r) and stored_r[s] > 0:
+                radii[s] = stored_r[s]
+        return centres, radii
 
     # ----------------------------------------------------------------- fields
     @property

@@ -431,7 +431,9 @@
     for (const m of [5, 2, 1]) if (m * Math.pow(10, e) <= target) { len = m * Math.pow(10, e); break; }
     const pxLen = (len / L.factor) * this.scale;
     ctx.fillRect(12, H - 18, pxLen, Math.max(3, H / 180));
-    ctx.fillText(fmt(len) + " " + L.unit, 12, H - 24);
+    // "1 sim. unit", "2 sim. units"
+    const unit = len === 1 && L.unit.endsWith("units") ? L.unit.slice(0, -1) : L.unit;
+    ctx.fillText(fmt(len) + " " + unit, 12, H - 24);
   };
 
   Viewer.prototype.setFrame = function (k) {
