@@ -150,3 +150,31 @@ def test_compare_types_and_csv_inputs(tmp_path, make_run):
                  "--out", str(out), "--force", "-q"]) == 2
     assert main(["compare", "--in-vitro", str(vitro), "--in-silico", *runs, "--in-silico-types", "low", "x",
                  "high", "--out", str(out), "--force", "-q"]) == 2
+
+
+def test_compare_analyses_only_the_sampled_frame(tmp_path, make_run, monkeypatch, capsys):
+    """A run without morphology.csv is analysed in memory: with --sample last, its last frame alone."""
+    from spherofuse.analysis import morphology
+    from spherofuse.analysis.stats import in_silico_samples
+
+    units = {"system": "physical", "length_um": 100.0, "time_h": 1.0, "stress_pa": 1.0}
+    run = tmp_path / "run"
+    make_run(run, [sy.doublet_ball_cloud(1.0, th, 0.1, 0.1) for th in (20.0, 45.0, 70.0)], units=units)
+    seen = []
+    real = morphology.analyze_frame
+
+    def counting(points, *args, **kwargs):
+        seen.append(len(points))
+        return real(points, *args, **kwargs)
+
+    monkeypatch.setattr(morphology, "analyze_frame", counting)
+    opts = morphology.AnalyzeOptions(particle_radius=0.1)
+    last = in_silico_samples([str(run)], sample="last", analyze_options=opts, progress=True)
+    assert len(seen) == 1 and len(last) == 1 and int(last["frame"].iloc[0]) == 2
+    assert last["fusion_type"].iloc[0] == "complete"
+    assert "compare (last frame of each run)" in capsys.readouterr().err        # the progress bar
+    seen.clear()
+    every = in_silico_samples([str(run)], sample="all", analyze_options=opts)
+    assert len(seen) == 3 and list(every["fusion_type"]) == ["low", "medium", "complete"]
+    # the last frame's sample is the one the full analysis gives
+    assert last.iloc[0]["doublet_length_um"] == pytest.approx(every.iloc[-1]["doublet_length_um"])

@@ -74,7 +74,10 @@ def register(sub) -> None:
     _common(p, out_help="output folder (default: comparison)")
     p.set_defaults(func=cmd_compare)
 
-    p = sub.add_parser("plot", help="time series of a run's morphology (sin²θ, density, sizes, volume/area)")
+    p = sub.add_parser("plot", help="time series of a run's morphology (sin²θ, density, sizes, volume/area)",
+                       description="Plot RUN_DIR/morphology.csv over time (analysing the run first if it has "
+                                   "none): sin²θ (paper fig. 22), mean density (fig. 23), doublet length, width "
+                                   "and neck, volume and area; PNG (and SVG with --svg) in RUN_DIR/plots.")
     p.add_argument("run_dir", metavar="RUN_DIR")
     p.add_argument("--svg", action="store_true", help="also write SVG beside each PNG")
     _common(p, out_help="output folder (default RUN_DIR/plots)")
@@ -218,7 +221,8 @@ def cmd_compare(args) -> int:
         if not (Path(rd).is_dir() or (Path(rd).is_file() and rd.endswith(".csv"))):
             raise InputError(f"--in-silico: {rd} is not a run folder or a morphology CSV")
     silico = in_silico_samples(args.in_silico, source=args.source, sample=args.sample,
-                               length_scale=args.length_scale, types=args.in_silico_types)
+                               length_scale=args.length_scale, types=args.in_silico_types,
+                               progress=not args.quiet)
     table = compare_tables(vitro, silico, alpha=args.alpha)
     out = prepare_output_dir(args.out or "comparison", args.force)
     with atomic_path(out / "comparison.csv") as tmp:

@@ -183,8 +183,12 @@ def add_physical_columns(df, units: dict):
     return pd.concat([df, pd.DataFrame(extra, index=df.index)], axis=1)
 
 
-def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, progress: bool = False):
+def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, progress: bool = False,
+                frames=None):
     """Morphology table (pandas DataFrame, one row per analysed frame) of a run folder.
+
+    ``frames`` (indices; negative ones count from the end) analyses just those frames instead of every
+    ``opts.every``-th one, e.g. ``[-1]`` for the last frame only.
 
     Raises
     ------
@@ -216,7 +220,10 @@ def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, 
         vpp = (4.0 / 3.0 * np.pi * np.sum(radii ** 3) / len(labels)) if np.all(radii > 0) else spacing ** 3
         has_density = "density" in traj.field_names
         time = traj.time()
-        frames = range(0, traj.n_frames, max(1, int(opts.every)))
+        if frames is None:
+            frames = range(0, traj.n_frames, max(1, int(opts.every)))
+        else:
+            frames = sorted({int(f) % traj.n_frames for f in frames})
         rows = []
         for f in tqdm(frames, disable=not progress, desc="analyze", unit="frame", file=None):
             x = traj.positions(f)

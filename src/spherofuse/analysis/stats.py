@@ -123,14 +123,15 @@ def read_in_vitro(path: str | os.PathLike, variables=VARIABLES):
 
 def in_silico_samples(run_dirs, *, source: str = "silhouette", sample: str = "last",
                       length_scale: float | None = None, variables=VARIABLES, analyze_options=None,
-                      types: list[str] | None = None):
+                      types: list[str] | None = None, progress: bool = False):
     """One sample per run (its last frame) or per frame (``sample='all'``), with fusion type and variables.
 
     ``source`` picks the silhouette measures (as a microscope sees the construct; default) or the 3D ones.
     Each entry of ``run_dirs`` is a run folder (its ``morphology.csv``, or analysed in memory when absent)
     or a morphology CSV file.  Lengths come from the ``_um`` columns (physical units), or from the
     simulation-unit columns times ``length_scale`` (µm per simulation length).  ``types`` (one per run)
-    replaces the measured fusion class of each run's samples.
+    replaces the measured fusion class of each run's samples.  A run folder without ``morphology.csv`` is
+    analysed in memory, only its last frame when ``sample='last'``; ``progress`` shows a bar over the runs.
     """
     if types is not None and len(types) != len(run_dirs):
         raise InputError(f"--in-silico-types: {len(types)} types for {len(run_dirs)} runs; give one per run")
@@ -146,8 +147,12 @@ def in_silico_samples(run_dirs, *, source: str = "silhouette", sample: str = "la
         raise InputError(f"--source: {source!r}; allowed silhouette, 3d")
     if sample not in ("last", "all"):
         raise InputError(f"--sample: {sample!r}; allowed last, all")
+    from tqdm import tqdm
+
     rows = []
-    for n_run, rd in enumerate(run_dirs):
+    bar = tqdm(run_dirs, desc=f"compare ({sample} frame{'' if sample == 'last' else 's'} of each run)",
+               unit="run", disable=not progress, leave=False)
+    for n_run, rd in enumerate(bar):
         rd = Path(rd)
         csv = rd if rd.is_file() else rd / "morphology.csv"
         if not rd.exists():
@@ -158,7 +163,7 @@ def in_silico_samples(run_dirs, *, source: str = "silhouette", sample: str = "la
             except Exception as exc:
                 raise InputError(f"--in-silico: {csv} is not a readable CSV ({exc})") from None
         else:
-            mdf = analyze_run(rd, analyze_options)
+            mdf = analyze_run(rd, analyze_options, frames=[-1] if sample == "last" else None)
         if len(mdf) == 0:
             raise InputError(f"--in-silico: {rd} has no analysed frames")
         if length_scale is not None:
