@@ -71,7 +71,15 @@ def compare_samples(x, y, alpha: float = 0.05) -> dict:
     if np.var(x) == 0 and np.var(y) == 0:
         out["note"] = "both samples are constant: no t-test"
     else:
-        res = stats.ttest_ind(x, y, equal_var=False)
+        import warnings
+
+        constant = [name for name, v in (("in-vitro", x), ("in-silico", y)) if np.ptp(v) == 0]
+        with warnings.catch_warnings():
+            # a constant sample is exact, not a loss of precision: scipy's warning says nothing the note does not
+            if constant:
+                warnings.filterwarnings("ignore", "Precision loss occurred", RuntimeWarning)
+                out["note"] = f"{constant[0]} sample is constant: the t-test rests on the other's variance"
+            res = stats.ttest_ind(x, y, equal_var=False)
         v1, v2 = np.var(x, ddof=1) / len(x), np.var(y, ddof=1) / len(y)
         out["t"] = float(res.statistic)
         out["df"] = float((v1 + v2) ** 2 / (v1 ** 2 / (len(x) - 1) + v2 ** 2 / (len(y) - 1)))
