@@ -1,10 +1,10 @@
 """The report page and the live viewer in headless Chromium: they load with no console error and show the
 3D view and the plots.
 
-Chromium comes from Debian's ``chromium`` package.  When it is missing and the tests run as root on a machine
-with ``apt-get`` (this project's machines and CI), the set-up installs it once (``apt-get install chromium``,
-a few minutes at most); set ``SPHEROFUSE_NO_BROWSER_INSTALL=1`` to forbid that.  Where it cannot be had the
-tests are skipped, saying why.
+Chromium comes from Debian's ``chromium`` package (or any Chrome on PATH).  ``make test`` installs it when it is
+missing and it runs as root with apt-get (this project's machines and CI), saying so on screen (see the Makefile's
+``browser`` target and the README); the tests themselves never install anything.  Where there is no browser
+they are skipped, saying why.
 """
 
 from __future__ import annotations
@@ -35,39 +35,14 @@ def _find():
     return None
 
 
-def _install() -> str:
-    """Try to install Debian's chromium; return why it failed ('' on success)."""
-    if os.environ.get("SPHEROFUSE_NO_BROWSER_INSTALL"):
-        return "SPHEROFUSE_NO_BROWSER_INSTALL is set"
-    if not shutil.which("apt-get"):
-        return "no apt-get on this machine"
-    if hasattr(os, "geteuid") and os.geteuid() != 0:
-        return "not root, cannot apt-get install chromium"
-    env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
-    cmd = ["apt-get", "install", "-y", "-q", "--no-install-recommends", "chromium"]
-    try:
-        r = subprocess.run(cmd, env=env, capture_output=True, timeout=600)
-        if r.returncode != 0:
-            subprocess.run(["apt-get", "update", "-q"], env=env, capture_output=True, timeout=300)
-            r = subprocess.run(cmd, env=env, capture_output=True, timeout=600)
-        if r.returncode != 0:
-            return "apt-get install chromium failed: " + r.stderr.decode(errors="replace").strip()[-200:]
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        return f"apt-get install chromium did not finish ({exc})"
-    return ""
-
-
 @pytest.fixture(scope="session")
 def chromium():
     path = _find()
     if path is None:
-        why = _install()
-        path = _find()
-        if path is None:
-            pytest.skip(
-                f"headless Chromium not available ({why or 'installed, but not on PATH'}); "
-                "install Debian's chromium package to run the browser tests"
-            )
+        pytest.skip(
+            "headless Chromium not on PATH; `make test` installs Debian's chromium package as root "
+            "(or: apt-get install chromium)"
+        )
     return path
 
 
