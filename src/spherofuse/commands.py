@@ -38,7 +38,7 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_demo)
 
 
-def _compile_notice(scenario) -> str:
+def _compile_notice(scenario, package=None) -> str:
     """A line saying the kernels are being compiled when Numba's cache holds none for this scenario yet.
 
     Numba caches each compiled kernel beside its module (``__pycache__/<module>.<function>-<line>.*.nbi``, or
@@ -48,7 +48,7 @@ def _compile_notice(scenario) -> str:
     import os
     from pathlib import Path
 
-    package = Path(__file__).parent
+    package = Path(package) if package is not None else Path(__file__).parent
     models = {m.get("model", "solid") for m in scenario.materials.values()}
     needed = [package / "neighbors.py"] + [package / "forces" / f"{'elastic' if m == 'solid' else m}.py"
                                            for m in sorted(models)]

@@ -114,3 +114,24 @@ def test_view_set_runs_the_overridden_scenario(tiny, tmp_path):
     assert resolved.name == "tiny.toml" and resolved.parent != tiny.parent
     assert Scenario.from_toml(resolved).materials["cells"]["youngs_modulus"] == 3
     assert args.out.endswith("tiny")                 # the workspace is still named after the user's file
+
+
+def test_first_run_says_it_compiles(tmp_path, monkeypatch):
+    """A cold Numba cache (no index file for the neighbour search or the material's forces) is announced."""
+    from spherofuse.commands import _compile_notice
+
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    package = tmp_path / "pkg"
+    (package / "forces").mkdir(parents=True)
+    for f in ("neighbors.py", "forces/elastic.py", "forces/fluid.py"):
+        (package / f).write_text("")
+    solid = Scenario.default()
+    assert "compiling the numerical kernels once" in _compile_notice(solid, package)
+    (package / "__pycache__").mkdir()
+    (package / "__pycache__" / "neighbors.neighbour_list-90.py311.nbi").write_bytes(b"")
+    assert _compile_notice(solid, package)                      # the solid's forces are not cached yet
+    (package / "forces" / "__pycache__").mkdir()
+    (package / "forces" / "__pycache__" / "elastic.compute-12.py311.nbi").write_bytes(b"")
+    assert _compile_notice(solid, package) == ""
+    fluid = solid.with_overrides({"materials.cells.model": "fluid"})
+    assert _compile_notice(fluid, package)                      # a fluid run compiles its own kernels
