@@ -1,13 +1,14 @@
-"""Mesh writers: binary PLY (by trimesh), Wavefront OBJ, VTK XML PolyData (.vtp) and ParaView .pvd.
+"""Mesh writers: binary PLY, Wavefront OBJ, VTK XML PolyData (.vtp) and ParaView .pvd.
 
-PLY goes through trimesh's exporter, as fast as a hand-written one (0.6-1 ms for 1,000-13,000 triangles).
-OBJ keeps its own Numba writer: trimesh's OBJ export took 11 ms (1,140 triangles) and 65 ms (13,020)
-against 1.4 and 2.2 ms here (measured for issue 14, loaded 2-core machine).  Neither trimesh nor the
-project's other dependencies write VTK XML PolyData, so that writer is our own; the tests open its files
-with VTK's own readers.  The VTK files use the XML format with inline base64 binary arrays
-(``header_type="UInt64"``), which ParaView and the VTK readers open; each array is written as
-base64(byte count) followed by base64(data), as VTK itself does.  Every writer writes to the path it is
-given; callers write into a temporary folder and rename when complete.
+These stay our own because they are measurably faster than the libraries' (issue 14, loaded 2-core machine):
+binary PLY of a 10,504-triangle construct 0.47 ms here against 1.75 ms through trimesh (building the
+``Trimesh`` and ``export_ply``; best of 40), OBJ 1.4 / 2.2 ms against trimesh's 11 / 65 ms (1,140 / 13,020
+triangles); and neither trimesh nor meshio writes VTK XML PolyData.  What they write is proven by reading it
+with the libraries users have: the tests open the OBJ and PLY with trimesh and every .vtp/.pvd with VTK's own
+readers.  The VTK files use the XML format with inline base64 binary arrays (``header_type="UInt64"``), which
+ParaView and the VTK readers open; each array is written as base64(byte count) followed by base64(data), as VTK
+itself does.  Every writer writes to the path it is given; callers write into a temporary folder and rename when
+complete.
 """
 
 from __future__ import annotations
@@ -108,22 +109,21 @@ def write_obj(path, mesh: Mesh, comment: str = "") -> None:
 
 
 def write_ply(path, mesh: Mesh, comment: str = "") -> None:
-    """Binary little-endian PLY (trimesh's exporter): float32 vertices, triangles as ``list uchar int``.
-
-    ``comment`` goes into the header's comment lines.
-    """
-    import trimesh
-
-    tm = trimesh.Trimesh(np.asarray(mesh.vertices, np.float64).reshape(-1, 3),
-                         np.asarray(mesh.faces, np.int64).reshape(-1, 3), process=False)
-    data = trimesh.exchange.ply.export_ply(tm, encoding="binary", vertex_normal=False, include_attributes=False)
+    """Binary little-endian PLY: float32 vertices, faces as ``list uchar int``, ``comment`` lines in the header."""
+    v = np.ascontiguousarray(mesh.vertices, dtype="<f4")
+    f = np.asarray(mesh.faces, np.int64)
+    header = ["ply", "format binary_little_endian 1.0"]
     if comment:
-        # after the format line, as the PLY header grammar wants it
-        magic, fmt, rest = data.split(b"\n", 2)
-        lines = "".join(f"comment {line}\n" for line in comment.splitlines()).encode("ascii", "replace")
-        data = magic + b"\n" + fmt + b"\n" + lines + rest
+        header += [f"comment {line}" for line in comment.splitlines()]
+    header += [f"element vertex {len(v)}", "property float x", "property float y", "property float z",
+               f"element face {len(f)}", "property list uchar int vertex_indices", "end_header"]
+    rec = np.empty(len(f), dtype=[("n", "u1"), ("idx", "<i4", (3,))])
+    rec["n"] = 3
+    rec["idx"] = f
     with open(path, "wb") as fh:
-        fh.write(data)
+        fh.write(("\n".join(header) + "\n").encode("ascii"))
+        fh.write(v.tobytes())
+        fh.write(rec.tobytes())
 
 
 def _b64_array(a: np.ndarray) -> str:
