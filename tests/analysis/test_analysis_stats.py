@@ -146,6 +146,9 @@ def test_compare_types_and_csv_inputs(tmp_path, make_run):
                  "--in-silico-types", "medium", "medium", "Medium", "--out", str(out), "-q"]) == 0
     table = pd.read_csv(out / "comparison.csv")
     assert set(table["fusion_type"]) == {"medium"} and (table["n_in_silico"] == 3).all()
+    # the in-vitro lengths are all equal: said in the note, without scipy's precision-loss warning
+    note = table.loc[table.variable == "doublet_length_um", "note"].iloc[0]
+    assert note.startswith("in-vitro sample is constant")
     assert main(["compare", "--in-vitro", str(vitro), "--in-silico", *runs, "--in-silico-types", "low",
                  "--out", str(out), "--force", "-q"]) == 2
     assert main(["compare", "--in-vitro", str(vitro), "--in-silico", *runs, "--in-silico-types", "low", "x",
