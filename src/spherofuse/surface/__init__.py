@@ -1,7 +1,8 @@
-"""Surfaces from particle frames: level-set advection and particle-based reconstruction (reads trajectories).
+"""Surfaces from particle frames: particle-based reconstruction and level-set advection (reads trajectories).
 
-``reconstruct(run_dir, method="advect" | "particles", ...)`` writes ``surfaces/`` and ``surface_metrics.csv``;
-see :mod:`spherofuse.surface.pipeline` and ``docs/surfaces.md``.  Heavy modules load on first use.
+``reconstruct(run_dir, method="particles" | "advect", ...)`` writes ``surfaces/`` (by default one binary PLY of
+the construct a frame) and ``surface_metrics.csv``; see :mod:`spherofuse.surface.pipeline` and
+``docs/surfaces.md``.  Heavy modules load on first use.
 """
 
 __all__ = ["reconstruct", "parse_frames", "Mesh"]
