@@ -5,7 +5,7 @@ set -euo pipefail
 BIN=${BIN:-.venv/bin}
 RUN=${RUN:-$(mktemp -d)/demo}
 "$BIN/spherofuse" demo --out "$RUN" --force -q
-"$BIN/spherofuse" mesh "$RUN" --format ply --force -q   # surfaces as in the paper's figure 7
+"$BIN/spherofuse" mesh "$RUN" --force -q   # surfaces as in the paper's figure 7
 # three moments of the fusion, side by side (first, middle, last frame)
 "$BIN/spherofuse" render "$RUN" --out "$RUN/stills" --force -q --no-video --camera oblique --size 480x270 \
     --frames 0,250,-1
