@@ -135,3 +135,19 @@ def test_first_run_says_it_compiles(tmp_path, monkeypatch):
     assert _compile_notice(solid, package) == ""
     fluid = solid.with_overrides({"materials.cells.model": "fluid"})
     assert _compile_notice(fluid, package)                      # a fluid run compiles its own kernels
+
+
+def test_result_sentence_for_doublets_and_sheets():
+    from spherofuse.analysis.summary import describe
+
+    doublet = {"n_spheroids": 2, "com_distance_0_1": 1.5, "contact_length": 1.2, "fusion_angle_deg": 40.0,
+               "fusion_class": "medium", "volume": 7.5}
+    assert describe(doublet) == ("centre distance 1.5 length units, contact 1.2 length units, fusion angle 40.0°, "
+                                 "fusion class medium, volume 7.5 length units³")
+    physical = dict(doublet, contact_length_um=120.0, volume_um3=7.5e6)
+    assert "contact 120 µm" in describe(physical) and "volume 7.5e+06 µm³" in describe(physical)
+    sheet = {"n_spheroids": 3, "n_touching_pairs": 2, "pair_0_1_fusion_class": "complete",
+             "pair_0_2_fusion_class": "low", "pair_1_2_fusion_class": "none", "com_distance_0_1": 1.1,
+             "com_distance_0_2": 1.9, "volume": 12.0}
+    assert describe(sheet) == ("3 spheroids, 2 pairs in contact, fused pairs: 1 complete, 1 low, closest centre "
+                               "distance 1.1 length units, volume 12 length units³")

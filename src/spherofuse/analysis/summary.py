@@ -38,10 +38,8 @@ def final_row(run_dir: str | os.PathLike) -> dict:
 
     run_dir = Path(run_dir)
     with TrajectoryReader(run_dir) as traj:
-        n_frames = traj.n_frames
         n_spheroids = int(np.max(traj.spheroid)) + 1 if len(traj.spheroid) else 0
-    # frames 0 and last only: analyze_run samples range(0, n, every)
-    df = analyze_run(run_dir, AnalyzeOptions(silhouette=False, every=max(1, n_frames - 1)))
+    df = analyze_run(run_dir, AnalyzeOptions(silhouette=False), frames=[-1])
     row = df.iloc[-1].to_dict()
     row["n_spheroids"] = n_spheroids
     metrics = run_dir / "metrics.csv"
