@@ -361,7 +361,7 @@ def _run(reader, method, sel, last, times, labels, n_sph, present, centres, radi
     try:
         for f in frame_iter:
             if method == "advect" and progress:
-                bar.set_postfix_str(f"advecting frame {f}/{last}", refresh=False)
+                bar.set_postfix_str(f"advecting frame {f}/{last}", refresh=f % 10 == 0)
             t0 = _time.perf_counter()
             x = x_next if x_next is not None else _read_positions(reader, f)
             x_next = None
