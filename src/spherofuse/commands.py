@@ -53,14 +53,29 @@ def _compile_notice(scenario, package=None) -> str:
     needed = [package / "neighbors.py"] + [package / "forces" / f"{'elastic' if m == 'solid' else m}.py"
                                            for m in sorted(models)]
     needed = [p for p in needed if p.exists()]
-    dirs = {p.parent / "__pycache__" for p in needed}
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        dirs.add(Path(os.environ["NUMBA_CACHE_DIR"]))
+    # NUMBA_CACHE_DIR, when set, is the only place Numba keeps its cache
+    dirs = ({Path(os.environ["NUMBA_CACHE_DIR"])} if os.environ.get("NUMBA_CACHE_DIR")
+            else {p.parent / "__pycache__" for p in needed})
     cached = {f.name.split(".")[0] for d in dirs if d.is_dir() for f in d.rglob("*.nbi")}
     if all(p.stem in cached for p in needed):
         return ""
-    return ("compiling the numerical kernels once (about half a minute; later runs reuse them), so the progress "
-            "bar's rate and ETA settle only after the first frames")
+    return "compiling the numerical kernels once (about half a minute; later runs reuse them) ..."
+
+
+def _warm_up(scenario) -> None:
+    """Compile the kernels a run of the scenario uses: frame 0's outputs and one frame of steps, not written.
+
+    Run before the real run when the cache is cold, so that its progress bar shows the real rate and ETA
+    from the start instead of the first frame's compilation spread over the whole run.  The copy has the
+    scenario's own sizes (the kernels and thread counts it picks depend on them) and costs one frame.
+    """
+    from .simulation import Simulation
+
+    sim = Simulation(scenario)
+    for _ in range(2):          # what a run does per frame: stability check, output fields, metrics, steps
+        sim.check_stable(0)
+        sim.metrics(sim.fields().get("density"))
+        sim.step(int(scenario.solver["steps_per_frame"]))
 
 
 def _run(scenario, args) -> int:
@@ -70,7 +85,17 @@ def _run(scenario, args) -> int:
     if not args.quiet:
         notice = _compile_notice(scenario)
         if notice:
-            sys.stderr.write(notice + "\n")
+            import time
+
+            sys.stderr.write(notice)
+            sys.stderr.flush()
+            t0 = time.perf_counter()
+            try:
+                _warm_up(scenario)
+            except Exception:  # noqa: BLE001 - only a head start: the real run below reports any real error
+                sys.stderr.write(" (skipped)\n")
+            else:
+                sys.stderr.write(f" done in {time.perf_counter() - t0:.0f} s\n")
     sim = Simulation(scenario)
     out = sim.run(args.out, force=args.force, progress=not args.quiet)
     if not args.quiet:

@@ -115,6 +115,15 @@ def test_vtk_series_opens_in_vtk_readers(meshed_run):
     assert np.all(density == 5.0)                               # the synthetic field holds the frame index
     assert _vtk_array(parts.GetPointData(), "velocity").shape == (parts.GetNumberOfPoints(), 3)
 
+    # ParaView opens the numbered PLY series with VTK's PLY reader
+    ply = vtk.vtkPLYReader()
+    ply.SetFileName(str(surf / "construct_00005.ply"))
+    ply.Update()
+    out = ply.GetOutput()
+    cells = vtk_to_numpy(out.GetPolys().GetConnectivityArray()).reshape(-1, 3)
+    assert np.isclose(volume_area(vtk_to_numpy(out.GetPoints().GetData()), cells)[0], m.loc[1, "volume"],
+                      rtol=1e-4)
+
     # a .pvd is VTK XML too (its reader is ParaView's): VTK's XML parser reads it, and every file it names opens
     for pvd, n_sets in (("surfaces.pvd", 4), ("particles.pvd", 2)):      # 2 frames: construct + spheroids
         parser = vtk.vtkXMLDataParser()
