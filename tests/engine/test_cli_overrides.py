@@ -151,3 +151,21 @@ def test_result_sentence_for_doublets_and_sheets():
              "com_distance_0_2": 1.9, "volume": 12.0}
     assert describe(sheet) == ("3 spheroids, 2 pairs in contact, fused pairs: 1 complete, 1 low, closest centre "
                                "distance 1.1 length units, volume 12 length units³")
+
+
+def test_cold_cache_compiles_first_and_says_so(tiny, tmp_path, capsys, monkeypatch):
+    """With a cold cache the run compiles on one unwritten frame first, then runs as usual."""
+    from spherofuse import commands
+
+    monkeypatch.setattr(commands, "_compile_notice", lambda scenario: "compiling the numerical kernels once ...")
+    calls = []
+    real = commands._warm_up
+    monkeypatch.setattr(commands, "_warm_up", lambda sc: calls.append(sc.digest()) or real(sc))
+    out = tmp_path / "run"
+    assert main(["run", str(tiny), "--out", str(out), "--set", "solver.frames=2"]) == 0
+    err = capsys.readouterr().err
+    assert "compiling the numerical kernels once ... done in" in err
+    assert calls == [Scenario.from_toml(out / "scenario.toml").digest()]     # the scenario that was run
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "tiny.toml"]      # the warm-up writes nothing
+    assert main(["run", str(tiny), "--out", str(tmp_path / "quiet"), "-q", "--set", "solver.frames=2"]) == 0
+    assert len(calls) == 1                                                  # -q: no notice, no warm-up
