@@ -1,8 +1,13 @@
-"""Small, dependency-free writers: Wavefront OBJ, binary PLY, VTK XML PolyData (.vtp), ParaView .pvd.
+"""Mesh writers: binary PLY, Wavefront OBJ, VTK XML PolyData (.vtp) and ParaView .pvd.
 
-The VTK files use the XML format with inline base64 binary arrays (``header_type="UInt64"``), which ParaView
-and the VTK readers open; each array is written as base64(byte count) followed by base64(data), as VTK itself
-does. Every writer writes to the path it is given; callers write into a temporary folder and rename when
+These stay our own because they are measurably faster than the libraries' (issue 14, loaded 2-core machine):
+binary PLY of a 10,504-triangle construct 0.47 ms here against 1.75 ms through trimesh (building the
+``Trimesh`` and ``export_ply``; best of 40), OBJ 1.4 / 2.2 ms against trimesh's 11 / 65 ms (1,140 / 13,020
+triangles); and neither trimesh nor meshio writes VTK XML PolyData.  What they write is proven by reading it
+with the libraries users have: the tests open the OBJ and PLY with trimesh and every .vtp/.pvd with VTK's own
+readers.  The VTK files use the XML format with inline base64 binary arrays (``header_type="UInt64"``), which
+ParaView and the VTK readers open; each array is written as base64(byte count) followed by base64(data), as VTK
+itself does.  Every writer writes to the path it is given; callers write into a temporary folder and rename when
 complete.
 """
 
@@ -103,19 +108,8 @@ def write_obj(path, mesh: Mesh, comment: str = "") -> None:
         fh.write(_obj_bytes(v, f, decimals).tobytes())
 
 
-def read_obj(path) -> Mesh:
-    """Read back an OBJ written by :func:`write_obj` (triangles only)."""
-    verts, faces = [], []
-    for line in Path(path).read_text().splitlines():
-        if line.startswith("v "):
-            verts.append([float(t) for t in line.split()[1:4]])
-        elif line.startswith("f "):
-            faces.append([int(t.split("/")[0]) - 1 for t in line.split()[1:4]])
-    return Mesh(np.asarray(verts, np.float64).reshape(-1, 3), np.asarray(faces, np.int64).reshape(-1, 3))
-
-
 def write_ply(path, mesh: Mesh, comment: str = "") -> None:
-    """Binary little-endian PLY: float32 vertices, faces as ``list uchar int``."""
+    """Binary little-endian PLY: float32 vertices, faces as ``list uchar int``, ``comment`` lines in the header."""
     v = np.ascontiguousarray(mesh.vertices, dtype="<f4")
     f = np.asarray(mesh.faces, np.int64)
     header = ["ply", "format binary_little_endian 1.0"]
@@ -130,21 +124,6 @@ def write_ply(path, mesh: Mesh, comment: str = "") -> None:
         fh.write(("\n".join(header) + "\n").encode("ascii"))
         fh.write(v.tobytes())
         fh.write(rec.tobytes())
-
-
-def read_ply(path) -> Mesh:
-    """Read back a PLY written by :func:`write_ply`."""
-    data = Path(path).read_bytes()
-    end = data.index(b"end_header\n") + len(b"end_header\n")
-    nv = nf = 0
-    for line in data[:end].decode("ascii").splitlines():
-        if line.startswith("element vertex"):
-            nv = int(line.split()[2])
-        elif line.startswith("element face"):
-            nf = int(line.split()[2])
-    v = np.frombuffer(data, dtype="<f4", count=3 * nv, offset=end).reshape(nv, 3).astype(np.float64)
-    rec = np.frombuffer(data, dtype=[("n", "u1"), ("idx", "<i4", (3,))], count=nf, offset=end + 12 * nv)
-    return Mesh(v, rec["idx"].astype(np.int64))
 
 
 def _b64_array(a: np.ndarray) -> str:
@@ -204,31 +183,6 @@ def write_vtp(path, points: np.ndarray, faces: np.ndarray | None = None,
                    + _data_array("offsets", 3 * np.arange(1, len(faces) + 1, dtype=np.int64)) + "</Polys>\n")
     out.append("</Piece>\n</PolyData>\n</VTKFile>\n")
     Path(path).write_text("".join(out))
-
-
-def read_vtp(path) -> dict:
-    """Parse a .vtp written by :func:`write_vtp` (used by the tests): arrays by name, grouped by section."""
-    import re
-
-    text = Path(path).read_text()
-    types = {v: k for k, v in _VTK_TYPES.items()}
-    result: dict = {"PointData": {}, "CellData": {}, "Points": {}, "Polys": {}, "Verts": {}}
-    for section in result:
-        m = re.search(f"<{section}>(.*?)</{section}>", text, re.S)
-        if not m:
-            continue
-        for da in re.finditer(r'<DataArray type="(\w+)" Name="([^"]+)" NumberOfComponents="(\d+)" '
-                              r'format="binary">([^<]*)</DataArray>', m.group(1)):
-            dtype = types[da.group(1)].newbyteorder("<")
-            blob = da.group(4)
-            head = base64.b64decode(blob[:12])          # 8 bytes -> 12 base64 characters
-            nbytes = int(np.frombuffer(head, "<u8")[0])
-            raw = base64.b64decode(blob[12:])
-            assert len(raw) == nbytes, "byte count mismatch"
-            arr = np.frombuffer(raw, dtype)
-            ncomp = int(da.group(3))
-            result[section][da.group(2)] = arr.reshape(-1, ncomp) if ncomp > 1 else arr
-    return result
 
 
 def write_pvd(path, entries: list[tuple[float, int, str]]) -> None:

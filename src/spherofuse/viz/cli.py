@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 
+from ..errors import InputError
+from ..overrides import add_set_option, apply_overrides
 from .scene import CAMERA_PRESETS, COLORMAPS, SHOW_CHOICES
 
 
@@ -76,6 +78,7 @@ def register(subparsers) -> None:
     p.add_argument("--plugin", action="append", default=[], metavar="FILE.py",
                    help="with a SCENARIO.toml: load the physical terms of a Python file for the live run "
                         "(repeatable; see docs/architecture.md)")
+    add_set_option(p)
     p.set_defaults(func=_view)
 
     p = subparsers.add_parser(
@@ -99,8 +102,9 @@ def register(subparsers) -> None:
     p.add_argument(
         "--max-mesh-mb",
         type=float,
-        default=8.0,
-        help="budget for embedded surface meshes in MB; meshes of evenly picked frames fit it",
+        default=2.0,
+        help="budget for embedded surface meshes in MB (default 2); meshes of evenly picked frames, "
+        "decimated to at most 4000 triangles each, fit it",
     )
     p.add_argument(
         "--field", default="spheroid", help="field the 3D view starts coloured by (default spheroid)"
@@ -168,11 +172,31 @@ def _render(args) -> int:
     return 0
 
 
+def _view_target(args):
+    """The scenario to view with the ``--set`` values applied: its resolved TOML in a temporary folder."""
+    if not args.overrides:
+        return args.target
+    import tempfile
+    from pathlib import Path
+
+    from ..scenario import Scenario
+
+    target = Path(args.target)
+    if not (target.is_file() and target.suffix == ".toml"):
+        raise InputError(f"--set: changes a SCENARIO.toml; {target} is not a scenario file")
+    scenario = apply_overrides(Scenario.from_toml(target), args.overrides)
+    resolved = Path(tempfile.mkdtemp(prefix="spherofuse-view-")) / target.name
+    resolved.write_text(scenario.to_toml(), encoding="utf-8")
+    if args.out is None:                # the default workspace is named after the file, as without --set
+        args.out = str(Path("view_runs") / target.stem)
+    return resolved
+
+
 def _view(args) -> int:
     from .view import serve
 
     serve(
-        args.target,
+        _view_target(args),
         out=args.out,
         force=args.force,
         port=args.port,
