@@ -2,7 +2,7 @@
 
 The paths are the dotted paths of the study files (``materials.cells.youngs_modulus``, ``spheroids.0.radius``,
 ``solver.frames``); ``*`` matches every index or name of one component (``spheroids.*.particles``), resolved
-by :func:`spherofuse.studies.spec.expand_parameter` exactly as a study's ``parameter`` is.  ``VALUE`` is read
+by :func:`expand_parameter`, which the study files use for their ``parameter`` too.  ``VALUE`` is read
 as a TOML value (``400``, ``2.5``, ``true``, ``[0, 0, 1]``, ``"text"``); anything that is not TOML is taken
 as a bare string (``--set name=my_run``).  The new values go through the scenario's own validation
 (:meth:`spherofuse.scenario.Scenario.with_overrides`), so a bad value is refused with the key and the allowed
@@ -11,10 +11,14 @@ values, and they are what the run folder's resolved ``scenario.toml`` records.
 
 from __future__ import annotations
 
+import fnmatch
 import tomllib
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .errors import InputError
+
+if TYPE_CHECKING:
+    from .scenario import Scenario
 
 OPTION = "--set"
 
@@ -62,7 +66,6 @@ def apply_overrides(scenario, items: list[str]):
     """
     if not items:
         return scenario
-    from .studies.spec import expand_parameter
 
     overrides: dict[str, Any] = {}
     for pattern, value in parse_assignments(items):
@@ -72,3 +75,18 @@ def apply_overrides(scenario, items: list[str]):
         return scenario.with_overrides(overrides)
     except InputError as exc:
         raise InputError(f"{OPTION}: {exc}") from None
+
+
+def expand_parameter(base: Scenario, pattern: str, where: str) -> list[str]:
+    """Dotted paths matching ``pattern`` (``*`` matches one path component); unknown ones list the valid paths."""
+    if not isinstance(pattern, str) or not pattern:
+        raise InputError(f"{where}: expected a dotted parameter path such as materials.cells.youngs_modulus")
+    valid = base.parameter_paths()
+    if "*" in pattern:
+        n = pattern.count(".")
+        hits = [p for p in valid if p.count(".") == n and fnmatch.fnmatchcase(p, pattern)]
+    else:
+        hits = [pattern] if pattern in valid else []
+    if not hits:
+        raise InputError(f"{where}: {pattern}: no such parameter; valid: {', '.join(valid)}")
+    return hits

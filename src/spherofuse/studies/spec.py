@@ -34,7 +34,6 @@ too large to run (more than :data:`~spherofuse.studies.keys.MAX_RUNS` runs) is a
 
 from __future__ import annotations
 
-import fnmatch
 import itertools
 import json
 import math
@@ -47,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from ..overrides import expand_parameter
 from ..scenario import Scenario
 from ..schema import Key
 from .keys import MAX_RUNS, MAX_SEED, MAX_SERIES_COLUMNS, check_run_count, check_table, plural
@@ -251,21 +251,6 @@ def _flatten_fixed(fixed: dict, prefix: str = "") -> dict:
         else:
             out[key] = v
     return out
-
-
-def expand_parameter(base: Scenario, pattern: str, where: str) -> list[str]:
-    """Dotted paths matching ``pattern`` (``*`` matches one path component); unknown ones list the valid paths."""
-    if not isinstance(pattern, str) or not pattern:
-        raise InputError(f"{where}: expected a dotted parameter path such as materials.cells.youngs_modulus")
-    valid = base.parameter_paths()
-    if "*" in pattern:
-        n = pattern.count(".")
-        hits = [p for p in valid if p.count(".") == n and fnmatch.fnmatchcase(p, pattern)]
-    else:
-        hits = [pattern] if pattern in valid else []
-    if not hits:
-        raise InputError(f"{where}: {pattern}: no such parameter; valid: {', '.join(valid)}")
-    return hits
 
 
 def _number(v: Any, where: str) -> float:
