@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..neighbors import _bin_particles
+from ..neighbors import bin_into_cells
 
 #: guard layers (voxels) stored beyond the active band: the tricubic stencil of a node next to the interface
 #: reads nodes up to about 3.5 voxels away; with two guard layers stray sign flips appeared in long fusion
@@ -126,7 +126,7 @@ def mls_displacement_grid(x, d, origin, hv, shape, support, D, node_box, need):
     for a in range(3):
         cdims[a] = max(1, int((hi[a] - lo[a]) / support) + 1)
     # the engine's cell list (one neighbour grid for the package): cell c holds order[start[c]:start[c+1]]
-    _cxyz, start, order, _gmin, _gmax = _bin_particles(x, np.zeros(x.shape[0], np.int64), lo, support, cdims)
+    _cxyz, _cid, start, order = bin_into_cells(x, lo, support, cdims)
     tau = 1e-4 * support * support
     b = node_box
     for i in prange(b[0], b[1]):
