@@ -4,13 +4,21 @@ Each verb lives in its own module exposing ``register(subparsers)``, which adds 
 ``func`` (a callable taking the parsed arguments and returning an exit status).  Verb modules keep heavy
 imports inside their functions so that ``spherofuse --help`` stays fast.
 
-Exit statuses: 0 success, 2 bad input or usage (one line on stderr, no traceback), 1 failure during the work.
+Exit statuses: 0 success, 2 bad input or usage (one line on stderr, no traceback), 1 failure during the work
+(also one line: an unwritable or full disk names the path and the system's reason), 130 interrupted (Ctrl-C
+or SIGTERM).
+
+Library code names the argument or scenario key at fault (``max_mesh_mb: -1 ...``, ``pass force=True``);
+:func:`flag_message` turns those names into this verb's flags (``--max-mesh-mb: -1 ...``, ``pass --force``).
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
+import re
+import signal
 import sys
 
 from . import __version__
@@ -28,7 +36,7 @@ VERB_MODULES = (
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit status 2 (argparse's own usage errors)
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        sys.stderr.write(f"{self.prog}: error: {' '.join(message.split())}\n")
         raise SystemExit(2)
 
 
@@ -41,23 +49,90 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def argument_flags(parser: argparse.ArgumentParser, aliases: dict | None = None) -> dict[str, tuple[str, bool]]:
+    """Library argument name -> (this verb's flag or metavar, whether it is an on/off switch)."""
+    out: dict[str, tuple[str, bool]] = {}
+    for action in parser._actions:
+        if action.dest in (argparse.SUPPRESS, "help"):
+            continue
+        switch = isinstance(action, argparse._StoreTrueAction | argparse._StoreFalseAction)
+        if action.option_strings:
+            flag = max(action.option_strings, key=len)
+        else:
+            flag = action.metavar if isinstance(action.metavar, str) else action.dest.upper()
+        out[action.dest] = (flag, switch)
+    for name, flag in (aliases or {}).items():
+        out[name] = (flag, flag.startswith("--no-"))
+    return out
+
+
+def flag_message(message: str, flags: dict[str, tuple[str, bool]]) -> str:
+    """Rewrite a library message for the command line: ``name:`` -> ``--flag:``, ``name=value`` -> ``--flag value``.
+
+    Only names this verb knows are rewritten; scenario keys (``solver.frames``) and file names stay as they are.
+    """
+    head, sep, rest = message.partition(": ")
+    if sep and head in flags:
+        message = flags[head][0] + sep + rest
+
+    def keyword(m: re.Match) -> str:
+        name, value = m.group(1), m.group(2)
+        if name not in flags:
+            return m.group(0)
+        flag, switch = flags[name]
+        return flag if switch and value == "True" else f"{flag} {value}"
+
+    return re.sub(r"(?<![\w.-])([a-z][a-z0-9_]*)=(True|[^\s;,)]+)", keyword, message)
+
+
+def _os_message(exc: OSError) -> str:
+    """One line for a failure of the machine: the path and the system's reason."""
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    where = exc.filename if exc.filename is not None else ""
+    if exc.errno == errno.ENOSPC:
+        reason = "no space left on the device"
+    return f"{where}: {reason}" if where else reason
+
+
+def _terminate(signum, frame):  # SIGTERM ends the work as Ctrl-C does: results so far are closed and kept
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return 2
+    verb_parser = parser._subparsers._group_actions[0].choices[args.verb]
+    flags = argument_flags(verb_parser, getattr(args, "flag_aliases", None))
+    previous = None
+    try:
+        previous = signal.signal(signal.SIGTERM, _terminate)
+    except ValueError:  # not the main thread (a test calling main from a worker): keep the default
+        previous = None
     try:
         return int(args.func(args) or 0)
     except InputError as exc:
-        sys.stderr.write(f"spherofuse {args.verb}: error: {exc}\n")
+        sys.stderr.write(f"spherofuse {args.verb}: error: {_one_line(flag_message(str(exc), flags))}\n")
         return exc.exit_code
     except SpherofuseError as exc:
-        sys.stderr.write(f"spherofuse {args.verb}: failed: {exc}\n")
+        sys.stderr.write(f"spherofuse {args.verb}: failed: {_one_line(flag_message(str(exc), flags))}\n")
         return exc.exit_code
+    except (OSError, MemoryError) as exc:
+        text = _os_message(exc) if isinstance(exc, OSError) else "out of memory"
+        sys.stderr.write(f"spherofuse {args.verb}: failed: {_one_line(text)}\n")
+        return 1
     except KeyboardInterrupt:
         sys.stderr.write(f"spherofuse {args.verb}: interrupted\n")
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
 
 
 if __name__ == "__main__":

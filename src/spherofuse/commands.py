@@ -29,9 +29,12 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_demo)
 
 
-def _run(scenario, args) -> int:
+def _run(scenario, args, inputs=()) -> int:
+    from .io.files import refuse_protected
     from .simulation import Simulation
 
+    layout_file = (scenario.data.get("layout") or {}).get("file")
+    refuse_protected(args.out, args.force, [*inputs, *([layout_file] if layout_file else [])])
     sim = Simulation(scenario)
     out = sim.run(args.out, force=args.force, progress=not args.quiet)
     if not args.quiet:
@@ -42,7 +45,7 @@ def _run(scenario, args) -> int:
 def cmd_run(args) -> int:
     from .scenario import Scenario
 
-    return _run(Scenario.from_toml(args.scenario), args)
+    return _run(Scenario.from_toml(args.scenario), args, inputs=[args.scenario])
 
 
 def cmd_demo(args) -> int:

@@ -293,6 +293,16 @@ def random_layout(count: int, radius: float, gap: float | str | None = None, see
     return _centred([_sp(c, r) for c, r in zip(centres, placed_r, strict=True)])
 
 
+#: Most characters of a line of a layout file quoted in an error (the path may name any file).
+EXCERPT_CHARS = 40
+
+
+def _excerpt(text: str) -> str:
+    """A short quote of (part of) a line for an error message: at most :data:`EXCERPT_CHARS` characters."""
+    text = " ".join(str(text).split())
+    return repr(text if len(text) <= EXCERPT_CHARS else text[:EXCERPT_CHARS - 3] + "...")
+
+
 CSV_REQUIRED = ("x", "y", "z")
 CSV_OPTIONAL = ("name", "material", "particles")
 
@@ -306,13 +316,10 @@ def read_csv(path: str | Path, length_um: float | None = None, coordinates: str 
     scenario's µm per simulation length unit); a ``cells`` column always needs ``length_um``.  Any bad row raises
     :class:`InputError` naming the file and line number; so do overlapping spheroids (naming both lines).
     """
+    from .io.files import read_text_input  # refuses FIFOs, devices, folders and huge files unread
+
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise InputError(f"layout.file: {path} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"layout.file: cannot read {path} ({exc})") from None
+    text = read_text_input(path, "layout.file", encoding="utf-8-sig")
     if coordinates not in ("simulation", "um"):
         raise InputError(f"layout.coordinates: unknown value {coordinates!r}; allowed: 'simulation', 'um'")
     if coordinates == "um" and not length_um:
@@ -328,7 +335,7 @@ def read_csv(path: str | Path, length_um: float | None = None, coordinates: str 
     unknown = [h for h in header if h not in allowed]
     if unknown or any(c not in header for c in CSV_REQUIRED) or len(size_cols) != 1 or len(set(header)) != len(
             header):
-        raise InputError(f"{path}:{header_line}: bad header {header_text.strip()!r}; expected x,y,z and exactly one "
+        raise InputError(f"{path}:{header_line}: bad header {_excerpt(header_text)}; expected x,y,z and exactly one "
                          f"of radius, cells (optional: {', '.join(CSV_OPTIONAL)})")
     size_col = size_cols[0]
     if size_col == "cells" and not length_um:
@@ -348,17 +355,20 @@ def read_csv(path: str | Path, length_um: float | None = None, coordinates: str 
             try:
                 v = float(row[col])
             except ValueError:
-                raise InputError(f"{path}:{line_no}: {col} = {row[col]!r} is not a number") from None
+                raise InputError(f"{path}:{line_no}: {col} = {_excerpt(row[col])} is not a number") from None
             if not math.isfinite(v):
-                raise InputError(f"{path}:{line_no}: {col} = {row[col]!r} is not finite")
+                raise InputError(f"{path}:{line_no}: {col} = {_excerpt(row[col])} is not finite")
             values[col] = v
         if values[size_col] <= 0:
-            raise InputError(f"{path}:{line_no}: {size_col} = {row[size_col]!r}; allowed: a number > 0")
+            raise InputError(f"{path}:{line_no}: {size_col} = {_excerpt(row[size_col])}; allowed: a number > 0")
         if size_col == "cells":
             radius = radius_from_cells(values["cells"], cell_volume_um3, packing_fraction) / length_um
         else:
             radius = values["radius"] * scale
         sp = _sp((values["x"] * scale, values["y"] * scale, values["z"] * scale), radius)
+        for col in ("name", "material"):
+            if len(row.get(col) or "") > 64:
+                raise InputError(f"{path}:{line_no}: {col} = {_excerpt(row[col])} is longer than 64 characters")
         if row.get("name"):
             sp["name"] = row["name"]
         if row.get("material"):
@@ -367,7 +377,8 @@ def read_csv(path: str | Path, length_um: float | None = None, coordinates: str 
             try:
                 p = int(row["particles"])
             except ValueError:
-                raise InputError(f"{path}:{line_no}: particles = {row['particles']!r} is not an integer") from None
+                raise InputError(f"{path}:{line_no}: particles = {_excerpt(row['particles'])} is not an integer"
+                                 ) from None
             sp["particles"] = p
         out.append(sp)
         lines.append(line_no)
@@ -502,6 +513,9 @@ def expand_layout(table: Any, seed: int = 1, length_um: float | None = None,
         raise InputError(f"layout.kind: {'missing' if kind is None else 'unknown value ' + repr(kind)}; allowed: "
                          + ", ".join(repr(k) for k in KINDS))
     lay = resolve_table("layout", table, layout_keys(kind))
+    from .limits import check_layout
+
+    check_layout(lay)  # counts and lengths bounded before anything is generated
     if kind == "csv":
         for key in ("radius", "cells"):
             if lay[key] != COMMON_KEYS[key].default:

@@ -12,9 +12,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import math
 import os
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -200,23 +198,18 @@ class Scenario:
 
     @classmethod
     def from_toml(cls, path: str | os.PathLike) -> Scenario:
+        from .io.files import read_text_input  # refuses FIFOs, devices, folders and huge files unread
+
         path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise InputError(f"scenario: {path} does not exist") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise InputError(f"scenario: cannot read {path} ({exc})") from None
+        text = read_text_input(path, "scenario")
         return cls.from_toml_string(text, source=str(path), base_dir=path.parent)
 
     @classmethod
     def from_toml_string(cls, text: str, source: str = "scenario",
                          base_dir: str | os.PathLike | None = None) -> Scenario:
-        try:
-            raw = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise InputError(f"{source}: not valid TOML ({exc})") from None
-        return cls.from_dict(raw, base_dir=base_dir)
+        from .io.files import parse_toml  # bounded nesting: no RecursionError
+
+        return cls.from_dict(parse_toml(text, source), base_dir=base_dir)
 
     @classmethod
     def default(cls) -> Scenario:
@@ -376,6 +369,9 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
         if not s["name"]:
             s["name"] = f"spheroid{i}"
         out["spheroids"].append(s)
+    from .limits import check_scenario  # memory, disk, run time, lengths, seed (before any O(S^2) check)
+
+    check_scenario(out)
     if given is not None and (not isinstance(given, list) or given != out["spheroids"]):
         raise InputError("spheroids: give [layout] or [[spheroids]], not both (a resolved scenario holds both "
                          "only while they agree; delete the [[spheroids]] tables to regenerate them)")
@@ -394,14 +390,15 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
 
 
 def _check_overlap(spheroids: list[dict]) -> None:
-    for i in range(len(spheroids)):
-        for j in range(i):
-            a, b = spheroids[i], spheroids[j]
-            d = math.dist(a["centre"], b["centre"])
-            if d < (a["radius"] + b["radius"]) * (1.0 - 1e-9):  # touching (gap 0) is allowed up to rounding
-                raise InputError(f"spheroids.{i}.centre: spheroid {i} ({a['name']}) overlaps spheroid {j} "
-                                 f"({b['name']}) (centre distance "
-                                 f"{d:g} < sum of radii {a['radius'] + b['radius']:g}); move them apart")
+    from .layouts import first_overlap  # a k-d tree: thousands of spheroids are checked in milliseconds
+
+    hit = first_overlap(spheroids)  # touching (gap 0) is allowed up to rounding
+    if hit is not None:
+        j, i, d = hit
+        a, b = spheroids[i], spheroids[j]
+        raise InputError(f"spheroids.{i}.centre: spheroid {i} ({a['name']}) overlaps spheroid {j} "
+                         f"({b['name']}) (centre distance "
+                         f"{d:g} < sum of radii {a['radius'] + b['radius']:g}); move them apart")
 
 
 # ---- TOML writing ---------------------------------------------------------------------------------------

@@ -31,7 +31,7 @@ import numba
 import numpy as np
 
 from . import __version__
-from .errors import InputError, SimulationUnstable
+from .errors import InputError, SimulationUnstable, SpherofuseError
 from .forces.density import sph_density
 from .forces.elastic import lame, mls_forces, mls_stress, mls_weights, reverse_neighbourhoods
 from .forces.fluid import FluidModel
@@ -413,7 +413,7 @@ def run_simulation(sim: Simulation, out, force: bool = False, progress: bool = T
     from tqdm import tqdm
 
     sc = sim.scenario
-    out = prepare_output_dir(out, force=force)
+    out = prepare_output_dir(out, force=force, purpose="run")
     solver = sc.solver
     frames, per_frame = solver["frames"], solver["steps_per_frame"]
     units = sc.units
@@ -452,10 +452,12 @@ def run_simulation(sim: Simulation, out, force: bool = False, progress: bool = T
     table = None
     t0 = _time.perf_counter()
     failure = None
+    stop = _RunStop()
     bar = tqdm(total=frames, desc=f"run {sc['name']}", unit="frame", disable=not progress, file=sys.stderr,
                dynamic_ncols=True)
     try:
         for frame in range(frames + 1):
+            stop.frame = frame
             if frame > 0:
                 sim.step(per_frame)
             try:
@@ -465,34 +467,122 @@ def run_simulation(sim: Simulation, out, force: bool = False, progress: bool = T
                 break
             fields = sim.fields()
             row = _physical_columns({"frame": frame, **sim.metrics(fields.get("density"))}, units)
-            if table is None:
-                table = csv.DictWriter(handle, fieldnames=list(row))
-                table.writeheader()
-            table.writerow(row)
-            handle.flush()
-            writer.append(sim.time, sim.x, sim.v, {k: fields[k] for k in field_names},
-                          link_pairs=sim.link_pairs, link_rest_length=sim.link_rest_length)
+            try:
+                # the frame first, its metrics row after: a run stopped between the two never has more
+                # metrics rows than frames
+                writer.append(sim.time, sim.x, sim.v, {k: fields[k] for k in field_names},
+                              link_pairs=sim.link_pairs, link_rest_length=sim.link_rest_length)
+                if table is None:
+                    table = csv.DictWriter(handle, fieldnames=list(row))
+                    table.writeheader()
+                table.writerow(row)
+                handle.flush()
+            except OSError as exc:  # a full disk or a failing device: stop, keep what was flushed
+                stop.disk = exc
+                break
             if frame > 0:
                 elapsed = _time.perf_counter() - t0
                 bar.update(1)
                 bar.set_postfix_str(f"t={sim.time:.3g} {sim.n * sim.steps_done / max(elapsed, 1e-9):.3g} "
                                     "particle-steps/s")
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (the command line turns it into KeyboardInterrupt)
+        stop.interrupted = True
+        raise
     finally:
-        bar.close()
-        writer.close()
-        handle.close()
-        os.replace(partial, out / "metrics.csv")
-        wall = _time.perf_counter() - t0
-        log_lines.append(f"wall time {wall:.3f} s, {sim.steps_done} steps, "
-                         f"{sim.n * sim.steps_done / max(wall, 1e-9):.4g} particle-steps/s, "
-                         f"pair-list builds {sim.pairs.builds if sim.pairs else 0}, collisions {sim.collision_count}")
-        log_lines.append(f"frames written {writer.n_frames}")
-        if failure is not None:
-            log_lines.append(f"UNSTABLE: {failure}")
-        (out / "run.log").write_text("\n".join(log_lines) + "\n", encoding="utf-8")
+        with _signals_held():  # a second Ctrl-C or SIGTERM must not cut the closing of the outputs short
+            _finish_run(stop, bar, writer, handle, partial, out, sim, t0, log_lines, failure)
+    if stop.disk is not None:
+        raise SpherofuseError(f"writing {out} failed at frame {stop.frame} ({_os_reason(stop.disk)}); the "
+                              f"{writer.n_frames} frames written before are kept there")
     if failure is not None:
         raise SimulationUnstable(f"{failure}; the {writer.n_frames} frames before it are kept in {out}")
     return out
+
+
+def _finish_run(stop, bar, writer, handle, partial, out, sim, t0, log_lines, failure) -> None:
+    """Close the trajectory and metrics and write run.log, saying how and where the run ended."""
+    bar.close()
+    stop.close_outputs(writer, handle, partial, out / "metrics.csv")
+    wall = _time.perf_counter() - t0
+    log_lines.append(f"wall time {wall:.3f} s, {sim.steps_done} steps, "
+                     f"{sim.n * sim.steps_done / max(wall, 1e-9):.4g} particle-steps/s, "
+                     f"pair-list builds {sim.pairs.builds if sim.pairs else 0}, collisions {sim.collision_count}")
+    log_lines.append(f"frames written {writer.n_frames}")
+    if failure is not None:
+        log_lines.append(f"UNSTABLE: {failure}")
+    log_lines.extend(stop.log_lines(writer.n_frames))
+    stop.write_log(out / "run.log", log_lines)
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Defer SIGINT and SIGTERM while the block runs (main thread only); a deferred one is re-raised after."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = []
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous[sig] = signal.signal(sig, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if caught:
+        raise KeyboardInterrupt
+
+
+def _os_reason(exc: OSError) -> str:
+    """The system's reason for a failed write, in words (h5py wraps ENOSPC in its own message)."""
+    import errno
+
+    text = f"{exc.strerror or ''} {exc}".lower()
+    if exc.errno == errno.ENOSPC or "no space" in text or "enospc" in text:
+        return "no space left on the device"
+    return (exc.strerror or str(exc).splitlines()[0] if str(exc) else type(exc).__name__)[:160]
+
+
+class _RunStop:
+    """Why and where a run stopped early (interrupted, disk full), and closing its outputs whatever happens.
+
+    Every step of closing is tried on its own: a full disk may fail the metrics flush, the trajectory close or
+    the log, and each failure must not hide the others' results (the frames already flushed stay readable).
+    """
+
+    def __init__(self):
+        self.frame = 0
+        self.interrupted = False
+        self.disk: OSError | None = None
+
+    def close_outputs(self, writer, handle, partial: Path, final: Path) -> None:
+        for close in (writer.close, handle.close):
+            try:
+                close()
+            except OSError as exc:
+                self.disk = self.disk or exc
+        try:
+            os.replace(partial, final)
+        except OSError as exc:
+            self.disk = self.disk or exc
+
+    def log_lines(self, n_frames: int) -> list[str]:
+        lines = []
+        if self.interrupted:
+            lines.append(f"INTERRUPTED at frame {self.frame} (signal or Ctrl-C); {n_frames} frames kept")
+        if self.disk is not None:
+            lines.append(f"STOPPED at frame {self.frame}: writing failed ({_os_reason(self.disk)}); "
+                         f"{n_frames} frames kept")
+        return lines
+
+    def write_log(self, path: Path, lines: list[str]) -> None:
+        try:
+            path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        except OSError as exc:  # no room even for the log: the error message says what was kept
+            self.disk = self.disk or exc
 
 
 def run_scenario(scenario: Scenario, out, force: bool = False, progress: bool = False) -> Path:

@@ -32,7 +32,7 @@ def test_render_writes_pngs_and_mp4(viz_run, tmp_path):
 def test_existing_output_needs_force(viz_run, tmp_path):
     out = tmp_path / "r"
     render_run(viz_run, out, opts=RenderOptions(**SMALL), frames="0:2", video=False, quiet=True)
-    with pytest.raises(InputError, match="--force"):
+    with pytest.raises(InputError, match="force"):
         render_run(viz_run, out, opts=RenderOptions(**SMALL), frames="0:2", video=False, quiet=True)
     render_run(viz_run, out, opts=RenderOptions(**SMALL), frames="0:2", video=False, quiet=True, force=True)
 

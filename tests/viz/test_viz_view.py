@@ -63,7 +63,7 @@ class Server:
             self.base + path,
             data=json.dumps(obj).encode(),
             method="POST",
-            headers={"Content-Type": "application/json"},
+            headers={"Content-Type": "application/json", "X-Spherofuse-Token": self.state.token},
         )
         try:
             return json.loads(urllib.request.urlopen(req, timeout=10).read())
@@ -105,7 +105,7 @@ def test_view_run_dir_endpoints(viz_run):
         assert srv.get("/api/frames?from=12")["chunk"] is None
         assert srv.get("/api/params") == {"params": []}
         page = urllib.request.urlopen(srv.base + "/", timeout=10).read().decode()
-        assert 'window.SF_LIVE = {api: "/api"}' in page and "Provenance" in page
+        assert "window.SF_LIVE = {api: \"/api\", token: " in page and "Provenance" in page
         with pytest.raises(urllib.error.HTTPError):
             urllib.request.urlopen(srv.base + "/nothing", timeout=10)
         assert srv.post("/api/rerun", {"edits": []})["status"] == 400  # a run folder cannot be re-run

@@ -7,6 +7,11 @@ from pathlib import Path
 
 from ..errors import InputError
 
+#: Largest silhouette raster side (pixels): a 8192² grid is 64 M cells, far above what a doublet needs.
+MAX_SILHOUETTE_PIXELS = 8192
+#: How every morphology.csv that ``analyze`` writes begins: ``force`` replaces only such a file.
+MORPHOLOGY_SIGNATURE = b"frame,time,"
+
 
 def _common(p, writes: bool = True, out_help: str = "output folder"):
     if writes:
@@ -72,7 +77,7 @@ def register(sub) -> None:
                    help="µm per simulation length, for runs without physical units")
     p.add_argument("--alpha", type=float, default=0.05, help="significance level (default 0.05)")
     _common(p, out_help="output folder (default: comparison)")
-    p.set_defaults(func=cmd_compare)
+    p.set_defaults(func=cmd_compare, flag_aliases={"run_dirs": "--in-silico", "types": "--in-silico-types"})
 
     p = sub.add_parser("plot", help="time series of a run's morphology (sin²θ, density, sizes, volume/area)")
     p.add_argument("run_dir", metavar="RUN_DIR")
@@ -83,19 +88,21 @@ def register(sub) -> None:
 
 # ----------------------------------------------------------------------------------------------- analyze
 def cmd_analyze(args) -> int:
-    from ..io.files import atomic_path
+    import math
+
+    from ..io.files import atomic_path, replaceable_file, writable_folder
     from .morphology import AnalyzeOptions, analyze_run, parse_view
     from .profile import parse_thresholds
 
     if args.every < 1:
         raise InputError(f"--every: {args.every}; allowed a positive integer")
-    if args.silhouette_pixels < 32:
-        raise InputError(f"--silhouette-pixels: {args.silhouette_pixels}; allowed 32 or more")
-    if args.particle_radius is not None and not args.particle_radius > 0:
+    if not 32 <= args.silhouette_pixels <= MAX_SILHOUETTE_PIXELS:
+        raise InputError(f"--silhouette-pixels: {args.silhouette_pixels}; allowed 32 to {MAX_SILHOUETTE_PIXELS}")
+    if args.particle_radius is not None and not (math.isfinite(args.particle_radius) and args.particle_radius > 0):
         raise InputError(f"--particle-radius: {args.particle_radius}; allowed a positive length")
     for name in ("radius_um", "hours_per_time"):
         v = getattr(args, name)
-        if v is not None and not v > 0:
+        if v is not None and not (math.isfinite(v) and v > 0):
             raise InputError(f"--{name.replace('_', '-')}: {v}; allowed a positive number")
     opts = AnalyzeOptions(view=parse_view(args.view), particle_radius=args.particle_radius,
                           silhouette_pixels=args.silhouette_pixels, silhouette=not args.no_silhouette,
@@ -104,9 +111,9 @@ def cmd_analyze(args) -> int:
     run_dir = Path(args.run_dir)
     out = Path(args.out) if args.out else run_dir
     final = out / "morphology.csv"
-    if final.exists() and not args.force:
-        raise InputError(f"--out: {final} exists; pass --force to replace it")
+    replaceable_file(final, args.force, signature=MORPHOLOGY_SIGNATURE)  # only our own table is replaced
     df = analyze_run(run_dir, opts, progress=not args.quiet)
+    writable_folder(out)
     with atomic_path(final) as tmp:
         df.to_csv(tmp, index=False, float_format="%.6g")
     if not args.quiet:
@@ -212,7 +219,8 @@ def cmd_compare(args) -> int:
     silico = in_silico_samples(args.in_silico, source=args.source, sample=args.sample,
                                length_scale=args.length_scale, types=args.in_silico_types)
     table = compare_tables(vitro, silico, alpha=args.alpha)
-    out = prepare_output_dir(args.out or "comparison", args.force)
+    out = prepare_output_dir(args.out or "comparison", args.force, inputs=[args.in_vitro, *args.in_silico],
+                             purpose="compare")
     with atomic_path(out / "comparison.csv") as tmp:
         table.to_csv(tmp, index=False, float_format="%.6g")
     with atomic_path(out / "comparison.md") as tmp:
@@ -249,7 +257,7 @@ def cmd_plot(args) -> int:
         df = analyze_run(run_dir, progress=not args.quiet)
     if len(df) == 0:
         raise InputError(f"RUN_DIR: {csv} holds no frames")
-    out = prepare_output_dir(args.out or run_dir / "plots", args.force)
+    out = prepare_output_dir(args.out or run_dir / "plots", args.force, inputs=[run_dir], purpose="plot")
     files = time_series(df, out, title=run_dir.name, formats=("png", "svg") if args.svg else ("png",))
     if not args.quiet:
         sys.stderr.write(f"wrote {len(files)} files to {out}/\n")

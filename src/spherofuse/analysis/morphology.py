@@ -68,7 +68,7 @@ def parse_view(text: str) -> tuple[float, float, float]:
     except ValueError:
         v = np.zeros(0)
     if v.shape != (3,) or not np.linalg.norm(v) > 0:
-        raise InputError(f"--view: {text!r}; allowed x, y, z or a non-zero vector a,b,c")
+        raise InputError(f"view: {str(text)[:40]!r}; allowed x, y, z or a non-zero vector a,b,c")
     v = v / np.linalg.norm(v)
     return tuple(float(x) for x in v)
 
@@ -211,7 +211,7 @@ def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, 
         else:
             radius = 0.5 * spacing
         if not radius > 0:
-            raise InputError("--particle-radius: the particle spacing is zero; give a positive radius")
+            raise InputError("particle_radius: the particle spacing is zero; give a positive radius")
         radii = np.asarray(traj.spheroids["radius"], float)
         vpp = (4.0 / 3.0 * np.pi * np.sum(radii ** 3) / len(labels)) if np.all(radii > 0) else spacing ** 3
         has_density = "density" in traj.field_names
@@ -231,7 +231,7 @@ def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, 
         if opts.radius_um is not None or opts.hours_per_time is not None:
             r_sim = float(np.mean(radii)) if np.all(radii > 0) else 0.0
             if opts.radius_um is not None and not r_sim > 0:
-                raise InputError("--radius-um: the trajectory gives no spheroid radius to scale")
+                raise InputError("radius_um: the trajectory gives no spheroid radius to scale")
             base = units if units.get("system") == "physical" else {"length_um": 1.0, "time_h": 1.0}
             units = {"system": "physical",
                      "length_um": opts.radius_um / r_sim if opts.radius_um is not None else base["length_um"],

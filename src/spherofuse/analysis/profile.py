@@ -45,11 +45,11 @@ def parse_thresholds(text: str | tuple | list | None) -> tuple[float, float, flo
         try:
             values = tuple(float(p) for p in parts)
         except ValueError:
-            raise InputError(f"--thresholds: {text!r} is not three numbers like 0.02,0.25,0.75") from None
+            raise InputError(f"thresholds: {str(text)[:40]!r} is not three numbers like 0.02,0.25,0.75") from None
     else:
         values = tuple(float(v) for v in text)
     if len(values) != 3 or not all(0.0 < v <= 1.0 for v in values) or not (values[0] < values[1] < values[2]):
-        raise InputError(f"--thresholds: {text!r} must be three increasing sin^2(theta) values in (0, 1], "
+        raise InputError(f"thresholds: {str(text)[:40]!r} must be three increasing sin^2(theta) values in (0, 1], "
                          "e.g. 0.02,0.25,0.75 (none|low|medium|complete)")
     return values  # type: ignore[return-value]
 

@@ -98,25 +98,46 @@ def read_in_vitro(path: str | os.PathLike, variables=VARIABLES):
     """
     import pandas as pd
 
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"--in-vitro: {path} does not exist")
+    from ..io.files import MAX_TEXT_INPUT_BYTES, input_file
+
+    path = input_file(path, "in_vitro")  # a FIFO or device is refused unread
+    if path.stat().st_size > MAX_TEXT_INPUT_BYTES:
+        raise InputError(f"in_vitro: {path} is larger than {MAX_TEXT_INPUT_BYTES / 1e6:.3g} MB")
     try:
         df = pd.read_csv(path)
     except Exception as exc:
-        raise InputError(f"--in-vitro: {path} is not a readable CSV ({str(exc).splitlines()[0][:100]})") from None
+        raise InputError(f"in_vitro: {path} is not a readable CSV ({str(exc).splitlines()[0][:100]})") from None
     if "fusion_type" not in df.columns:
         if "fusion_class" in df.columns:
             df["fusion_type"] = df["fusion_class"]
         else:
-            raise InputError(f"--in-vitro: {path.name} lacks the column 'fusion_type' (or 'fusion_class'); "
+            raise InputError(f"in_vitro: {path.name} lacks the column 'fusion_type' (or 'fusion_class'); "
                              f"allowed values: {', '.join(FUSION_CLASSES)}")
     for col, _ in variables:
         if col not in df.columns:
-            raise InputError(f"--in-vitro: {path.name} lacks the required column '{col}'")
+            raise InputError(f"in_vitro: {path.name} lacks the required column '{col}'")
     if "status" in df.columns:
         df = df[df["status"].astype(str) == "ok"]
     df = df.copy()
+    if len(df) == 0:
+        raise InputError(f"in_vitro: {path.name} holds no measurement rows (a header only, or no row with "
+                         "status ok)")
+    usable = False
+    for col, _ in variables:
+        values = pd.to_numeric(df[col], errors="coerce")
+        text = df[col].astype(str).str.strip()
+        bad = values.isna() & df[col].notna() & (text != "") & (text.str.lower() != "nan")
+        if bad.any():
+            row = int(bad.to_numpy().nonzero()[0][0])
+            raise InputError(f"in_vitro: {path.name} column '{col}' holds {str(df[col].iloc[row])[:30]!r} (data "
+                             f"row {row + 1}); allowed numbers in µm (blank for missing)")
+        if np.isinf(values).any():
+            raise InputError(f"in_vitro: {path.name} column '{col}' holds an infinite value")
+        df[col] = values
+        usable = usable or bool(values.notna().any())
+    if not usable:
+        raise InputError(f"in_vitro: {path.name} holds no number in {', '.join(c for c, _ in variables)} "
+                         "(every value is blank or NaN)")
     df["fusion_type"] = df["fusion_type"].astype(str).str.strip().str.lower().str.replace(" fusion", "")
     return df
 
@@ -133,34 +154,34 @@ def in_silico_samples(run_dirs, *, source: str = "silhouette", sample: str = "la
     replaces the measured fusion class of each run's samples.
     """
     if types is not None and len(types) != len(run_dirs):
-        raise InputError(f"--in-silico-types: {len(types)} types for {len(run_dirs)} runs; give one per run")
+        raise InputError(f"types: {len(types)} types for {len(run_dirs)} runs; give one per run")
     if types is not None:
         bad = [t for t in types if t.strip().lower() not in FUSION_CLASSES]
         if bad:
-            raise InputError(f"--in-silico-types: {', '.join(bad)}; allowed {', '.join(FUSION_CLASSES)}")
+            raise InputError(f"types: {', '.join(bad)}; allowed {', '.join(FUSION_CLASSES)}")
     import pandas as pd
 
     from .morphology import add_physical_columns, analyze_run
 
     if source not in ("silhouette", "3d"):
-        raise InputError(f"--source: {source!r}; allowed silhouette, 3d")
+        raise InputError(f"source: {source!r}; allowed silhouette, 3d")
     if sample not in ("last", "all"):
-        raise InputError(f"--sample: {sample!r}; allowed last, all")
+        raise InputError(f"sample: {sample!r}; allowed last, all")
     rows = []
     for n_run, rd in enumerate(run_dirs):
         rd = Path(rd)
         csv = rd if rd.is_file() else rd / "morphology.csv"
         if not rd.exists():
-            raise InputError(f"--in-silico: {rd} does not exist")
+            raise InputError(f"run_dirs: {rd} does not exist")
         if csv.exists():
             try:
                 mdf = pd.read_csv(csv)
             except Exception as exc:
-                raise InputError(f"--in-silico: {csv} is not a readable CSV ({exc})") from None
+                raise InputError(f"run_dirs: {csv} is not a readable CSV ({str(exc).splitlines()[0][:100]})") from None
         else:
             mdf = analyze_run(rd, analyze_options)
         if len(mdf) == 0:
-            raise InputError(f"--in-silico: {rd} has no analysed frames")
+            raise InputError(f"run_dirs: {rd} has no analysed frames")
         if length_scale is not None:
             mdf = add_physical_columns(mdf.drop(columns=[c for c in mdf.columns if c.endswith("_um")]),
                                        {"system": "physical", "length_um": length_scale, "time_h": 1.0})
@@ -171,16 +192,16 @@ def in_silico_samples(run_dirs, *, source: str = "silhouette", sample: str = "la
             prefixes = sorted({c[: c.index("_doublet_length")] + "_" for c in mdf.columns
                                if c.startswith("pair_") and c.endswith("_doublet_length")})
             if not prefixes:
-                raise InputError(f"--in-silico: {rd} has no doublet or pair measures")
+                raise InputError(f"run_dirs: {rd} has no doublet or pair measures")
         picked = mdf.iloc[[-1]] if sample == "last" else mdf
         for p in prefixes:
             cls_col = p + pre + "fusion_class"
             for col, _ in variables:
                 need = p + pre + col
                 if need not in mdf.columns:
-                    raise InputError(f"--in-silico: {rd.name}'s morphology lacks '{need}' (the run has no "
-                                     "physical units: pass --length-scale UM_PER_UNIT)"
-                                     if col.endswith("_um") else f"--in-silico: {rd.name} lacks '{need}'")
+                    raise InputError(f"run_dirs: {rd.name}'s morphology lacks '{need}' (the run has no "
+                                     "physical units: pass length_scale=UM_PER_UNIT)"
+                                     if col.endswith("_um") else f"run_dirs: {rd.name} lacks '{need}'")
             for _, r in picked.iterrows():
                 ftype = types[n_run].strip().lower() if types is not None else str(r.get(cls_col, ""))
                 row = {"run": str(rd), "frame": r.get("frame", np.nan), "fusion_type": ftype}

@@ -90,7 +90,13 @@ class Trajectory:
 
 
 def _decode(values) -> list[str]:
-    return [v.decode() if isinstance(v, bytes) else str(v) for v in values]
+    return [v.decode(errors="replace") if isinstance(v, bytes) else str(v) for v in values]
+
+
+def _reason(exc: BaseException) -> str:
+    """The first line of an exception's text, short (HDF5 messages run over several lines)."""
+    text = str(exc).strip().splitlines()
+    return (text[0][:160] if text else type(exc).__name__) or type(exc).__name__
 
 
 class TrajectoryReader:
@@ -109,43 +115,119 @@ class TrajectoryReader:
             path = path / "trajectory.h5"
         if not path.exists():
             raise InputError(f"trajectory: {path} does not exist")
+        from .files import input_file
+
+        input_file(path, "trajectory")  # a FIFO or device would block or never end
         try:
             self._file = h5py.File(path, "r", swmr=False, locking=False)
         except OSError as exc:
-            raise InputError(f"trajectory: {path} is not a readable HDF5 file ({exc})") from None
+            raise InputError(f"trajectory: {path} is not a readable HDF5 file ({_reason(exc)})") from None
+        self.path = path
+        try:
+            self._validate()
+        except InputError:
+            self._file.close()
+            raise
+        except (OSError, KeyError, ValueError, TypeError, AttributeError) as exc:  # a damaged file
+            self._file.close()
+            raise InputError(f"trajectory: {path} is damaged ({_reason(exc)})") from None
+
+    def _bad(self, what: str) -> InputError:
+        return InputError(f"trajectory: {self.path} {what}")
+
+    def _validate(self) -> None:
+        """Read the per-particle tables and check every shape, type and range a reader relies on."""
         f = self._file
         for name in ("frames/time", "frames/positions", "particles/spheroid"):
-            if name not in f:
-                f.close()
-                raise InputError(f"trajectory: {path} lacks /{name}; not a spherofuse trajectory")
-        self.path = path
-        # Positions may hold one more frame than time if the writer was killed mid-frame: time is
-        # written last, so its length is the number of complete frames.
-        self.n_frames = int(min(f["frames/time"].shape[0], f["frames/positions"].shape[0]))
-        self.attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+            if name not in f or not isinstance(f[name], h5py.Dataset):
+                raise self._bad(f"lacks /{name}; not a spherofuse trajectory")
+        self.attrs = {k: (v.decode(errors="replace") if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        version = self.attrs.get("format_version", FORMAT_VERSION)
+        if not isinstance(version, int | np.integer) or int(version) != FORMAT_VERSION:
+            raise self._bad(f"has format_version {str(version)[:20]!r}; this spherofuse reads version "
+                            f"{FORMAT_VERSION}")
         if "units" in self.attrs:
             try:
                 self.attrs["units"] = json.loads(self.attrs["units"])
             except (TypeError, json.JSONDecodeError):
                 self.attrs["units"] = {"system": "simulation"}
+            if not isinstance(self.attrs["units"], dict):
+                self.attrs["units"] = {"system": "simulation"}
         p = f["particles"]
-        self.spheroid = p["spheroid"][...].astype(np.int64)
-        self.mass = p["mass"][...] if "mass" in p else np.ones(len(self.spheroid))
-        self.support_radius = p["support_radius"][...] if "support_radius" in p else np.zeros(len(self.spheroid))
-        self.rest_position = p["rest_position"][...] if "rest_position" in p else None
+        sph = p["spheroid"]
+        if sph.ndim != 1 or sph.dtype.kind not in "iu":
+            raise self._bad(f"/particles/spheroid has shape {sph.shape} of {sph.dtype}; expected (N,) integers")
+        self.spheroid = sph[...].astype(np.int64)
+        n = len(self.spheroid)
+        fr = f["frames"]
+        time, pos = fr["time"], fr["positions"]
+        if time.ndim != 1 or time.dtype.kind != "f":
+            raise self._bad(f"/frames/time has shape {time.shape} of {time.dtype}; expected (F,) floats")
+        if pos.ndim != 3 or pos.shape[1:] != (n, 3) or pos.dtype.kind != "f":
+            raise self._bad(f"/frames/positions has shape {pos.shape} of {pos.dtype}; expected (F, {n}, 3) floats")
+        if time.shape[0] > pos.shape[0]:
+            raise self._bad(f"/frames/time holds {time.shape[0]} times but /frames/positions only "
+                            f"{pos.shape[0]} frames")
+        # Positions may hold one more frame than time if the writer was killed mid-frame: time is
+        # written last, so its length is the number of complete frames.
+        self.n_frames = int(time.shape[0])
+        for name, ds in fr.items():
+            if name in ("time", "positions"):
+                continue
+            want = (n, 3) if name == "velocities" else (n,)
+            if not isinstance(ds, h5py.Dataset) or ds.shape[1:] != want or ds.dtype.kind != "f" \
+                    or ds.shape[0] < self.n_frames:
+                raise self._bad(f"/frames/{name} has shape {getattr(ds, 'shape', '?')}; expected "
+                                f"({self.n_frames}, {', '.join(map(str, want))}) floats")
+        times = time[: self.n_frames]
+        if not np.all(np.isfinite(times)):
+            raise self._bad("/frames/time holds NaN or infinite times")
+        if np.any(np.diff(times) < 0):
+            raise self._bad("/frames/time goes backwards")
+        self.mass = self._per_particle(p, "mass", (n,), np.ones(n))
+        self.support_radius = self._per_particle(p, "support_radius", (n,), np.zeros(n))
+        self.rest_position = self._per_particle(p, "rest_position", (n, 3), None)
         s = f["spheroids"] if "spheroids" in f else {}
-        n_sph = int(self.spheroid.max()) + 1 if len(self.spheroid) else 0
+        n_rows = len(s["radius"]) if "radius" in s else None
+        if n and (self.spheroid.min() < 0 or (n_rows is not None and self.spheroid.max() >= n_rows)):
+            raise self._bad(f"/particles/spheroid holds ids {self.spheroid.min()}..{self.spheroid.max()} "
+                            f"outside the {n_rows if n_rows is not None else 'stored'} spheroids")
+        n_sph = n_rows if n_rows is not None else (int(self.spheroid.max()) + 1 if n else 0)
+        if n_sph > 10_000_000:
+            raise self._bad(f"names {n_sph} spheroids; not a spherofuse trajectory")
+
+        def table(key, shape, default, decode=False):
+            if key not in s:
+                return default
+            ds = s[key]
+            if not isinstance(ds, h5py.Dataset) or ds.shape != shape:
+                raise self._bad(f"/spheroids/{key} has shape {getattr(ds, 'shape', '?')}; expected {shape}")
+            return _decode(ds[...]) if decode else ds[...]
+
         self.spheroids = {
-            "centre": s["centre"][...] if "centre" in s else np.zeros((n_sph, 3)),
-            "radius": s["radius"][...] if "radius" in s else np.zeros(n_sph),
-            "material": _decode(s["material"][...]) if "material" in s else [""] * n_sph,
-            "model": _decode(s["model"][...]) if "model" in s else [""] * n_sph,
-            "first": s["first"][...] if "first" in s else np.zeros(n_sph, int),
-            "last": s["last"][...] if "last" in s else np.zeros(n_sph, int),
+            "centre": table("centre", (n_sph, 3), np.zeros((n_sph, 3))),
+            "radius": table("radius", (n_sph,), np.zeros(n_sph)),
+            "material": table("material", (n_sph,), [""] * n_sph, decode=True),
+            "model": table("model", (n_sph,), [""] * n_sph, decode=True),
+            "first": table("first", (n_sph,), np.zeros(n_sph, int)),
+            "last": table("last", (n_sph,), np.zeros(n_sph, int)),
         }
-        self.field_names = sorted(
-            k for k in f["frames"].keys() if k not in ("time", "positions", "velocities")
-        )
+        for key in ("centre", "radius"):
+            v = np.asarray(self.spheroids[key])
+            if v.dtype.kind not in "fiu" or not np.all(np.isfinite(v)):
+                raise self._bad(f"/spheroids/{key} holds values that are not finite numbers")
+        self.field_names = sorted(k for k in fr.keys() if k not in ("time", "positions", "velocities"))
+
+    def _per_particle(self, group, name, shape, default):
+        if name not in group:
+            return default
+        ds = group[name]
+        if not isinstance(ds, h5py.Dataset) or ds.shape != shape or ds.dtype.kind not in "fiu":
+            raise self._bad(f"/particles/{name} has shape {getattr(ds, 'shape', '?')}; expected {shape} numbers")
+        values = ds[...].astype(np.float64)
+        if not np.all(np.isfinite(values)):
+            raise self._bad(f"/particles/{name} holds NaN or infinite values")
+        return values
 
     @property
     def n_particles(self) -> int:
@@ -165,16 +247,27 @@ class TrajectoryReader:
             raise InputError(f"frame: {frame} is out of range; the trajectory holds {self.n_frames} frames")
         return frame
 
+    def _frame_data(self, name: str, frame: int, finite: bool) -> np.ndarray:
+        """One frame of ``/frames/<name>`` as float64; a damaged chunk or NaN/inf positions are one error."""
+        frame = self._check(frame)
+        try:
+            data = self._file[f"frames/{name}"][frame].astype(np.float64)
+        except (OSError, KeyError, ValueError, TypeError) as exc:
+            raise self._bad(f"frame {frame} of /frames/{name} cannot be read ({_reason(exc)})") from None
+        if finite and not np.all(np.isfinite(data)):
+            raise self._bad(f"frame {frame} holds NaN or infinite {name}")
+        return data
+
     def positions(self, frame: int) -> np.ndarray:
-        return self._file["frames/positions"][self._check(frame)].astype(np.float64)
+        return self._frame_data("positions", frame, finite=True)
 
     def velocities(self, frame: int) -> np.ndarray:
-        return self._file["frames/velocities"][self._check(frame)].astype(np.float64)
+        return self._frame_data("velocities", frame, finite=False)
 
     def field(self, name: str, frame: int) -> np.ndarray:
         if name not in self.field_names:
             raise InputError(f"field: {name!r} is not in the trajectory; available: {', '.join(self.field_names)}")
-        return self._file[f"frames/{name}"][self._check(frame)].astype(np.float64)
+        return self._frame_data(name, frame, finite=False)
 
     def links(self, frame: int) -> tuple[np.ndarray, np.ndarray]:
         """Adhesion links present at ``frame``: (pairs (L, 2), rest_length (L,))."""
@@ -182,8 +275,16 @@ class TrajectoryReader:
         f = self._file
         if "links/frame_offset" not in f or f["links/frame_offset"].shape[0] <= frame + 1:
             return np.zeros((0, 2), np.int64), np.zeros(0)
-        a, b = f["links/frame_offset"][frame : frame + 2]
-        return f["links/pairs"][a:b].astype(np.int64), f["links/rest_length"][a:b].astype(np.float64)
+        try:
+            a, b = (int(v) for v in f["links/frame_offset"][frame : frame + 2])
+            pairs = f["links/pairs"][a:b].astype(np.int64)
+            rest = f["links/rest_length"][a:b].astype(np.float64)
+        except (OSError, KeyError, ValueError, TypeError) as exc:
+            raise self._bad(f"frame {frame} of /links cannot be read ({_reason(exc)})") from None
+        if not 0 <= a <= b or len(pairs) != b - a or pairs.shape[1:] != (2,) or len(rest) != len(pairs) or (
+                len(pairs) and (pairs.min() < 0 or pairs.max() >= self.n_particles)):
+            raise self._bad(f"frame {frame} of /links is inconsistent (rows {a}:{b}, particle ids out of range)")
+        return pairs, rest
 
     def load(self, frames=None) -> Trajectory:
         """Read the selected frames (all by default; a slice, or a list of indices) into a :class:`Trajectory`."""
@@ -198,9 +299,17 @@ class TrajectoryReader:
             ds = f[name]
             if len(sel) == 0:
                 return np.zeros((0,) + ds.shape[1:])
-            if len(sel) == self.n_frames:
-                return ds[: self.n_frames].astype(np.float64)
-            return np.stack([ds[int(i)] for i in sel]).astype(np.float64)
+            try:
+                if len(sel) == self.n_frames:
+                    out = ds[: self.n_frames].astype(np.float64)
+                else:
+                    out = np.stack([ds[int(i)] for i in sel]).astype(np.float64)
+            except (OSError, ValueError, TypeError) as exc:
+                raise self._bad(f"{name} cannot be read ({_reason(exc)})") from None
+            if name == "frames/positions" and not np.all(np.isfinite(out)):
+                bad = int(sel[np.flatnonzero(~np.isfinite(out).all(axis=(1, 2)))[0]])
+                raise self._bad(f"frame {bad} holds NaN or infinite positions")
+            return out
 
         fields = {name: read(f"frames/{name}") for name in self.field_names}
         return Trajectory(

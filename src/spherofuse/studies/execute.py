@@ -36,10 +36,10 @@ def parse_address(address: str) -> tuple[str, int]:
         u = urlparse(text)
         host, port = u.hostname, u.port
     except ValueError as exc:
-        raise InputError(f"--scheduler: {address!r} is not a scheduler address ({exc}); expected "
+        raise InputError(f"scheduler: {address!r} is not a scheduler address ({exc}); expected "
                          "tcp://HOST:PORT") from None
     if u.scheme not in ("tcp", "tls") or not host or port is None:
-        raise InputError(f"--scheduler: {address!r} is not a scheduler address; expected tcp://HOST:PORT "
+        raise InputError(f"scheduler: {address!r} is not a scheduler address; expected tcp://HOST:PORT "
                          "(or tls://HOST:PORT)")
     return host, port
 
@@ -56,17 +56,17 @@ def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S):
             pass
     except OSError as exc:
         reason = "timed out" if isinstance(exc, TimeoutError | socket.timeout) else (exc.strerror or str(exc))
-        raise InputError(f"--scheduler: cannot reach a Dask scheduler at {address} ({reason} after at most "
+        raise InputError(f"scheduler: cannot reach a Dask scheduler at {address} ({reason} after at most "
                          f"{timeout:g} s); start it or check the address") from None
     full = address if "://" in address else f"tcp://{address}"
     try:
         kind = asyncio.run(asyncio.wait_for(_identity(full, timeout), 2 * timeout))
     except (OSError, TimeoutError, ValueError, TypeError) as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise InputError(f"--scheduler: cannot reach a Dask scheduler at {address} (something listens there but "
+        raise InputError(f"scheduler: cannot reach a Dask scheduler at {address} (something listens there but "
                          f"did not answer as a Dask scheduler within {2 * timeout:g} s: {reason})") from None
     if kind != "Scheduler":
-        raise InputError(f"--scheduler: {address} answers as a Dask {kind!r}, not a scheduler")
+        raise InputError(f"scheduler: {address} answers as a Dask {kind!r}, not a scheduler")
     from distributed import Client
 
     return Client(full, timeout=f"{4 * timeout}s")
@@ -95,11 +95,11 @@ class Executor:
     def __init__(self, scheduler: str | None = None, workers: int | None = None, in_process: bool = False,
                  quiet: bool = True):
         if scheduler and in_process:
-            raise InputError("--scheduler: not allowed together with --in-process")
+            raise InputError("scheduler: not allowed together with in_process=True")
         if workers is not None and (scheduler or in_process):
-            raise InputError("--workers: sizes the local cluster only; not allowed with --scheduler or --in-process")
+            raise InputError("workers: sizes the local cluster only; not allowed with a scheduler or in_process=True")
         if workers is not None and workers < 1:
-            raise InputError(f"--workers: expected an integer >= 1, got {workers}")
+            raise InputError(f"workers: expected an integer >= 1, got {workers}")
         self.scheduler = scheduler
         self.workers = workers
         self.in_process = in_process

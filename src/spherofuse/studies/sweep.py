@@ -17,7 +17,6 @@ into the same folder skips the points whose ``point.json`` exists; failed points
 from __future__ import annotations
 
 import datetime as _dt
-import shutil
 import sys
 import time
 from dataclasses import dataclass
@@ -79,14 +78,13 @@ def validate_outputs(study: Study, points: list[Point]) -> None:
 
 def prepare_study_dir(out: str | Path, force: bool, study: Study) -> Path:
     """Create or reuse the study folder (a folder with other contents is refused unless ``force``)."""
+    from ..io.files import marker_of, prepare_output_dir
+
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out: {out} exists and is not a folder")
-    if out.exists() and any(out.iterdir()):
-        if force:
-            shutil.rmtree(out)
-        elif not (out / STUDY_MARK).exists():
-            raise InputError(f"--out: {out} holds files that are not a study; choose another folder or pass --force")
+    resume = not force and out.is_dir() and (out / STUDY_MARK).is_file() and marker_of(out) is not None
+    if not resume:  # a new folder, or force: replaces only a folder spherofuse made (io.files)
+        inputs = [study.source] if study.source is not None else []
+        out = prepare_output_dir(out, force, inputs=inputs, purpose="study")
     (out / "runs").mkdir(parents=True, exist_ok=True)
     if study.source is not None:
         (out / STUDY_MARK).write_text(study.source.read_text(encoding="utf-8"), encoding="utf-8")

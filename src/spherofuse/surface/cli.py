@@ -29,13 +29,18 @@ def register(subparsers) -> None:
                    help="refuse grids needing more memory than this (default 80%% of the available memory)")
     p.add_argument("--force", action="store_true", help="replace existing surfaces")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar or summary")
-    p.set_defaults(func=_mesh)
+    p.set_defaults(func=_mesh, flag_aliases={"simplify_ratio": "--simplify", "formats": "--format"})
 
 
 def _mesh(args) -> int:
+    import math
     import sys
 
+    from ..errors import InputError
     from .pipeline import reconstruct
+
+    if args.max_memory_gb is not None and not (math.isfinite(args.max_memory_gb) and args.max_memory_gb > 0):
+        raise InputError(f"--max-memory-gb: {args.max_memory_gb}; allowed a positive number of GiB")
 
     result = reconstruct(
         args.run_dir, method=args.method, spacing=args.spacing, band=args.band, simplify_ratio=args.simplify,

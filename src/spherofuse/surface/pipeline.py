@@ -60,30 +60,22 @@ def parse_frames(spec, n_frames: int) -> np.ndarray:
             else:
                 idx = np.array([int(p) for p in text.split(",") if p.strip()], dtype=np.int64)
         except ValueError:
-            raise InputError(f"--frames: {spec!r} is not a frame selection; "
+            raise InputError(f"frames: {str(spec)[:40]!r} is not a frame selection; "
                              "use all, N, A:B[:C] or i,j,k") from None
     idx = np.where(idx < 0, idx + n_frames, idx)
     if len(idx) and (idx.min() < 0 or idx.max() >= n_frames):
-        raise InputError(f"--frames: {spec!r} is out of range; the trajectory holds frames 0..{n_frames - 1}")
+        raise InputError(f"frames: {str(spec)[:40]!r} is out of range; the trajectory holds frames 0..{n_frames - 1}")
     idx = np.unique(idx.astype(np.int64))
     if len(idx) == 0:
-        raise InputError(f"--frames: {spec!r} selects no frame (the trajectory holds {n_frames})")
+        raise InputError(f"frames: {str(spec)[:40]!r} selects no frame (the trajectory holds {n_frames})")
     return idx
 
 
 def available_memory() -> int:
-    """Bytes of memory available now (MemAvailable on Linux, else physical memory)."""
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    except (ValueError, OSError, AttributeError):
-        return 8 * 1024 ** 3
+    """Bytes of memory available now (see :func:`spherofuse.limits.available_memory`)."""
+    from ..limits import available_memory as _available
+
+    return _available()
 
 
 def _gib(n: float) -> str:
@@ -176,21 +168,21 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
 
     t_start = _time.perf_counter()
     if method not in METHODS:
-        raise InputError(f"--method: {method!r} is not a method; choose one of {', '.join(METHODS)}")
+        raise InputError(f"method: {method!r} is not a method; choose one of {', '.join(METHODS)}")
     if isinstance(formats, str):
         formats = tuple(f.strip().lower() for f in formats.split(",") if f.strip())
     formats = tuple(formats)
     bad = [f for f in formats if f not in FORMATS]
     if bad or not formats:
-        raise InputError(f"--format: {','.join(bad) or 'nothing'} not allowed; "
+        raise InputError(f"formats: {','.join(bad) or 'nothing'} not allowed; "
                          f"choose among {', '.join(FORMATS)}")
     if spacing is not None and not (np.isfinite(spacing) and spacing > 0):
-        raise InputError(f"--spacing: {spacing} must be a positive length (simulation units)")
+        raise InputError(f"spacing: {spacing} must be a positive length (simulation units)")
     if int(band) != band or band < 2:
-        raise InputError(f"--band: {band} must be an integer number of voxels >= 2")
+        raise InputError(f"band: {band} must be an integer number of voxels >= 2")
     band = int(band)
     if not 0.0 <= simplify_ratio < 1.0:
-        raise InputError(f"--simplify: {simplify_ratio} must be a fraction of triangles to remove in [0, 1)")
+        raise InputError(f"simplify_ratio: {simplify_ratio} must be a fraction of triangles to remove in [0, 1)")
     if field not in ("spheroid", "global"):
         raise InputError(f"field: {field!r} must be 'spheroid' or 'global'")
     if velocity not in ("difference", "stored"):
@@ -206,10 +198,10 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
             raise InputError(f"trajectory: {reader.path} holds no frames (was the run started?)")
         sel = parse_frames(frames, n_frames)
         if out_dir.exists() and not out_dir.is_dir():
-            raise InputError(f"--out: {out_dir} exists and is not a folder")
+            raise InputError(f"out: {out_dir} exists and is not a folder")
         if _outputs_exist(out_dir) and not force:
-            raise InputError(f"--out: {out_dir} already holds surfaces (surfaces/ or surface_metrics.csv); "
-                             "pass --force to replace them")
+            raise InputError(f"out: {out_dir} already holds surfaces (surfaces/ or surface_metrics.csv); "
+                             "pass force=True to replace them")
         last = int(sel[-1])
         times = reader.time()
         try:
@@ -247,9 +239,9 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
             if need > limit:
                 factor = (need / limit) ** (1.0 / 3.0)
                 raise InputError(
-                    f"--spacing: {h:.4g} needs about {_gib(need)} for the level-set grid "
+                    f"spacing: {h:.4g} needs about {_gib(need)} for the level-set grid "
                     f"({shape[0]}x{shape[1]}x{shape[2]} nodes x {int(present.sum())} spheroids) but "
-                    f"{_gib(limit)} is available; use --spacing {h * factor * 1.05:.3g} or coarser")
+                    f"{_gib(limit)} is available; use spacing={h * factor * 1.05:.3g} or coarser")
         else:
             from .particles import estimate_memory as est_p
             from .particles import particle_radius
@@ -259,8 +251,8 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
             if need > limit:
                 factor = (need / limit) ** (1.0 / 3.0)
                 raise InputError(
-                    f"--spacing: {h:.4g} needs about {_gib(need)} for the splashsurf grid of "
-                    f"{reader.n_particles} particles but {_gib(limit)} is available; use --spacing "
+                    f"spacing: {h:.4g} needs about {_gib(need)} for the splashsurf grid of "
+                    f"{reader.n_particles} particles but {_gib(limit)} is available; use spacing="
                     f"{h * factor * 1.05:.3g} or coarser")
             shape = None
 

@@ -51,7 +51,7 @@ def register(subparsers) -> None:
     p.add_argument("--no-video", action="store_true", help="write the PNG frames only")
     p.add_argument("--no-overlay", action="store_true", help="no time stamp, scale bar or legend")
     p.add_argument("--crf", type=int, default=20, help="H.264 quality, 0 (lossless) to 51 (default 20)")
-    p.set_defaults(func=_render)
+    p.set_defaults(func=_render, flag_aliases={"vrange": "--range"})
 
     p = subparsers.add_parser(
         "view",
@@ -125,8 +125,11 @@ def _look_options(p) -> None:
 
 
 def _render(args) -> int:
+    from ..errors import InputError
     from .render import RenderOptions, parse_size, render_run
 
+    if args.no_png and args.no_video:
+        raise InputError("--no-png/--no-video: nothing left to write; drop one of them")
     w, h = parse_size(args.size)
     opts = RenderOptions(
         field=args.field,
@@ -166,7 +169,13 @@ def _render(args) -> int:
 
 
 def _view(args) -> int:
+    import math
+
+    from ..errors import InputError
     from .view import serve
+
+    if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds >= 0):
+        raise InputError(f"--seconds: {args.seconds}; allowed a number of seconds >= 0")
 
     serve(
         args.target,

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import math
 import os
 import threading
 import types
@@ -69,9 +70,9 @@ def parse_size(text: str) -> tuple[int, int]:
     try:
         w, h = (int(v) for v in text.lower().split("x"))
     except ValueError:
-        raise InputError(f"--size: {text!r} is not WIDTHxHEIGHT, e.g. 1280x720") from None
+        raise InputError(f"size: {text[:40]!r} is not WIDTHxHEIGHT, e.g. 1280x720") from None
     if not (16 <= w <= 8192 and 16 <= h <= 8192):
-        raise InputError(f"--size: {text!r} is outside 16x16 .. 8192x8192")
+        raise InputError(f"size: {text[:40]!r} is outside 16x16 .. 8192x8192")
     return w - w % 2, h - h % 2  # H.264 in yuv420p needs even sizes
 
 
@@ -104,9 +105,14 @@ class FrameRenderer:
         check_choice("background", opts.background, tuple(BACKGROUNDS))
         self.field = run.check_field(opts.field)
         if opts.ssaa not in (1, 2, 3, 4):
-            raise InputError(f"--ssaa: {opts.ssaa} is not one of 1, 2, 3, 4")
-        if not opts.particle_scale > 0 or not opts.zoom > 0:
-            raise InputError("--particle-scale/--zoom: must be > 0")
+            raise InputError(f"ssaa: {opts.ssaa} is not one of 1, 2, 3, 4")
+        for name in ("particle_scale", "zoom"):
+            v = getattr(opts, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and 0 < v <= 1000):
+                raise InputError(f"{name}: {v}; allowed a number in (0, 1000]")
+        a = opts.surface_alpha
+        if not (isinstance(a, int | float) and 0.0 <= a <= 1.0):
+            raise InputError(f"surface_alpha: {a}; allowed an opacity in [0, 1]")
         self.frames, self.show = self._resolve_show(np.asarray(frames), opts.show)
         self.n = len(self.frames)
         self.table = colormap_table(opts.cmap)
@@ -114,8 +120,8 @@ class FrameRenderer:
         if self.field != "spheroid":
             if opts.vrange is not None:
                 lo, hi = opts.vrange
-                if not hi > lo:
-                    raise InputError(f"--range: {lo} {hi} is empty; give LO < HI")
+                if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
+                    raise InputError(f"vrange: {lo} {hi} is empty; give finite LO < HI")
                 self.vrange = (float(lo), float(hi))
             else:
                 self.vrange = run.field_range(self.field, self.frames)
@@ -392,15 +398,17 @@ def render_run(
     t0 = time.perf_counter()
     opts = opts or RenderOptions()
     if not png and not video:
-        raise InputError("--no-png/--no-video: nothing left to write; drop one of them")
-    if not fps > 0:
-        raise InputError(f"--fps: {fps} must be > 0")
+        raise InputError("png, video: both false; nothing left to write")
+    if not (isinstance(fps, int | float) and 0 < fps <= 240):
+        raise InputError(f"fps: {fps} must be a finite number > 0 (at most 240)")
+    if isinstance(crf, bool) or not isinstance(crf, int) or not 0 <= crf <= 51:
+        raise InputError(f"crf: {crf}; allowed an H.264 quality 0 (lossless) to 51")
     run = RunData(run_dir)
     try:
         idx = parse_frames(frames, run.n_frames)
         r = FrameRenderer(run, opts, idx)
         out = Path(out) if out is not None else Path(run_dir) / "render"
-        out = prepare_output_dir(out, force=force)
+        out = prepare_output_dir(out, force=force, inputs=[run_dir], purpose="render")
         png_tmp = out / ".frames.partial"
         if png:
             png_tmp.mkdir()

@@ -36,6 +36,10 @@ from .scene import (
 )
 
 TABLE_FILES = ("metrics.csv", "morphology.csv", "surface_metrics.csv")
+#: What every report page holds near its top (``assets/page.html``): ``force`` replaces only such a file.
+REPORT_SIGNATURE = b'<meta name="generator" content="spherofuse'
+#: Largest embedded-mesh budget (MB): a page a browser still opens.
+MAX_MESH_MB = 4096.0
 _FUSION_CLASSES = ("none", "low", "medium", "complete")
 _MAX_PLOT_ROWS = 2000
 
@@ -72,6 +76,13 @@ def dequantise(spec: dict, comp: int = 1) -> np.ndarray:
     hi = np.atleast_1d(np.asarray(spec["hi"], np.float64))
     q = raw.reshape(-1, comp).astype(np.float64)
     return (lo + q / 65535.0 * (hi - lo)).reshape(-1)
+
+
+def check_budget(name: str, mb: float) -> float:
+    """A size budget in MB: a finite number in [0, :data:`MAX_MESH_MB`] (one-line error naming ``name``)."""
+    if isinstance(mb, bool) or not isinstance(mb, int | float) or not 0 <= mb <= MAX_MESH_MB:
+        raise InputError(f"{name}: {mb}; allowed a number of MB in [0, {MAX_MESH_MB:g}]")
+    return float(mb)
 
 
 def _pick(n: int, k: int) -> np.ndarray:
@@ -372,8 +383,9 @@ def build_payload(
     check_choice("camera", camera, tuple(CAMERA_PRESETS))
     check_choice("cmap", cmap, COLORMAPS)
     field = run.check_field(field)
-    if max_frames < 1:
-        raise InputError(f"--max-frames: {max_frames} must be >= 1")
+    if isinstance(max_frames, bool) or not isinstance(max_frames, int | np.integer) or max_frames < 1:
+        raise InputError(f"max_frames: {max_frames} must be an integer >= 1")
+    check_budget("max_mesh_mb", max_mesh_mb)
     per_frame = len(run.spheroid) * (3 + len(run.field_names) - 1) * (2 if quantised else 4) * 4 / 3
     fit = max(2, int(max_particle_mb * 1e6 // max(per_frame, 1.0)))
     idx = _pick(run.n_frames, min(max_frames, fit))
@@ -423,36 +435,51 @@ def _table(head: list[str], rows, num_cols=()) -> str:
     return f'<table class="sf-table"><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>'
 
 
+#: Characters written as JSON escapes inside a script element: no ``</script``, ``<!--`` or ``-->`` can form
+#: (whatever a run folder or material is called), and U+2028/9 stay valid in any JavaScript context.
+_SCRIPT_ESCAPES = {"<": "\\u003c", ">": "\\u003e", "&": "\\u0026", "\u2028": "\\u2028", "\u2029": "\\u2029"}
+
+
+def script_safe_json(obj) -> str:
+    """JSON text of ``obj`` safe to place inside an HTML ``<script>`` element (still valid JSON)."""
+    text = json.dumps(obj, separators=(",", ":"), allow_nan=False)
+    return "".join(_SCRIPT_ESCAPES.get(c, c) for c in text) if any(c in text for c in _SCRIPT_ESCAPES) else text
+
+
 def json_script(payload: dict) -> str:
-    """The payload as an inline JSON script element (``</`` escaped so the text cannot close the element)."""
-    text = json.dumps(payload, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
-    return f'<script type="application/json" id="sf-data">{text}</script>'
+    """The payload as an inline JSON script element (``<``, ``>`` and ``&`` escaped: the text cannot close
+    the element or open a comment, whatever the run folder is called)."""
+    return f'<script type="application/json" id="sf-data">{script_safe_json(payload)}</script>'
 
 
 def page(*, title: str, subtitle: str, sections: str, data_html: str, live_html: str = "") -> str:
+    import re
+
     from .. import __version__
 
-    out = _asset("page.html")
     js = _asset("viewer.js").replace("</script", "<\\/script")
-    for key, value in (
-        ("{{CSS}}", _asset("viewer.css")),
-        ("{{TITLE}}", html.escape(title)),
-        ("{{SUBTITLE}}", subtitle),
-        ("{{VERSION}}", html.escape(__version__)),
-        ("{{SECTIONS}}", sections),
-        ("{{LIVE}}", live_html),
-        ("{{DATA}}", data_html),
-        ("{{JS}}", js),
-    ):
-        out = out.replace(key, value)
-    return out
+    values = {
+        "CSS": _asset("viewer.css"),
+        "TITLE": html.escape(title),
+        "SUBTITLE": subtitle,
+        "VERSION": html.escape(__version__),
+        "SECTIONS": sections,
+        "LIVE": live_html,
+        "DATA": data_html,
+        "JS": js,
+    }
+    # one pass over the template only: a placeholder written inside user text (a scenario description, a
+    # run.log line) is never expanded
+    return re.sub(r"\{\{([A-Z]+)\}\}", lambda m: values.get(m.group(1), m.group(0)), _asset("page.html"))
 
 
 def info_sections(run: RunData) -> str:
     """Scenario, spheroids and provenance sections (HTML)."""
+    from ..io.files import read_text_input
+
     scen_path = run.run_dir / "scenario.toml"
     text = (
-        scen_path.read_text(encoding="utf-8")
+        read_text_input(scen_path, "scenario.toml", max_bytes=8 * 1024**2)
         if scen_path.exists()
         else str(run.reader.attrs.get("scenario_toml", ""))
     )
@@ -460,7 +487,8 @@ def info_sections(run: RunData) -> str:
     log = run.run_dir / "run.log"
     log_html = ""
     if log.exists():
-        lines = log.read_text(encoding="utf-8", errors="replace").splitlines()
+        with open(log, "rb") as fh:  # the first MB is plenty for the 80 lines shown
+            lines = fh.read(1 << 20).decode("utf-8", errors="replace").splitlines()
         more = f"\n... ({len(lines) - 80} more lines)" if len(lines) > 80 else ""
         log_html = (
             f"<details><summary>run.log ({len(lines)} lines)</summary><pre>"
@@ -511,15 +539,13 @@ def write_report(
     InputError
         Bad options, a run folder without frames, or an existing report without ``force``.
     """
-    from ..io.files import atomic_path
+    from ..io.files import atomic_path, replaceable_file, writable_folder
 
     run = RunData(run_dir)
     try:
         out = Path(out) if out is not None else Path(run_dir) / "report.html"
-        if out.exists() and not force:
-            raise InputError(f"--out: {out} exists; choose another file or pass --force")
-        if out.is_dir():
-            raise InputError(f"--out: {out} is a folder; give an .html file name")
+        replaceable_file(out, force, signature=REPORT_SIGNATURE)
+        check_budget("max_mesh_mb", max_mesh_mb)
         payload = build_payload(
             run, max_frames=max_frames, max_mesh_mb=max_mesh_mb, field=field, cmap=cmap, camera=camera
         )
@@ -529,6 +555,7 @@ def write_report(
             sections=info_sections(run),
             data_html=json_script(payload),
         )
+        writable_folder(out.parent)
         with atomic_path(out) as tmp:
             tmp.write_text(text, encoding="utf-8")
         return out

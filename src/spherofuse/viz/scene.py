@@ -95,13 +95,13 @@ def parse_frames(spec: str | None, n_frames: int) -> np.ndarray:
         else:
             idx = np.array([int(p) for p in spec.split(",")], dtype=np.int64)
     except ValueError:
-        raise InputError(f"--frames: {spec!r} is not START:STOP:STEP, an index or a comma list") from None
+        raise InputError(f"frames: {spec[:40]!r} is not START:STOP:STEP, an index or a comma list") from None
     if ":" not in spec:
         idx = np.where(idx < 0, idx + n_frames, idx)
         if np.any((idx < 0) | (idx >= n_frames)):
-            raise InputError(f"--frames: {spec!r} names frames outside 0..{n_frames - 1}")
+            raise InputError(f"frames: {spec[:40]!r} names frames outside 0..{n_frames - 1}")
     if len(idx) == 0:
-        raise InputError(f"--frames: {spec!r} selects no frame of the {n_frames} held")
+        raise InputError(f"frames: {spec[:40]!r} selects no frame of the {n_frames} held")
     return np.asarray(idx, dtype=np.int64)
 
 

@@ -10,20 +10,27 @@ let them tune a material between runs.
 Endpoints (JSON unless noted): ``/`` (page), ``/api/data`` (everything so far), ``/api/frames?from=K``
 (frames from K on, the run's state, a signature of the tables), ``/api/tables``, ``/api/params``,
 ``POST /api/rerun`` with ``{"edits": [{"material", "key", "value"}]}``.
+
+The server answers only its own page: a request whose ``Host`` is not ``127.0.0.1:PORT`` or
+``localhost:PORT`` (DNS rebinding) or whose ``Origin`` is another site is refused (403), and ``POST /api/rerun``
+needs the per-session token the page carries (header ``X-Spherofuse-Token``), so no other web page the user
+visits can start runs.  Request bodies are bounded (:data:`MAX_BODY_BYTES`) and read with a timeout; every
+fault is a JSON ``{"error": ...}`` answer, never a traceback.
 """
 
 from __future__ import annotations
 
+import hmac
 import html
 import json
 import math
 import re
+import secrets
 import subprocess
 import sys
 import tempfile
 import threading
 import time
-import tomllib
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from urllib.parse import parse_qs, urlparse
@@ -35,6 +42,13 @@ from .scene import COLORMAPS, RunData, spheroid_colours
 
 _CHUNK = 200  # most frames per /api/frames answer ...
 _CHUNK_BYTES = 16e6  # ... and at most about this much base64 text
+#: Largest request body accepted (an edit list is a few hundred bytes).
+MAX_BODY_BYTES = 1 << 16
+#: Seconds a client may take to send a request before the connection is dropped.
+REQUEST_TIMEOUT_S = 10.0
+#: Largest frame index a query may name.
+MAX_FRAME_QUERY = 10**9
+TOKEN_HEADER = "X-Spherofuse-Token"
 
 
 def default_run_command(scenario: Path, out: Path) -> list[str]:
@@ -45,10 +59,9 @@ def default_run_command(scenario: Path, out: Path) -> list[str]:
 # ------------------------------------------------------------ scenario edits
 def material_params(text: str) -> list[dict]:
     """Numeric parameters of every ``[materials.NAME]`` table of a scenario TOML."""
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"scenario: not valid TOML ({exc})") from None
+    from ..io.files import parse_toml
+
+    doc = parse_toml(text, "scenario")
     out = []
     for name, table in (doc.get("materials") or {}).items():
         if not isinstance(table, dict):
@@ -81,8 +94,14 @@ def edit_scenario(text: str, edits: list[dict], defaults: list[dict] | None = No
             raise InputError(
                 f"edits: materials.{mat}.{key} is not a numeric material parameter; allowed: {allowed}"
             )
-        if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-            raise InputError(f"edits: materials.{mat}.{key} = {value!r} is not a finite number")
+        if len(mat) > 200 or len(key) > 200:
+            raise InputError("edits: material and key names are at most 200 characters")
+        try:
+            finite = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        except OverflowError:  # an integer beyond float range
+            finite = False
+        if not finite:
+            raise InputError(f"edits: materials.{mat}.{key} = {str(value)[:40]} is not a finite number")
         val = (
             repr(float(value))
             if isinstance(known[(mat, key)], float) or isinstance(value, float)
@@ -132,6 +151,7 @@ class ViewState:
         workspace: Path | None = None,
         run_command=default_run_command,
     ):
+        self.token = secrets.token_urlsafe(24)  # proves a request comes from the page this server sent
         self.lock = threading.Lock()
         self.snap_lock = threading.Lock()
         self.snap_dir = tempfile.TemporaryDirectory(prefix="spherofuse-view-")
@@ -243,6 +263,8 @@ class ViewState:
         return out
 
     def frames(self, start: int) -> dict:
+        if not 0 <= start <= MAX_FRAME_QUERY:
+            raise InputError(f"from: {start}; allowed a frame index in 0..{MAX_FRAME_QUERY}")
         run = self.open()
         n = run.n_frames if run is not None else 0
         chunk = None
@@ -290,7 +312,7 @@ class ViewState:
             return []
         try:
             return material_params(p.read_text(encoding="utf-8"))
-        except (InputError, OSError):
+        except (InputError, OSError, ValueError):
             return []
 
     def params(self) -> dict:
@@ -324,7 +346,7 @@ class ViewState:
             if self.scenario_text is not None
             else ""
         )
-        data_html = '<script>window.SF_LIVE = {api: "/api"};</script>'
+        data_html = f'<script>window.SF_LIVE = {{api: "/api", token: "{self.token}"}};</script>'
         if run is None:
             title = f"spherofuse view: {self.run_dir.name if self.run_dir else ''}"
             sub = html.escape(f"waiting for frames in {self.run_dir}")
@@ -341,9 +363,18 @@ class ViewState:
 
 
 # ------------------------------------------------------------------- server
+class RequestRefused(Exception):
+    """A request the server answers with an HTTP error (status and one-line reason)."""
+
+    def __init__(self, status: int, message: str):
+        super().__init__(message)
+        self.status = status
+
+
 def make_handler(state: ViewState):
     class Handler(BaseHTTPRequestHandler):
         server_version = "spherofuse-view"
+        timeout = REQUEST_TIMEOUT_S  # a client that stalls mid-request does not hold a thread for ever
 
         def log_message(self, fmt, *args):  # quiet: no line per request
             pass
@@ -353,65 +384,134 @@ def make_handler(state: ViewState):
             self.send_header("Content-Type", ctype)
             self.send_header("Content-Length", str(len(body)))
             self.send_header("Cache-Control", "no-store")
+            self.send_header("X-Content-Type-Options", "nosniff")
+            self.send_header("X-Frame-Options", "DENY")
             self.end_headers()
             self.wfile.write(body)
 
         def _json(self, obj, code: int = 200) -> None:
             self._send(code, json.dumps(obj, allow_nan=False).encode(), "application/json")
 
-        def do_GET(self):  # noqa: N802 (http.server's name)
-            url = urlparse(self.path)
-            q = parse_qs(url.query)
+        # -- who may ask
+        def _allowed_hosts(self) -> set[str]:
+            port = self.server.server_address[1]
+            return {f"127.0.0.1:{port}", f"localhost:{port}"}
+
+        def _check_origin(self) -> None:
+            """Refuse a foreign Host (DNS rebinding) or Origin (another site's page)."""
+            hosts = self._allowed_hosts()
+            host = (self.headers.get("Host") or "").strip().lower()
+            if host not in hosts:
+                raise RequestRefused(403, f"Host {host[:80]!r} refused; open http://127.0.0.1:"
+                                          f"{self.server.server_address[1]}/")
+            origin = self.headers.get("Origin")
+            if origin is not None and origin.strip().lower() not in {f"http://{h}" for h in hosts}:
+                raise RequestRefused(403, f"Origin {origin[:80]!r} refused: only this viewer's own page may ask")
+
+        def _check_token(self) -> None:
+            given = self.headers.get(TOKEN_HEADER) or ""
+            if not hmac.compare_digest(given.encode(), state.token.encode()):
+                raise RequestRefused(403, f"missing or wrong {TOKEN_HEADER}: only this viewer's own page may "
+                                          "start runs")
+
+        def _body(self) -> bytes:
+            text = self.headers.get("Content-Length")
+            if text is None:
+                raise RequestRefused(411, "Content-Length required")
             try:
+                n = int(text.strip())
+            except ValueError:
+                raise RequestRefused(400, f"Content-Length {text[:20]!r} is not a number") from None
+            if n < 0:
+                raise RequestRefused(400, f"Content-Length {n} is negative")
+            if n > MAX_BODY_BYTES:
+                raise RequestRefused(413, f"request body of {n} bytes; at most {MAX_BODY_BYTES}")
+            data = self.rfile.read(n)
+            if len(data) != n:
+                raise RequestRefused(400, f"request body ended after {len(data)} of {n} bytes")
+            return data
+
+        def _answer(self, work) -> None:
+            try:
+                self._check_origin()
+                work()
+            except RequestRefused as exc:
+                self._json({"error": str(exc)}, exc.status)
+            except InputError as exc:
+                self._json({"error": str(exc)}, 400)
+            except (ValueError, AttributeError, TypeError, RecursionError, OverflowError) as exc:
+                self._json({"error": f"bad request ({str(exc)[:200]})"}, 400)
+            except (ConnectionError, TimeoutError):
+                pass  # the client went away
+            except Exception as exc:  # noqa: BLE001 - the server answers every fault as one line
+                self._json({"error": f"internal error ({type(exc).__name__}: {str(exc)[:200]})"}, 500)
+
+        def do_GET(self):  # noqa: N802 (http.server's name)
+            def work():
+                url = urlparse(self.path)
+                q = parse_qs(url.query, max_num_fields=20)
                 if url.path in ("/", "/index.html"):
                     self._send(200, state.page().encode(), "text/html; charset=utf-8")
                 elif url.path == "/api/data":
                     self._json(state.data())
                 elif url.path == "/api/frames":
-                    self._json(state.frames(int(q.get("from", ["0"])[0])))
+                    self._json(state.frames(frame_query(q.get("from", ["0"])[0])))
                 elif url.path == "/api/tables":
                     self._json(state.tables())
                 elif url.path == "/api/params":
                     self._json(state.params())
                 else:
-                    self._json({"error": f"no such page {url.path}"}, 404)
-            except InputError as exc:
-                self._json({"error": str(exc)}, 400)
-            except ValueError as exc:
-                self._json({"error": f"bad request ({exc})"}, 400)
+                    self._json({"error": f"no such page {url.path[:80]}"}, 404)
+
+            self._answer(work)
 
         def do_POST(self):  # noqa: N802
-            url = urlparse(self.path)
-            if url.path != "/api/rerun":
-                self._json({"error": f"no such page {url.path}"}, 404)
-                return
-            try:
-                n = int(self.headers.get("Content-Length", "0"))
-                body = json.loads(self.rfile.read(min(n, 1 << 20)) or b"{}")
+            def work():
+                url = urlparse(self.path)
+                if url.path != "/api/rerun":
+                    raise RequestRefused(404, f"no such page {url.path[:80]}")
+                self._check_token()
+                body = json.loads(self._body() or b"{}")
+                if not isinstance(body, dict):
+                    raise InputError("edits: expected a JSON object {\"edits\": [...]}")
                 edits = body.get("edits", [])
-                if not isinstance(edits, list):
+                if not isinstance(edits, list) or not all(isinstance(e, dict) for e in edits) or len(edits) > 1000:
                     raise InputError("edits: expected a list of {material, key, value}")
                 self._json(state.rerun(edits))
-            except InputError as exc:
-                self._json({"error": str(exc)}, 400)
-            except (ValueError, AttributeError) as exc:
-                self._json({"error": f"bad request ({exc})"}, 400)
+
+            self._answer(work)
 
     return Handler
 
 
+def frame_query(text: str) -> int:
+    """The ``from`` of ``/api/frames``: an integer frame index in [0, :data:`MAX_FRAME_QUERY`]."""
+    try:
+        k = int(text.strip()) if len(text) <= 20 else None
+    except ValueError:
+        k = None
+    if k is None or not 0 <= k <= MAX_FRAME_QUERY:
+        raise InputError(f"from: {text[:20]!r}; allowed a frame index in 0..{MAX_FRAME_QUERY}")
+    return k
+
+
+class _Server(ThreadingHTTPServer):
+    daemon_threads = True
+
+    def handle_error(self, request, client_address):  # one line, never a traceback
+        exc = sys.exc_info()[1]
+        sys.stderr.write(f"spherofuse view: request from {client_address[0]} failed ({type(exc).__name__})\n")
+
+
 def make_state(target, *, out=None, force: bool = False, run_command=default_run_command) -> ViewState:
     """Check ``target`` (a run folder or a scenario file) and build the server's state."""
-    target = Path(target)
-    if target.is_file() and target.suffix == ".toml":
-        material_params(target.read_text(encoding="utf-8"))  # refuse bad TOML before anything starts
-        workspace = Path(out) if out is not None else Path("view_runs") / target.stem
-        if workspace.exists() and any(workspace.iterdir()) and not force:
-            raise InputError(f"--out: {workspace} already holds runs; choose another folder or pass --force")
-        if workspace.exists() and force:
-            import shutil
+    from ..io.files import prepare_output_dir, read_text_input
 
-            shutil.rmtree(workspace)
+    target = Path(target)
+    if target.suffix == ".toml" and not target.is_dir():
+        material_params(read_text_input(target, "target"))  # refuse bad TOML before anything starts
+        workspace = Path(out) if out is not None else Path("view_runs") / target.stem
+        prepare_output_dir(workspace, force, inputs=[target], purpose="view")
         return ViewState(scenario=target, workspace=workspace, run_command=run_command)
     if target.is_dir():
         RunData(target).close()  # no frames, no trajectory: one-line error
@@ -421,14 +521,13 @@ def make_state(target, *, out=None, force: bool = False, run_command=default_run
 
 def start_server(state: ViewState, port: int = 8765) -> ThreadingHTTPServer:
     if not 0 <= port <= 65535:
-        raise InputError(f"--port: {port} is not in 0..65535")
+        raise InputError(f"port: {port} is not in 0..65535")
     try:
-        server = ThreadingHTTPServer(("127.0.0.1", port), make_handler(state))
+        server = _Server(("127.0.0.1", port), make_handler(state))
     except OSError as exc:
         raise InputError(
-            f"--port: cannot listen on 127.0.0.1:{port} ({exc.strerror}); choose another or 0"
+            f"port: cannot listen on 127.0.0.1:{port} ({exc.strerror}); choose another or 0"
         ) from None
-    server.daemon_threads = True
     return server
 
 

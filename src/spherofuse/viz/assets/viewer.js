@@ -765,7 +765,7 @@
         e.preventDefault();
         const edits = [];
         for (const inp of form.querySelectorAll("input")) edits.push({ material: inp.dataset.material, key: inp.dataset.key, value: +inp.value });
-        const r = await fetch(api + "/rerun", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify({ edits: edits }) });
+        const r = await fetch(api + "/rerun", { method: "POST", headers: { "Content-Type": "application/json", "X-Spherofuse-Token": window.SF_LIVE.token || "" }, body: JSON.stringify({ edits: edits }) });
         const t = await r.json();
         const st = document.getElementById("sf-live-status");
         if (st) st.textContent = t.state || t.error;
