@@ -141,7 +141,7 @@ def test_valley_and_classes():
     assert fusion_class(0.5, (0.1, 0.2, 0.4)) == "complete"
     assert parse_thresholds("0.1, 0.3,0.6") == (0.1, 0.3, 0.6)
     for bad in ("0.5,0.3,0.6", "a,b,c", "0.1,0.2", "0,0.2,0.3"):
-        with pytest.raises(InputError, match="--thresholds"):
+        with pytest.raises(InputError, match="^thresholds:"):
             parse_thresholds(bad)
 
 

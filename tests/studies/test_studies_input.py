@@ -104,7 +104,7 @@ def test_unreachable_scheduler_fails_fast(tmp_path, capsys):
     finally:
         mute.close()
     for bad in ("nonsense", "http://host:1", "tcp://host"):
-        with pytest.raises(InputError, match="--scheduler"):
+        with pytest.raises(InputError, match="^scheduler:"):
             check_reachable(bad)
 
 

@@ -81,7 +81,7 @@ def test_exports_round_trip(meshed_run):
 def test_existing_outputs_kept_without_force(meshed_run):
     run, _ = meshed_run
     before = (run / "surface_metrics.csv").read_text()
-    with pytest.raises(InputError, match="--force"):
+    with pytest.raises(InputError, match="force"):
         reconstruct(run, spacing=0.1, frames="0")
     assert (run / "surface_metrics.csv").read_text() == before
 
@@ -110,7 +110,7 @@ def test_memory_estimate_refuses_before_allocating(tmp_path):
     run = doublet_run(tmp_path / "r", n_frames=2)
     with pytest.raises(InputError, match="GiB") as info:
         reconstruct(run, spacing=1e-4)          # ~2e11 nodes: far beyond any memory
-    assert "--spacing" in str(info.value)
+    assert "spacing" in str(info.value)
     assert not (run / "surfaces").exists() and not list(run.glob(".surface*"))
     with pytest.raises(InputError, match="GiB"):
         reconstruct(run, method="particles", spacing=1e-5)

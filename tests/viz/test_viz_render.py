@@ -151,7 +151,7 @@ def test_plain_run_simulation_units_and_three_colours(viz_run_plain):
 def test_helpers():
     assert nice_length(0.37) == 0.2 and nice_length(730) == 500 and nice_length(1.0) == 1.0
     assert list(parse_frames("2:8:3", 10)) == [2, 5] and list(parse_frames("-1", 10)) == [9]
-    with pytest.raises(InputError, match="--frames"):
+    with pytest.raises(InputError, match="^frames:"):
         parse_frames("5:5", 10)
     with pytest.raises(InputError, match="outside"):
         parse_frames("12", 10)

@@ -144,7 +144,7 @@ def test_quantise_roundtrip_and_constant():
 
 
 def test_report_refuses_existing_and_bad_input(report, viz_run, viz_empty_run, tmp_path, capsys):
-    with pytest.raises(InputError, match="--force"):
+    with pytest.raises(InputError, match="force"):
         write_report(viz_run, report)
     for args, match in (
         ([str(viz_run), "--field", "pressure"], "allowed: spheroid, velocity"),
