@@ -407,6 +407,8 @@ def render_run(
     try:
         idx = parse_frames(frames, run.n_frames)
         r = FrameRenderer(run, opts, idx)
+        for frame in r.frames:  # a damaged or non-finite frame is refused before anything is written
+            run.positions(int(frame))
         out = Path(out) if out is not None else Path(run_dir) / "render"
         out = prepare_output_dir(out, force=force, inputs=[run_dir], purpose="render")
         png_tmp = out / ".frames.partial"
