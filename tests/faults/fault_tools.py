@@ -80,6 +80,7 @@ class Verb:
         """
         before = snapshot(*watch)
         got, out, err = self(argv)
+        argv = " ".join(str(a) for a in argv)[:300]
         lines = err.strip().splitlines()
         assert got == code, f"{argv}: exit {got} (wanted {code}); stderr: {err[-2000:]}"
         assert "Traceback" not in err and "Traceback" not in out, err

@@ -118,6 +118,19 @@ def _outputs_exist(out: Path) -> bool:
     return (surf.exists() and any(surf.iterdir())) or (out / "surface_metrics.csv").exists()
 
 
+def _check_replaceable(out: Path) -> None:
+    """``force`` replaces surfaces/ and surface_metrics.csv only if ``mesh`` wrote them (never a user's own)."""
+    from ..io.files import replaceable_file
+
+    surf = out / "surfaces"
+    if surf.is_symlink() or (surf.exists() and not surf.is_dir()):
+        raise InputError(f"out: {surf} is not a folder spherofuse wrote; never replaced")
+    if surf.is_dir() and any(surf.iterdir()) and not (surf / "parameters.json").is_file():
+        raise InputError(f"out: {surf} holds files not written by `spherofuse mesh` (no parameters.json); force "
+                         "replaces only spherofuse's own surfaces: move them or choose another out")
+    replaceable_file(out / "surface_metrics.csv", True, signature=b"frame,time,")
+
+
 class _Timer:
     def __init__(self):
         self.t = {}
@@ -202,6 +215,8 @@ def reconstruct(run_dir, method: str = "advect", spacing: float | None = None, b
         if _outputs_exist(out_dir) and not force:
             raise InputError(f"out: {out_dir} already holds surfaces (surfaces/ or surface_metrics.csv); "
                              "pass force=True to replace them")
+        if force:
+            _check_replaceable(out_dir)
         last = int(sel[-1])
         times = reader.time()
         try:
