@@ -144,7 +144,8 @@ def test_cli_run_writes_run_folder_and_refuses_overwrite(tmp_path, capsys):
     out = tmp_path / "run"
     code, _, err = run_cli(["run", str(good), "--out", str(out)], capsys)
     assert code == 0, err
-    assert {p.name for p in out.iterdir()} == {".spherofuse", "scenario.toml", "trajectory.h5", "metrics.csv", "run.log"}
+    assert {p.name for p in out.iterdir()} == {".spherofuse", "scenario.toml", "trajectory.h5", "metrics.csv",
+                                               "run.log"}
     traj = load_trajectory(out)
     assert traj.n_frames == 4 and traj.positions.shape == (4, 60, 3)
     assert traj.attrs["spherofuse_version"] == __version__

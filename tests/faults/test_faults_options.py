@@ -10,8 +10,10 @@ from pathlib import Path
 import pytest
 
 RENDER = {
-    "crf 99": ["--crf", "99"], "crf -1": ["--crf", "-1"], "range reversed": ["--field", "density", "--range", "1", "0"],
-    "range empty": ["--field", "density", "--range", "1", "1"], "range nan": ["--field", "density", "--range", "nan", "1"],
+    "crf 99": ["--crf", "99"], "crf -1": ["--crf", "-1"],
+    "range reversed": ["--field", "density", "--range", "1", "0"],
+    "range empty": ["--field", "density", "--range", "1", "1"],
+    "range nan": ["--field", "density", "--range", "nan", "1"],
     "range inf": ["--field", "density", "--range", "0", "inf"], "surface-alpha 5": ["--surface-alpha", "5"],
     "surface-alpha -0.1": ["--surface-alpha", "-0.1"], "surface-alpha nan": ["--surface-alpha", "nan"],
     "fps 0": ["--fps", "0"], "fps nan": ["--fps", "nan"], "fps inf": ["--fps", "inf"], "fps 1e9": ["--fps", "1e9"],
@@ -32,13 +34,15 @@ REPORT = {
     "field unknown": ["--field", "nope"], "cmap unknown": ["--cmap", "nope"], "camera unknown": ["--camera", "x"],
 }
 ANALYZE = {
-    "silhouette-pixels 10^9": ["--silhouette-pixels", "1000000000"], "silhouette-pixels 0": ["--silhouette-pixels", "0"],
+    "silhouette-pixels 10^9": ["--silhouette-pixels", "1000000000"],
+    "silhouette-pixels 0": ["--silhouette-pixels", "0"],
     "silhouette-pixels -1": ["--silhouette-pixels", "-1"], "silhouette-pixels 31": ["--silhouette-pixels", "31"],
     "every 0": ["--every", "0"], "particle-radius nan": ["--particle-radius", "nan"],
     "particle-radius inf": ["--particle-radius", "inf"], "particle-radius -1": ["--particle-radius", "-1"],
     "particle-radius 0": ["--particle-radius", "0"], "radius-um nan": ["--radius-um", "nan"],
     "radius-um inf": ["--radius-um", "inf"], "radius-um -1": ["--radius-um", "-1"],
-    "hours-per-time 0": ["--hours-per-time", "0"], "view zero vector": ["--view", "0,0,0"], "view text": ["--view", "q"],
+    "hours-per-time 0": ["--hours-per-time", "0"], "view zero vector": ["--view", "0,0,0"],
+    "view text": ["--view", "q"],
     "thresholds two": ["--thresholds", "0.1,0.2"], "thresholds decreasing": ["--thresholds", "0.5,0.2,0.1"],
     "thresholds text": ["--thresholds", "a,b,c"], "thresholds above 1": ["--thresholds", "0.1,0.5,2"],
 }
@@ -47,7 +51,8 @@ MESH = {
     "spacing inf": ["--spacing", "inf"], "spacing tiny (memory)": ["--spacing", "1e-6"], "band 1": ["--band", "1"],
     "simplify 1": ["--simplify", "1"], "simplify -0.5": ["--simplify", "-0.5"], "simplify nan": ["--simplify", "nan"],
     "format unknown": ["--format", "xyz"], "format empty": ["--format", ","], "frames out of range": ["--frames", "99"],
-    "frames text": ["--frames", "x:y"], "method unknown": ["--method", "x"], "max-memory-gb 0": ["--max-memory-gb", "0"],
+    "frames text": ["--frames", "x:y"], "method unknown": ["--method", "x"],
+    "max-memory-gb 0": ["--max-memory-gb", "0"],
     "max-memory-gb nan": ["--max-memory-gb", "nan"],
 }
 VIEW = {"port -1": ["--port", "-1"], "port 70000": ["--port", "70000"], "seconds nan": ["--seconds", "nan"],

@@ -8,11 +8,10 @@ import os
 import stat
 
 import pytest
+from fault_tools import TINY_SCENARIO, assert_one_line, run_entry_point
 
 from spherofuse import scenario as sc_mod
 from spherofuse.schema import Key
-
-from fault_tools import TINY_SCENARIO, assert_one_line, run_entry_point
 
 
 def _bad_values(key: Key) -> list[str]:
