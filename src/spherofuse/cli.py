@@ -95,7 +95,30 @@ def _os_message(exc: OSError) -> str:
 
 
 def _terminate(signum, frame):  # SIGTERM ends the work as Ctrl-C does: results so far are closed and kept
+    from . import interrupt
+
+    interrupt.request(signum)  # kept even if the exception is raised where it is swallowed (see interrupt)
     raise KeyboardInterrupt
+
+
+def _quiet_unraisable(unraisable) -> None:
+    """A stop request raised where it cannot propagate is recorded (:mod:`.interrupt`), not printed."""
+    if issubclass(unraisable.exc_type, KeyboardInterrupt):
+        return
+    sys.__unraisablehook__(unraisable)
+
+
+def _install_stop_handlers() -> dict:
+    """SIGTERM (and SIGINT unless it is ignored, as in background jobs) stop the work like Ctrl-C."""
+    previous = {}
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        try:
+            if sig == signal.SIGINT and signal.getsignal(sig) is not signal.default_int_handler:
+                continue
+            previous[sig] = signal.signal(sig, _terminate)
+        except ValueError:  # not the main thread (a test calling main from a worker): keep the defaults
+            pass
+    return previous
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -106,11 +129,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     verb_parser = parser._subparsers._group_actions[0].choices[args.verb]
     flags = argument_flags(verb_parser, getattr(args, "flag_aliases", None))
-    previous = None
-    try:
-        previous = signal.signal(signal.SIGTERM, _terminate)
-    except ValueError:  # not the main thread (a test calling main from a worker): keep the default
-        previous = None
+    from . import interrupt
+
+    interrupt.clear()
+    previous = _install_stop_handlers()
+    hook, sys.unraisablehook = sys.unraisablehook, _quiet_unraisable
     try:
         return int(args.func(args) or 0)
     except InputError as exc:
@@ -127,8 +150,10 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"spherofuse {args.verb}: interrupted\n")
         return 130
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        sys.unraisablehook = hook
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        interrupt.clear()
 
 
 def _one_line(text: str) -> str:

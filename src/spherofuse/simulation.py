@@ -30,7 +30,7 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from . import __version__
+from . import __version__, interrupt
 from .errors import InputError, SimulationUnstable, SpherofuseError
 from .forces.density import sph_density
 from .forces.elastic import lame, mls_forces, mls_stress, mls_weights, reverse_neighbourhoods
@@ -453,11 +453,13 @@ def run_simulation(sim: Simulation, out, force: bool = False, progress: bool = T
     t0 = _time.perf_counter()
     failure = None
     stop = _RunStop()
+    frame_bytes = sim.n * (6 + len(field_names)) * np.dtype(solver["precision"]).itemsize
     bar = tqdm(total=frames, desc=f"run {sc['name']}", unit="frame", disable=not progress, file=sys.stderr,
                dynamic_ncols=True)
     try:
         for frame in range(frames + 1):
             stop.frame = frame
+            interrupt.check()  # a stop request swallowed inside h5py or Numba still ends the run here
             if frame > 0:
                 sim.step(per_frame)
             try:
@@ -468,6 +470,9 @@ def run_simulation(sim: Simulation, out, force: bool = False, progress: bool = T
             fields = sim.fields()
             row = _physical_columns({"frame": frame, **sim.metrics(fields.get("density"))}, units)
             try:
+                # room checked first: HDF5 leaves a file it failed to extend unreadable, so the run stops
+                # while the trajectory is still whole
+                stop.check_room(out, frame_bytes + 16 * len(sim.link_pairs))
                 # the frame first, its metrics row after: a run stopped between the two never has more
                 # metrics rows than frames
                 writer.append(sim.time, sim.x, sim.v, {k: fields[k] for k in field_names},
@@ -477,7 +482,9 @@ def run_simulation(sim: Simulation, out, force: bool = False, progress: bool = T
                     table.writeheader()
                 table.writerow(row)
                 handle.flush()
-            except OSError as exc:  # a full disk or a failing device: stop, keep what was flushed
+            except (OSError, RuntimeError) as exc:  # a full disk or a failing device: stop, keep what was flushed
+                if isinstance(exc, RuntimeError) and "errno" not in str(exc):
+                    raise
                 stop.disk = exc
                 break
             if frame > 0:
@@ -536,14 +543,16 @@ def _signals_held():
         raise KeyboardInterrupt
 
 
-def _os_reason(exc: OSError) -> str:
+def _os_reason(exc: BaseException) -> str:
     """The system's reason for a failed write, in words (h5py wraps ENOSPC in its own message)."""
     import errno
 
-    text = f"{exc.strerror or ''} {exc}".lower()
-    if exc.errno == errno.ENOSPC or "no space" in text or "enospc" in text:
+    strerror = getattr(exc, "strerror", None)
+    text = f"{strerror or ''} {exc}".lower()
+    if getattr(exc, "errno", None) == errno.ENOSPC or "no space" in text or "errno = 28" in text:
         return "no space left on the device"
-    return (exc.strerror or str(exc).splitlines()[0] if str(exc) else type(exc).__name__)[:160]
+    first = str(exc).strip().splitlines()
+    return (strerror or (first[0] if first else type(exc).__name__))[:160]
 
 
 class _RunStop:
@@ -558,11 +567,26 @@ class _RunStop:
         self.interrupted = False
         self.disk: OSError | None = None
 
+    #: Space kept free beside each frame for HDF5's metadata, the metrics row and run.log.
+    RESERVE_BYTES = 256 * 1024
+
+    def check_room(self, out: Path, frame_bytes: int) -> None:
+        """Raise ENOSPC before a frame that might not fit (so the trajectory is never left half-extended)."""
+        import errno
+
+        try:
+            st = os.statvfs(out)
+        except (OSError, AttributeError):
+            return
+        free = st.f_bavail * st.f_frsize
+        if free < 2 * frame_bytes + self.RESERVE_BYTES:
+            raise OSError(errno.ENOSPC, f"no space left on the device ({free / 1024:.0f} KiB free)", str(out))
+
     def close_outputs(self, writer, handle, partial: Path, final: Path) -> None:
         for close in (writer.close, handle.close):
             try:
                 close()
-            except OSError as exc:
+            except (OSError, RuntimeError) as exc:
                 self.disk = self.disk or exc
         try:
             os.replace(partial, final)
