@@ -1,6 +1,6 @@
 """Tools of the fault-injection suite: run a verb, and check the promise made for every bad input.
 
-The promise (``docs/reliability.md``): exit status 2 for bad input (1 for a fault of the machine), no
+The promise (``docs/formats.md``, "Command line"): exit status 2 for bad input (1 for a fault of the machine), no
 traceback, at most one line on stderr, and nothing written.  Most faults run in process through
 :func:`spherofuse.cli.main` (fast); signals, segmentation faults and hangs need the real entry point in a
 subprocess (:func:`run_entry_point`).

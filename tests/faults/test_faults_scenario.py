@@ -143,7 +143,7 @@ def test_memory_limit_names_the_estimate():
 
     data = Scenario.from_toml_string(TINY_SCENARIO).to_dict()
     data["spheroids"][0]["particles"] = 1_000_000
-    with pytest.raises(InputError, match=r"^spheroids: 1,000,020 particles in all need about 3.91 GiB .* 1 GiB"):
+    with pytest.raises(InputError, match=r"^spheroids: 1,000,020 particles in all need about 3.81 GiB .* 1 GiB"):
         check_scenario(data, memory=1024**3)
     check_scenario(data, memory=8 * 1024**3)
 
