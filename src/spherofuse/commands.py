@@ -30,11 +30,11 @@ def register(sub) -> None:
 
 
 def _run(scenario, args, inputs=()) -> int:
-    from .io.files import refuse_protected
+    from .io.files import check_output_dir
     from .simulation import Simulation
 
     layout_file = (scenario.data.get("layout") or {}).get("file")
-    refuse_protected(args.out, args.force, [*inputs, *([layout_file] if layout_file else [])])
+    check_output_dir(args.out, args.force, inputs=[*inputs, *([layout_file] if layout_file else [])])
     sim = Simulation(scenario)
     out = sim.run(args.out, force=args.force, progress=not args.quiet)
     if not args.quiet:

@@ -172,3 +172,24 @@ def test_a_stalled_client_does_not_hold_the_server(live_run):
         assert status == 200
     finally:
         s.close()
+
+
+def test_a_damaged_frame_is_reported_not_polled_for_ever(tmp_path, synthetic_run):
+    import shutil
+
+    import h5py
+
+    run = tmp_path / "run"
+    shutil.copytree(synthetic_run, run)
+    with h5py.File(run / "trajectory.h5", "r+") as f:
+        x = f["frames/positions"][2]
+        x[0, 0] = float("nan")
+        f["frames/positions"][2] = x
+    srv = Live(make_state(run))
+    try:
+        status, body = srv.request("GET", "/api/frames?from=2")
+        assert status == 200 and body["chunk"] is None and "damaged" in body["state"] and "NaN" in body["state"]
+        status, body = srv.request("GET", "/api/data")
+        assert status == 400 and "NaN" in body["error"]
+    finally:
+        srv.close()

@@ -223,6 +223,22 @@ def prepare_output_dir(path: str | os.PathLike, force: bool = False, *,
         spherofuse did not write, is protected, is a file, or cannot be created or written (with the system's
         reason, e.g. a read-only file system or ``/proc``).
     """
+    out, held = check_output_dir(path, force, inputs=inputs)
+    try:
+        if held and force:
+            shutil.rmtree(out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_marker(out, purpose)
+    except OSError as exc:
+        where = exc.filename or out
+        raise InputError(f"out: cannot write into {out} ({where}: {exc.strerror or exc})") from None
+    return out
+
+
+def check_output_dir(path: str | os.PathLike, force: bool = False, *,
+                     inputs: Iterable[str | os.PathLike] = ()) -> tuple[Path, list[str]]:
+    """The checks of :func:`prepare_output_dir`, touching nothing (call it before long work); returns the
+    folder and what it holds now."""
     out = Path(path)
     inputs = list(inputs)
     try:
@@ -245,15 +261,7 @@ def prepare_output_dir(path: str | os.PathLike, force: bool = False, *,
                              "or empty folder")
     if exists:
         refuse_protected(out, force, inputs)
-    try:
-        if held and force:
-            shutil.rmtree(out)
-        out.mkdir(parents=True, exist_ok=True)
-        write_marker(out, purpose)
-    except OSError as exc:
-        where = exc.filename or out
-        raise InputError(f"out: cannot write into {out} ({where}: {exc.strerror or exc})") from None
-    return out
+    return out, held
 
 
 def replaceable_file(final: str | os.PathLike, force: bool, signature: bytes | None = None,

@@ -267,20 +267,22 @@ class ViewState:
             raise InputError(f"from: {start}; allowed a frame index in 0..{MAX_FRAME_QUERY}")
         run = self.open()
         n = run.n_frames if run is not None else 0
-        chunk = None
+        chunk, damaged = None, ""
         try:
             if run is not None and start < n:
                 per_frame = len(run.spheroid) * (3 + len(run.field_names) - 1) * 2 * 4 / 3
                 k = int(max(1, min(_CHUNK, _CHUNK_BYTES // max(per_frame, 1.0))))
                 chunk = particles_chunk(run, range(start, min(n, start + k)))
-        except (OSError, KeyError, ValueError, InputError):
-            chunk = None  # frame being written: next poll
+        except (OSError, KeyError, ValueError, InputError) as exc:
+            chunk = None  # a frame being written: the next poll gets it ...
+            if self.process is None or self.process.poll() is not None:
+                damaged = f"; damaged: {str(exc)[:300]}"  # ... unless nothing writes: the file is damaged
         finally:
             if run is not None:
                 run.close()
         return {
             "generation": self.generation,
-            "state": self.run_state(n),
+            "state": self.run_state(n) + damaged,
             "n_frames": n,
             "chunk": chunk,
             "tables_sig": self.tables_sig(),
