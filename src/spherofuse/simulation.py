@@ -578,6 +578,8 @@ class _RunStop:
             st = os.statvfs(out)
         except (OSError, AttributeError):
             return
+        if st.f_blocks == 0:  # a file system that reports no size (some network/FUSE ones): nothing to check
+            return
         free = st.f_bavail * st.f_frsize
         if free < 2 * frame_bytes + self.RESERVE_BYTES:
             raise OSError(errno.ENOSPC, f"no space left on the device ({free / 1024:.0f} KiB free)", str(out))
