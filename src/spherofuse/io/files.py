@@ -129,7 +129,10 @@ def parse_toml(text: str, source: str) -> dict:
     """Parse TOML text; any fault (syntax, nesting beyond :data:`MAX_TOML_DEPTH`) is one InputError line."""
     import tomllib
 
-    if toml_depth(text) > MAX_TOML_DEPTH:
+    # the scan is a Python loop: run it where it is cheap (any real scenario); a larger text that nests too
+    # deep still ends in the RecursionError caught below
+    brackets = text.count("[") + text.count("{")
+    if brackets > MAX_TOML_DEPTH and len(text) <= 1 << 20 and toml_depth(text) > MAX_TOML_DEPTH:
         raise InputError(f"{source}: not valid TOML here (tables or arrays nested deeper than {MAX_TOML_DEPTH})")
     try:
         return tomllib.loads(text)
