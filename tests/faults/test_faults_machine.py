@@ -78,10 +78,12 @@ def test_read_only_output_folder_is_one_line(verb, synthetic_run, tmp_path):
 
 
 @pytest.mark.skipif(not Path("/proc/self").exists(), reason="no /proc here")
-def test_proc_output_is_one_line(tmp_path):
+def test_proc_output_is_one_line(verb, synthetic_run, tmp_path):
     scen = _scenario(tmp_path, 2)
-    line = assert_one_line(run_entry_point(["run", scen, "--out", "/proc/spherofuse-x", "-q"]), 2)
-    assert "/proc/spherofuse-x" in line
+    for argv in (["run", scen, "--out", "/proc/spherofuse-x", "-q"],
+                 ["plot", synthetic_run, "--out", "/proc/spherofuse-x", "-q"],
+                 ["report", synthetic_run, "--out", "/proc/spherofuse-x/r.html", "-q"]):
+        assert "/proc/spherofuse-x" in verb.refused(argv, watch=[synthetic_run])
 
 
 @pytest.mark.skipif(not IS_ROOT, reason="mounting a tiny tmpfs needs root")
