@@ -502,6 +502,8 @@ class _Server(ThreadingHTTPServer):
 
     def handle_error(self, request, client_address):  # one line, never a traceback
         exc = sys.exc_info()[1]
+        if isinstance(exc, ConnectionError | TimeoutError):  # the client went away: nothing to say
+            return
         sys.stderr.write(f"spherofuse view: request from {client_address[0]} failed ({type(exc).__name__})\n")
 
 
