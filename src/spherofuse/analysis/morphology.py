@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import interrupt
 from ..errors import InputError
 from .profile import DEFAULT_THRESHOLDS
 
@@ -219,6 +220,7 @@ def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, 
         frames = range(0, traj.n_frames, max(1, int(opts.every)))
         rows = []
         for f in tqdm(frames, disable=not progress, desc="analyze", unit="frame", file=None):
+            interrupt.check()  # a Ctrl-C/SIGTERM swallowed inside h5py still stops here
             x = traj.positions(f)
             dens = traj.field("density", f) if has_density else None
             mesh = run_dir / "surfaces" / f"construct_{f:05d}.ply"

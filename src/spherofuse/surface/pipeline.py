@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import interrupt
 from ..errors import InputError, SpherofuseError
 from .mesh import Mesh, check_watertight, connected_bodies, extract_isosurface, merge, simplify, volume_area
 
@@ -355,6 +356,7 @@ def _run(reader, method, sel, last, times, labels, n_sph, present, centres, radi
     pending = []
     try:
         for f in bar:
+            interrupt.check()  # a Ctrl-C/SIGTERM swallowed inside h5py still stops here
             t0 = _time.perf_counter()
             x = x_next if x_next is not None else _read_positions(reader, f)
             x_next = None

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import interrupt
 from ..errors import InputError, SpherofuseError
 from . import raster
 from .scene import (
@@ -464,6 +465,7 @@ def render_run(
                     bar.update()
 
                 for k, frame in enumerate(r.frames):
+                    interrupt.check()  # a Ctrl-C/SIGTERM swallowed inside h5py still stops here
                     pending.append(pool.submit(job, k, int(frame)))
                     if len(pending) >= 2 * workers:
                         take()
