@@ -473,15 +473,16 @@ def run_simulation(sim: Simulation, out, force: bool = False, progress: bool = T
                 # room checked first: HDF5 leaves a file it failed to extend unreadable, so the run stops
                 # while the trajectory is still whole
                 stop.check_room(out, frame_bytes + 16 * len(sim.link_pairs))
-                # the frame first, its metrics row after: a run stopped between the two never has more
-                # metrics rows than frames
-                writer.append(sim.time, sim.x, sim.v, {k: fields[k] for k in field_names},
-                              link_pairs=sim.link_pairs, link_rest_length=sim.link_rest_length)
-                if table is None:
-                    table = csv.DictWriter(handle, fieldnames=list(row))
-                    table.writeheader()
-                table.writerow(row)
-                handle.flush()
+                # a frame and its metrics row are written as one (Ctrl-C/SIGTERM wait until both are), the
+                # frame first: even kill -9 between the two leaves no more metrics rows than frames
+                with _signals_held():
+                    writer.append(sim.time, sim.x, sim.v, {k: fields[k] for k in field_names},
+                                  link_pairs=sim.link_pairs, link_rest_length=sim.link_rest_length)
+                    if table is None:
+                        table = csv.DictWriter(handle, fieldnames=list(row))
+                        table.writeheader()
+                    table.writerow(row)
+                    handle.flush()
             except (OSError, RuntimeError) as exc:  # a full disk or a failing device: stop, keep what was flushed
                 if isinstance(exc, RuntimeError) and "errno" not in str(exc):
                     raise
@@ -533,6 +534,8 @@ def _signals_held():
     caught = []
     previous = {}
     for sig in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(sig) is signal.SIG_IGN:  # an ignored signal stays ignored
+            continue
         previous[sig] = signal.signal(sig, lambda signum, frame: caught.append(signum))
     try:
         yield
@@ -540,6 +543,7 @@ def _signals_held():
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     if caught:
+        interrupt.request(caught[0])
         raise KeyboardInterrupt
 
 

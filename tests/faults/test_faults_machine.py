@@ -146,11 +146,11 @@ def test_signal_stops_the_run_like_ctrl_c(tmp_path, sig):
             proc.kill()
     assert proc.returncode == 130 and "Traceback" not in err and err.strip().endswith("interrupted"), err[-2000:]
     log = (out / "run.log").read_text()
-    assert "INTERRUPTED at frame" in log
+    assert "INTERRUPTED at frame" in log, log
     with TrajectoryReader(out) as r:
         n = r.n_frames
-    assert n >= 3 and f"frames written {n}" in log
-    assert (out / "metrics.csv").exists() and _metrics_rows(out) <= n
+    assert n >= 3 and f"frames written {n}" in log, (n, log)
+    assert (out / "metrics.csv").exists() and _metrics_rows(out) <= n, (n, _metrics_rows(out))
 
 
 def test_kill_9_at_random_moments_keeps_every_flushed_frame(tmp_path):
