@@ -154,3 +154,16 @@ def test_trajectory_fifo_refused_without_blocking(verb, synthetic_run, tmp_path,
                                                             os.mkfifo(r / "trajectory.h5")))
     for name in ("analyze", "mesh", "report"):
         verb.refused(_argv(name, run, tmp_path / "out", vitro), absent=[tmp_path / "out"], contains="FIFO")
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs")
+@pytest.mark.parametrize("table,verb_name", [("metrics.csv", "report"), ("morphology.csv", "plot"),
+                                             ("morphology.csv", "compare")])
+def test_table_fifo_in_a_run_folder_refused(verb, synthetic_run, tmp_path, vitro, table, verb_name):
+    def fifo(r):
+        (r / table).unlink(missing_ok=True)
+        os.mkfifo(r / table)
+
+    run = _corrupt_copy(synthetic_run, tmp_path, fifo)
+    out = tmp_path / "out"
+    verb.refused(_argv(verb_name, run, out, vitro), absent=[out], contains="FIFO")

@@ -246,6 +246,9 @@ def cmd_plot(args) -> int:
         raise InputError(f"RUN_DIR: {run_dir} is not a folder")
     csv = run_dir / "morphology.csv"
     if csv.exists():
+        from ..io.files import input_file
+
+        input_file(csv, "run_dir")  # a FIFO or device would block for ever
         try:
             df = pd.read_csv(csv)
         except Exception as exc:

@@ -174,6 +174,9 @@ def in_silico_samples(run_dirs, *, source: str = "silhouette", sample: str = "la
         if not rd.exists():
             raise InputError(f"run_dirs: {rd} does not exist")
         if csv.exists():
+            from ..io.files import input_file
+
+            input_file(csv, "run_dirs")  # a FIFO or device would block for ever
             try:
                 mdf = pd.read_csv(csv)
             except Exception as exc:

@@ -172,6 +172,9 @@ def read_tables(run_dir: Path, units: dict | None = None) -> list[dict]:
         path = Path(run_dir) / name
         if not path.exists():
             continue
+        from ..io.files import input_file
+
+        input_file(path, name)  # a FIFO or device in a run folder would block the page for ever
         try:
             df = pd.read_csv(path)
         except Exception as exc:  # pandas raises several types on a bad CSV
