@@ -92,10 +92,13 @@ def _warm_up(scenario) -> None:
         sim.step(int(scenario.solver["steps_per_frame"]))
 
 
-def _run(scenario, args) -> int:
+def _run(scenario, args, inputs=()) -> int:
+    from .io.files import check_output_dir
     from .simulation import Simulation
 
     scenario = apply_overrides(scenario, args.overrides)
+    layout_file = (scenario.data.get("layout") or {}).get("file")
+    check_output_dir(args.out, args.force, inputs=[*inputs, *([layout_file] if layout_file else [])])
     if not args.quiet:
         notice = _compile_notice(scenario)
         if notice:
@@ -124,7 +127,7 @@ def cmd_run(args) -> int:
     from .scenario import Scenario
 
     _load_plugins(args)
-    return _run(Scenario.from_toml(args.scenario), args)
+    return _run(Scenario.from_toml(args.scenario), args, inputs=[args.scenario])
 
 
 def cmd_demo(args) -> int:

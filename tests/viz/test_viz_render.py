@@ -34,7 +34,7 @@ def test_render_writes_pngs_and_mp4(viz_run, tmp_path):
 def test_existing_output_needs_force(viz_run, tmp_path):
     out = tmp_path / "r"
     render_run(viz_run, out, opts=RenderOptions(**SMALL), frames="0:2", video=False, quiet=True)
-    with pytest.raises(InputError, match="--force"):
+    with pytest.raises(InputError, match="force"):
         render_run(viz_run, out, opts=RenderOptions(**SMALL), frames="0:2", video=False, quiet=True)
     render_run(viz_run, out, opts=RenderOptions(**SMALL), frames="0:2", video=False, quiet=True, force=True)
 
@@ -153,7 +153,7 @@ def test_plain_run_simulation_units_and_three_colours(viz_run_plain):
 def test_helpers():
     assert nice_length(0.37) == 0.2 and nice_length(730) == 500 and nice_length(1.0) == 1.0
     assert list(parse_frames("2:8:3", 10)) == [2, 5] and list(parse_frames("-1", 10)) == [9]
-    with pytest.raises(InputError, match="--frames"):
+    with pytest.raises(InputError, match="^frames:"):
         parse_frames("5:5", 10)
     with pytest.raises(InputError, match="outside"):
         parse_frames("12", 10)

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import interrupt
 from ..errors import InputError
 from .profile import DEFAULT_THRESHOLDS
 
@@ -68,7 +69,7 @@ def parse_view(text: str) -> tuple[float, float, float]:
     except ValueError:
         v = np.zeros(0)
     if v.shape != (3,) or not np.linalg.norm(v) > 0:
-        raise InputError(f"--view: {text!r}; allowed x, y, z or a non-zero vector a,b,c")
+        raise InputError(f"view: {str(text)[:40]!r}; allowed x, y, z or a non-zero vector a,b,c")
     v = v / np.linalg.norm(v)
     return tuple(float(x) for x in v)
 
@@ -215,7 +216,7 @@ def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, 
         else:
             radius = 0.5 * spacing
         if not radius > 0:
-            raise InputError("--particle-radius: the particle spacing is zero; give a positive radius")
+            raise InputError("particle_radius: the particle spacing is zero; give a positive radius")
         radii = np.asarray(traj.spheroids["radius"], float)
         vpp = (4.0 / 3.0 * np.pi * np.sum(radii ** 3) / len(labels)) if np.all(radii > 0) else spacing ** 3
         has_density = "density" in traj.field_names
@@ -226,6 +227,7 @@ def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, 
             frames = sorted({int(f) % traj.n_frames for f in frames})
         rows = []
         for f in tqdm(frames, disable=not progress, desc="analyze", unit="frame", file=None):
+            interrupt.check()  # a Ctrl-C/SIGTERM swallowed inside h5py still stops here
             x = traj.positions(f)
             dens = traj.field("density", f) if has_density else None
             mesh = run_dir / "surfaces" / f"construct_{f:05d}.ply"
@@ -238,7 +240,7 @@ def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, 
         if opts.radius_um is not None or opts.hours_per_time is not None:
             r_sim = float(np.mean(radii)) if np.all(radii > 0) else 0.0
             if opts.radius_um is not None and not r_sim > 0:
-                raise InputError("--radius-um: the trajectory gives no spheroid radius to scale")
+                raise InputError("radius_um: the trajectory gives no spheroid radius to scale")
             base = units if units.get("system") == "physical" else {"length_um": 1.0, "time_h": 1.0}
             units = {"system": "physical",
                      "length_um": opts.radius_um / r_sim if opts.radius_um is not None else base["length_um"],

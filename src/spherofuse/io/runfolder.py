@@ -7,6 +7,7 @@ produces; the stepping itself lives in the engine (this module only calls ``step
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import datetime as _dt
 import os
@@ -19,8 +20,8 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from .. import __version__
-from ..errors import SimulationUnstable
+from .. import __version__, interrupt
+from ..errors import SimulationUnstable, SpherofuseError
 from .files import prepare_output_dir
 from .trajectory import TrajectoryWriter
 
@@ -56,7 +57,7 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
     from tqdm import tqdm
 
     sc = sim.scenario
-    out = prepare_output_dir(out, force=force)
+    out = prepare_output_dir(out, force=force, purpose="run")
     solver = sc.solver
     frames, per_frame = solver["frames"], solver["steps_per_frame"]
     units = sc.units
@@ -89,10 +90,14 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
     table = None
     t0 = _time.perf_counter()
     failure = None
+    stop = _RunStop()
+    frame_bytes = sim.n * (6 + len(field_names)) * np.dtype(solver["precision"]).itemsize
     bar = tqdm(total=frames, desc=f"run {sc['name']}", unit="frame", disable=not progress, file=sys.stderr,
                dynamic_ncols=True)
     try:
         for frame in range(frames + 1):
+            stop.frame = frame
+            interrupt.check()  # a stop request swallowed inside h5py or Numba still ends the run here
             if frame > 0:
                 sim.step(per_frame)
             try:
@@ -102,31 +107,147 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
                 break
             fields = sim.fields()
             row = _physical_columns({"frame": frame, **sim.metrics(fields.get("density"))}, units)
-            if table is None:
-                table = csv.DictWriter(handle, fieldnames=list(row))
-                table.writeheader()
-            table.writerow(row)
-            handle.flush()
-            writer.append(sim.time, sim.x, sim.v, {k: fields[k] for k in field_names},
-                          link_pairs=sim.link_pairs, link_rest_length=sim.link_rest_length)
+            try:
+                # room checked first: HDF5 leaves a file it failed to extend unreadable, so the run stops
+                # while the trajectory is still whole
+                stop.check_room(out, frame_bytes + 16 * len(sim.link_pairs))
+                # a frame and its metrics row are written as one (Ctrl-C/SIGTERM wait until both are), the
+                # frame first: even kill -9 between the two leaves no more metrics rows than frames
+                with _signals_held():
+                    writer.append(sim.time, sim.x, sim.v, {k: fields[k] for k in field_names},
+                                  link_pairs=sim.link_pairs, link_rest_length=sim.link_rest_length)
+                    if table is None:
+                        table = csv.DictWriter(handle, fieldnames=list(row))
+                        table.writeheader()
+                    table.writerow(row)
+                    handle.flush()
+            except (OSError, RuntimeError) as exc:  # a full disk or a failing device: stop, keep what was flushed
+                if isinstance(exc, RuntimeError) and "errno" not in str(exc):
+                    raise
+                stop.disk = exc
+                break
             if frame > 0:
                 elapsed = _time.perf_counter() - t0
                 bar.update(1)
                 bar.set_postfix_str(f"t={sim.time:.3g} {sim.n * sim.steps_done / max(elapsed, 1e-9):.3g} "
                                     "particle-steps/s")
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (the command line turns it into KeyboardInterrupt)
+        stop.interrupted = True
+        raise
     finally:
-        bar.close()
-        writer.close()
-        handle.close()
-        os.replace(partial, out / "metrics.csv")
-        wall = _time.perf_counter() - t0
-        log_lines.append(f"wall time {wall:.3f} s, {sim.steps_done} steps, "
-                         f"{sim.n * sim.steps_done / max(wall, 1e-9):.4g} particle-steps/s, "
-                         f"pair-list builds {sim.pairs.builds if sim.pairs else 0}, collisions {sim.collision_count}")
-        log_lines.append(f"frames written {writer.n_frames}")
-        if failure is not None:
-            log_lines.append(f"UNSTABLE: {failure}")
-        (out / "run.log").write_text("\n".join(log_lines) + "\n", encoding="utf-8")
+        with _signals_held():  # a second Ctrl-C or SIGTERM must not cut the closing of the outputs short
+            _finish_run(stop, bar, writer, handle, partial, out, sim, t0, log_lines, failure)
+    if stop.disk is not None:
+        raise SpherofuseError(f"writing {out} failed at frame {stop.frame} ({_os_reason(stop.disk)}); the "
+                              f"{writer.n_frames} frames written before are kept there")
     if failure is not None:
         raise SimulationUnstable(f"{failure}; the {writer.n_frames} frames before it are kept in {out}")
     return out
+
+
+def _finish_run(stop, bar, writer, handle, partial, out, sim, t0, log_lines, failure) -> None:
+    """Close the trajectory and metrics and write run.log, saying how and where the run ended."""
+    bar.close()
+    stop.close_outputs(writer, handle, partial, out / "metrics.csv")
+    wall = _time.perf_counter() - t0
+    log_lines.append(f"wall time {wall:.3f} s, {sim.steps_done} steps, "
+                     f"{sim.n * sim.steps_done / max(wall, 1e-9):.4g} particle-steps/s, "
+                     f"pair-list builds {sim.pairs.builds if sim.pairs else 0}, collisions {sim.collision_count}")
+    log_lines.append(f"frames written {writer.n_frames}")
+    if failure is not None:
+        log_lines.append(f"UNSTABLE: {failure}")
+    log_lines.extend(stop.log_lines(writer.n_frames))
+    stop.write_log(out / "run.log", log_lines)
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Defer SIGINT and SIGTERM while the block runs (main thread only); a deferred one is re-raised after."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = []
+    previous = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(sig) is signal.SIG_IGN:  # an ignored signal stays ignored
+            continue
+        previous[sig] = signal.signal(sig, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if caught:
+        interrupt.request(caught[0])
+        raise KeyboardInterrupt
+
+
+def _os_reason(exc: BaseException) -> str:
+    """The system's reason for a failed write, in words (h5py wraps ENOSPC in its own message)."""
+    import errno
+
+    strerror = getattr(exc, "strerror", None)
+    text = f"{strerror or ''} {exc}".lower()
+    if getattr(exc, "errno", None) == errno.ENOSPC or "no space" in text or "errno = 28" in text:
+        return "no space left on the device"
+    first = str(exc).strip().splitlines()
+    return (strerror or (first[0] if first else type(exc).__name__))[:160]
+
+
+class _RunStop:
+    """Why and where a run stopped early (interrupted, disk full), and closing its outputs whatever happens.
+
+    Every step of closing is tried on its own: a full disk may fail the metrics flush, the trajectory close or
+    the log, and each failure must not hide the others' results (the frames already flushed stay readable).
+    """
+
+    def __init__(self):
+        self.frame = 0
+        self.interrupted = False
+        self.disk: OSError | None = None
+
+    #: Space kept free beside each frame for HDF5's metadata, the metrics row and run.log.
+    RESERVE_BYTES = 256 * 1024
+
+    def check_room(self, out: Path, frame_bytes: int) -> None:
+        """Raise ENOSPC before a frame that might not fit (so the trajectory is never left half-extended)."""
+        import errno
+
+        try:
+            st = os.statvfs(out)
+        except (OSError, AttributeError):
+            return
+        if st.f_blocks == 0:  # a file system that reports no size (some network/FUSE ones): nothing to check
+            return
+        free = st.f_bavail * st.f_frsize
+        if free < 2 * frame_bytes + self.RESERVE_BYTES:
+            raise OSError(errno.ENOSPC, f"no space left on the device ({free / 1024:.0f} KiB free)", str(out))
+
+    def close_outputs(self, writer, handle, partial: Path, final: Path) -> None:
+        for close in (writer.close, handle.close):
+            try:
+                close()
+            except (OSError, RuntimeError) as exc:
+                self.disk = self.disk or exc
+        try:
+            os.replace(partial, final)
+        except OSError as exc:
+            self.disk = self.disk or exc
+
+    def log_lines(self, n_frames: int) -> list[str]:
+        lines = []
+        if self.interrupted:
+            lines.append(f"INTERRUPTED at frame {self.frame} (signal or Ctrl-C); {n_frames} frames kept")
+        if self.disk is not None:
+            lines.append(f"STOPPED at frame {self.frame}: writing failed ({_os_reason(self.disk)}); "
+                         f"{n_frames} frames kept")
+        return lines
+
+    def write_log(self, path: Path, lines: list[str]) -> None:
+        try:
+            path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        except OSError as exc:  # no room even for the log: the error message says what was kept
+            self.disk = self.disk or exc

@@ -132,17 +132,19 @@ def result_columns(study: Study, points: list[Point], morphology: bool = True) -
 def prepare_study_dir(out: str | Path, force: bool, study: Study) -> Path:
     """Create or reuse the study folder.
 
-    A study folder (one holding ``study.toml``) is reused, to resume, unless ``force``; anything else goes
-    through :func:`spherofuse.io.files.prepare_output_dir` like every other verb's output (a folder with other
-    contents is refused, ``force`` replaces it on the terms that function sets).
+    A study folder (one holding ``study.toml`` and spherofuse's marker) is reused, to resume, unless ``force``;
+    anything else goes through :func:`spherofuse.io.files.prepare_output_dir` like every other verb's output (a
+    folder with other contents is refused, ``force`` replaces only a folder spherofuse made).
     """
-    from ..io.files import prepare_output_dir
+    from ..io.files import marker_of, prepare_output_dir
 
     out = Path(out)
     if out.is_file():
         raise ArgumentError("out", f"{out} exists and is not a folder")
-    if force or not (out.is_dir() and (out / STUDY_MARK).is_file()):
-        prepare_output_dir(out, force=force)
+    resume = not force and out.is_dir() and (out / STUDY_MARK).is_file() and marker_of(out) is not None
+    if not resume:
+        inputs = [study.source] if study.source is not None else []
+        out = prepare_output_dir(out, force, inputs=inputs, purpose="study")
     (out / "runs").mkdir(parents=True, exist_ok=True)
     if study.source is not None:
         (out / STUDY_MARK).write_text(study.source.read_text(encoding="utf-8"), encoding="utf-8")
