@@ -62,12 +62,19 @@ def _set(text: str, section: str, key: str, value: str) -> str:
     return text + f"\n[{section}]\n{key} = {value}\n"
 
 
-SECTIONS = [("", {k: v for k, v in sc_mod.TOP_KEYS.items() if k != "name" and k != "description"}),
-            ("solver", sc_mod.SOLVER_KEYS), ("medium", sc_mod.MEDIUM_KEYS), ("sampling", sc_mod.SAMPLING_KEYS),
+def _sections():
+    """Every scenario table with its keys: the core ones and each registered term's (built from the registry)."""
+    from spherofuse import registry
+
+    core = [("", {k: v for k, v in sc_mod.TOP_KEYS.items() if k != "name" and k != "description"}),
+            ("solver", sc_mod.SOLVER_KEYS), ("sampling", sc_mod.SAMPLING_KEYS),
             ("units", sc_mod.UNITS_KEYS), ("materials.cells", sc_mod.MATERIAL_KEYS),
-            ("spheroid", {k: v for k, v in sc_mod.SPHEROID_KEYS.items() if k != "name"}),
-            ("interactions.pull", sc_mod.PULL_KEYS), ("interactions.lennard_jones", sc_mod.LJ_KEYS),
-            ("interactions.collisions", sc_mod.COLLISION_KEYS), ("interactions.links", sc_mod.LINK_KEYS)]
+            ("spheroid", {k: v for k, v in sc_mod.SPHEROID_KEYS.items() if k != "name"})]
+    terms = [(table, cls.keys) for table, cls in registry.tables().items() if registry.is_builtin(cls)]
+    return core + sorted(terms)
+
+
+SECTIONS = _sections()
 
 SCHEMA_CASES = [(section, name, value) for section, keys in SECTIONS for name, key in keys.items()
                 for value in _bad_values(key)]
