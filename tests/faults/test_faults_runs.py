@@ -27,9 +27,10 @@ def _replace(f, name, data):
 def _nan_frame(value):
     def fn(f):
         ds = f["frames/positions"]
-        x = ds[2]
+        last = ds.shape[0] - 1  # the last frame: every reading verb reads it (compare samples only that one)
+        x = ds[last]
         x[3, 1] = value
-        ds[2] = x
+        ds[last] = x
     return fn
 
 

@@ -215,7 +215,7 @@ def cmd_measure(args) -> int:
 
 # ----------------------------------------------------------------------------------------------- compare
 def cmd_compare(args) -> int:
-    from ..io.files import atomic_path, prepare_output_dir
+    from ..io.files import atomic_path, check_output_dir, prepare_output_dir
     from .plots import box_plots
     from .stats import VARIABLES, compare_tables, in_silico_samples, read_in_vitro, to_markdown
 
@@ -224,6 +224,8 @@ def cmd_compare(args) -> int:
     if args.length_scale is not None and not args.length_scale > 0:
         raise InputError(f"--length-scale: {args.length_scale}; allowed a positive number of µm")
     vitro = read_in_vitro(args.in_vitro)
+    # the output folder is checked before the runs are analysed (minutes), so a refusal comes at once
+    check_output_dir(args.out or "comparison", args.force, inputs=[args.in_vitro, *args.in_silico])
     for rd in args.in_silico:
         if not (Path(rd).is_dir() or (Path(rd).is_file() and rd.endswith(".csv"))):
             raise InputError(f"--in-silico: {rd} is not a run folder or a morphology CSV")

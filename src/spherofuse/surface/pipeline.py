@@ -282,6 +282,9 @@ def reconstruct(run_dir, method: str = "particles", spacing: float | None = None
                     f"{h * factor * 1.05:.3g} or coarser")
             shape = None
 
+        # every frame the method reads is checked first: a damaged frame is refused before anything is written
+        for f in (range(last + 1) if method == "advect" else sel):
+            reader.positions(int(f))
         # ------------------------------------------------------------------ write into a temporary folder
         out_dir.mkdir(parents=True, exist_ok=True)
         tmp = out_dir / ".surfaces.partial"
