@@ -64,10 +64,14 @@ class SegmentOptions:
     pair_ratio: float = 0.2
     neck_tolerance: float = 0.01
     deblur_neck: bool = True
+    auto_scale: bool = True
+    body_share: float = 0.95
+    max_roughness: float = 0.015
 
 
 #: Settings for noise-free silhouettes rendered from simulations: no smoothing (nothing to denoise).
-SILHOUETTE_OPTIONS = SegmentOptions(polarity="bright", smooth=0.0, flatten=True, min_area=20, min_contrast=0.0)
+SILHOUETTE_OPTIONS = SegmentOptions(polarity="bright", smooth=0.0, flatten=True, min_area=20, min_contrast=0.0,
+                                    auto_scale=False)
 
 
 @dataclass
@@ -191,31 +195,139 @@ def _otsu(values: np.ndarray) -> float:
     return float(threshold_otsu(v))
 
 
+def _foreground(gs: np.ndarray, polarity: str) -> tuple[np.ndarray, float]:
+    """Otsu mask of the (polarity-corrected) smoothed image, holes filled, and the signed threshold."""
+    from scipy import ndimage as ndi
+
+    thr = _otsu(gs)
+    mask = gs > thr if polarity == "bright" else gs < thr
+    return ndi.binary_fill_holes(mask), thr
+
+
+def _chosen_objects(labels: np.ndarray, areas: np.ndarray, opts: SegmentOptions) -> list[int]:
+    """The largest object, and a second one at least ``pair_ratio`` as large and nearer than its diameter."""
+    from scipy import ndimage as ndi
+
+    order = np.argsort(areas)[::-1]
+    first = int(order[0])
+    chosen = [first]
+    if len(order) > 1 and areas[order[1]] >= max(opts.pair_ratio * areas[first], opts.min_area):
+        second = int(order[1])
+        sl = ndi.find_objects((labels == first) | (labels == second), max_label=1)[0]
+        dist = ndi.distance_transform_edt(labels[sl] != first)
+        gap = float(dist[labels[sl] == second].min())
+        if gap < 2.0 * np.sqrt(areas[second] / np.pi):
+            chosen.append(second)
+    return chosen
+
+
+def _body_share(g: np.ndarray, sigma: float, polarity: str, opts: SegmentOptions) -> float:
+    """Share of the foreground (at smoothing ``sigma``) held by the doublet's object(s)."""
+    from skimage import measure
+    from skimage.filters import gaussian
+
+    gs = gaussian(g, sigma, preserve_range=True) if sigma > 0 else g
+    mask, _ = _foreground(gs, polarity)
+    labels = measure.label(mask, connectivity=2)
+    if labels.max() == 0:
+        return 0.0
+    areas = np.bincount(labels.ravel())
+    areas[0] = 0
+    return float(areas[_chosen_objects(labels, areas, opts)].sum() / areas.sum())
+
+
+def body_scale(g: np.ndarray, opts: SegmentOptions, polarity: str) -> float:
+    """Smoothing (Gaussian sigma, pixels) at which the body, not its texture, is the foreground.
+
+    A real spheroid is a speckle of separate nuclei (often with a dark core): at a small smoothing its Otsu
+    foreground is hundreds of specks and the largest holds a few percent of it.  The smoothing is doubled
+    from ``smooth`` until the doublet's object(s) hold at least ``body_share`` of the foreground (holes
+    filled), and then doubled ``extra_octaves`` more times so that gaps between rim nuclei do not notch the
+    outline.  A smooth body (bright field, a stained disc) passes at the first step and keeps ``smooth``.
+    """
+    sigma = opts.smooth
+    limit = max(min(g.shape) / 16.0, opts.smooth)
+    while True:
+        if _body_share(g, sigma, polarity, opts) >= opts.body_share:
+            return sigma
+        if sigma >= limit:
+            raise NoDoublet(f"no doublet found: no body stands out at any smoothing up to {limit:.3g} px")
+        sigma = min(max(2.0 * sigma, 1.0), limit)
+
+
+def outline_roughness(contours: list[np.ndarray]) -> float:
+    """Relative excess length of the outline over the outline smoothed along its arc length.
+
+    The smoothing (Gaussian along the arc, SD 2 % of the object's size, at least 3 pixels) keeps the shape of
+    a body (lobes, neck) and removes ragged detail at the scale of nuclei: an outline traced through the
+    texture of a speckled body is 10-40 % longer than its smoothed self; a body's outline is within 1 %.
+    """
+    from scipy.ndimage import gaussian_filter1d
+
+    size = np.sqrt(sum(_polygon_area(c) for c in contours))
+    ell = max(3.0, 0.02 * size)
+    total = smooth = 0.0
+    for c in contours:
+        seg = np.hypot(*np.diff(np.vstack([c, c[:1]]), axis=0).T)
+        length = float(seg.sum())
+        if length < 8 * ell:
+            continue
+        arc = np.concatenate([[0.0], np.cumsum(seg)])
+        n = int(np.ceil(length))
+        at = np.arange(n) * (length / n)
+        closed = np.vstack([c, c[:1]])
+        pts = np.column_stack([np.interp(at, arc, closed[:, 0]), np.interp(at, arc, closed[:, 1])])
+        sm = gaussian_filter1d(pts, ell * n / length, axis=0, mode="wrap")
+        total += length
+        smooth += float(np.hypot(*np.diff(np.vstack([sm, sm[:1]]), axis=0).T).sum())
+    return total / smooth - 1.0 if smooth > 0 else 0.0
+
+
 def segment(img: np.ndarray, opts: SegmentOptions) -> tuple[list[np.ndarray], dict]:
     """Trace the doublet's outline(s) in a grey image; returns contours (row, col) and diagnostics.
+
+    With ``opts.auto_scale`` the smoothing starts at the body scale (:func:`body_scale`) and is doubled while
+    the traced outline is rougher than ``opts.max_roughness`` (:func:`outline_roughness`): ragged at the
+    scale of nuclei, not yet the body's outline.
 
     Raises
     ------
     NoDoublet
         With the reason, when no doublet can be measured.
     """
-    from scipy import ndimage as ndi
-    from skimage import measure, morphology
     from skimage.filters import gaussian
 
     g = img.astype(np.float64)
-    gs = gaussian(g, opts.smooth, preserve_range=True) if opts.smooth > 0 else g.copy()
-    thr = _otsu(gs)
+    g1 = gaussian(g, opts.smooth, preserve_range=True) if opts.smooth > 0 else g.copy()
+    thr = _otsu(g1)
     polarity = opts.polarity
     if polarity == "auto":
-        border = np.concatenate([gs[0], gs[-1], gs[:, 0], gs[:, -1]])
+        border = np.concatenate([g1[0], g1[-1], g1[:, 0], g1[:, -1]])
         polarity = "dark" if np.median(border) > thr else "bright"
+    if not opts.auto_scale:
+        return _trace(g, g1, opts.smooth, polarity, opts)
+    sigma = body_scale(g, opts, polarity)
+    limit = max(min(g.shape) / 16.0, opts.smooth)
+    while True:
+        gs = g1 if sigma == opts.smooth else gaussian(g, sigma, preserve_range=True)
+        out, diag = _trace(g, gs, sigma, polarity, opts)
+        diag["roughness"] = outline_roughness(out)
+        if diag["roughness"] <= opts.max_roughness or sigma >= limit:
+            return out, diag
+        sigma = min(max(2.0 * sigma, 1.0), limit)
+
+
+def _trace(g: np.ndarray, gs: np.ndarray, sigma: float, polarity: str, opts: SegmentOptions
+           ) -> tuple[list[np.ndarray], dict]:
+    """Outline of the doublet in ``g`` smoothed to ``gs`` (Gaussian ``sigma``): steps 3-5 of the module."""
+    from scipy import ndimage as ndi
+    from skimage import measure, morphology
+
     if polarity == "dark":
         gs, g = -gs, -g
-        thr = -thr
-    mask = gs > thr
+    mask = gs > _otsu(gs)
     if opts.flatten:
-        away = ~ndi.binary_dilation(mask, iterations=5)
+        away = ~ndi.binary_dilation(mask, iterations=max(5, int(round(2 * sigma))))
         if away.sum() > 0.05 * away.size:
             B = _fit_surface(gs, away, degree=2)
         else:
@@ -230,25 +342,23 @@ def segment(img: np.ndarray, opts: SegmentOptions) -> tuple[list[np.ndarray], di
         raise NoDoublet("no doublet found: nothing stands out from the background")
     areas = np.bincount(labels.ravel())
     areas[0] = 0
-    order = np.argsort(areas)[::-1]
-    first = int(order[0])
+    first = int(np.argmax(areas))
     if areas[first] < opts.min_area:
         raise NoDoublet(f"no doublet found: the largest object has {int(areas[first])} pixels "
                         f"(< min area {opts.min_area})")
-    chosen = [first]
-    if len(order) > 1 and areas[order[1]] >= max(opts.pair_ratio * areas[first], opts.min_area):
-        second = int(order[1])
-        dist = ndi.distance_transform_edt(labels != first)
-        gap = float(dist[labels == second].min())
-        if gap < 2.0 * np.sqrt(areas[second] / np.pi):
-            chosen.append(second)
+    chosen = _chosen_objects(labels, areas, opts)
     obj = np.isin(labels, chosen)
-    inner = ndi.binary_erosion(obj, structure=morphology.disk(3))
+    # the object's own level from a band just inside its edge: a dark (necrotic) core or a dim centre is
+    # not the level the edge falls from
+    band_in = max(3, int(round(1.5 * sigma)))
+    band_width = max(6, int(round(3 * sigma)))
+    outer = ndi.binary_erosion(obj, structure=morphology.disk(band_in))
+    inner = outer & ~ndi.binary_erosion(outer, iterations=band_width)
     if inner.sum() < 10:
         inner = obj
     F = _fit_surface(d, inner, degree=1)
     noise = _noise_sd(g, np.ones(g.shape, bool))     # robust: edges are a small share of the pixels
-    contrast = float(np.median((F - 0.0)[obj]))
+    contrast = float(np.median(F[obj]))
     if opts.min_contrast > 0 and noise > 0 and contrast < opts.min_contrast * noise:
         raise NoDoublet(f"no doublet found: contrast {contrast:.3g} is below {opts.min_contrast} x noise "
                         f"{noise:.3g}")
@@ -257,7 +367,7 @@ def segment(img: np.ndarray, opts: SegmentOptions) -> tuple[list[np.ndarray], di
     if not np.all(F[obj] > 0):
         F = np.maximum(F, 0.5 * contrast)
     norm = d / np.where(F > 1e-12, F, 1e-12)
-    region = ndi.binary_dilation(obj, iterations=4)
+    region = ndi.binary_dilation(obj, iterations=max(4, int(round(2 * sigma))))
     field = np.where(region, norm, 0.0)
     field = np.pad(field, 1, constant_values=0.0)
     contours = [c - 1.0 for c in measure.find_contours(field, 0.5)]
@@ -282,7 +392,7 @@ def segment(img: np.ndarray, opts: SegmentOptions) -> tuple[list[np.ndarray], di
     gmed = float(np.median(grad)) if grad.size else 0.0
     blur = 1.0 / (np.sqrt(2 * np.pi) * gmed) if gmed > 0 else 0.0
     return out, {"polarity": polarity, "noise_sd": noise, "contrast": contrast, "n_objects": len(chosen),
-                 "edge_blur_px": blur}
+                 "edge_blur_px": blur, "smooth_px": sigma, "mask": obj}
 
 
 def _noise_sd(g: np.ndarray, region: np.ndarray) -> float:

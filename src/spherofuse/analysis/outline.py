@@ -241,7 +241,7 @@ def _deblur_neck(st: list[np.ndarray], s0: float, w0: float, width: float, blur:
         return None
     x = (d * d + r1 * r1 - r2 * r2) / (2 * d)
     w_new = 2.0 * float(np.sqrt(max(r1 * r1 - x * x, 0.0)))
-    if not (0.5 * w0 <= w_new <= w0):
+    if not (0.2 * w0 <= w_new <= w0):
         return None
     # blur fills a cusp of half-angle theta by about 2 e / tan(theta) at most; a waist narrower than the
     # sampled one by more than that is a smooth (U-shaped) waist, which needs no correction
