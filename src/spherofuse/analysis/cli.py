@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
+from .micrograph import PAGES, PROJECTIONS
 
 
 def _common(p, writes: bool = True, out_help: str = "output folder"):
@@ -38,18 +39,36 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_analyze)
 
     p = sub.add_parser("measure", help="measure doublets in microscope images (CSV in µm + overlays)",
-                       description="Segment the spheroid doublet in each image (TIFF/PNG/JPEG, 8/16 bit, bright "
-                                   "field or fluorescence; files or folders) and report length, width and neck "
-                                   "in µm, with an overlay PNG per image.")
+                       description="Segment the spheroid doublet in each image (TIFF, OME-TIFF, ImageJ "
+                                   "hyperstack, PNG, JPEG; 8/16 bit; bright field or fluorescence; files or "
+                                   "folders) at the scale of the body, and report length, width and neck in µm, "
+                                   "one row per image or frame, with an overlay PNG each.  The pixel size is "
+                                   "read from the file (OME, ImageJ, resolution tags) unless --pixel-size.")
     p.add_argument("images", metavar="IMAGES", nargs="+", help="image files or folders")
-    p.add_argument("--pixel-size", type=float, required=True, metavar="UM", help="µm per pixel")
+    p.add_argument("--pixel-size", type=float, default=None, metavar="UM",
+                   help="µm per pixel (default: from each file's metadata; needed when a file has none)")
+    p.add_argument("--channel", default=None, metavar="N|NAME",
+                   help="channel to measure: index from 0 or a name in the file (default: luminance of RGB, "
+                        "maximum over the channels of a stack)")
+    p.add_argument("--project", default=None, choices=PROJECTIONS,
+                   help="combine the planes (Z) of a stack: max or mean projection")
+    p.add_argument("--plane", type=int, default=None, metavar="K", help="use plane K (from 0) of a Z stack")
+    p.add_argument("--pages", default="channels", choices=PAGES,
+                   help="what the pages of a plain multi-page TIFF are (default channels; OME and ImageJ "
+                        "files say it themselves)")
+    p.add_argument("--series", action="store_true",
+                   help="the image files (sorted by name) are the frames of one time-lapse")
+    p.add_argument("--interval", type=float, default=None, metavar="H",
+                   help="hours between frames of a time-lapse (default: from the file's metadata)")
     p.add_argument("--polarity", default="auto", choices=("auto", "dark", "bright"),
                    help="spheroids darker (bright field) or brighter (fluorescence) than the background")
-    p.add_argument("--smooth", type=float, default=1.0, help="Gaussian smoothing in pixels (default 1)")
+    p.add_argument("--smooth", type=float, default=1.0,
+                   help="least Gaussian smoothing in pixels (default 1; raised to the body's scale)")
+    p.add_argument("--fixed-smooth", action="store_true",
+                   help="smooth by exactly --smooth (no search for the body's scale)")
     p.add_argument("--min-area", type=int, default=200, help="smallest doublet in pixels (default 200)")
     p.add_argument("--min-contrast", type=float, default=4.0,
                    help="least object contrast in noise SDs (default 4)")
-    p.add_argument("--channel", type=int, default=None, help="colour channel to use (default: luminance)")
     p.add_argument("--no-deblur", action="store_true", help="do not restore a blur-rounded cusped neck")
     p.add_argument("--thresholds", default=None, help="sin²θ class thresholds (default 0.02,0.25,0.75)")
     p.add_argument("--no-overlays", action="store_true", help="skip the overlay PNGs")
@@ -115,10 +134,36 @@ def cmd_analyze(args) -> int:
 
 
 # ----------------------------------------------------------------------------------------------- measure
-MEASURE_COLUMNS = ("file", "status", "doublet_length_um", "doublet_width_um", "contact_length_um", "sin2_theta",
-                   "fusion_angle_deg", "aspect_ratio", "projected_area_um2", "volume_um3", "surface_area_um2",
-                   "fusion_class", "polarity",
-                   "edge_blur_px", "overlay")
+MEASURE_COLUMNS = ("file", "series", "frame", "time_h", "time_source", "status", "doublet_length_um",
+                   "doublet_width_um", "contact_length_um", "sin2_theta", "fusion_angle_deg", "aspect_ratio",
+                   "projected_area_um2", "volume_um3", "surface_area_um2", "fusion_class", "pixel_size_um",
+                   "pixel_size_source", "polarity", "smooth_px", "edge_blur_px", "overlay")
+
+
+def _finite(value, flag: str, allowed: str, low: float, strict: bool) -> None:
+    import math
+
+    if value is None:
+        return
+    ok = math.isfinite(value) and (value > low if strict else value >= low)
+    if not ok:
+        raise InputError(f"{flag}: {value}; allowed {allowed}")
+
+
+def _check_measure_options(args) -> None:
+    """Every option of ``measure``, before any file is opened (one line naming the flag)."""
+    _finite(args.pixel_size, "--pixel-size", "a positive number of µm per pixel", 0.0, True)
+    _finite(args.smooth, "--smooth", "0 or more pixels", 0.0, False)
+    _finite(args.min_contrast, "--min-contrast", "0 or more noise SDs", 0.0, False)
+    _finite(args.interval, "--interval", "a positive number of hours", 0.0, True)
+    if args.min_area < 1:
+        raise InputError(f"--min-area: {args.min_area}; allowed a positive number of pixels")
+    if args.plane is not None and args.plane < 0:
+        raise InputError(f"--plane: {args.plane}; allowed an index 0, 1, ...")
+    if args.plane is not None and args.project is not None:
+        raise InputError("--plane: not allowed with --project (one plane or a projection of all)")
+    if args.smooth > 1000:
+        raise InputError(f"--smooth: {args.smooth}; allowed at most 1000 pixels")
 
 
 def cmd_measure(args) -> int:
@@ -127,71 +172,104 @@ def cmd_measure(args) -> int:
     from tqdm import tqdm
 
     from ..io.files import atomic_path, prepare_output_dir
-    from .image import NoDoublet, SegmentOptions, collect_images, draw_overlay, measure_image, read_image
+    from .image import NoDoublet, SegmentOptions, draw_overlay, measure_image
+    from .micrograph import collect_images, open_micrograph, parse_channel, read_micrograph, select_channel
     from .profile import parse_thresholds
 
-    if not (args.pixel_size > 0 and np.isfinite(args.pixel_size)):
-        raise InputError(f"--pixel-size: {args.pixel_size}; allowed a positive number of µm per pixel")
-    if args.smooth < 0:
-        raise InputError(f"--smooth: {args.smooth}; allowed 0 or more pixels")
+    _check_measure_options(args)
+    try:
+        channel = parse_channel(args.channel)
+    except InputError as exc:
+        raise InputError(f"--channel: {args.channel!r}; allowed an index 0, 1, ... or a channel name") from exc
     thresholds = parse_thresholds(args.thresholds)
+    for item in args.images:
+        if not Path(item).exists():
+            raise InputError(f"IMAGES: {item} not found")
     files = collect_images(args.images)
     if not files:
         raise InputError(f"IMAGES: no .tif/.tiff/.png/.jpg/.jpeg files in {' '.join(args.images)}")
-    missing = [str(f) for f in files if not f.exists()]
-    if len(missing) == len(files):
-        raise InputError(f"IMAGES: {', '.join(missing)} not found")
-    opts = SegmentOptions(polarity=args.polarity, smooth=args.smooth, min_area=args.min_area,
-                          min_contrast=args.min_contrast, deblur_neck=not args.no_deblur)
-    out = prepare_output_dir(args.out or "measurements", args.force)
-    rows, bad = [], []
-    used_names: set[str] = set()
-    for f in tqdm(files, disable=args.quiet, desc="measure", unit="image"):
-        row = dict.fromkeys(MEASURE_COLUMNS, np.nan)
-        row["file"] = str(f)
+    # every file's header, channel, planes and scale, before any work
+    headers = []
+    for f in files:
+        mg = open_micrograph(f, args.pages)
         try:
-            img = read_image(f, args.channel)
+            select_channel(mg, channel)
         except InputError as exc:
-            row["status"] = f"unreadable: {exc}"
-            bad.append(f"{f.name} ({str(exc).split('(', 1)[-1].rstrip(')') if '(' in str(exc) else exc})")
+            raise InputError(f"--channel: {exc}") from None
+        if args.plane is not None and args.plane >= mg.size("Z"):
+            raise InputError(f"--plane: {args.plane} out of range for {f.name} ({mg.size('Z')} plane(s))")
+        if mg.size("Z") > 1 and args.project is None and args.plane is None:
+            raise InputError(f"--project: {f.name} holds {mg.size('Z')} planes; pass --project max|mean or "
+                             "--plane K")
+        read_micrograph(f, channel=channel, project=args.project, plane=args.plane, pages=args.pages)
+        headers.append(mg)             # decoded once here (a truncated file fails now), again for the work
+    if args.pixel_size is None:
+        lacking = [mg.path.name for mg in headers if mg.pixel_size is None]
+        if lacking:
+            more = f" and {len(lacking) - 3} more" if len(lacking) > 3 else ""
+            raise InputError(f"--pixel-size: needed (µm per pixel): {', '.join(lacking[:3])}{more} state no "
+                             "pixel size in their metadata")
+    if args.series and any(mg.size("T") > 1 for mg in headers):
+        raise InputError("--series: the files are frames of one time-lapse, but some hold several frames "
+                         "themselves; measure such a stack on its own")
+    opts = SegmentOptions(polarity=args.polarity, smooth=args.smooth, min_area=args.min_area,
+                          min_contrast=args.min_contrast, deblur_neck=not args.no_deblur,
+                          auto_scale=not args.fixed_smooth)
+    out = prepare_output_dir(args.out or "measurements", args.force)
+    rows = []
+    used_names: set[str] = set()
+    series_name = Path(args.images[0]).name if args.series else None
+    for k_file, mg in enumerate(tqdm(headers, disable=args.quiet, desc="measure", unit="file")):
+        f = mg.path
+        mg = read_micrograph(f, channel=channel, project=args.project, plane=args.plane, pages=args.pages)
+        pixel = args.pixel_size if args.pixel_size is not None else mg.pixel_size
+        source = "option" if args.pixel_size is not None else mg.pixel_size_source
+        n_frames = len(mg.frames)
+        for k, img in enumerate(mg.frames):
+            frame = k_file if args.series else k
+            row = dict.fromkeys(MEASURE_COLUMNS, np.nan)
+            row.update({"file": str(f), "frame": frame, "pixel_size_um": pixel, "pixel_size_source": source,
+                        "series": series_name if args.series else (f.name if n_frames > 1 else "")})
+            if args.interval is not None:
+                row.update({"time_h": frame * args.interval, "time_source": "interval"})
+            elif mg.frame_interval_h is not None and n_frames > 1:
+                row.update({"time_h": frame * mg.frame_interval_h, "time_source": mg.time_source})
+            else:
+                row["time_source"] = "none"
+            try:
+                res = measure_image(img, pixel, opts, thresholds)
+            except NoDoublet as exc:
+                row["status"] = str(exc)
+                rows.append(row)
+                continue
+            m = res.measures
+            row.update({"status": "ok", "doublet_length_um": m.length, "doublet_width_um": m.width,
+                        "contact_length_um": m.contact, "sin2_theta": m.sin2_theta,
+                        "fusion_angle_deg": m.fusion_angle_deg, "aspect_ratio": m.aspect_ratio,
+                        "projected_area_um2": m.projected_area, "volume_um3": m.volume_of_revolution,
+                        "surface_area_um2": m.area_of_revolution, "fusion_class": m.fusion_class,
+                        "polarity": res.diagnostics.get("polarity"), "smooth_px": res.diagnostics.get("smooth_px"),
+                        "edge_blur_px": res.diagnostics.get("edge_blur_px")})
+            if not args.no_overlays:
+                base = f.stem if n_frames == 1 else f"{f.stem}_t{k:04d}"
+                stem, j = base, 1
+                while stem in used_names:
+                    j += 1
+                    stem = f"{base}_{j}"
+                used_names.add(stem)
+                final = out / "overlays" / f"{stem}_overlay.png"
+                title = f.name if n_frames == 1 else f"{f.name} frame {k}"
+                with atomic_path(final) as tmp:
+                    draw_overlay(res, tmp, title=title)
+                row["overlay"] = str(final.relative_to(out))
             rows.append(row)
-            continue
-        try:
-            res = measure_image(img, args.pixel_size, opts, thresholds)
-        except NoDoublet as exc:
-            row["status"] = str(exc)
-            rows.append(row)
-            continue
-        m = res.measures
-        row.update({"status": "ok", "doublet_length_um": m.length, "doublet_width_um": m.width,
-                    "contact_length_um": m.contact, "sin2_theta": m.sin2_theta,
-                    "fusion_angle_deg": m.fusion_angle_deg, "aspect_ratio": m.aspect_ratio,
-                    "projected_area_um2": m.projected_area, "volume_um3": m.volume_of_revolution,
-                    "surface_area_um2": m.area_of_revolution, "fusion_class": m.fusion_class,
-                    "polarity": res.diagnostics.get("polarity"),
-                    "edge_blur_px": res.diagnostics.get("edge_blur_px")})
-        if not args.no_overlays:
-            stem = f.stem
-            k = 1
-            while stem in used_names:
-                k += 1
-                stem = f"{f.stem}_{k}"
-            used_names.add(stem)
-            final = out / "overlays" / f"{stem}_overlay.png"
-            with atomic_path(final) as tmp:
-                draw_overlay(res, tmp, title=f.name)
-            row["overlay"] = str(final.relative_to(out))
-        rows.append(row)
     df = pd.DataFrame(rows, columns=list(MEASURE_COLUMNS))
     with atomic_path(out / "measurements.csv") as tmp:
         df.to_csv(tmp, index=False, float_format="%.6g")
     n_ok = int((df["status"] == "ok").sum())
     if not args.quiet:
-        sys.stderr.write(f"wrote {out / 'measurements.csv'}: {n_ok} measured, "
-                         f"{len(df) - n_ok - len(bad)} without a doublet, {len(bad)} unreadable\n")
-    if bad:
-        raise InputError(f"images: {len(bad)} of {len(files)} could not be read: {'; '.join(bad)} "
-                         f"(the others are in {out / 'measurements.csv'})")
+        sys.stderr.write(f"wrote {out / 'measurements.csv'}: {n_ok} measured, {len(df) - n_ok} without a "
+                         "doublet\n")
     return 0
 
 

@@ -30,10 +30,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from .micrograph import IMAGE_SUFFIXES, collect_images, read_micrograph  # noqa: F401  (re-exported)
 from .outline import OutlineMeasures, measure_outline
 from .profile import DEFAULT_THRESHOLDS
-
-IMAGE_SUFFIXES = (".tif", ".tiff", ".png", ".jpg", ".jpeg")
 
 
 class NoDoublet(Exception):
@@ -86,63 +85,19 @@ class ImageResult:
 
 
 # ----------------------------------------------------------------------------------------------- reading
-def read_image(path: str | os.PathLike, channel: int | None = None) -> np.ndarray:
-    """Read a TIFF/PNG/JPEG image (8 or 16 bit, grey or colour) as a float grey image in [0, 1].
+def read_image(path: str | os.PathLike, channel: int | str | None = None, project: str | None = None,
+               plane: int | None = None, pages: str = "channels") -> np.ndarray:
+    """Read one grey image in [0, 1] from a file (see :mod:`.micrograph` for channels, planes, stacks).
 
     Raises
     ------
     InputError
-        If the file cannot be read or is not a single 2D image.
+        If the file cannot be read, or holds several frames (use :func:`.micrograph.read_micrograph`).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"image: {path} does not exist or is not a file")
-    try:
-        if path.suffix.lower() in (".tif", ".tiff"):
-            import tifffile
-            arr = tifffile.imread(str(path))
-        else:
-            import imageio.v3 as iio
-            arr = iio.imread(str(path))
-    except Exception as exc:  # any decoder failure is a bad file
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise InputError(f"image: {path.name} could not be read ({msg[:120]})") from None
-    arr = np.asarray(arr)
-    if arr.dtype.kind == "O" or arr.size == 0:
-        raise InputError(f"image: {path.name} holds no pixel data")
-    if arr.dtype == bool:
-        arr = arr.astype(np.uint8) * 255
-    scale = float(np.iinfo(arr.dtype).max) if arr.dtype.kind in "ui" else 1.0
-    if arr.ndim == 3 and arr.shape[-1] in (3, 4):
-        arr = arr[..., :3]
-        if channel is not None:
-            if not 0 <= channel < 3:
-                raise InputError(f"--channel: {channel} out of range; allowed 0, 1, 2 for colour images")
-            arr = arr[..., channel]
-        else:
-            arr = arr.astype(np.float64) @ np.array([0.2125, 0.7154, 0.0721])
-    elif arr.ndim == 3 and arr.shape[0] == 1:
-        arr = arr[0]
-    if arr.ndim != 2 or min(arr.shape) < 8:
-        raise InputError(f"image: {path.name} has shape {arr.shape}; expected one 2D grey or colour image "
-                         "(export a single plane of a stack)")
-    img = arr.astype(np.float64) / scale
-    if not np.all(np.isfinite(img)):
-        raise InputError(f"image: {path.name} holds non-finite values")
-    return img
-
-
-def collect_images(inputs: list[str]) -> list[Path]:
-    """Expand files and folders (non-recursive; .tif .tiff .png .jpg .jpeg) into a sorted file list."""
-    files: list[Path] = []
-    for item in inputs:
-        p = Path(item)
-        if p.is_dir():
-            found = sorted(q for q in p.iterdir() if q.is_file() and q.suffix.lower() in IMAGE_SUFFIXES)
-            files.extend(found)
-        else:
-            files.append(p)
-    return files
+    mg = read_micrograph(path, channel=channel, project=project, plane=plane, pages=pages)
+    if len(mg.frames) != 1:
+        raise InputError(f"image: {Path(path).name} holds {len(mg.frames)} frames; read it with read_micrograph")
+    return mg.frames[0]
 
 
 # ------------------------------------------------------------------------------------------ segmentation
