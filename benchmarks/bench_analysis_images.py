@@ -5,10 +5,14 @@ Run: ``.venv/bin/python benchmarks/bench_analysis_images.py``
 
 from __future__ import annotations
 
+import sys
 import time
+from pathlib import Path
 
-from spherofuse.analysis import synthetic as sy
 from spherofuse.analysis.image import SegmentOptions, measure_image
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "analysis"))
+import analysis_synth as sy  # noqa: E402  (the synthetic doublets live with the tests)
 
 
 def main():

@@ -6,14 +6,18 @@ clouds.  Run: ``.venv/bin/python benchmarks/bench_analysis_morphology.py``
 
 from __future__ import annotations
 
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from spherofuse.analysis import synthetic as sy
 from spherofuse.analysis.morphology import AnalyzeOptions, analyze_frame, silhouette_measures
 from spherofuse.analysis.profile import DEFAULT_THRESHOLDS
 from spherofuse.analysis.shape3d import measure_pair, particle_volume_area
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "analysis"))
+import analysis_synth as sy  # noqa: E402  (the synthetic doublets live with the tests)
 
 
 def best(fn, repeat=5):

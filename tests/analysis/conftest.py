@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import analysis_synth as sy
 import numpy as np
 import pytest
 
-from spherofuse.analysis import synthetic as sy
 from spherofuse.io import TrajectoryWriter
 
 

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
+import analysis_synth as sy
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from spherofuse.analysis import synthetic as sy
 from spherofuse.analysis.morphology import silhouette_measures
 from spherofuse.analysis.profile import deepest_valley, fusion_class, parse_thresholds
 from spherofuse.analysis.shape3d import (

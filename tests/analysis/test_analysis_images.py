@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
+import analysis_synth as sy
 import numpy as np
 import pandas as pd
 import pytest
 
-from spherofuse.analysis import synthetic as sy
 from spherofuse.analysis.image import NoDoublet, SegmentOptions, measure_image, read_image
 from spherofuse.cli import main
 from spherofuse.errors import InputError

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
+import analysis_synth as sy
 import numpy as np
 import pandas as pd
 import pytest
 
-from spherofuse.analysis import synthetic as sy
 from spherofuse.cli import main
 
 

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
+import analysis_synth as sy
 import numpy as np
 import pandas as pd
 import pytest
 from scipy import stats
 
-from spherofuse.analysis import synthetic as sy
 from spherofuse.analysis.profile import fusion_class
 from spherofuse.analysis.stats import compare_samples, hedges_g, read_in_vitro, stars, to_markdown
 from spherofuse.cli import main

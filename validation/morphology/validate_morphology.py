@@ -15,17 +15,20 @@ Usage: ``.venv/bin/python validation/morphology/validate_morphology.py [--run RU
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from spherofuse.analysis import synthetic as sy
 from spherofuse.analysis.image import SegmentOptions, measure_image
 from spherofuse.analysis.morphology import analyze_run, silhouette_measures
 from spherofuse.analysis.profile import DEFAULT_THRESHOLDS
 from spherofuse.analysis.shape3d import measure_pair, particle_volume_area
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "analysis"))
+import analysis_synth as sy  # noqa: E402  (the synthetic doublets live with the tests)
 
 HERE = Path(__file__).parent
 

@@ -1,4 +1,4 @@
-"""Synthetic doublets with known geometry, for the accuracy tests, the validation and the benchmarks.
+"""Synthetic doublets with known geometry, for the accuracy tests, the validation and the benchmarks (not installed).
 
 A truncated-sphere doublet is the union of two balls of radius ``a`` whose centres are ``2 a cos(theta)``
 apart (half-angle ``theta``).  Its length is 2a(1 + cos theta), its width 2a (theta <= 90 deg), its contact
