@@ -61,11 +61,16 @@ def test_read_image_formats(tmp_path):
     assert abs(a.mean() - b.mean()) < 0.01 and 0 <= a.min() and a.max() <= 1
     assert read_image(tmp_path / "b.png", channel=1).shape == (240, 320)
     (tmp_path / "c.png").write_bytes(b"\x89PNG\r\n\x1a\n broken")
-    with pytest.raises(InputError, match="c.png could not be read"):
+    with pytest.raises(InputError, match="c.png: could not be read"):
         read_image(tmp_path / "c.png")
-    tifffile.imwrite(tmp_path / "stack.tif", np.zeros((5, 50, 50), np.uint8))
-    with pytest.raises(InputError, match="single plane"):
-        read_image(tmp_path / "stack.tif")
+    stack = np.zeros((5, 50, 50), np.uint8)
+    stack[3, 10:20, 10:20] = 255
+    tifffile.imwrite(tmp_path / "stack.tif", stack)
+    assert read_image(tmp_path / "stack.tif").max() == 1.0                  # pages are channels: their maximum
+    assert read_image(tmp_path / "stack.tif", channel=2).max() == 0.0
+    with pytest.raises(InputError, match="holds 5 planes"):
+        read_image(tmp_path / "stack.tif", pages="planes")
+    assert read_image(tmp_path / "stack.tif", pages="planes", project="max").max() == 1.0
 
 
 def test_measure_batch_cli(tmp_path, capsys):
@@ -86,17 +91,20 @@ def test_measure_batch_cli(tmp_path, capsys):
             iio.imwrite(folder / name, img)
         truths[name] = t
     iio.imwrite(folder / "blank.png", np.full((120, 120), 200, np.uint8))
-    (folder / "corrupt.tif").write_bytes(b"II*\x00 not really a tiff")
     (folder / "notes.txt").write_text("ignored: not an image suffix")
+    (folder / "corrupt.tif").write_bytes(b"II*\x00 not really a tiff")
     out = tmp_path / "out"
+    # a bad file stops the batch before any work: one line naming it, nothing written
     rc = main(["measure", str(folder), "--pixel-size", "0.8", "--out", str(out), "-q"])
     err = capsys.readouterr().err.strip().splitlines()
-    assert rc == 2 and len(err) == 1 and "corrupt.tif" in err[0]       # batch went on, bad file listed
+    assert rc == 2 and len(err) == 1 and "corrupt.tif" in err[0] and not out.exists()
+    (folder / "corrupt.tif").unlink()
+    assert main(["measure", str(folder), "--pixel-size", "0.8", "--out", str(out), "-q"]) == 0
     df = pd.read_csv(out / "measurements.csv")
-    assert len(df) == 5
+    assert len(df) == 4
     st = dict(zip(df["file"].map(lambda p: p.split("/")[-1]), df["status"], strict=True))
     assert st["blank.png"].startswith("no doublet found")
-    assert st["corrupt.tif"].startswith("unreadable")
+    assert set(df["pixel_size_source"]) == {"option"} and set(df["time_source"]) == {"none"}
     for name, t in truths.items():
         row = df[df["file"].str.endswith(name)].iloc[0]
         assert row["status"] == "ok"

@@ -1,0 +1,164 @@
+"""Accuracy of ``measure`` on real spheroid micrographs, and the choice of segmentation method.
+
+Doublets are built from the confocal images of two single tumour spheroids (``tests/analysis/data``; see
+``tests/analysis/real_doublets.py``): two copies side by side at centre distances of 0.98 (barely touching)
+to 0.6 (well fused) mean diameters, by maximum projection; the truth is the union of the two bodies' hulls.
+Sources: the RGB composite (PNG, luminance, ``--pixel-size`` given) and the 4-channel TIFF stack written with
+the original resolution tag and read as ``measure`` reads it (no pixel size given: the scale comes from the
+file) -- all channels (their maximum) and each channel alone.
+
+Methods compared on a subset (section 2): ``multiscale`` (what ``measure`` does: smoothing raised to the
+body's scale, half-level edge), ``otsu-closing`` (nuclei by Otsu's threshold, a 15-pixel closing, holes
+filled, largest component) and ``chan-vese`` (morphological Chan-Vese active contour, scikit-image, started
+from the Otsu mask of the image smoothed by 4 pixels).
+
+Run: ``python validation/morphology/validate_real_images.py`` (about 5 minutes on 2 loaded cores); writes
+``real_image_accuracy.csv``, ``real_image_methods.csv`` and ``real_images.md`` here.
+"""
+
+from __future__ import annotations
+
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from spherofuse.analysis.image import SegmentOptions, measure_image
+from spherofuse.analysis.micrograph import read_micrograph
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests" / "analysis"))
+import real_doublets as rd  # noqa: E402  (the doublet builder lives with the tests)
+
+HERE = Path(__file__).parent
+OVERLAPS = (0.98, 0.95, 0.9, 0.8, 0.7, 0.6)
+PAIRS = ((2, 2), (3, 3), (2, 3))
+
+
+def _errors(length, width, contact, truth, pixel) -> dict:
+    t = truth
+    return {"length_err_pct": 100 * (length / (pixel * t.length) - 1),
+            "width_err_pct": 100 * (width / (pixel * t.width) - 1),
+            "neck_err_pct": 100 * (contact / (pixel * t.contact) - 1),
+            "true_neck_px": t.contact}
+
+
+def sources(case: dict, tmp: Path):
+    """(name, grey image, µm per pixel, where the scale came from) for every source of a case."""
+    yield "png", case["rgb"].astype(float) / 255.0 @ rd.LUMINANCE, rd.PIXEL_UM, "given"
+    path = rd.write_stack(tmp / "stack.tif", case["stack"])
+    for ch in (None, 0, 1, 2, 3):
+        mg = read_micrograph(path, channel=ch)
+        yield ("tif-all" if ch is None else f"tif-c{ch}"), mg.frames[0], mg.pixel_size, mg.pixel_size_source
+
+
+def accuracy_table() -> pd.DataFrame:
+    rows = []
+    cases = [(f"single {n}", None, rd.single(n)) for n in (2, 3)]
+    cases += [(f"doublet {a}+{b}", f, rd.doublet(a, b, f)) for a, b in PAIRS for f in OVERLAPS]
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, overlap, case in cases:
+            for src, img, pixel, scale_src in sources(case, Path(tmp)):
+                t0 = time.perf_counter()
+                res = measure_image(img, pixel)
+                m = res.measures
+                row = {"case": name, "overlap": overlap, "source": src, "pixel_size_source": scale_src,
+                       "pixel_size_um": pixel, "smooth_px": res.diagnostics["smooth_px"],
+                       "has_waist": m.has_waist, "seconds": time.perf_counter() - t0}
+                row.update(_errors(m.length, m.width, m.contact, case["truth"], pixel))
+                rows.append(row)
+                print(name, overlap, src, {k: round(v, 2) for k, v in row.items() if k.endswith("pct")},
+                      flush=True)
+    return pd.DataFrame(rows)
+
+
+def _mask_measures(mask: np.ndarray):
+    from skimage import measure
+
+    labels = measure.label(mask)
+    areas = np.bincount(labels.ravel())
+    areas[0] = 0
+    from scipy import ndimage as ndi
+    body = ndi.binary_fill_holes(labels == int(areas.argmax()))
+    return rd.truth(body)
+
+
+def method_table() -> pd.DataFrame:
+    from scipy import ndimage as ndi
+    from skimage import morphology
+    from skimage.filters import gaussian, threshold_otsu
+    from skimage.segmentation import morphological_chan_vese
+
+    rows = []
+    cases = [(f"single {n}", None, rd.single(n)) for n in (2, 3)]
+    cases += [(f"doublet {a}+{a}", f, rd.doublet(a, a, f)) for a in (2, 3) for f in (0.95, 0.8, 0.6)]
+    for name, overlap, case in cases:
+        for src in ("png", "tif-all"):
+            img = (case["rgb"].astype(float) / 255.0 @ rd.LUMINANCE if src == "png"
+                   else case["stack"].max(axis=0) / 255.0)
+            for method in ("multiscale", "otsu-closing", "chan-vese"):
+                t0 = time.perf_counter()
+                if method == "multiscale":
+                    m = measure_image(img, 1.0, SegmentOptions()).measures
+                elif method == "otsu-closing":
+                    g = gaussian(img, 1.0)
+                    nuclei = g > threshold_otsu(g)
+                    m = _mask_measures(ndi.binary_closing(np.pad(nuclei, 20), morphology.disk(15))[20:-20, 20:-20])
+                else:
+                    g = gaussian(img, 4.0)
+                    init = ndi.binary_fill_holes(g > threshold_otsu(g))
+                    m = _mask_measures(morphological_chan_vese(g, 150, init_level_set=init, smoothing=3)
+                                       .astype(bool))
+                row = {"case": name, "overlap": overlap, "source": src, "method": method,
+                       "seconds": time.perf_counter() - t0}
+                row.update(_errors(m.length, m.width, m.contact, case["truth"], 1.0))
+                rows.append(row)
+                print(name, overlap, src, method, {k: round(v, 2) for k, v in row.items() if k.endswith("pct")},
+                      flush=True)
+    return pd.DataFrame(rows)
+
+
+def _md(df: pd.DataFrame) -> list[str]:
+    cols = list(df.columns)
+    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for _, r in df.iterrows():
+        out.append("| " + " | ".join(f"{v:.3g}" if isinstance(v, float) else str(v) for v in r) + " |")
+    return out
+
+
+def main() -> None:
+    t0 = time.time()
+    acc = accuracy_table()
+    acc.to_csv(HERE / "real_image_accuracy.csv", index=False, float_format="%.4f")
+    met = method_table()
+    met.to_csv(HERE / "real_image_methods.csv", index=False, float_format="%.4f")
+    out = ["# Real micrographs (generated by validate_real_images.py)", "",
+           "Truth: the bodies' hulls (see `tests/analysis/real_doublets.py`).  Errors in % of the truth; "
+           "`tif-*` read from a 4-channel TIFF without a pixel size given (scale from its resolution tag).", "",
+           "## 1. `measure` on real doublets and singles: largest |error| % over the three pairs (2+2, 3+3, 2+3)",
+           ""]
+    acc["kind"] = np.where(acc["overlap"].isna(), "single", "doublet")
+    g = acc.assign(overlap=acc["overlap"].fillna(1.0)).groupby(["kind", "overlap", "source"], sort=False)
+    summ = g.agg(length=("length_err_pct", lambda s: s.abs().max()), width=("width_err_pct", lambda s: s.abs().max()),
+                 neck=("neck_err_pct", lambda s: s.abs().max()), waist=("has_waist", "sum"),
+                 smooth_px=("smooth_px", "max"), seconds=("seconds", "mean")).reset_index()
+    summ.loc[summ["kind"] == "single", "neck"] = np.nan
+    out += _md(summ)
+    out += ["", "Singles: `waist` counts those measured with a neck (a single body should have none); "
+            "`overlap` is the centre distance over the mean diameter (1.0 for singles).", "",
+            "## 2. Segmentation methods: largest |error| % over the cases (singles; doublets 2+2 and 3+3 at "
+            "0.95, 0.8, 0.6)", ""]
+    met["kind"] = np.where(met["overlap"].isna(), "single", "doublet")
+    ms = met.groupby(["method", "source", "kind"], sort=False).agg(
+        length=("length_err_pct", lambda s: s.abs().max()), width=("width_err_pct", lambda s: s.abs().max()),
+        neck=("neck_err_pct", lambda s: s.abs().max()), seconds=("seconds", "mean")).reset_index()
+    ms.loc[ms["kind"] == "single", "neck"] = np.nan
+    out += _md(ms)
+    out += ["", f"(run time {time.time() - t0:.0f} s)", ""]
+    (HERE / "real_images.md").write_text("\n".join(out), encoding="utf-8")
+
+
+if __name__ == "__main__":
+    main()
