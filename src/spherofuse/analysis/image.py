@@ -66,6 +66,7 @@ class SegmentOptions:
     auto_scale: bool = True
     body_share: float = 0.95
     max_roughness: float = 0.015
+    body_smooth: tuple = (0.025, 0.035)
 
 
 #: Settings for noise-free silhouettes rendered from simulations: no smoothing (nothing to denoise).
@@ -268,8 +269,20 @@ def segment(img: np.ndarray, opts: SegmentOptions) -> tuple[list[np.ndarray], di
         out, diag = _trace(g, gs, sigma, polarity, opts)
         diag["roughness"] = outline_roughness(out)
         if diag["roughness"] <= opts.max_roughness or sigma >= limit:
-            return out, diag
+            break
         sigma = min(max(2.0 * sigma, 1.0), limit)
+    if sigma == opts.smooth:
+        return out, diag
+    # a textured body: keep the smoothing within body_smooth of the body's size (equivalent diameter of the
+    # traced object): enough to bridge the gaps between nuclei everywhere, not so much that it fills the neck
+    size = 2.0 * np.sqrt(float(diag["mask"].sum()) / np.pi)
+    lo, hi = opts.body_smooth[0] * size, opts.body_smooth[1] * size
+    final = float(np.clip(sigma, max(lo, opts.smooth), max(hi, opts.smooth)))
+    if final == sigma:
+        return out, diag
+    out, diag2 = _trace(g, gaussian(g, final, preserve_range=True), final, polarity, opts)
+    diag2["roughness"] = outline_roughness(out)
+    return out, diag2
 
 
 def _trace(g: np.ndarray, gs: np.ndarray, sigma: float, polarity: str, opts: SegmentOptions

@@ -213,6 +213,23 @@ def _fit_circle(p: np.ndarray) -> tuple[np.ndarray, float] | None:
     return (c, float(np.sqrt(r2))) if r2 > 0 else None
 
 
+def _lobe_circles_chord(pts: np.ndarray, s0: float, e: float, win: float) -> float | None:
+    """Chord where circles fitted to each lobe's outline (``e`` to ``e + win`` from the neck) cross."""
+    circles = []
+    for side in (-1.0, 1.0):
+        d = side * (pts[:, 0] - s0)
+        fit = _fit_circle(pts[(d >= e) & (d <= e + win)])
+        if fit is None:
+            return None
+        circles.append(fit)
+    (c1, r1), (c2, r2) = circles
+    dist = float(np.linalg.norm(c2 - c1))
+    if not (abs(r1 - r2) < dist < r1 + r2):
+        return None
+    x = (dist * dist + r1 * r1 - r2 * r2) / (2 * dist)
+    return 2.0 * float(np.sqrt(max(r1 * r1 - x * x, 0.0)))
+
+
 def _deblur_neck(st: list[np.ndarray], s0: float, w0: float, width: float, blur: float) -> float | None:
     """Neck width with the blur-rounded tip of a cusped waist restored.
 
@@ -225,22 +242,21 @@ def _deblur_neck(st: list[np.ndarray], s0: float, w0: float, width: float, blur:
     than blur can fill a cusp of that angle (``2 e / tan(theta)``).
     """
     e = 3.0 * max(blur, 0.0) + 1.0
-    win = max(6.0 * blur, 0.2 * width, 6.0)
+    win = max(6.0 * blur, 0.35 * width, 6.0)
     pts = np.concatenate(st)
-    circles = []
-    for side in (-1.0, 1.0):
-        d = side * (pts[:, 0] - s0)
-        sel = pts[(d >= e) & (d <= e + win)]
-        fit = _fit_circle(sel)
-        if fit is None:
-            return None
-        circles.append(fit)
-    (c1, r1), (c2, r2) = circles
-    d = float(np.linalg.norm(c2 - c1))
-    if not (abs(r1 - r2) < d < r1 + r2):
+    w_new = _lobe_circles_chord(pts, s0, e, win)
+    if w_new is None:
         return None
-    x = (d * d + r1 * r1 - r2 * r2) / (2 * d)
-    w_new = 2.0 * float(np.sqrt(max(r1 * r1 - x * x, 0.0)))
+    # a narrow cusp (theta < 45 deg) is filled deeper than 3 sigma along the axis, by about 3 sigma / tan(theta):
+    # fit again outside that
+    sin_t = min(w_new / width, 0.999) if width > 0 else 0.0
+    if sin_t > 0:
+        cot = np.sqrt(1 - sin_t ** 2) / sin_t
+        e_deep = min(e * cot, 0.25 * width)
+        if e_deep > e:
+            w_deep = _lobe_circles_chord(pts, s0, e_deep, win)
+            if w_deep is not None:
+                w_new = w_deep
     if not (0.2 * w0 <= w_new <= w0):
         return None
     # blur fills a cusp of half-angle theta by about 2 e / tan(theta) at most; a waist narrower than the
