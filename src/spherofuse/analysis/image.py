@@ -3,19 +3,22 @@
 Silhouettes of simulated constructs are rendered to images (:func:`render_silhouette`) and measured by the
 same :func:`measure_image`, so in-vitro and in-silico numbers share one code path.
 
-Segmentation (bright field or fluorescence, 8/16-bit, grey or colour):
+Segmentation (bright field or fluorescence, 8/16-bit, grey or colour), at the scale of the body:
 
-1. grey values in [0, 1] (``dtype`` range), optional Gaussian smoothing (``smooth`` pixels);
-2. polarity: objects darker than the background (bright field) are inverted, decided from the image border
-   unless given;
+1. grey values in [0, 1] (``dtype`` range); polarity: objects darker than the background (bright field)
+   are inverted, decided from the image border unless given;
+2. the smoothing: Gaussian, from ``smooth`` pixels, doubled until the doublet holds most of the foreground
+   (:func:`body_scale`: a speckle of nuclei is not yet a body) and while its outline is ragged
+   (:func:`outline_roughness`); a textured body's smoothing is then kept within ``body_smooth`` of its size;
 3. Otsu threshold, then a quadratic background surface ``B(x, y)`` fitted to the pixels away from the objects
    (uneven illumination), a second Otsu threshold on ``image - B``;
-4. holes filled, objects smaller than ``min_area`` removed; the largest object is the doublet (a second object
-   at least ``pair_ratio`` as large and closer than its own diameter joins it: two spheroids not yet in
-   contact);
-5. the object's own level ``F(x, y)`` (a plane fitted to its interior) and the edge at half-way between
-   background and object, ``(image - B) / (F - B) = 0.5``, traced with sub-pixel marching squares.  For a
-   blurred step edge this is the true edge.
+4. holes filled (a dark core), objects smaller than ``min_area`` removed; the largest object is the doublet
+   (a second object at least ``pair_ratio`` as large and closer than its own diameter joins it: two
+   spheroids not yet in contact);
+5. the object's own level ``F(x, y)`` (a plane fitted to a band just inside its edge: a dark core or dim
+   centre is not the level the edge falls from) and the edge at half-way between background and object,
+   ``(image - B) / (F - B) = 0.5``, traced with sub-pixel marching squares.  For a blurred step edge this is
+   the true edge.
 
 No doublet is reported (not measured) when no object is large enough, when its contrast is below
 ``min_contrast`` times the noise, or when it touches the image border (it would be cut).
@@ -53,6 +56,10 @@ class SegmentOptions:
     pair_ratio : a second object this large relative to the first, and near, is the other spheroid
     neck_tolerance : relative waist depth below which the outline has no neck (complete fusion)
     deblur_neck : restore a cusped neck rounded by blur (see :func:`.outline._deblur_neck`)
+    auto_scale : search the body's scale (step 2 of the module); False: smooth by exactly ``smooth``
+    body_share : share of the foreground the doublet must hold for the smoothing to show a body
+    max_roughness : largest relative excess length of the outline over itself smoothed (a ragged outline)
+    body_smooth : (least, largest) smoothing of a textured body, as fractions of its equivalent diameter
     """
 
     polarity: str = "auto"
