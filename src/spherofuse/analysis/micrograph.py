@@ -30,6 +30,7 @@ Time between frames: OME ``TimeIncrement`` (or the planes' ``DeltaT``) with its 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import stat
@@ -169,11 +170,25 @@ def _open_pil(path: Path) -> Micrograph:
     return mg
 
 
+@contextlib.contextmanager
+def _quiet_tifffile():
+    """Hold back tifffile's own log warnings about a damaged file: the one-line error says what failed."""
+    import logging
+
+    log = logging.getLogger("tifffile")
+    level = log.level
+    log.setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        log.setLevel(level)
+
+
 def _open_tiff(path: Path, pages: str) -> Micrograph:
     import tifffile
 
     try:
-        with tifffile.TiffFile(path) as tif:
+        with _quiet_tifffile(), tifffile.TiffFile(path) as tif:
             if not tif.series:
                 raise ValueError("no image series")
             series = tif.series[0]
@@ -384,7 +399,7 @@ def _read_pixels(mg: Micrograph) -> np.ndarray:
     try:
         if mg.path.suffix.lower() in (".tif", ".tiff"):
             import tifffile
-            with tifffile.TiffFile(mg.path) as tif:
+            with _quiet_tifffile(), tifffile.TiffFile(mg.path) as tif:
                 arr = tif.series[0].asarray()
         else:
             import imageio.v3 as iio
