@@ -72,6 +72,10 @@ def cmd_check(args) -> int:
 
     _load_plugins(args)
     sc = Scenario.from_toml(args.scenario)
+    if sc.solver["dt"] != "auto":  # a given step must be below the stable step of the active terms
+        from .simulation import Simulation
+
+        Simulation(sc)  # raises InputError (exit 2) naming solver.dt and the limit it breaks
     if not args.quiet:
         sys.stdout.write(sc.to_toml())
         n = sum(s["particles"] for s in sc.spheroids)

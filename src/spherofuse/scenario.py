@@ -32,8 +32,10 @@ TOP_KEYS = {
 }
 
 SOLVER_KEYS = {
-    "dt": Key("float", 0.01, "time", "Time step of the semi-implicit Euler integrator (paper §2.3: 0.01).",
-              lo=0.0, lo_open=True),
+    "dt": Key("float_or_auto", "auto", "time", "Time step of the semi-implicit Euler integrator (paper §2.3: 0.01); "
+              "auto = the largest step below half the smallest stable step of the active terms (elastic wave, "
+              "contact, Lennard-Jones, links, fluid) that divides the frame time steps_per_frame x 0.01 into "
+              "whole steps, re-evaluated every frame. A dt above the stable step is refused.", lo=0.0, lo_open=True),
     "frames": Key("int", 500, "", "Number of output frames written after the initial one.", lo=1),
     "steps_per_frame": Key("int", 10, "", "Integration steps between two output frames.", lo=1),
     "neighbor_skin": Key("float", 0.25, "1", "Verlet skin of the inter-spheroid pair list, as a fraction of the "
@@ -73,6 +75,10 @@ MATERIAL_KEYS = {
                           lo=0.0, lo_open=True),
     "poisson_ratio": Key("float", 0.45, "1", "Poisson ratio nu (paper table 1: 0.35-0.49; errata 5).",
                          lo=-1.0, hi=0.5, lo_open=True, hi_open=True),
+    "law": Key("str", "neo_hookean", "", "Solid model only: stress law. 'st_venant_kirchhoff' is the "
+               "paper's (S = lambda tr E I + 2 mu E plus k_v (det F - 1) cof F; no barrier against collapse); "
+               "'neo_hookean' is P = mu (F - F^-T) + (lambda + k_v) ln J F^-T, whose ln J term resists "
+               "compression without bound (docs/solid-model.md).", choices=("neo_hookean", "st_venant_kirchhoff")),
     "volume_constant": Key("float", 1.4, "stress", "Volume constant k_v of the volume-conservation energy "
                            "k_v/2 (det F - 1)^2 per unit volume (paper eq. 4; table 1: 0.1-2). Solid model only: the "
                            "fluid model has no volume-conservation force (paper §2.3).", lo=0.0),

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import itertools
+import math
 import os
 from pathlib import Path
 
@@ -28,9 +29,9 @@ import numpy as np
 from . import registry
 from .errors import InputError, SimulationUnstable, SpherofuseError
 from .forces.base import Term
-from .forces.density import sph_density
+from .forces.density import other_spheroid_colour, sph_density
 from .forces.pull import centres_of_mass
-from .integrate import kinetic_energy, update_positions, update_velocities
+from .integrate import all_finite, damp_relative_motion, kinetic_energy, update_positions, update_velocities
 from .io.runfolder import git_commit, run_simulation  # noqa: F401 (git_commit: kept importable from here)
 from .neighbors import VerletList, neighbour_list
 from .scenario import Scenario
@@ -38,6 +39,13 @@ from .state import initial_state
 
 #: Below this many particles the kernels run on one thread: thread wake-up costs more than it saves.
 PARALLEL_MIN_PARTICLES = 4000
+#: solver.dt = "auto" takes this fraction of the smallest stable step of the active terms
+DT_SAFETY = 0.5
+#: the step of solver.dt = "auto" when no active term limits it (the paper's step, §2.3)
+DT_UNLIMITED = 0.01
+#: the step the damping fraction medium.damping refers to (the paper's, §2.3): the per-step factor is
+#: (1 - damping)^(dt / DAMPING_STEP), the same damping rate at any dt
+DAMPING_STEP = 0.01
 
 
 class TermError(SpherofuseError):
@@ -78,11 +86,53 @@ class Simulation:
 
         self._prepare, self._forces, self._commit = using("prepare"), using("add_forces"), using("commit")
         self._correct, self._check = using("correct_velocities"), using("check")
+        self._limits = using("stable_dt")
+        self.auto_dt = sc.solver["dt"] == "auto"
+        self.given_dt = None if self.auto_dt else float(sc.solver["dt"])
+        limit, term = self.stable_dt()
+        if not self.auto_dt and self.given_dt > limit:
+            raise InputError(f"solver.dt: {self.given_dt:g} is above the stable step {limit:.4g} of the "
+                             f"{term.name} term ({type(term).stable_dt_reason}); use a smaller dt or \"auto\"")
+        self._set_dt()
+        self.damping_mode = sc.medium.get("damping_mode", "relative")
         self.force = np.zeros_like(st.x)
         total_volume = float(np.sum(st.vol))
         e_max = max(m["youngs_modulus"] for m in sc.materials.values())
         ke = sc.solver["max_kinetic_energy"]
         self.max_kinetic_energy = e_max * total_volume if ke == "auto" else float(ke)
+
+    def stable_dt(self) -> tuple[float, Term | None]:
+        """The smallest stable step of the active terms at the current state, and the term that sets it."""
+        best, which = math.inf, None
+        for t in self._limits:
+            limit = float(self._guard(t, "stable_dt", t.stable_dt, self.state))
+            if limit < best:
+                best, which = limit, t
+        return best, which
+
+    @property
+    def frame_time(self) -> float:
+        """Simulated time between two output frames: steps_per_frame x dt (x the paper's 0.01 for "auto")."""
+        return self.scenario.solver["steps_per_frame"] * (DT_UNLIMITED if self.auto_dt else self.given_dt)
+
+    def _set_dt(self) -> int:
+        """Set the step for the next frame; returns the number of steps the frame takes.
+
+        solver.dt = "auto": the largest step at most DT_SAFETY x the smallest stable step that divides the frame
+        time into whole steps, so that frames fall at the same times at every resolution.
+        """
+        if not self.auto_dt:
+            self.state.dt = self.given_dt
+            return self.scenario.solver["steps_per_frame"]
+        limit, _ = self.stable_dt()
+        target = DT_SAFETY * limit if math.isfinite(limit) else DT_UNLIMITED
+        steps = max(1, math.ceil(self.frame_time / target - 1e-9))
+        self.state.dt = self.frame_time / steps
+        return steps
+
+    def advance_frame(self) -> None:
+        """Advance the simulation by one output frame (``frame_time``), re-evaluating the stable step first."""
+        self.step(self._set_dt(), _keep_dt=True)
 
     @staticmethod
     def _guard(term, hook, call, *args):
@@ -168,11 +218,20 @@ class Simulation:
             self._guard(t, "add_forces", t.add_forces, st, f)
         return f
 
-    def step(self, n: int = 1) -> None:
-        """Advance ``n`` steps of algorithm 1 (semi-implicit Euler, a = F/m, velocity damping)."""
+    def step(self, n: int = 1, _keep_dt: bool = False) -> None:
+        """Advance ``n`` steps of algorithm 1 (semi-implicit Euler, a = F/m, velocity damping).
+
+        The damping removes the fraction ``medium.damping`` per DAMPING_STEP of time, of the velocity relative
+        to each spheroid's rigid motion (``medium.damping_mode = "relative"``) or of the velocity itself
+        (``"absolute"``, the paper's).  Raises :class:`SimulationUnstable` (one line) when a step produces a
+        non-finite velocity.
+        """
         st = self.state
+        if self.auto_dt and not _keep_dt:
+            self._set_dt()
         dt = st.dt
-        keep = 1.0 - self.scenario.medium["damping"]
+        keep = (1.0 - self.scenario.medium["damping"]) ** (dt / DAMPING_STEP)
+        relative = self.damping_mode == "relative"
         guard = self._guard
         with self._threads():
             for _ in range(n):
@@ -181,12 +240,21 @@ class Simulation:
                 f = self.compute_forces()
                 for t in self._commit:
                     guard(t, "commit", t.commit, st)
-                update_velocities(st.v, f, st.m, dt, keep)
+                if relative:
+                    update_velocities(st.v, f, st.m, dt, 1.0)
+                    if keep < 1.0:
+                        damp_relative_motion(st.x, st.v, st.m, st.group_first, st.group_last, keep)
+                else:
+                    update_velocities(st.v, f, st.m, dt, keep)
                 for t in self._correct:
                     guard(t, "correct_velocities", t.correct_velocities, st, dt)
+                if not all_finite(st.v):
+                    raise SimulationUnstable(
+                        f"step {st.steps_done + 1} (time {st.time:.6g}): non-finite velocities; dt = {dt:g}, stable "
+                        f"step {self.stable_dt()[0]:.4g}: a force diverged (check the materials and interactions)")
                 update_positions(st.x, st.v, dt)
                 st.steps_done += 1
-                st.time = st.steps_done * dt
+                st.time += dt
 
     @contextlib.contextmanager
     def _threads(self):
@@ -204,6 +272,27 @@ class Simulation:
         with self._threads():
             start, index = neighbour_list(st.x, float(st.h.max()))
             return sph_density(st.x, st.m, st.h, start, index)
+
+    def overlap(self) -> tuple[float, float]:
+        """Engine-level estimates of the fused body: (volume ratio, fraction of particles inside another spheroid).
+
+        A particle is inside another spheroid when the other spheroids' particles fill more than half of its
+        kernel: c_i = sum_{j not in S(i)} v_j W(|x_ij|, h_i) > 1/2 (c is about 1 deep inside a spheroid, 1/2 on
+        its surface, so particles of two spheroids that only touch are not counted).  The region where the
+        particles of two spheroids overlap is covered twice, so the body's volume is the particles' MLS volume
+        minus half that of the particles inside another spheroid, over the rest volume:
+        (sum_i v_i J_i - 1/2 sum_{i inside} v_i J_i) / sum_i v_i.
+        """
+        st = self.state
+        if st.n_spheroids < 2:
+            return self.volume_ratio(0), 0.0
+        with self._threads():
+            start, index = neighbour_list(st.x, float(st.h.max()))
+            colour = other_spheroid_colour(st.x, st.vol, st.h, st.spheroid, start, index)
+        inside = colour > 0.5
+        vj = st.vol * self.det_f
+        body = (float(vj.sum()) - 0.5 * float(vj[inside].sum())) / float(st.vol.sum())
+        return body, float(np.mean(inside))
 
     def volume_ratio(self, s: int) -> float:
         """Deformed over rest volume of spheroid ``s``: sum_i v_i det F_i / sum_i v_i (MLS volume)."""
@@ -251,6 +340,8 @@ class Simulation:
         if self.n_spheroids <= 5:
             for s in range(self.n_spheroids):
                 row[f"volume_ratio_{s}"] = self.volume_ratio(s)
+        row["body_volume_ratio"], row["overlap_fraction"] = self.overlap()
+        row["dt"] = st.dt
         active = {type(t): t for t in self.terms}
         for cls in registry.terms():  # every registered term's columns, active or not: a stable header
             if not cls.metric_defaults:

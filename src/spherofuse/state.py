@@ -79,6 +79,10 @@ class State:
         return out
 
 
+#: the time step while the terms are set up under solver.dt = "auto" (the paper's; replaced before any step)
+DT_PLACEHOLDER = 0.01
+
+
 def initial_state(scenario: Scenario) -> State:
     """The rest state of ``scenario``: every spheroid sampled, at rest, before any step."""
     sc = scenario
@@ -117,7 +121,9 @@ def initial_state(scenario: Scenario) -> State:
     return State(x=x0.copy(), v=np.zeros_like(x0), x0=x0, m=m, h=np.concatenate(h), vol=m / rho0, rho0=rho0,
                  spheroid=spheroid, material=material, material_names=names,
                  group_first=np.asarray(table["first"], np.int64), group_last=np.asarray(table["last"], np.int64),
-                 spheroid_table=table, spacing=spacing, dt=sc.solver["dt"],
+                 spheroid_table=table, spacing=spacing,
+                 # "auto": set by the Simulation from its terms' stable steps once they are set up
+                 dt=DT_PLACEHOLDER if sc.solver["dt"] == "auto" else sc.solver["dt"],
                  fields={"volume_ratio": np.ones(n), "stress_norm": np.zeros(n), "plastic_strain": np.zeros(n)})
 
 

@@ -4,7 +4,14 @@ import numba
 import numpy as np
 import pytest
 
-from spherofuse.forces.elastic import lame, mls_forces, mls_stress, mls_weights, reverse_neighbourhoods
+from spherofuse.forces.elastic import (
+    ST_VENANT_KIRCHHOFF,
+    lame,
+    mls_forces,
+    mls_stress,
+    mls_weights,
+    reverse_neighbourhoods,
+)
 from spherofuse.geometry import rest_neighbourhoods, sample_sphere, support_radii
 
 
@@ -21,7 +28,8 @@ def single_thread():
 class MLSBody:
     """A body of particles with MLS rest neighbourhoods, for kernel-level tests."""
 
-    def __init__(self, x0, youngs=1.0, poisson=0.3, kv=0.0, gamma1=0.0, gamma2=0.0, scale=1.2, rho=1.0, vol=None):
+    def __init__(self, x0, youngs=1.0, poisson=0.3, kv=0.0, gamma1=0.0, gamma2=0.0, scale=1.2, rho=1.0, vol=None,
+                 law=ST_VENANT_KIRCHHOFF):
         self.x0 = np.ascontiguousarray(x0, dtype=np.float64)
         n = len(x0)
         self.n = n
@@ -38,6 +46,7 @@ class MLSBody:
         self.g1 = np.full(n, gamma1)
         self.g2 = np.full(n, gamma2)
         self.alpha = np.ones(n)
+        self.law = np.full(n, law, np.int64)
         self.vol = np.full(n, 1.0) if vol is None else np.asarray(vol, float)
         self.m = rho * self.vol
         self.plastic = np.zeros((n, 9))
@@ -53,7 +62,8 @@ class MLSBody:
 
     def _forces(self, x):
         mls_stress(x, self.x0, self.start, self.index, self.d, self.vol, self.lam, self.mu, self.kv, self.g1,
-                   self.g2, self.alpha, self.plastic, self.pv, self.det_f, self.sn, self.pn)
+                   self.g2, self.alpha, self.plastic, self.pv, self.det_f, self.sn, self.pn,
+                   self.law)
         f = np.zeros_like(x)
         mls_forces(self.start, self.index, self.d, *self.rev, self.pv, f)
         return f

@@ -21,6 +21,7 @@ when it is not), plus whichever stage hooks it needs.  One step (algorithm 1) ca
     correct_velocities(state, dt)       # act on v directly (hydrogel drag, elastic collisions)
     x <- x + dt v
 
+the engine's time step is the minimum of ``stable_dt(state)`` over the active terms (``solver.dt = "auto"``),
 and per output frame ``check(state, frame)`` (raise :class:`~spherofuse.errors.SimulationUnstable`),
 ``metrics(state)`` (columns of ``metrics.csv``) and ``fields(state)`` (per-particle fields stored in the
 trajectory).  A term needing the cross-spheroid pair list sets ``cutoff`` (the engine keeps one Verlet list,
@@ -30,6 +31,7 @@ float64 arrays in the term's module; a hook only calls them (the boundary anothe
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any, ClassVar
 
 if TYPE_CHECKING:
@@ -61,6 +63,8 @@ class Term:
 
     #: reach of the cross-spheroid pair list this term reads from ``state.pairs`` (0: none)
     cutoff: float = 0.0
+    #: what bounds the step in :meth:`stable_dt` (named when a given solver.dt is refused)
+    stable_dt_reason: ClassVar[str] = "stability limit"
 
     @classmethod
     def options(cls, scenario: Scenario) -> dict | None:
@@ -90,6 +94,14 @@ class Term:
 
     def correct_velocities(self, state: State, dt: float) -> None:
         """Change ``state.v`` in place after the velocity update (drag, collisions)."""
+
+    def stable_dt(self, state: State) -> float:
+        """The largest stable time step this term allows at ``state`` (math.inf: no limit).
+
+        The engine takes the minimum over the active terms (times ``DT_SAFETY`` for ``solver.dt = "auto"``),
+        re-evaluated at every call of ``Simulation.step``, and refuses a given ``solver.dt`` above it.
+        """
+        return math.inf
 
     def check(self, state: State, frame: int) -> None:
         """Raise :class:`~spherofuse.errors.SimulationUnstable` naming ``frame`` if this term went unstable."""

@@ -35,6 +35,14 @@ from ..geometry import rest_neighbourhoods
 from ..kernels import poly6
 from .base import Term
 
+#: stress laws of the solid (``law`` of a material): the paper's, and neo-Hookean in ln J (the default)
+ST_VENANT_KIRCHHOFF = 0
+NEO_HOOKEAN = 1
+LAWS = {"st_venant_kirchhoff": ST_VENANT_KIRCHHOFF, "neo_hookean": NEO_HOOKEAN}
+#: Courant number of the solid's elastic wave on the rest spacing (measured stability limit over it: see
+#: validation/breathing; the step is refused above this, "auto" takes DT_SAFETY of the smallest limit)
+SOLID_COURANT = 0.5
+
 
 def lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
     """Lamé constants (errata 5): lambda = E nu / ((1+nu)(1-2nu)), mu = E / (2(1+nu))."""
@@ -111,9 +119,10 @@ def reverse_neighbourhoods(start: np.ndarray, index: np.ndarray, n: int):
 
 @njit(parallel=True, cache=True)
 def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, plastic, pv, det_f,
-               stress_norm, plastic_norm):
+               stress_norm, plastic_norm, law):
     """Per particle: F, plastic update (in place on ``plastic`` (N, 9)), and v_i P_i into ``pv`` (N, 9).
 
+    ``law[i]`` picks the stress: :data:`ST_VENANT_KIRCHHOFF` (the paper's) or :data:`NEO_HOOKEAN`.
     Also writes det F, the Frobenius norm of the Cauchy stress P F^T / det F, and |E_p|.
     """
     n = x.shape[0]
@@ -195,16 +204,6 @@ def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, 
                 a12 = e12 - q12
         plastic_norm[i] = math.sqrt(pl[0] ** 2 + pl[4] ** 2 + pl[8] ** 2 + 2.0 * (pl[1] ** 2 + pl[2] ** 2
                                                                                   + pl[5] ** 2))
-        # second Piola-Kirchhoff stress S = lambda tr(E_e) I + 2 mu E_e
-        tr = a00 + a11 + a22
-        la = lam[i]
-        m2 = 2.0 * mu[i]
-        s00 = la * tr + m2 * a00
-        s11 = la * tr + m2 * a11
-        s22 = la * tr + m2 * a22
-        s01 = m2 * a01
-        s02 = m2 * a02
-        s12 = m2 * a12
         # cofactor matrix of F and det F (volume term, eq. 4-5)
         c00 = f11 * f22 - f12 * f21
         c01 = f12 * f20 - f10 * f22
@@ -217,17 +216,48 @@ def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, 
         c22 = f00 * f11 - f01 * f10
         jac = f00 * c00 + f01 * c01 + f02 * c02
         det_f[i] = jac
-        kvol = kv[i] * (jac - 1.0)
-        # P = F S + k_v (J - 1) cof F
-        p00 = f00 * s00 + f01 * s01 + f02 * s02 + kvol * c00
-        p01 = f00 * s01 + f01 * s11 + f02 * s12 + kvol * c01
-        p02 = f00 * s02 + f01 * s12 + f02 * s22 + kvol * c02
-        p10 = f10 * s00 + f11 * s01 + f12 * s02 + kvol * c10
-        p11 = f10 * s01 + f11 * s11 + f12 * s12 + kvol * c11
-        p12 = f10 * s02 + f11 * s12 + f12 * s22 + kvol * c12
-        p20 = f20 * s00 + f21 * s01 + f22 * s02 + kvol * c20
-        p21 = f20 * s01 + f21 * s11 + f22 * s12 + kvol * c21
-        p22 = f20 * s02 + f21 * s12 + f22 * s22 + kvol * c22
+        la = lam[i]
+        m2 = 2.0 * mu[i]
+        if law[i] == NEO_HOOKEAN and jac > 0.0:
+            # P = mu (F - F^-T) + (lambda + k_v) ln J F^-T - F (lambda tr E_p I + 2 mu E_p): the gradient of
+            # mu/2 (tr C - 3) - mu ln J + (lambda + k_v)/2 (ln J)^2 shifted by the plastic strain; the
+            # ln J terms diverge as J -> 0 (a barrier against collapse, which (J - 1)^2 lacks)
+            tp = pl[0] + pl[4] + pl[8]
+            s00 = -(la * tp + m2 * pl[0])
+            s11 = -(la * tp + m2 * pl[4])
+            s22 = -(la * tp + m2 * pl[8])
+            s01 = -m2 * pl[1]
+            s02 = -m2 * pl[2]
+            s12 = -m2 * pl[5]
+            kvol = ((la + kv[i]) * math.log(jac) - mu[i]) / jac  # times cof F = J F^-T
+            p00 = mu[i] * f00 + f00 * s00 + f01 * s01 + f02 * s02 + kvol * c00
+            p01 = mu[i] * f01 + f00 * s01 + f01 * s11 + f02 * s12 + kvol * c01
+            p02 = mu[i] * f02 + f00 * s02 + f01 * s12 + f02 * s22 + kvol * c02
+            p10 = mu[i] * f10 + f10 * s00 + f11 * s01 + f12 * s02 + kvol * c10
+            p11 = mu[i] * f11 + f10 * s01 + f11 * s11 + f12 * s12 + kvol * c11
+            p12 = mu[i] * f12 + f10 * s02 + f11 * s12 + f12 * s22 + kvol * c12
+            p20 = mu[i] * f20 + f20 * s00 + f21 * s01 + f22 * s02 + kvol * c20
+            p21 = mu[i] * f21 + f20 * s01 + f21 * s11 + f22 * s12 + kvol * c21
+            p22 = mu[i] * f22 + f20 * s02 + f21 * s12 + f22 * s22 + kvol * c22
+        else:
+            # second Piola-Kirchhoff stress S = lambda tr(E_e) I + 2 mu E_e, P = F S + k_v (J - 1) cof F
+            tr = a00 + a11 + a22
+            s00 = la * tr + m2 * a00
+            s11 = la * tr + m2 * a11
+            s22 = la * tr + m2 * a22
+            s01 = m2 * a01
+            s02 = m2 * a02
+            s12 = m2 * a12
+            kvol = kv[i] * (jac - 1.0)
+            p00 = f00 * s00 + f01 * s01 + f02 * s02 + kvol * c00
+            p01 = f00 * s01 + f01 * s11 + f02 * s12 + kvol * c01
+            p02 = f00 * s02 + f01 * s12 + f02 * s22 + kvol * c02
+            p10 = f10 * s00 + f11 * s01 + f12 * s02 + kvol * c10
+            p11 = f10 * s01 + f11 * s11 + f12 * s12 + kvol * c11
+            p12 = f10 * s02 + f11 * s12 + f12 * s22 + kvol * c12
+            p20 = f20 * s00 + f21 * s01 + f22 * s02 + kvol * c20
+            p21 = f20 * s01 + f21 * s11 + f22 * s12 + kvol * c21
+            p22 = f20 * s02 + f21 * s12 + f22 * s22 + kvol * c22
         vi = vol[i]
         out = pv[i]
         out[0] = vi * p00
@@ -297,6 +327,7 @@ class SolidTerm(Term):
 
     name = "solid"
     order = 10
+    stable_dt_reason = "elastic wave Courant limit 0.5 spacing / sqrt((lambda + 2 mu + k_v) / rho0)"
 
     @classmethod
     def setup(cls, scenario, state):
@@ -313,7 +344,12 @@ class SolidTerm(Term):
         self.kv = state.per_particle(scenario, lambda mat: mat["volume_constant"])
         self.gamma1 = state.per_particle(scenario, lambda mat: mat["elastic_limit"])
         self.gamma2 = state.per_particle(scenario, lambda mat: mat["plastic_limit"])
-        self.alpha = state.per_particle(scenario, lambda mat: creep_fraction(mat["creep_time"], state.dt))
+        self.creep_time = state.per_particle(scenario, lambda mat: mat["creep_time"])
+        self.law = state.per_particle(scenario, lambda mat: LAWS[mat.get("law", "st_venant_kirchhoff")]).astype(
+            np.int64)
+        # P-wave modulus of the linearised law (the volume term adds k_v to lambda) and the wave speed
+        self.wave_speed = np.sqrt((self.lam + 2.0 * self.mu + self.kv) / state.rho0)
+        self._alpha_dt = None
         solid = np.flatnonzero(~fluid)
         n = state.n
         if len(solid) == n:
@@ -334,14 +370,28 @@ class SolidTerm(Term):
         self.rev_start, self.rev_pair, self.rev_owner = reverse_neighbourhoods(self.nb_start, self.nb_index, n)
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
+        self._dt = state.dt
         self.stress(state)  # fields of the initial frame
+
+    @property
+    def alpha(self):
+        """Per-particle fraction of the plastic return applied per step (depends on dt, which may change)."""
+        if self._alpha_dt != self._dt:
+            self._alpha = np.asarray([creep_fraction(t, self._dt) for t in self.creep_time])
+            self._alpha_dt = self._dt
+        return self._alpha
 
     def stress(self, state):
         """F, plastic flow and stress of every particle (fills the state's per-particle fields)."""
         f = state.fields
+        self._dt = state.dt
         mls_stress(state.x, state.x0, self.nb_start, self.nb_index, self.mls_d, state.vol, self.lam, self.mu,
                    self.kv, self.gamma1, self.gamma2, self.alpha, self.plastic, self.pv, f["volume_ratio"],
-                   f["stress_norm"], f["plastic_strain"])
+                   f["stress_norm"], f["plastic_strain"], self.law)
+
+    def stable_dt(self, state):
+        """Courant limit of the elastic wave: SOLID_COURANT x rest spacing / sqrt((lambda + 2 mu + k_v) / rho0)."""
+        return SOLID_COURANT * state.spacing / float(self.wave_speed[~self.fluid].max())
 
     def add_forces(self, state, force):
         self.stress(state)
@@ -355,7 +405,9 @@ class SolidTerm(Term):
                                      f" particles); dt = {state.dt:g} too large or the volume constant too small")
 
     def describe(self):
-        return f"solid: {int(np.sum(~self.fluid))} particles, {len(self.nb_index)} rest pairs"
+        laws = sorted({name for name, code in LAWS.items() if np.any(self.law[~self.fluid] == code)})
+        return (f"solid: {int(np.sum(~self.fluid))} particles, {len(self.nb_index)} rest pairs, "
+                f"law {', '.join(laws)}")
 
 
 def creep_fraction(creep_time: float, dt: float) -> float:
@@ -363,5 +415,6 @@ def creep_fraction(creep_time: float, dt: float) -> float:
     return 1.0 if creep_time == 0 else -math.expm1(-dt / creep_time)
 
 
-__all__ = ["lame", "mls_weights", "reverse_neighbourhoods", "mls_stress", "mls_forces", "elastic_energy", "SolidTerm",
+__all__ = ["LAWS", "NEO_HOOKEAN", "ST_VENANT_KIRCHHOFF", "SOLID_COURANT",
+           "lame", "mls_weights", "reverse_neighbourhoods", "mls_stress", "mls_forces", "elastic_energy", "SolidTerm",
            "creep_fraction"]

@@ -5,9 +5,10 @@ them is weaker than the viscosity force of the hydrogel") and models it as a tot
 spheroid particles.  Here the gel is a Bingham medium acting on each spheroid s (radius R_s, mass M_s, centre
 of mass velocity V_s, net force F_s of all other forces on its particles):
 
-- viscous drag, Stokes-like: every particle feels -c_s m_i v_i with c_s = 6 pi eta R_s / M_s, so the net drag
-  on a spheroid is the Stokes drag -6 pi eta R_s V_s; it is applied implicitly (v <- v / (1 + c_s dt)), stable
-  for any viscosity eta;
+- viscous drag, Stokes: the drag -6 pi eta R_s V_s on the spheroid's centre-of-mass velocity V_s, shared by its
+  particles in proportion to their mass (every particle's velocity changes by the same amount, so the drag does
+  not damp the spheroid's deformation or rotation); applied implicitly (V <- V / (1 + c_s dt),
+  c_s = 6 pi eta R_s / M_s), stable for any viscosity eta;
 - a yield threshold Y_s = tau_y pi R_s^2 (yield stress times the projected area): the gel supplies a
   resisting force R_s up to Y_s.  The force that would stop the spheroid this step is R* = -(M_s V_s / dt + F_s);
   if |R*| <= Y_s the gel applies it (the spheroid's centre does not move: "stick"), otherwise Y_s R*/|R*|
@@ -73,14 +74,34 @@ def yield_resistance(force, v, m, group, n_groups, yield_force, dt):
 
 
 @njit(cache=True)
-def implicit_drag(v, rate, dt):
-    """v_i <- v_i / (1 + c_i dt): implicit Euler of dv/dt = -c_i v (unconditionally stable)."""
-    for i in range(v.shape[0]):
-        if rate[i] > 0.0:
-            s = 1.0 / (1.0 + rate[i] * dt)
-            v[i, 0] *= s
-            v[i, 1] *= s
-            v[i, 2] *= s
+def implicit_drag(v, m, group, n_groups, rate, dt):
+    """Implicit Stokes drag on each group's centre-of-mass velocity V_g: V_g <- V_g / (1 + c_g dt).
+
+    Every particle of group g gets the same velocity change V_g (1 / (1 + c_g dt) - 1), so relative motion
+    (deformation, rotation) is untouched; ``rate`` is per particle (c of its group).
+    """
+    n = v.shape[0]
+    p = np.zeros((n_groups, 3))
+    ms = np.zeros(n_groups)
+    rg = np.zeros(n_groups)
+    for i in range(n):
+        g = group[i]
+        ms[g] += m[i]
+        rg[g] = rate[i]
+        for c in range(3):
+            p[g, c] += m[i] * v[i, c]
+    for g in range(n_groups):
+        if ms[g] > 0.0 and rg[g] > 0.0:
+            s = 1.0 / (1.0 + rg[g] * dt) - 1.0
+            for c in range(3):
+                p[g, c] *= s / ms[g]
+        else:
+            for c in range(3):
+                p[g, c] = 0.0
+    for i in range(n):
+        g = group[i]
+        for c in range(3):
+            v[i, c] += p[g, c]
 
 
 class Hydrogel:
@@ -94,6 +115,7 @@ class Hydrogel:
         self.rate = np.ascontiguousarray(rate_s[group])
         self.yield_force = np.ascontiguousarray(self.yield_stress * math.pi * radii**2)
         self.group = np.ascontiguousarray(group, np.int64)
+        self.m = np.ascontiguousarray(m, np.float64)
         self.n_groups = int(n_groups)
         self.active = self.viscosity > 0 or self.yield_stress > 0
         self.stuck = 0
@@ -104,12 +126,16 @@ class Hydrogel:
 
     def drag(self, v, dt):
         if self.viscosity > 0:
-            implicit_drag(v, self.rate, dt)
+            implicit_drag(v, self.m, self.group, self.n_groups, self.rate, dt)
 
 
 MEDIUM_KEYS = {
-    "damping": Key("float", 0.01, "1", "Velocity damping: fraction of each particle's velocity removed per step "
-                   "(paper §2.3: 0.01; equivalent rate -ln(1-d)/dt).", lo=0.0, hi=1.0, hi_open=True),
+    "damping": Key("float", 0.01, "1", "Velocity damping: fraction of the velocity removed per 0.01 time units "
+                   "(the paper's step, §2.3: 0.01 per step; rate -ln(1-d)/0.01 at any dt).", lo=0.0, hi=1.0,
+                   hi_open=True),
+    "damping_mode": Key("str", "relative", "", "What the damping acts on: 'relative' = each particle's velocity "
+                        "relative to its spheroid's rigid motion (translation and rotation are left alone); "
+                        "'absolute' = the velocity itself (the paper's).", choices=("relative", "absolute")),
     "hydrogel": Key("str", "none", "", "Hydrogel around the spheroids (paper §4.2): a named preset giving the "
                     "viscosity and yield stress below; hydrogel1-4 are aliases of the paper's numbering "
                     "(alginate/gelatin + 0/1/2/3 % silk, stiffer with more silk). See docs/physics.md.",

@@ -21,6 +21,7 @@ from numba import njit
 
 from ..schema import Key
 from .base import Term
+from .contact import MAX_CONTACTS
 
 
 @njit(cache=True)
@@ -150,6 +151,7 @@ class Links:
         self.n = int(n)
         self.distance = float(distance)
         self.stiffness = float(stiffness)
+        self.creep_time = float(creep_time)
         self.creep = 0.0 if creep_time == 0 else -math.expm1(-dt / creep_time)
         self.breaking_strain = float(breaking_strain)
         self.floor = 0.5 * self.distance
@@ -187,8 +189,10 @@ LINK_KEYS = {
                    "particles of different spheroids that come within the contact distance."),
     "distance": Key("float_or_auto", "auto", "length", "Contact distance at which a link forms; auto = median "
                     "rest nearest-neighbour spacing.", lo=0.0, lo_open=True),
-    "stiffness": Key("float", 0.1, "force/length", "Spring constant of a link (its rest length is the distance "
-                     "at formation).", lo=0.0, lo_open=True),
+    "stiffness": Key("float", 0.3, "stress", "Stiffness of the adhesion per unit area: a link's spring constant "
+                     "is stiffness x spacing (a link stands for the contact area spacing^2), so the stress at a "
+                     "given strain is the same at every resolution (0.3: about 0.1 per link at 100 particles of "
+                     "radius 1). A link's rest length is the distance at formation.", lo=0.0, lo_open=True),
     "creep_time": Key("float", 0.0, "time", "Time constant of the plastic creep of a link's rest length toward "
                       "its current length; 0 = no creep.", lo=0.0),
     "breaking_strain": Key("float", 0.5, "1", "A link breaks when (r - L0) / max(L0, distance/2) exceeds this.",
@@ -204,6 +208,7 @@ class LinksTerm(Term):
     table = "interactions.links"
     keys = LINK_KEYS
     order = 50
+    stable_dt_reason = "link spring limit 2 / sqrt(12 k / m)"
     metric_defaults = {"n_links": 0}
 
     @classmethod
@@ -212,13 +217,24 @@ class LinksTerm(Term):
         if not (lk["enabled"] and state.n_spheroids > 1):
             return None
         distance = state.spacing if lk["distance"] == "auto" else float(lk["distance"])
-        return cls(Links(state.n, distance, lk["stiffness"], lk["creep_time"], lk["breaking_strain"], state.dt))
+        links = Links(state.n, distance, lk["stiffness"] * state.spacing, lk["creep_time"], lk["breaking_strain"],
+                      state.dt)
+        return cls(links)
 
     def __init__(self, links):
         self.links = links
         self.cutoff = links.distance
+        self._dt = None
+
+    def stable_dt(self, state):
+        """2 / omega with omega^2 = 2 MAX_CONTACTS k / m_min (the links of one particle in parallel)."""
+        return 2.0 / math.sqrt(2.0 * MAX_CONTACTS * self.links.stiffness / float(state.m.min()))
 
     def prepare(self, state):
+        if state.dt != self._dt:  # the creep fraction follows the step (solver.dt = "auto" may change it)
+            self._dt = state.dt
+            ct = self.links.creep_time
+            self.links.creep = 0.0 if ct == 0 else -math.expm1(-state.dt / ct)
         state.pairs.update(state.x)
         self.links.update(state.x, state.pairs.start, state.pairs.index)
 

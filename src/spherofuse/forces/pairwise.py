@@ -22,6 +22,7 @@ from numba import njit, prange
 
 from ..schema import Key
 from .base import Term
+from .contact import MAX_CONTACTS
 
 
 @njit(cache=True, inline="always")
@@ -129,8 +130,10 @@ def lj_potential(r, epsilon: float, sigma: float):
 
 LJ_KEYS = {
     "enabled": Key("bool", True, "", "Lennard-Jones forces between particles of different spheroids (eq. 9)."),
-    "epsilon": Key("float", 0.001, "energy", "Well depth epsilon (the repulsive core stiffens with epsilon: "
-                    "larger values need a smaller dt).", lo=0.0),
+    "epsilon": Key("float", 0.01, "energy/length^2", "Adhesion energy per unit area: the well depth of one pair "
+                    "is epsilon x spacing^2 (a pair stands for the area spacing^2 of the contact), so the work of "
+                    "adhesion of a contact is the same at every resolution (0.01 gives the paper-era 0.001 per "
+                    "pair at 100 particles of radius 1).", lo=0.0),
     "sigma": Key("float_or_auto", "auto", "length", "Zero crossing sigma, V(sigma) = 0 (errata 1; the minimum is "
                  "at 2^(1/6) sigma); auto = median rest nearest-neighbour spacing / 2^(1/6).",
                  lo=0.0, lo_open=True),
@@ -141,8 +144,9 @@ LJ_KEYS = {
 COLLISION_KEYS = {
     "enabled": Key("bool", False, "", "Elastic collisions between approaching particles of different spheroids "
                    "(eq. 12, corrected: errata 2)."),
-    "distance": Key("float_or_auto", "auto", "length", "Contact distance; auto = median rest nearest-neighbour "
-                    "spacing.", lo=0.0, lo_open=True),
+    "distance": Key("float_or_auto", "auto", "length", "Contact distance; auto = the particle radius the paper "
+                    "names (§2.3: particles collide closer than the radius of one of them): (3 v / 4 pi)^(1/3) of "
+                    "the median rest volume v.", lo=0.0, lo_open=True),
 }
 
 
@@ -154,16 +158,18 @@ class LennardJonesTerm(Term):
     table = "interactions.lennard_jones"
     keys = LJ_KEYS
     order = 40
+    stable_dt_reason = "Lennard-Jones core stiffness at sigma"
 
     @classmethod
     def setup(cls, scenario, state):
         lj = cls.options(scenario)
         if not (lj["enabled"] and lj["epsilon"] > 0 and state.n_spheroids > 1):
             return None
-        return cls(lj, state.spacing)
+        return cls(lj, state.spacing, state)
 
-    def __init__(self, lj, spacing):
-        self.epsilon = lj["epsilon"]
+    def __init__(self, lj, spacing, state=None):
+        self.epsilon_area = lj["epsilon"]
+        self.epsilon = lj["epsilon"] * spacing**2
         self.sigma = spacing / 2 ** (1 / 6) if lj["sigma"] == "auto" else float(lj["sigma"])
         self.cutoff = lj["cutoff"] * self.sigma
 
@@ -171,8 +177,14 @@ class LennardJonesTerm(Term):
         pairs = state.pairs
         lennard_jones_forces(state.x, pairs.start, pairs.index, self.epsilon, self.sigma, self.cutoff, force)
 
+    def stable_dt(self, state):
+        """2 / omega with omega^2 = 2 MAX_CONTACTS V''(sigma) / m_min, V''(sigma) = 456 eps / sigma^2."""
+        k = 456.0 * self.epsilon / self.sigma**2
+        return 2.0 / math.sqrt(2.0 * MAX_CONTACTS * k / float(state.m.min())) if k > 0 else math.inf
+
     def describe(self):
-        return f"lennard_jones: epsilon {self.epsilon:.5g}, sigma {self.sigma:.5g}, cutoff {self.cutoff:.5g}"
+        return (f"lennard_jones: epsilon {self.epsilon_area:.5g} per area = {self.epsilon:.5g} per pair, "
+                f"sigma {self.sigma:.5g}, cutoff {self.cutoff:.5g}")
 
 
 class CollisionsTerm(Term):
@@ -189,7 +201,8 @@ class CollisionsTerm(Term):
         col = cls.options(scenario)
         if not (col["enabled"] and state.n_spheroids > 1):
             return None
-        return cls(state.spacing if col["distance"] == "auto" else float(col["distance"]))
+        radius = (3.0 * float(np.median(state.vol)) / (4.0 * math.pi)) ** (1.0 / 3.0)
+        return cls(radius if col["distance"] == "auto" else float(col["distance"]))
 
     def __init__(self, contact):
         self.cutoff = self.contact = contact

@@ -4,6 +4,7 @@ Each term lives in the module of its kernels; this module only registers them (:
 """
 
 from ..registry import register_term
+from .contact import ContactTerm
 from .elastic import SolidTerm
 from .fluid import FluidTerm
 from .hydrogel import HydrogelTerm
@@ -11,7 +12,8 @@ from .links import LinksTerm
 from .pairwise import CollisionsTerm, LennardJonesTerm
 from .pull import PullTerm
 
-BUILTIN_TERMS = (SolidTerm, FluidTerm, PullTerm, LennardJonesTerm, CollisionsTerm, LinksTerm, HydrogelTerm)
+BUILTIN_TERMS = (SolidTerm, FluidTerm, PullTerm, LennardJonesTerm, CollisionsTerm, ContactTerm, LinksTerm,
+                 HydrogelTerm)
 for _term in BUILTIN_TERMS:
     register_term(_term, builtin=True)
 

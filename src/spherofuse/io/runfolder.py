@@ -69,7 +69,8 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
         f"started {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')}",
         f"command {' '.join(sys.argv)}",
         f"scenario {sc['name']}: {sim.n_spheroids} spheroids, {sim.n} particles, seed {sc.seed}",
-        f"frames {frames} x {per_frame} steps, dt {solver['dt']:g}, threads {sim.threads}",
+        f"frames {frames} x {per_frame} steps, dt {solver['dt']} ({sim.state.dt:.5g} at the start; stable step "
+        f"{sim.stable_dt()[0]:.5g}), threads {sim.threads}",
         *sim.describe(),  # rest spacing, models, one line per active term
     ]
     attrs = {
@@ -93,9 +94,9 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
                dynamic_ncols=True)
     try:
         for frame in range(frames + 1):
-            if frame > 0:
-                sim.step(per_frame)
             try:
+                if frame > 0:
+                    sim.advance_frame()
                 sim.check_stable(frame)
             except SimulationUnstable as exc:
                 failure = exc
