@@ -95,7 +95,7 @@ class Simulation:
                              f"{term.name} term ({type(term).stable_dt_reason}); use a smaller dt or \"auto\"")
         self._set_dt()
         self.damping_mode = sc.medium.get("damping_mode", "relative")
-        self.force = np.zeros_like(st.x)
+        self.force = st.force = np.zeros_like(st.x)
         total_volume = float(np.sum(st.vol))
         e_max = max(m["youngs_modulus"] for m in sc.materials.values())
         ke = sc.solver["max_kinetic_energy"]

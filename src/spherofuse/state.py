@@ -54,6 +54,8 @@ class State:
     dt: float
     fields: dict[str, np.ndarray] = field(default_factory=dict)
     pairs: Any = None
+    #: (N, 3) total force of the current step (set by the Simulation; read by the synchronous collisions)
+    force: Any = None
     time: float = 0.0
     steps_done: int = 0
 

@@ -68,7 +68,8 @@ def main(argv=None) -> int:
         s["max_rel_diff"] = float(np.max(np.abs(dist[c] - ref) / ref))
         print(f"{c:5d} per spheroid: {s['steps']} steps (last dt {s['dt']:.4g}), {s['wall_s']:.1f} s; final centre "
               f"distance {s['final_distance']:.4f}, body volume {s['body_volume_ratio']:.4f}, overlap "
-              f"{s['overlap_fraction']:.4f}; largest difference from {args.counts[-1]}: {100 * s['max_rel_diff']:.2f} %")
+              f"{s['overlap_fraction']:.4f}; largest difference from {args.counts[-1]}: "
+              f"{100 * s['max_rel_diff']:.2f} %")
     import matplotlib
 
     matplotlib.use("Agg")

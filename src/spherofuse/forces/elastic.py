@@ -416,5 +416,31 @@ def creep_fraction(creep_time: float, dt: float) -> float:
 
 
 __all__ = ["LAWS", "NEO_HOOKEAN", "ST_VENANT_KIRCHHOFF", "SOLID_COURANT",
-           "lame", "mls_weights", "reverse_neighbourhoods", "mls_stress", "mls_forces", "elastic_energy", "SolidTerm",
+           "lame", "mls_weights", "reverse_neighbourhoods", "mls_stress", "mls_forces", "elastic_energy",
+           "stored_energy", "SolidTerm",
            "creep_fraction"]
+
+
+def stored_energy(solid: SolidTerm, state) -> float:
+    """Elastic energy sum_i v_i Psi(F_i) of the solid particles at ``state`` without plastic strain (validation
+    of energy conservation; the laws' energies: St Venant-Kirchhoff mu E:E + lambda/2 tr(E)^2 + k_v/2 (J - 1)^2,
+    neo-Hookean mu/2 (tr C - 3) - mu ln J + (lambda + k_v)/2 (ln J)^2)."""
+    n = state.n
+    counts = np.diff(solid.nb_start)
+    owner = np.repeat(np.arange(n), counts)
+    u = state.x - state.x0
+    du = u[solid.nb_index] - u[owner]
+    f = np.zeros((n, 3, 3))
+    np.add.at(f, owner, du[:, :, None] * solid.mls_d[:, None, :])
+    f += np.eye(3)
+    c = np.einsum("nki,nkj->nij", f, f)
+    jac = np.linalg.det(f)
+    green = 0.5 * (c - np.eye(3))
+    tr = np.trace(green, axis1=1, axis2=2)
+    svk = (solid.mu * np.einsum("nij,nij->n", green, green) + 0.5 * solid.lam * tr**2
+           + 0.5 * solid.kv * (jac - 1.0) ** 2)
+    log_j = np.log(np.where(jac > 0, jac, np.nan))
+    nh = (0.5 * solid.mu * (np.trace(c, axis1=1, axis2=2) - 3.0) - solid.mu * log_j
+          + 0.5 * (solid.lam + solid.kv) * log_j**2)
+    psi = np.where(solid.law == NEO_HOOKEAN, nh, svk)
+    return float(np.sum((state.vol * psi)[~solid.fluid]))

@@ -76,11 +76,17 @@ def lennard_jones_forces(x, start, index, epsilon, sigma, r_cut, force):
 
 
 @njit(cache=True)
-def elastic_collisions(x, v, m, start, index, contact):
-    """Apply eq. (12) to approaching pairs (i < j) closer than ``contact``, in list order; returns the count.
+def elastic_collisions(x, v, m, start, index, contact, dt=0.0, force=None):
+    """Apply eq. (12) to approaching pairs (i < j) in list order; returns the count.
 
-    Sequential on purpose: each update conserves momentum and kinetic energy exactly, and the order is
-    deterministic.  Contacts are few (only where spheroids touch), so this loop is cheap.
+    Without ``force``, the paper's rule on the velocities ``v`` as they are.  With ``force`` (the step's total
+    force, already applied to ``v`` as v = v_prev + dt F / m), the collision acts at the synchronous time of
+    the positions: the test and the reflection use v - dt/2 F / m, the velocity at x (the velocity-Verlet
+    split of the kick), and the change is added to ``v``.  Reflecting the half-step velocity instead changes the
+    integrator's conserved energy by about dt |u_n| F_n per collision, always of one sign where the spheroids
+    press together: the first-order energy injection of the paper's scheme.  Sequential on purpose: each
+    update conserves momentum and kinetic energy exactly, and the order is deterministic.  Contacts are few
+    (only where spheroids touch), so this loop is cheap.
     """
     n = x.shape[0]
     c2 = contact * contact
@@ -94,9 +100,20 @@ def elastic_collisions(x, v, m, start, index, contact):
             d1 = x[i, 1] - x[j, 1]
             d2 = x[i, 2] - x[j, 2]
             r2 = d0 * d0 + d1 * d1 + d2 * d2
-            if r2 >= c2 or r2 == 0.0:
+            if r2 == 0.0:
                 continue
-            dv = (v[i, 0] - v[j, 0]) * d0 + (v[i, 1] - v[j, 1]) * d1 + (v[i, 2] - v[j, 2]) * d2
+            u0 = v[i, 0] - v[j, 0]
+            u1 = v[i, 1] - v[j, 1]
+            u2 = v[i, 2] - v[j, 2]
+            if r2 >= c2:
+                continue
+            if force is not None:  # the velocity at the positions' time
+                hi = 0.5 * dt / m[i]
+                hj = 0.5 * dt / m[j]
+                u0 -= hi * force[i, 0] - hj * force[j, 0]
+                u1 -= hi * force[i, 1] - hj * force[j, 1]
+                u2 -= hi * force[i, 2] - hj * force[j, 2]
+            dv = u0 * d0 + u1 * d1 + u2 * d2
             if dv >= 0.0:  # separating or resting: no collision (errata 2)
                 continue
             k = dv / r2
@@ -144,6 +161,10 @@ LJ_KEYS = {
 COLLISION_KEYS = {
     "enabled": Key("bool", False, "", "Elastic collisions between approaching particles of different spheroids "
                    "(eq. 12, corrected: errata 2)."),
+    "scheme": Key("str", "synchronous", "", "How a collision enters the step: 'synchronous' = on the velocity at "
+                  "the positions' time (v - dt/2 F/m, the velocity-Verlet split), energy-consistent; 'paper' = on "
+                  "the half-step velocity after the kick (algorithm 1), which injects energy at first order in dt "
+                  "wherever the spheroids press together.", choices=("synchronous", "paper")),
     "distance": Key("float_or_auto", "auto", "length", "Contact distance; auto = the particle radius the paper "
                     "names (§2.3: particles collide closer than the radius of one of them): (3 v / 4 pi)^(1/3) of "
                     "the median rest volume v.", lo=0.0, lo_open=True),
@@ -202,21 +223,27 @@ class CollisionsTerm(Term):
         if not (col["enabled"] and state.n_spheroids > 1):
             return None
         radius = (3.0 * float(np.median(state.vol)) / (4.0 * math.pi)) ** (1.0 / 3.0)
-        return cls(radius if col["distance"] == "auto" else float(col["distance"]))
+        return cls(radius if col["distance"] == "auto" else float(col["distance"]), col["scheme"])
 
-    def __init__(self, contact):
-        self.cutoff = self.contact = contact
+    def __init__(self, contact, scheme="synchronous"):
+        self.contact = contact
+        self.scheme = scheme
         self.count = 0
+        self.cutoff = contact
 
     def correct_velocities(self, state, dt):
         pairs = state.pairs
-        self.count += elastic_collisions(state.x, state.v, state.m, pairs.start, pairs.index, self.contact)
+        # (the list, built at these positions for the forces, holds every pair within cutoff + skin / 2, and no
+        # pair moves in by more than the skin in one step, so every pair that can cross in is in it)
+        force = state.force if self.scheme == "synchronous" else None
+        self.count += elastic_collisions(state.x, state.v, state.m, pairs.start, pairs.index, self.contact, dt,
+                                         force)
 
     def metrics(self, state):
         return {"collisions": self.count}
 
     def describe(self):
-        return f"collisions: contact distance {self.contact:.5g}"
+        return f"collisions: contact distance {self.contact:.5g}, scheme {self.scheme}"
 
 
 __all__ = ["lennard_jones_forces", "elastic_collisions", "lj_force", "lj_potential", "LennardJonesTerm",
