@@ -219,26 +219,50 @@ def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, 
         la = lam[i]
         m2 = 2.0 * mu[i]
         if law[i] == NEO_HOOKEAN and jac > 0.0:
-            # P = mu (F - F^-T) + (lambda + k_v) ln J F^-T - F (lambda tr E_p I + 2 mu E_p): the gradient of
-            # mu/2 (tr C - 3) - mu ln J + (lambda + k_v)/2 (ln J)^2 shifted by the plastic strain; the
-            # ln J terms diverge as J -> 0 (a barrier against collapse, which (J - 1)^2 lacks)
-            tp = pl[0] + pl[4] + pl[8]
-            s00 = -(la * tp + m2 * pl[0])
-            s11 = -(la * tp + m2 * pl[4])
-            s22 = -(la * tp + m2 * pl[8])
-            s01 = -m2 * pl[1]
-            s02 = -m2 * pl[2]
-            s12 = -m2 * pl[5]
-            kvol = ((la + kv[i]) * math.log(jac) - mu[i]) / jac  # times cof F = J F^-T
-            p00 = mu[i] * f00 + f00 * s00 + f01 * s01 + f02 * s02 + kvol * c00
-            p01 = mu[i] * f01 + f00 * s01 + f01 * s11 + f02 * s12 + kvol * c01
-            p02 = mu[i] * f02 + f00 * s02 + f01 * s12 + f02 * s22 + kvol * c02
-            p10 = mu[i] * f10 + f10 * s00 + f11 * s01 + f12 * s02 + kvol * c10
-            p11 = mu[i] * f11 + f10 * s01 + f11 * s11 + f12 * s12 + kvol * c11
-            p12 = mu[i] * f12 + f10 * s02 + f11 * s12 + f12 * s22 + kvol * c12
-            p20 = mu[i] * f20 + f20 * s00 + f21 * s01 + f22 * s02 + kvol * c20
-            p21 = mu[i] * f21 + f20 * s01 + f21 * s11 + f22 * s12 + kvol * c21
-            p22 = mu[i] * f22 + f20 * s02 + f21 * s12 + f22 * s22 + kvol * c22
+            # P = mu F C_p^-1 + ((lambda + k_v) ln J - mu) F^-T, the gradient of the neo-Hookean energy
+            # mu/2 (tr(C C_p^-1) - 3) - mu ln J + (lambda + k_v)/2 (ln J)^2 about the plastic metric C_p
+            # (stress free at C = C_p); the ln J terms diverge as J -> 0 (a barrier against collapse, which
+            # (J - 1)^2 lacks).  C_p^-1 = (I - E_p)(I + E_p)^-1 (the (1,1) Pade form of exp(-2 E_p)), scaled to
+            # det C_p = 1 (plastic flow keeps the volume): symmetric positive definite for any plastic strain with
+            # eigenvalues in (-1, 1) (|E_p| <= 0.9 is), and I - 2 E_p + O(E_p^2) like the paper's additive split.
+            b00 = 1.0 + pl[0]
+            b11 = 1.0 + pl[4]
+            b22 = 1.0 + pl[8]
+            b01 = pl[1]
+            b02 = pl[2]
+            b12 = pl[5]
+            i00 = b11 * b22 - b12 * b12
+            i01 = b02 * b12 - b01 * b22
+            i02 = b01 * b12 - b02 * b11
+            i11 = b00 * b22 - b02 * b02
+            i12 = b01 * b02 - b00 * b12
+            i22 = b00 * b11 - b01 * b01
+            det_b = b00 * i00 + b01 * i01 + b02 * i02
+            n00 = 1.0 - pl[0]
+            n11 = 1.0 - pl[4]
+            n22 = 1.0 - pl[8]
+            n01 = -pl[1]
+            n02 = -pl[2]
+            n12 = -pl[5]
+            det_n = n00 * (n11 * n22 - n12 * n12) - n01 * (n01 * n22 - n12 * n02) + n02 * (n01 * n12 - n11 * n02)
+            inv = (det_b / det_n) ** (1.0 / 3.0) / det_b
+            q00 = (n00 * i00 + n01 * i01 + n02 * i02) * inv
+            q01 = (n00 * i01 + n01 * i11 + n02 * i12) * inv
+            q02 = (n00 * i02 + n01 * i12 + n02 * i22) * inv
+            q11 = (n01 * i01 + n11 * i11 + n12 * i12) * inv
+            q12 = (n01 * i02 + n11 * i12 + n12 * i22) * inv
+            q22 = (n02 * i02 + n12 * i12 + n22 * i22) * inv
+            mu_i = mu[i]
+            kvol = ((la + kv[i]) * math.log(jac) - mu_i) / jac  # times cof F = J F^-T
+            p00 = mu_i * (f00 * q00 + f01 * q01 + f02 * q02) + kvol * c00
+            p01 = mu_i * (f00 * q01 + f01 * q11 + f02 * q12) + kvol * c01
+            p02 = mu_i * (f00 * q02 + f01 * q12 + f02 * q22) + kvol * c02
+            p10 = mu_i * (f10 * q00 + f11 * q01 + f12 * q02) + kvol * c10
+            p11 = mu_i * (f10 * q01 + f11 * q11 + f12 * q12) + kvol * c11
+            p12 = mu_i * (f10 * q02 + f11 * q12 + f12 * q22) + kvol * c12
+            p20 = mu_i * (f20 * q00 + f21 * q01 + f22 * q02) + kvol * c20
+            p21 = mu_i * (f20 * q01 + f21 * q11 + f22 * q12) + kvol * c21
+            p22 = mu_i * (f20 * q02 + f21 * q12 + f22 * q22) + kvol * c22
         else:
             # second Piola-Kirchhoff stress S = lambda tr(E_e) I + 2 mu E_e, P = F S + k_v (J - 1) cof F
             tr = a00 + a11 + a22
