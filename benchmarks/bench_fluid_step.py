@@ -57,7 +57,7 @@ def bench(n_total: int, steps: int) -> float:
             fl._grid(sim.x, sim.v)
             best_grid = min(best_grid, time.perf_counter() - t)
             t = time.perf_counter()
-            fl.compute(sim.x, sim.v, sim.scenario.solver["dt"], f)
+            fl.compute(sim.x, sim.v, sim.state.dt, f)
             best_fluid = min(best_fluid, time.perf_counter() - t)
     print(f"N = {sim.n:>7d}: {rate / 1e6:5.2f} M particle-steps/s wall ({wall / steps * 1e3:7.2f} ms/step), "
           f"{sim.n * steps / cpu / 1e6:5.2f} M per CPU-second x {sim.threads} threads; {steps} steps, setup "

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from spherofuse.errors import SimulationUnstable
+from spherofuse.errors import InputError
 from spherofuse.forces.fluid import FluidModel, fluid_density
 from spherofuse.neighbors import neighbour_list
 from spherofuse.scenario import Scenario
@@ -17,6 +17,8 @@ def single(model="fluid", particles=120, **material):
     return Simulation(Scenario.from_dict({
         "materials": {"c": mat},
         "spheroids": [{"centre": [0.3, -0.2, 0.1], "radius": 1.0, "particles": particles, "material": "c"}],
+        # the squeeze below is calibrated at the paper's step and damping
+        "solver": {"dt": 0.01}, "medium": {"damping_mode": "absolute"},
     }))
 
 
@@ -149,18 +151,19 @@ def test_doublets_fuse_and_conserve_momentum(models):
     assert np.isfinite(sim.x).all()
 
 
-def test_unstable_fluid_run_names_frame_and_cause(tmp_path):
+def test_too_large_fluid_step_is_refused_naming_the_limit(tmp_path):
+    # dt = 0.5 used to blow up at run time; the stable step of the active terms now refuses it up front
     sc = doublet(**{"solver.dt": 0.5, "solver.frames": 20, "solver.steps_per_frame": 5})
-    with pytest.raises(SimulationUnstable, match=r"frame \d+: .*dt = 0.5"):
+    with pytest.raises(InputError, match=r"^solver\.dt: 0\.5 is above the stable step [0-9.e-]+ of the \w+ term"):
         Simulation(sc).run(tmp_path / "run", progress=False)
-    assert (tmp_path / "run" / "metrics.csv").exists()
+    assert not (tmp_path / "run").exists()
 
 
 def test_per_step_neighbourhoods_match_brute_force():
     sim = Simulation(doublet())
     fl = sim.fluid
     sim.step(800)  # the spheroids have deformed and come into contact
-    fl.compute(sim.x, sim.v, sim.scenario.solver["dt"], np.zeros_like(sim.x))
+    fl.compute(sim.x, sim.v, sim.state.dt, np.zeros_like(sim.x))
     d = np.linalg.norm(sim.x[:, None] - sim.x[None], axis=-1)
     hij = 0.5 * (fl.h[:, None] + fl.h[None])
     want = (d < hij) & (fl.group[:, None] == fl.group[None]) & ~np.eye(fl.n, dtype=bool)

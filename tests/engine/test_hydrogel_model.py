@@ -56,7 +56,7 @@ def test_drag_is_stokes_drag_applied_implicitly():
     sim.step(50)
     rate = 6 * math.pi * 0.3 * 1.0 / sim.m.sum()  # c = 6 pi eta R / M
     velocity = (sim.m[:, None] * sim.v).sum(0) / sim.m.sum()
-    assert velocity[0] == pytest.approx(0.1 / (1 + rate * 0.01) ** 50, rel=1e-9)
+    assert velocity[0] == pytest.approx(0.1 / (1 + rate * sim.state.dt) ** 50, rel=1e-9)
 
 
 def test_spheroids_below_the_yield_threshold_do_not_move():
@@ -77,8 +77,9 @@ def test_stiffer_hydrogel_gives_less_fusion():
     final = []
     for gel in ["none", "hydrogel1", "hydrogel2", "hydrogel3", "hydrogel4"]:
         sim = Simulation(small_doublet(**{"medium.hydrogel": gel}))
-        sim.step(1200)
+        for _ in range(40):  # t = 4, while they approach (later the contact pressure sets the distance)
+            sim.advance_frame()
         final.append(sim.metrics()["com_distance_0_1"])
-    # measured (100-particle spheroids, 1000 steps): 1.41, 1.49, 1.57, 1.69, 1.87 -- strictly increasing
+    # measured (60-particle spheroids, t = 4): 1.46, 1.60, 1.71, 1.86, 1.99 -- strictly increasing
     assert all(b > a for a, b in zip(final, final[1:], strict=False)), final
     assert final[-1] - final[0] > 0.2

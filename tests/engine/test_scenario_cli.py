@@ -35,7 +35,7 @@ material = "cells"
 BAD = [
     ("bogus = 1\n", "bogus: unknown key"),
     ("[solver]\ndtt = 0.1\n", "solver.dtt: unknown key; allowed keys: dt,"),
-    ("[solver]\ndt = 0\n", "solver.dt: got 0.0; allowed: a finite number > 0"),
+    ("[solver]\ndt = 0\n", 'solver.dt: got 0.0; allowed: "auto" or a finite number > 0'),
     ("[solver]\ndt = -0.01\n", "solver.dt"),
     ("[solver]\ndt = nan\n", "NaN and infinity are not allowed"),
     ("[solver]\nframes = 2.5\n", "solver.frames: got 2.5; allowed: an integer >= 1"),
@@ -66,7 +66,7 @@ def scenario_text(extra=""):
 
 def test_good_scenario_resolves_with_defaults():
     sc = Scenario.from_toml_string(GOOD)
-    assert sc.solver["dt"] == 0.01
+    assert sc.solver["dt"] == "auto"
     assert sc.materials["cells"]["poisson_ratio"] == 0.45
     # the resolved TOML round-trips exactly
     assert Scenario.from_toml_string(sc.to_toml()).data == sc.data
@@ -171,9 +171,19 @@ def test_physical_units_are_reported(tmp_path, capsys):
     assert load_trajectory(out).units == {"system": "physical", "length_um": 150.0, "time_h": 0.5, "stress_pa": 200.0}
 
 
-def test_unstable_run_stops_with_frame_and_cause(tmp_path, capsys):
+def test_too_large_dt_is_refused_before_running(tmp_path, capsys):
     bad = tmp_path / "unstable.toml"
     bad.write_text(scenario_text("[solver]\ndt = 2.0\n").replace("youngs_modulus = 1.0", "youngs_modulus = 50.0"))
+    out = tmp_path / "run"
+    code, _, err = run_cli(["run", str(bad), "--out", str(out), "-q"], capsys)
+    assert code == 2 and err.count("\n") <= 1 and "solver.dt: 2 is above the stable step" in err
+    assert not out.exists()
+
+
+def test_unstable_run_stops_with_frame_and_cause(tmp_path, capsys):
+    # below the stable step a run goes unstable only through a check: here the runaway-energy one
+    bad = tmp_path / "unstable.toml"
+    bad.write_text(scenario_text("[solver]\nmax_kinetic_energy = 1e-9\n"))
     out = tmp_path / "run"
     code, _, err = run_cli(["run", str(bad), "--out", str(out), "-q"], capsys)
     assert code == 1

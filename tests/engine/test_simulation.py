@@ -41,12 +41,15 @@ def test_same_scenario_and_seed_are_bit_identical():
 def test_volume_kept_through_default_fusion():
     sim = Simulation(Scenario.default())
     d0 = sim.metrics()["com_distance_0_1"]
-    sim.step(sim.scenario.solver["frames"] * sim.scenario.solver["steps_per_frame"])
+    for _ in range(sim.scenario.solver["frames"]):
+        sim.advance_frame()
     m = sim.metrics()
-    assert m["com_distance_0_1"] < 0.6 * d0  # they fused
+    assert m["com_distance_0_1"] < 0.75 * d0  # they fused (measured 1.40 from 2.10) ...
+    # ... into one body that keeps its volume: neither spheroid is compressed (neo-Hookean, measured 0.2 %) nor
+    # do they pass into each other (contact pressure, measured no particle inside the other spheroid)
     for s in range(2):
-        # MLS volume sum_i v_i det F_i: the volume constant keeps it within 7 % (measured 5.5-6.2 %)
-        assert m[f"volume_ratio_{s}"] == pytest.approx(1.0, abs=0.07)
+        assert m[f"volume_ratio_{s}"] == pytest.approx(1.0, abs=0.01)
+    assert m["body_volume_ratio"] >= 0.98 and m["overlap_fraction"] <= 0.02
 
 
 def test_single_spheroid_at_rest_stays_at_rest():

@@ -134,7 +134,7 @@ def test_uniform_field_plugin_moves_the_centre_of_mass_by_g_t2_over_2(clean_regi
 
     # the integrator's exact discrete law (semi-implicit Euler): g dt^2 n (n + 1) / 2
     sim, moved = fall(sc, 500)
-    dt = sc.solver["dt"]
+    dt = sim.state.dt
     np.testing.assert_allclose(moved, g * dt * dt * 500 * 501 / 2, rtol=1e-10, atol=1e-15)
     # the continuum law g t^2 / 2 to 1e-6 (the discrete one differs by g t dt / 2: take a small dt)
     g2 = [0.3, -0.2, -1.0]

@@ -5,9 +5,10 @@ Usage::
     .venv/bin/python validation/breathing/validate_breathing.py [--counts 100 400 1600] [--law neo_hookean]
 
 One spheroid of the default material (radius 1, E = 1, nu = 0.45, k_v = 1.4, rest density 1) made elastic
-(plastic flow off: elastic_limit large), no damping, no other term, given the radial velocity v = 0.01 (x - c)
-and stepped with solver.dt = "auto".  The mean particle distance from the centre oscillates; its period is the
-mean spacing of the up-crossings of its mean value.  The analytic fundamental radial mode of a free sphere with
+(plastic flow off: elastic_limit large), no damping, no other term, given the radial velocity of the
+fundamental mode, v = 0.01 j1(k r)/j1(k R) r_hat
+and stepped with solver.dt = "auto".  The mean particle distance from the centre oscillates; its frequency is the
+best least-squares fit of a + b sin(w t) + c cos(w t).  The analytic fundamental radial mode of a free sphere with
 displacement u = j1(k r), k = omega / c_L, c_L^2 = (lambda' + 2 mu) / rho, lambda' = lambda + k_v (the
 linearisation of either law), has zero radial traction at r = R:
 
@@ -54,7 +55,7 @@ def analytic_omega(youngs, poisson, kv, rho, radius) -> float:
     return 0.5 * (lo + hi) * math.sqrt(m / rho) / radius
 
 
-def breathe(count: int, law: str, periods: float, omega: float):
+def breathe(count: int, law: str, periods: float, omega: float, c_long: float):
     raw = Scenario.default().data
     raw = {**raw, "spheroids": [{**raw["spheroids"][0], "centre": [0.0, 0.0, 0.0], "particles": count}]}
     raw["materials"] = {"cells": {**raw["materials"]["cells"], "law": law, "elastic_limit": 1e6,
@@ -63,7 +64,13 @@ def breathe(count: int, law: str, periods: float, omega: float):
     raw["solver"] = {**raw["solver"], "steps_per_frame": 1}
     sim = Simulation(Scenario.from_dict(raw))
     centre = sim.x.mean(0)
-    sim.v[:] = 0.01 * (sim.x - centre)
+    # the fundamental mode's shape u = j1(k r) r_hat (k = omega / c_L), so that the overtones stay small
+    rel = sim.x - centre
+    r = np.linalg.norm(rel, axis=1)
+    k = omega / c_long
+    kr = np.maximum(k * r, 1e-12)
+    j1 = np.sin(kr) / kr**2 - np.cos(kr) / kr
+    sim.v[:] = 0.01 * (j1 / (np.sin(k) / k**2 - np.cos(k) / k))[:, None] * rel / np.maximum(r, 1e-12)[:, None]
     t_end = periods * 2 * math.pi / omega
     times, radius = [0.0], [float(np.linalg.norm(sim.x - centre, axis=1).mean())]
     while sim.time < t_end:
@@ -71,11 +78,15 @@ def breathe(count: int, law: str, periods: float, omega: float):
         times.append(sim.time)
         radius.append(float(np.linalg.norm(sim.x - sim.x.mean(0), axis=1).mean()))
     t, r = np.array(times), np.array(radius)
-    s = r - r.mean()
-    up = np.flatnonzero((s[:-1] < 0) & (s[1:] >= 0))
-    crossings = t[up] - s[up] * (t[up + 1] - t[up]) / (s[up + 1] - s[up])
-    period = float(np.mean(np.diff(crossings)))
-    return t, r, 2 * math.pi / period, sim.steps_done, sim.state.dt
+    # least-squares fit of r = a + b sin(w t) + c cos(w t) over a fine scan of w: the best w
+    best, w_best = math.inf, omega
+    for w in np.linspace(0.5 * omega, 1.5 * omega, 2001):
+        basis = np.column_stack([np.ones_like(t), np.sin(w * t), np.cos(w * t)])
+        res = np.linalg.lstsq(basis, r, rcond=None)[1]
+        err = float(res[0]) if len(res) else math.inf
+        if err < best:
+            best, w_best = err, float(w)
+    return t, r, w_best, sim.steps_done, sim.state.dt
 
 
 def main(argv=None) -> int:
@@ -90,10 +101,12 @@ def main(argv=None) -> int:
     mat = Scenario.default().materials["cells"]
     omega = analytic_omega(mat["youngs_modulus"], mat["poisson_ratio"], mat["volume_constant"],
                            mat["rest_density"], 1.0)
+    lam, mu = lame(mat["youngs_modulus"], mat["poisson_ratio"])
+    c_long = math.sqrt((lam + mat["volume_constant"] + 2 * mu) / mat["rest_density"])
     print(f"analytic omega {omega:.5g} (period {2 * math.pi / omega:.5g})")
     curves = {}
     for c in args.counts:
-        t, r, w, steps, dt = breathe(c, args.law, args.periods, omega)
+        t, r, w, steps, dt = breathe(c, args.law, args.periods, omega, c_long)
         curves[c] = (t, r)
         print(f"{c:5d} particles: omega {w:.5g}, error {100 * (w / omega - 1):+.2f} % ({steps} steps, dt {dt:.4g})")
     with (out / "breathing.csv").open("w", newline="") as fh:

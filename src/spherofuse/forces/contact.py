@@ -9,12 +9,13 @@ particles that only touch it.  The contact energy penalises the filling beyond t
 
     U = sum_{i solid} v_i K/2 (c_i - c0)_+^2,        K = c M_i,
 
-with M_i the P-wave modulus lambda + 2 mu + k_v of i's material and c the key ``stiffness``; its exact gradient
+with M_i the P-wave modulus lambda + 2 mu + k_v of i's material, c the key ``stiffness`` and c0 the key
+``threshold`` (0.25: particles of two spheroids stay about one spacing apart); its exact gradient
 is a central pair force between particles of different spheroids,
 
     f_i = -K v_i v_j [(c_i - c0)_+ W'(r, h_i) + (c_j - c0)_+ W'(r, h_j)] (x_i - x_j) / r   (W' <= 0: repulsive).
 
-So particles of two spheroids that meet at a surface feel nothing (the neck can form and the Lennard-Jones and
+So particles of two spheroids that meet at a surface feel little (the neck can form and the Lennard-Jones and
 pull forces hold it), while a particle pushed into another spheroid meets the pressure K (c - c0) of that
 spheroid's material: a stress, the same at every resolution (the kernel spans the same number of particles).  A
 pair repulsion at the rest spacing cannot do this: two lattices interleave at 0.87 spacings (body-centred
@@ -116,9 +117,10 @@ CONTACT_KEYS = {
     "stiffness": Key("float", 2.0, "1", "Contact stiffness c in units of the material's P-wave modulus "
                      "M = lambda + 2 mu + k_v: the contact pressure is c M (colour - threshold).",
                      lo=0.0, lo_open=True, hi=10.0),
-    "threshold": Key("float", 0.4, "1", "Filling c0 of a particle's kernel by other spheroids above which the "
+    "threshold": Key("float", 0.25, "1", "Filling c0 of a particle's kernel by other spheroids above which the "
                      "contact pressure acts (about 1/2 at another spheroid's surface, 0.3-0.4 for particles that "
-                     "touch it: touching is nearly free, entering is resisted).",
+                     "touch it; 0.25 keeps the surfaces of fused spheroids one spacing apart, so their union keeps "
+                     "its volume: validation/contact).",
                      lo=0.1, hi=0.9),
 }
 
