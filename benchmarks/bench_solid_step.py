@@ -2,8 +2,9 @@
 
 Each step includes the MLS stress and force passes, the centre-of-mass pull, the Verlet-list check (and its
 rebuilds), Lennard-Jones forces and the contact pressure between the two spheroids, the integrator and the
-relative-velocity damping: everything `Simulation.step` does (with the default solver.dt = "auto").  Timed for 1 thread and for all threads; prints the median and the best of repeated blocks of steps (the
-best is what an idle machine sustains, the median what this one did).
+relative-velocity damping: everything `Simulation.step` does (with the default solver.dt = "auto").  Timed for
+1 thread and for all threads; prints the median and the best of repeated blocks of steps (the best is what an
+idle machine sustains, the median what this one did).
 Run: `python benchmarks/bench_solid_step.py [N ...]`.
 """
 

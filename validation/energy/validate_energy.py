@@ -54,6 +54,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-collisions", action="store_true")
     ap.add_argument("--collision-distance", default="auto", help="contact distance of the collisions (auto: the "
                     "particle radius)")
+    ap.add_argument("--scheme", default="synchronous", choices=("synchronous", "paper"),
+                    help="interactions.collisions.scheme")
     ap.add_argument("--no-contact", action="store_true", help="switch the contact pressure off (the paper's set-up)")
     ap.add_argument("--out", default=str(HERE))
     args = ap.parse_args(argv)
@@ -64,6 +66,7 @@ def main(argv=None) -> int:
         "materials.cells.plastic_limit": 0.0, "medium.damping": 0.0,
         "interactions.collisions.enabled": not args.no_collisions,
         "interactions.contact.enabled": not args.no_contact,
+        "interactions.collisions.scheme": args.scheme,
         "interactions.collisions.distance": (args.collision_distance if args.collision_distance == "auto"
                                              else float(args.collision_distance)),
         "solver.dt": args.dt if args.dt == "auto" else float(args.dt)})
