@@ -56,13 +56,14 @@ SOLID_ROWS = [f for f in FILES if f.stem.startswith("table")
 
 @pytest.mark.parametrize("path", SOLID_ROWS, ids=[f.stem for f in SOLID_ROWS])
 def test_solid_table_rows_show_their_fusion_class(path):
-    """A full run (5000 steps of 200 particles, ~1 s) ends in the class the file is named for.
+    """A full run (500 frames of 200 particles, a few seconds) ends in the class the file is named for.
 
     The fluid rows (slower) are measured in examples/README.md.
     """
     sc = Scenario.from_toml(path)
     sim = Simulation(sc)
-    sim.step(sc.solver["frames"] * sc.solver["steps_per_frame"])
+    for _ in range(sc.solver["frames"]):
+        sim.advance_frame()
     diameter = sc.spheroids[0]["radius"] + sc.spheroids[1]["radius"]
     ratio = contact_length(sim.x, sim.spheroid, 0, 1, sim.spacing, sim.m) / diameter
     assert fusion_class(ratio) == path.stem.rsplit("_", 1)[-1]
