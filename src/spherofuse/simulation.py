@@ -131,8 +131,19 @@ class Simulation:
         return steps
 
     def advance_frame(self) -> None:
-        """Advance the simulation by one output frame (``frame_time``), re-evaluating the stable step first."""
+        """Advance the simulation by one output frame (``frame_time``), re-evaluating the stable step first.
+
+        Frame times are exact multiples of ``frame_time`` (counted from the last time :meth:`step` was called
+        directly), so metrics.csv rows of runs at different resolutions share their time column.
+        """
+        st = self.state
+        origin, count = getattr(self, "_frame_clock", (0.0, 0))
+        if st.time != origin + count * self.frame_time:  # stepped directly since: count from here
+            origin, count = st.time, 0
         self.step(self._set_dt(), _keep_dt=True)
+        count += 1
+        st.time = origin + count * self.frame_time
+        self._frame_clock = (origin, count)
 
     @staticmethod
     def _guard(term, hook, call, *args):
@@ -254,7 +265,8 @@ class Simulation:
                         f"step {self.stable_dt()[0]:.4g}: a force diverged (check the materials and interactions)")
                 update_positions(st.x, st.v, dt)
                 st.steps_done += 1
-                st.time += dt
+                # a given dt: the time is exactly steps x dt; "auto" steps change dt from frame to frame
+                st.time = st.time + dt if self.auto_dt else st.steps_done * dt
 
     @contextlib.contextmanager
     def _threads(self):
