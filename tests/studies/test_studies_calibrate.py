@@ -102,6 +102,7 @@ def test_sensitivity_ranks_pull_above_stiffness(tmp_path):
     [fixed]
     "spheroids.*.particles" = 20
     "solver.frames" = 5
+    "solver.dt" = 0.01     # a fixed step: with "auto" the stiffness would also change the step (a numerical effect)
 
     [[axes]]
     parameter = "materials.cells.youngs_modulus"
