@@ -116,7 +116,7 @@ def test_failing_point_recorded_and_dask_equals_in_process(tmp_path):
         assert len(df) == 4
         bad = df[df["solver.dt"] == 50.0]
         assert (bad.status == "failed").all()
-        assert bad.error.str.startswith("SimulationUnstable").all()
+        assert bad.error.str.startswith("InputError: solver.dt: 50 is above the stable step").all()  # refused
         assert bad.final_com_distance_0_1.isna().all()
         assert (df[df["solver.dt"] == 0.01].status == "ok").all()
     cols = [c for c in serial.columns if c not in ("wall_s", "sim_s", "sim_cpu_s")]
