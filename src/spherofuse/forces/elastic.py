@@ -36,6 +36,14 @@ from ..kernels import poly6
 from .base import Term
 from .plasticity import deviator, plastic_return
 
+#: stress laws of the solid (``law`` of a material): the paper's, and neo-Hookean in ln J (the default)
+ST_VENANT_KIRCHHOFF = 0
+NEO_HOOKEAN = 1
+LAWS = {"st_venant_kirchhoff": ST_VENANT_KIRCHHOFF, "neo_hookean": NEO_HOOKEAN}
+#: Courant number of the solid's elastic wave on the rest spacing (measured stability limit over it: see
+#: validation/breathing; the step is refused above this, "auto" takes DT_SAFETY of the smallest limit)
+SOLID_COURANT = 0.5
+
 
 def lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
     """Lamé constants (errata 5): lambda = E nu / ((1+nu)(1-2nu)), mu = E / (2(1+nu))."""
@@ -112,9 +120,10 @@ def reverse_neighbourhoods(start: np.ndarray, index: np.ndarray, n: int):
 
 @njit(parallel=True, cache=True)
 def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, plastic, pv, det_f,
-               stress_norm, plastic_norm):
+               stress_norm, plastic_norm, law):
     """Per particle: F, plastic update (in place on ``plastic`` (N, 9)), and v_i P_i into ``pv`` (N, 9).
 
+    ``law[i]`` picks the stress: :data:`ST_VENANT_KIRCHHOFF` (the paper's) or :data:`NEO_HOOKEAN`.
     Also writes det F, the Frobenius norm of the Cauchy stress P F^T / det F, and |E_p|.
     """
     n = x.shape[0]
@@ -179,16 +188,6 @@ def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, 
                 a12 = e12 - q12
         plastic_norm[i] = math.sqrt(pl[0] ** 2 + pl[4] ** 2 + pl[8] ** 2 + 2.0 * (pl[1] ** 2 + pl[2] ** 2
                                                                                   + pl[5] ** 2))
-        # second Piola-Kirchhoff stress S = lambda tr(E_e) I + 2 mu E_e
-        tr = a00 + a11 + a22
-        la = lam[i]
-        m2 = 2.0 * mu[i]
-        s00 = la * tr + m2 * a00
-        s11 = la * tr + m2 * a11
-        s22 = la * tr + m2 * a22
-        s01 = m2 * a01
-        s02 = m2 * a02
-        s12 = m2 * a12
         # cofactor matrix of F and det F (volume term, eq. 4-5)
         c00 = f11 * f22 - f12 * f21
         c01 = f12 * f20 - f10 * f22
@@ -201,17 +200,72 @@ def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, 
         c22 = f00 * f11 - f01 * f10
         jac = f00 * c00 + f01 * c01 + f02 * c02
         det_f[i] = jac
-        kvol = kv[i] * (jac - 1.0)
-        # P = F S + k_v (J - 1) cof F
-        p00 = f00 * s00 + f01 * s01 + f02 * s02 + kvol * c00
-        p01 = f00 * s01 + f01 * s11 + f02 * s12 + kvol * c01
-        p02 = f00 * s02 + f01 * s12 + f02 * s22 + kvol * c02
-        p10 = f10 * s00 + f11 * s01 + f12 * s02 + kvol * c10
-        p11 = f10 * s01 + f11 * s11 + f12 * s12 + kvol * c11
-        p12 = f10 * s02 + f11 * s12 + f12 * s22 + kvol * c12
-        p20 = f20 * s00 + f21 * s01 + f22 * s02 + kvol * c20
-        p21 = f20 * s01 + f21 * s11 + f22 * s12 + kvol * c21
-        p22 = f20 * s02 + f21 * s12 + f22 * s22 + kvol * c22
+        la = lam[i]
+        m2 = 2.0 * mu[i]
+        if law[i] == NEO_HOOKEAN and jac > 0.0:
+            # P = mu F C_p^-1 + ((lambda + k_v) ln J - mu) F^-T, the gradient of the neo-Hookean energy
+            # mu/2 (tr(C C_p^-1) - 3) - mu ln J + (lambda + k_v)/2 (ln J)^2 about the plastic metric C_p
+            # (stress free at C = C_p); the ln J terms diverge as J -> 0 (a barrier against collapse, which
+            # (J - 1)^2 lacks).  C_p^-1 = (I - E_p)(I + E_p)^-1 (the (1,1) Pade form of exp(-2 E_p)), scaled to
+            # det C_p = 1 (plastic flow keeps the volume): symmetric positive definite for any plastic strain with
+            # eigenvalues in (-1, 1) (|E_p| <= 0.9 is), and I - 2 E_p + O(E_p^2) like the paper's additive split.
+            b00 = 1.0 + pl[0]
+            b11 = 1.0 + pl[4]
+            b22 = 1.0 + pl[8]
+            b01 = pl[1]
+            b02 = pl[2]
+            b12 = pl[5]
+            i00 = b11 * b22 - b12 * b12
+            i01 = b02 * b12 - b01 * b22
+            i02 = b01 * b12 - b02 * b11
+            i11 = b00 * b22 - b02 * b02
+            i12 = b01 * b02 - b00 * b12
+            i22 = b00 * b11 - b01 * b01
+            det_b = b00 * i00 + b01 * i01 + b02 * i02
+            n00 = 1.0 - pl[0]
+            n11 = 1.0 - pl[4]
+            n22 = 1.0 - pl[8]
+            n01 = -pl[1]
+            n02 = -pl[2]
+            n12 = -pl[5]
+            det_n = n00 * (n11 * n22 - n12 * n12) - n01 * (n01 * n22 - n12 * n02) + n02 * (n01 * n12 - n11 * n02)
+            inv = (det_b / det_n) ** (1.0 / 3.0) / det_b
+            q00 = (n00 * i00 + n01 * i01 + n02 * i02) * inv
+            q01 = (n00 * i01 + n01 * i11 + n02 * i12) * inv
+            q02 = (n00 * i02 + n01 * i12 + n02 * i22) * inv
+            q11 = (n01 * i01 + n11 * i11 + n12 * i12) * inv
+            q12 = (n01 * i02 + n11 * i12 + n12 * i22) * inv
+            q22 = (n02 * i02 + n12 * i12 + n22 * i22) * inv
+            mu_i = mu[i]
+            kvol = ((la + kv[i]) * math.log(jac) - mu_i) / jac  # times cof F = J F^-T
+            p00 = mu_i * (f00 * q00 + f01 * q01 + f02 * q02) + kvol * c00
+            p01 = mu_i * (f00 * q01 + f01 * q11 + f02 * q12) + kvol * c01
+            p02 = mu_i * (f00 * q02 + f01 * q12 + f02 * q22) + kvol * c02
+            p10 = mu_i * (f10 * q00 + f11 * q01 + f12 * q02) + kvol * c10
+            p11 = mu_i * (f10 * q01 + f11 * q11 + f12 * q12) + kvol * c11
+            p12 = mu_i * (f10 * q02 + f11 * q12 + f12 * q22) + kvol * c12
+            p20 = mu_i * (f20 * q00 + f21 * q01 + f22 * q02) + kvol * c20
+            p21 = mu_i * (f20 * q01 + f21 * q11 + f22 * q12) + kvol * c21
+            p22 = mu_i * (f20 * q02 + f21 * q12 + f22 * q22) + kvol * c22
+        else:
+            # second Piola-Kirchhoff stress S = lambda tr(E_e) I + 2 mu E_e, P = F S + k_v (J - 1) cof F
+            tr = a00 + a11 + a22
+            s00 = la * tr + m2 * a00
+            s11 = la * tr + m2 * a11
+            s22 = la * tr + m2 * a22
+            s01 = m2 * a01
+            s02 = m2 * a02
+            s12 = m2 * a12
+            kvol = kv[i] * (jac - 1.0)
+            p00 = f00 * s00 + f01 * s01 + f02 * s02 + kvol * c00
+            p01 = f00 * s01 + f01 * s11 + f02 * s12 + kvol * c01
+            p02 = f00 * s02 + f01 * s12 + f02 * s22 + kvol * c02
+            p10 = f10 * s00 + f11 * s01 + f12 * s02 + kvol * c10
+            p11 = f10 * s01 + f11 * s11 + f12 * s12 + kvol * c11
+            p12 = f10 * s02 + f11 * s12 + f12 * s22 + kvol * c12
+            p20 = f20 * s00 + f21 * s01 + f22 * s02 + kvol * c20
+            p21 = f20 * s01 + f21 * s11 + f22 * s12 + kvol * c21
+            p22 = f20 * s02 + f21 * s12 + f22 * s22 + kvol * c22
         vi = vol[i]
         out = pv[i]
         out[0] = vi * p00
@@ -272,6 +326,7 @@ class SolidTerm(Term):
 
     name = "solid"
     order = 10
+    stable_dt_reason = "elastic wave Courant limit 0.5 spacing / sqrt((lambda + 2 mu + k_v) / rho0)"
 
     @classmethod
     def setup(cls, scenario, state):
@@ -288,7 +343,12 @@ class SolidTerm(Term):
         self.kv = state.per_particle(scenario, lambda mat: mat["volume_constant"])
         self.gamma1 = state.per_particle(scenario, lambda mat: mat["elastic_limit"])
         self.gamma2 = state.per_particle(scenario, lambda mat: mat["plastic_limit"])
-        self.alpha = state.per_particle(scenario, lambda mat: creep_fraction(mat["creep_time"], state.dt))
+        self.creep_time = state.per_particle(scenario, lambda mat: mat["creep_time"])
+        self.law = state.per_particle(scenario, lambda mat: LAWS[mat.get("law", "st_venant_kirchhoff")]).astype(
+            np.int64)
+        # P-wave modulus of the linearised law (the volume term adds k_v to lambda) and the wave speed
+        self.wave_speed = np.sqrt((self.lam + 2.0 * self.mu + self.kv) / state.rho0)
+        self._alpha_dt = None
         solid = np.flatnonzero(~fluid)
         n = state.n
         if len(solid) == n:
@@ -309,14 +369,28 @@ class SolidTerm(Term):
         self.rev_start, self.rev_pair, self.rev_owner = reverse_neighbourhoods(self.nb_start, self.nb_index, n)
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
+        self._dt = state.dt
         self.stress(state)  # fields of the initial frame
+
+    @property
+    def alpha(self):
+        """Per-particle fraction of the plastic return applied per step (depends on dt, which may change)."""
+        if self._alpha_dt != self._dt:
+            self._alpha = np.asarray([creep_fraction(t, self._dt) for t in self.creep_time])
+            self._alpha_dt = self._dt
+        return self._alpha
 
     def stress(self, state):
         """F, plastic flow and stress of every particle (fills the state's per-particle fields)."""
         f = state.fields
+        self._dt = state.dt
         mls_stress(state.x, state.x0, self.nb_start, self.nb_index, self.mls_d, state.vol, self.lam, self.mu,
                    self.kv, self.gamma1, self.gamma2, self.alpha, self.plastic, self.pv, f["volume_ratio"],
-                   f["stress_norm"], f["plastic_strain"])
+                   f["stress_norm"], f["plastic_strain"], self.law)
+
+    def stable_dt(self, state):
+        """Courant limit of the elastic wave: SOLID_COURANT x rest spacing / sqrt((lambda + 2 mu + k_v) / rho0)."""
+        return SOLID_COURANT * state.spacing / float(self.wave_speed[~self.fluid].max())
 
     def add_forces(self, state, force):
         self.stress(state)
@@ -330,7 +404,9 @@ class SolidTerm(Term):
                                      f" particles); dt = {state.dt:g} too large or the volume constant too small")
 
     def describe(self):
-        return f"solid: {int(np.sum(~self.fluid))} particles, {len(self.nb_index)} rest pairs"
+        laws = sorted({name for name, code in LAWS.items() if np.any(self.law[~self.fluid] == code)})
+        return (f"solid: {int(np.sum(~self.fluid))} particles, {len(self.nb_index)} rest pairs, "
+                f"law {', '.join(laws)}")
 
 
 def creep_fraction(creep_time: float, dt: float) -> float:
@@ -338,5 +414,32 @@ def creep_fraction(creep_time: float, dt: float) -> float:
     return 1.0 if creep_time == 0 else -math.expm1(-dt / creep_time)
 
 
-__all__ = ["lame", "mls_weights", "reverse_neighbourhoods", "mls_stress", "mls_forces", "SolidTerm",
+__all__ = ["LAWS", "NEO_HOOKEAN", "ST_VENANT_KIRCHHOFF", "SOLID_COURANT",
+           "lame", "mls_weights", "reverse_neighbourhoods", "mls_stress", "mls_forces", "elastic_energy",
+           "stored_energy", "SolidTerm",
            "creep_fraction"]
+
+
+def stored_energy(solid: SolidTerm, state) -> float:
+    """Elastic energy sum_i v_i Psi(F_i) of the solid particles at ``state`` without plastic strain (validation
+    of energy conservation; the laws' energies: St Venant-Kirchhoff mu E:E + lambda/2 tr(E)^2 + k_v/2 (J - 1)^2,
+    neo-Hookean mu/2 (tr C - 3) - mu ln J + (lambda + k_v)/2 (ln J)^2)."""
+    n = state.n
+    counts = np.diff(solid.nb_start)
+    owner = np.repeat(np.arange(n), counts)
+    u = state.x - state.x0
+    du = u[solid.nb_index] - u[owner]
+    f = np.zeros((n, 3, 3))
+    np.add.at(f, owner, du[:, :, None] * solid.mls_d[:, None, :])
+    f += np.eye(3)
+    c = np.einsum("nki,nkj->nij", f, f)
+    jac = np.linalg.det(f)
+    green = 0.5 * (c - np.eye(3))
+    tr = np.trace(green, axis1=1, axis2=2)
+    svk = (solid.mu * np.einsum("nij,nij->n", green, green) + 0.5 * solid.lam * tr**2
+           + 0.5 * solid.kv * (jac - 1.0) ** 2)
+    log_j = np.log(np.where(jac > 0, jac, np.nan))
+    nh = (0.5 * solid.mu * (np.trace(c, axis1=1, axis2=2) - 3.0) - solid.mu * log_j
+          + 0.5 * (solid.lam + solid.kv) * log_j**2)
+    psi = np.where(solid.law == NEO_HOOKEAN, nh, svk)
+    return float(np.sum((state.vol * psi)[~solid.fluid]))
