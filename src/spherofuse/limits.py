@@ -144,5 +144,5 @@ def check_scenario(sc: dict, memory: int | None = None) -> None:
     if traj > MAX_TRAJECTORY_BYTES:
         raise InputError(f"solver.frames: {frames:,} frames of {n:,} particles write a trajectory of up to "
                          f"{_size(traj)}; allowed at most {_size(MAX_TRAJECTORY_BYTES)} (fewer frames or fields)")
-    if not math.isfinite(solver["dt"] * steps):
+    if solver["dt"] != "auto" and not math.isfinite(solver["dt"] * steps):  # "auto": frames of 0.01 per step
         raise InputError(f"solver.dt: {solver['dt']:g} x {steps:.3g} steps is not a finite time")

@@ -415,7 +415,7 @@ def creep_fraction(creep_time: float, dt: float) -> float:
 
 
 __all__ = ["LAWS", "NEO_HOOKEAN", "ST_VENANT_KIRCHHOFF", "SOLID_COURANT",
-           "lame", "mls_weights", "reverse_neighbourhoods", "mls_stress", "mls_forces", "elastic_energy",
+           "lame", "mls_weights", "reverse_neighbourhoods", "mls_stress", "mls_forces",
            "stored_energy", "SolidTerm",
            "creep_fraction"]
 
