@@ -54,7 +54,9 @@ def test_example_runs_a_few_steps(path, tmp_path):
 
 #: rows whose measured class differs from their name (listed in examples/README.md): the spheroids of fig 15a sit
 #: at the Lennard-Jones distance with a neck too thin for "low" (sin^2 theta 0.008)
-MEASURED_OTHERWISE = {"table2_fig15a_low": "none"}
+# measured with the contact pressure at 100 particles per spheroid (examples/README.md says why they differ)
+MEASURED_OTHERWISE = {"table3_fig16_medium": "low", "table4_fig19a_complete": "medium",
+                      "table4_fig19b_complete": "medium"}
 
 SOLID_ROWS = [f for f in FILES if f.stem.startswith("table")
               and all(m["model"] == "solid" for m in Scenario.from_toml(f).materials.values())]

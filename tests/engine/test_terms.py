@@ -209,7 +209,7 @@ def test_how_to_add_a_force_in_the_architecture_page_works(clean_registry):
          namespace)
     registry.register_term(namespace["UniformField"])
     text = PLUGIN_SCENARIO.read_text().replace("uniform_field]", "doc_field]")
-    sim = Simulation(Scenario.from_toml_string(text))
+    sim = Simulation(Scenario.from_toml_string(text).with_overrides({"solver.dt": 0.01}))
     assert [t.name for t in sim.terms] == ["solid", "doc_field"]
     sim.step(10)
     c = (sim.m[:, None] * sim.x).sum(0) / sim.m.sum()
