@@ -279,10 +279,25 @@ class Simulation:
         models = ", ".join(sorted(set(self.spheroid_table["model"])))
         lines = [f"rest spacing {self.spacing:.5g}; models {models}; "
                  f"active terms {', '.join(t.name for t in self.terms) or 'none'}"]
+        plugins = self.plugin_files()
         for t in self.terms:
             source = type(t).source
-            lines.append(t.describe() + (f" (plugin {source})" if source else ""))
+            lines.append(t.describe() + (f" (plugin {source}, sha256 {plugins[source]})" if source else ""))
         return lines
+
+    def plugin_files(self) -> dict[str, str]:
+        """The plug-in files of the active terms with the SHA-256 of their text (a run's provenance)."""
+        import hashlib
+
+        out = {}
+        for t in self.terms:
+            source = type(t).source
+            if source and source not in out:
+                try:
+                    out[source] = hashlib.sha256(Path(source).read_bytes()).hexdigest()
+                except OSError:
+                    out[source] = "unreadable"
+        return out
 
     # ---- the run folder --------------------------------------------------------------------------------
     def run(self, out: str | os.PathLike, force: bool = False, progress: bool = True) -> Path:

@@ -181,7 +181,10 @@ def test_cli_plugin_flag_on_check_and_run(clean_registry, tmp_path, capsys):
     small.write_text(PLUGIN_SCENARIO.read_text().replace("frames = 50", "frames = 2"))
     assert main(["run", str(small), "--out", str(out), "-q", "--plugin", str(PLUGIN)]) == 0
     log = (out / "run.log").read_text()
-    assert f"uniform_field: acceleration [0.0, 0.0, -0.01] (plugin {PLUGIN})" in log
+    digest = __import__("hashlib").sha256(PLUGIN.read_bytes()).hexdigest()
+    assert f"uniform_field: acceleration [0.0, 0.0, -0.01] (plugin {PLUGIN}, sha256 {digest})" in log
+    with __import__("h5py").File(out / "trajectory.h5", "r") as f:  # provenance: the plug-in file and its digest
+        assert __import__("json").loads(f.attrs["plugins"]) == {str(PLUGIN): digest}
     assert "[interactions.uniform_field]" in (out / "scenario.toml").read_text()
     assert main(["run", str(small), "--out", str(tmp_path / "r2"), "-q", "--plugin", str(tmp_path / "no.py")]) == 2
     assert f"plugin {tmp_path / 'no.py'}: does not exist" in capsys.readouterr().err

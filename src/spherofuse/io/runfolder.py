@@ -81,6 +81,9 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
         "units": units,
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
     }
+    plugins = sim.plugin_files()
+    if plugins:  # a re-run needs the same plug-in code: its files and their digests go with the results
+        attrs["plugins"] = plugins
     field_names = list(solver["fields"])
     writer = TrajectoryWriter(out / "trajectory.h5", spheroid=sim.spheroid, mass=sim.m, support_radius=sim.h,
                               rest_position=sim.x0, spheroids=sim.spheroid_table, attrs=attrs,
