@@ -150,7 +150,8 @@ def test_failed_points_are_summarised_and_exit_1(tmp_path, capsys):
     assert main(["sweep", str(path), "--out", str(out), "--in-process"]) == 1
     err = capsys.readouterr().err
     assert "4 points run now (2 ok, 2 failed)" in err
-    assert "2 of 4 rows failed (2 SimulationUnstable: frame N" in err and "see the error column" in err
+    # dt = 50 is above the stable step: each such point fails with the refusal that names the limit
+    assert "2 of 4 rows failed (2 " in err and "above the stable step" in err and "see the error column" in err
     table = pd.read_csv(out / "results.csv")
     assert len(table) == 4 and (table.status == "failed").sum() == 2  # the table is written all the same
     # resumed: nothing to run, the failures are still said and still exit 1; quiet says them in one line
