@@ -84,8 +84,17 @@ MATERIAL_KEYS = {
                       "algorithm 2 line 28 every step, tau > 0 the fraction 1 - exp(-dt/tau).", lo=0.0),
     "rest_density": Key("float", 1.0, "mass/length^3", "Rest density rho0; particle masses sum to rho0 x "
                         "spheroid volume (paper table 1: 0.1-2.5).", lo=0.0, lo_open=True),
-    "stiffness": Key("float", 1.0, "stress/(mass/length^3)", "Fluid model only: stiffness k of the equation of "
-                     "state p = k (rho - rho0) (eq. 8; paper table 1: 0.1-3).", lo=0.0, lo_open=True),
+    "stiffness": Key("float_or_auto", "auto", "stress/(mass/length^3)", "Fluid model only: stiffness k of the "
+                     "equation of state p = k (rho - rho0) (eq. 8; paper table 1: 0.1-3); auto = the bulk modulus "
+                     "of youngs_modulus and poisson_ratio over rho0, E / (3 (1 - 2 nu) rho0), ten times the shear "
+                     "modulus at nu = 0.45.", lo=0.0, lo_open=True),
+    "pressure_reference": Key("str", "free_surface", "", "Fluid model only: 'free_surface' (one rest density, "
+                              "pressure clamped at zero where a kernel is cut by the surface) or 'own_rest' (each "
+                              "particle's own rest density, the reference before issue 11).",
+                              choices=("free_surface", "own_rest")),
+    "plastic_law": Key("str", "maxwell", "", "Fluid model only: 'maxwell' (plastic flow without a cap, so steady "
+                       "shear relaxes) or 'capped' (the paper's algorithm 2: plastic strain capped at "
+                       "plastic_limit).", choices=("maxwell", "capped")),
     "viscosity": Key("float", 1.0, "stress time", "Fluid model only: viscosity coefficient mu of eq. (16) "
                      "(paper table 1: 0.1-3).", lo=0.0),
 }

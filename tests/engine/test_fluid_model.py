@@ -1,4 +1,5 @@
-"""Fluid-based model (paper §2.2, algorithm 2): rest state, conservation, pressure, volume, mixed materials."""
+"""Fluid-based model (paper §2.2, algorithm 2): rest state, conservation, pressure, volume, mixed materials,
+objectivity, angular momentum, plastic flow and the step limits (issue 11)."""
 
 import numpy as np
 import pytest
@@ -22,7 +23,8 @@ def single(model="fluid", particles=120, **material):
 
 def doublet(model0="fluid", model1="fluid", **overrides):
     d = Scenario.default().to_dict()
-    d["materials"] = {"a": {"model": model0, "youngs_modulus": 3.0}, "b": {"model": model1, "youngs_modulus": 3.0}}
+    d["materials"] = {"a": {"model": model0, "youngs_modulus": 3.0, "viscosity": 0.5},
+                      "b": {"model": model1, "youngs_modulus": 3.0, "viscosity": 0.5}}
     d["spheroids"][0].update(material="a", particles=60)
     d["spheroids"][1].update(material="b", particles=60)
     return Scenario.from_dict(d).with_overrides(overrides) if overrides else Scenario.from_dict(d)
@@ -33,12 +35,24 @@ def com(sim):
 
 
 def test_sphere_sampled_at_rest_has_zero_pressure_and_force():
-    sim = single()
+    # the paper's own-rest-density reference: p = 0 exactly at rest, surface included
+    sim = single(pressure_reference="own_rest")
     f = sim.compute_forces()
-    assert np.abs(sim.fluid.p).max() < 1e-12  # own rest-density reference: p = 0 at rest, surface included
+    assert np.abs(sim.fluid.p).max() < 1e-12
     assert np.abs(f).max() < 1e-12
     sim.step(300)
     assert np.abs(sim.x - sim.x0).max() < 1e-10
+
+
+def test_free_surface_sphere_starts_nearly_free_of_pressure_and_stays_put():
+    # the default free-surface reference: no tension at rest, a few bulk particles above the calibration
+    # quantile push slightly; measured: max |x - x0| 0.6 % of the radius after 300 steps
+    sim = single()
+    sim.compute_forces()
+    fl = sim.fluid
+    assert fl.p.min() >= 0.0 and fl.p.max() < 0.1 * fl.k.max() * fl.rho0.max()
+    sim.step(300)
+    assert np.abs(sim.x - sim.x0).max() < 0.02
 
 
 def test_perturbed_fluid_spheroid_stays_put_and_keeps_its_volume():
@@ -85,18 +99,62 @@ def test_fluid_forces_conserve_momentum_and_viscosity_acts_on_relative_velocity(
 def test_compressed_fluid_pushes_outward():
     sim = single()
     c = sim.x0.mean(0)
-    sim.x[:] = c + 0.95 * (sim.x0 - c)  # uniform 5 % compression
+    sim.x[:] = c + 0.95 * (sim.x0 - c)  # uniform 5 % compression (positions set: det F_e stays 1)
     f = sim.compute_forces()
-    assert (sim.fluid.p > 0).mean() > 0.95  # p = k (rho - rho0) > 0 (eq. 8)
+    assert (sim.fluid.p >= 0).all() and (sim.fluid.p > 0).any()  # bulk particles read the compression
     radial = np.einsum("ij,ij->i", f, sim.x - c)
-    assert radial.sum() > 0 and (radial > 0).mean() > 0.7
+    assert radial.sum() > 0
+
+
+def test_compressed_flow_raises_pressure_at_the_surface_too():
+    # a uniform inward flow: the surface particles' kernels are cut (their SPH sum under-reads), but det F_e
+    # from the corrected velocity gradient reads the compression there too
+    sim = single()
+    fl = sim.fluid
+    c = sim.x0.mean(0)
+    for _ in range(20):  # prescribed flow v = -0.1 (x - c) for t = 0.2: volume 0.94
+        sim.v[:] = -0.1 * (sim.x - c)
+        fl.compute(sim.x, sim.v, sim.state.dt, np.zeros_like(sim.x))
+        fl.commit()
+        sim.x += sim.state.dt * sim.v
+    fl.compute(sim.x, 0 * sim.v, sim.state.dt, np.zeros_like(sim.x))
+    surface = np.linalg.norm(sim.x0 - c, axis=1) > 0.8
+    assert (fl.p[surface] > 0.9 * fl.k[surface] * (np.exp(3 * 0.1 * 0.2) - 1)).all()
+
+
+def test_pressure_depends_on_positions_not_labels():
+    # swap a centre and a surface particle of equal mass: their pressures swap (issue 11: the own-rest
+    # reference gave pressures up to 43 % of k rho0 after such a swap)
+    sim = single(particles=400)
+    c = sim.x0.mean(0)
+    sim.x[:] = c + 0.97 * (sim.x0 - c)  # compressed a little, so the bulk pressure is not zero
+    fl = sim.fluid
+    fl.compute(sim.x, sim.v, sim.state.dt, np.zeros_like(sim.x))
+    p_before = fl.p.copy()
+    r = np.linalg.norm(sim.x0 - c, axis=1)
+    centre, surface = int(np.argmin(r)), int(np.argmax(r))
+    assert sim.m[centre] == sim.m[surface] and p_before[centre] > 0.01 and p_before[surface] == 0.0
+    sim.x[[centre, surface]] = sim.x[[surface, centre]]
+    fl.compute(sim.x, sim.v, sim.state.dt, np.zeros_like(sim.x))
+    assert fl.p[centre] == pytest.approx(p_before[surface], abs=1e-12)
+    assert fl.p[surface] == pytest.approx(p_before[centre], rel=1e-12)
+    others = np.setdiff1d(np.arange(sim.n), [centre, surface])
+    np.testing.assert_allclose(fl.p[others], p_before[others], rtol=1e-12, atol=1e-12)
+
+
+def test_bulk_modulus_defaults_well_above_the_shear_modulus():
+    sim = single(stiffness="auto")
+    fl = sim.fluid
+    bulk = fl.k * fl.rho0
+    np.testing.assert_allclose(bulk, 1.0 / (3 * (1 - 2 * 0.45)))  # E / (3 (1 - 2 nu)), E = 1
+    assert (bulk > 9 * fl.mu).all()  # K / mu = 2 (1 + nu) / (3 (1 - 2 nu)) = 9.7 at nu = 0.45
 
 
 def test_rest_density_matches_neighbour_list_density():
     sim = single()
     fl = sim.fluid
     start, index = neighbour_list(sim.x0, fl.radius)
-    rho = fluid_density(sim.x0, fl.m, fl.h, fl.group, start, index)
+    rho = fluid_density(sim.x0, fl.m, fl.h, start, index)
     np.testing.assert_allclose(rho, fl.rho_rest, rtol=1e-12)
     assert isinstance(fl, FluidModel) and fl.n == sim.n
 
@@ -122,17 +180,18 @@ def squeeze_and_release(sim, steps_on=1500, steps_off=3000):
     return squeezed, ConvexHull(sim.x).volume / v0
 
 
-def test_fluid_changes_volume_permanently_solid_does_not():
-    # measured: solid 0.91 squeezed -> 0.98 released; fluid 0.89 -> 0.91 (stays flattened and smaller)
+def test_squeezed_fluid_keeps_its_volume_and_its_new_shape():
+    # measured: solid 0.91 squeezed -> 0.98 released; fluid 0.97 -> 1.01 (its bulk modulus, ten times the
+    # shear modulus, resists the squeeze), and it stays flattened to 0.41 of its width: plastic flow changed
+    # its shape, the pressure kept its volume (the own-rest reference lost 9 %)
     solid = single("solid", plastic_limit=0.9)
     fluid = single("fluid", plastic_limit=0.9)
     s_sq, s_end = squeeze_and_release(solid)
     f_sq, f_end = squeeze_and_release(fluid)
-    assert s_sq < 0.95 and f_sq < 0.95  # both were compressed
+    assert s_sq < 0.95 and f_sq < 0.99  # both were compressed
     assert s_end == pytest.approx(1.0, abs=0.03)  # the volume term restores the solid's volume
-    assert abs(f_end - 1.0) > 0.05  # the fluid's changed for good
-    assert abs(fluid.metrics()["volume_ratio_0"] - 1.0) > 0.05  # det F_e agrees with the hull
-    assert np.ptp(fluid.x[:, 2]) < 0.6 * np.ptp(fluid.x[:, 0])  # and it stays flattened
+    assert f_end == pytest.approx(1.0, abs=0.03)  # the fluid's pressure restores its volume too
+    assert np.ptp(fluid.x[:, 2]) < 0.6 * np.ptp(fluid.x[:, 0])  # but it stays flattened
 
 
 @pytest.mark.parametrize("models", [("fluid", "fluid"), ("solid", "fluid")])
@@ -151,7 +210,7 @@ def test_doublets_fuse_and_conserve_momentum(models):
 
 def test_unstable_fluid_run_names_frame_and_cause(tmp_path):
     sc = doublet(**{"solver.dt": 0.5, "solver.frames": 20, "solver.steps_per_frame": 5})
-    with pytest.raises(SimulationUnstable, match=r"frame \d+: .*dt = 0.5"):
+    with pytest.raises(SimulationUnstable, match=r"frame \d+: .*dt = 0.5 exceeds the explicit viscous limit"):
         Simulation(sc).run(tmp_path / "run", progress=False)
     assert (tmp_path / "run" / "metrics.csv").exists()
 
@@ -163,7 +222,96 @@ def test_per_step_neighbourhoods_match_brute_force():
     fl.compute(sim.x, sim.v, sim.scenario.solver["dt"], np.zeros_like(sim.x))
     d = np.linalg.norm(sim.x[:, None] - sim.x[None], axis=-1)
     hij = 0.5 * (fl.h[:, None] + fl.h[None])
-    want = (d < hij) & (fl.group[:, None] == fl.group[None]) & ~np.eye(fl.n, dtype=bool)
+    want = (d < hij) & ~np.eye(fl.n, dtype=bool)  # neighbours of any spheroid (issue 11: one body at contact)
+    assert (want & (fl.group[:, None] != fl.group[None])).any()  # the two spheroids do touch
     for i in range(fl.n):
         row = fl.neighbours(i)
         assert len(row) == want[i].sum() and set(row.tolist()) == set(np.flatnonzero(want[i]).tolist())
+
+
+def fluid_term(sim):
+    return next(t for t in sim.terms if t.name == "fluid")
+
+
+def test_rigidly_spinning_spheroid_keeps_det_fe_one_and_no_stress():
+    # prescribed rigid rotation (omega = 1 about z, 1,000 steps to t = 10): the midpoint update of F_e is
+    # objective; the forward update (I + dt L) F_e gave det F_e = 1.105 by t = 10 (issue 11)
+    sim = single(particles=400)
+    fl = sim.fluid
+    c = sim.x0.mean(0)
+    w = np.array([0.0, 0.0, 1.0])
+    dt = sim.state.dt
+    for step in range(1000):
+        angle = step * dt
+        rot = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+        x = c + (sim.x0 - c) @ rot.T
+        v = np.cross(w, x - c)
+        fl.compute(x, v, dt, np.zeros_like(x))
+        fl.commit()
+    assert np.abs(fl.det - 1.0).max() < 1e-9
+    fe = fl.fe.reshape(-1, 3, 3)
+    np.testing.assert_allclose(fe @ fe.transpose(0, 2, 1), np.broadcast_to(np.eye(3), fe.shape), atol=1e-9)
+    assert fl.plastic_norm.max() < 1e-9
+
+
+def test_undamped_spinning_fluid_doublet_keeps_its_angular_momentum():
+    sc = doublet(**{"medium.damping": 0.0})
+    sim = Simulation(sc)
+    c = com(sim)
+    sim.v[:] = np.cross([0.0, 0.0, 0.05], sim.x - c)  # rigid spin about the doublet's centre of mass
+
+    def angular_momentum():
+        return (sim.m[:, None] * np.cross(sim.x - com(sim), sim.v)).sum(0)
+
+    l0 = angular_momentum()
+    sim.step(3000)
+    assert sim.metrics()["com_distance_0_1"] < 0.95 * np.linalg.norm(sim.x0[:60].mean(0) - sim.x0[60:].mean(0))
+    assert np.linalg.norm(angular_momentum() - l0) < 1e-3 * np.linalg.norm(l0)
+
+
+def shear_stress(plastic_law, strain):
+    """Steady simple shear v_x = rate z of a fluid spheroid, prescribed to ``strain``: the mean shear stress."""
+    sim = single(particles=400, plastic_law=plastic_law, plastic_limit=0.1, elastic_limit=0.02)
+    fl = sim.fluid
+    rate = 0.5
+    x = sim.x0.copy()
+    v = np.zeros_like(x)
+    dt = sim.state.dt
+    for _ in range(int(round(strain / (rate * dt)))):
+        v[:, 0] = rate * (x[:, 2] - x[:, 2].mean())
+        fl.compute(x, v, dt, np.zeros_like(x))
+        fl.commit()
+        x = x + dt * v
+    inner = np.linalg.norm(sim.x0 - sim.x0.mean(0), axis=1) < 0.6
+    return float(np.median(fl.stress_norm[inner]))
+
+
+def test_steady_shear_relaxes_under_the_default_plastic_law():
+    # Maxwell-like (no cap): the stress stays at the yield level as the shear goes 0.1 -> 2; the paper's capped
+    # law stores all further shear elastically (issue 11: 0.04 -> 3.7)
+    assert shear_stress("maxwell", 2.0) < 1.5 * shear_stress("maxwell", 0.1)
+    assert shear_stress("capped", 2.0) > 5 * shear_stress("capped", 0.1)
+
+
+def test_stable_dt_from_sound_speed_and_viscosity():
+    sim = single(particles=400, viscosity=1.0)
+    term = fluid_term(sim)
+    fl = sim.fluid
+    limits = term.step_limits(sim.state)
+    h = fl.h.min()
+    wave = np.sqrt(fl.k[0] + 4 / 3 * fl.mu[0] / fl.rho0[0])
+    assert limits["sound"] == pytest.approx(0.4 * h / wave)
+    assert limits["viscous"] == pytest.approx(0.0125 * h * h * fl.rho0[0] / 1.0)
+    assert term.stable_dt(sim.state) == min(limits.values())
+
+
+def test_fluid_spheroid_of_1600_particles_at_rest_runs_with_the_stable_dt():
+    # issue 11: at dt = 0.01 it blew up at t = 0.5 (dt above the viscous limit); run to t = 1
+    probe = single(particles=1600, viscosity=1.0, youngs_modulus=3.0)
+    dt = fluid_term(probe).stable_dt(probe.state)
+    d = probe.scenario.to_dict()
+    d["solver"]["dt"] = dt
+    sim = Simulation(Scenario.from_dict(d))
+    sim.step(int(1.0 / dt) + 1)
+    assert np.isfinite(sim.x).all()
+    assert np.abs(sim.x - sim.x0).max() < 0.05

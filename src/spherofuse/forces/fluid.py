@@ -57,16 +57,27 @@ MIN_MOMENT_RCOND = 1e-6
 #: Cell size of the per-step neighbour grid, as a fraction of the largest support radius (1/4, 1/3 and 1/2 measured
 #: within 6 % of each other; pruning the scanned columns to the search ball measured slower).
 CELL_FRACTION = 0.5
+#: 2 (d + 2) in 3-D: the central viscosity sum_j V_j ((v_j - v_i).r) r F(r) tends to (lap v + 2 grad div v) / 10
+VISC_CENTRAL = 10.0
+#: 6 x the poly6 normalisation: -W'_poly6(r) / r = POLY6_GRAD_NORM (h^2 - r^2)^2 / h^9
+POLY6_GRAD_NORM = 6.0 * POLY6_NORM
+#: (d + 2) / 2 in 3-D: sum_j (r^T D r / r^2) grad W tends to 2/5 div D for a traceless D, the full tensor's to div D
+DEV_CENTRAL = 2.5
+#: Positions beyond this (or not finite) mean the run blew up within a frame (no grid can bin them)
+RUNAWAY = 1e9
+#: Free-surface reference: the SPH sum at rest of this quantile of a spheroid's bulk particles (those whose
+#: support lies inside it) is read as rho0, so the sampled sphere starts (nearly) free of pressure
+BULK_QUANTILE = 0.9
 
 
 @njit(cache=True)
-def bin_particles(x, v, m, h, group, lo, cell, dims):
+def bin_particles(x, v, m, h, lo, cell, dims):
     """Uniform-grid cell list (as in :mod:`spherofuse.neighbors`): stable counting sort of particles by cell.
 
     Returns ``cstart`` (ncell + 1,), ``order`` (N,): the particles of cell c are ``order[cstart[c]:cstart[c+1]]``,
     cells numbered (cx * ny + cy) * nz + cz; in that order ("slots") ``packed`` (N, 4) = (x, y, z, h),
-    ``pv`` (N, 4) = (vx, vy, vz, m) and ``gs`` (N,) = group, so the neighbour loops read neighbouring particles
-    from nearby memory; and ``hc`` (ncell,), the largest support radius in each cell.
+    ``pv`` (N, 4) = (vx, vy, vz, m), so the neighbour loops read neighbouring particles from nearby memory; and
+    ``hc`` (ncell,), the largest support radius in each cell.
     """
     n = x.shape[0]
     nx, ny, nz = dims[0], dims[1], dims[2]
@@ -86,7 +97,6 @@ def bin_particles(x, v, m, h, group, lo, cell, dims):
     order = np.empty(n, np.int64)
     packed = np.empty((n, 4))
     pv = np.empty((n, 4))
-    gs = np.empty(n, np.int64)
     hc = np.zeros(ncell)  # largest support radius in each cell
     for i in range(n):
         c = cid[i]
@@ -100,10 +110,9 @@ def bin_particles(x, v, m, h, group, lo, cell, dims):
         pv[q, 1] = v[i, 1]
         pv[q, 2] = v[i, 2]
         pv[q, 3] = m[i]
-        gs[q] = group[i]
         fill[c] += 1
         hc[c] = max(hc[c], h[i])
-    return cstart, order, packed, pv, gs, hc
+    return cstart, order, packed, pv, hc
 
 
 @njit(cache=True)
@@ -140,18 +149,15 @@ def dilate_max(hc, dims, k):
 
 
 @njit(parallel=True, cache=True)
-def fluid_density(x, m, h, group, start, index):
-    """Raw SPH density (eq. 11) over same-group neighbours with the symmetric support h_ij."""
+def fluid_density(x, m, h, start, index):
+    """Raw SPH density (eq. 11) over the neighbours of any spheroid, with the symmetric support h_ij."""
     n = x.shape[0]
     rho = np.empty(n)
     for i in prange(n):
-        gi = group[i]
         hi = h[i]
         acc = m[i] * poly6(0.0, hi)
         for p in range(start[i], start[i + 1]):
             j = index[p]
-            if group[j] != gi:
-                continue
             d0 = x[j, 0] - x[i, 0]
             d1 = x[j, 1] - x[i, 1]
             d2 = x[j, 2] - x[i, 2]
@@ -161,8 +167,8 @@ def fluid_density(x, m, h, group, start, index):
 
 
 @njit(cache=True)
-def _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart, packed, gs, out):
-    """Forward neighbours (same group, r < h_ij, later in cell order: slot > ``s_i``) of the particle at slot
+def _scan_cells(s_i, xi0, xi1, xi2, hi, reach, lo, cell, nx, ny, nz, cstart, packed, out):
+    """Forward neighbours (any spheroid, r < h_ij, later in cell order: slot > ``s_i``) of the particle at slot
     ``s_i``, written to ``out`` as slots; returns their number (which may exceed ``len(out)``: only the first
     ``len(out)`` are written).  Each pair is found once, by its earlier particle; :func:`mirror_pairs` adds it
     to the other row."""
@@ -182,7 +188,7 @@ def _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart,
                 r1 = packed[q, 1] - xi1
                 r2 = packed[q, 2] - xi2
                 hij = 0.5 * (hi + packed[q, 3])
-                if r0 * r0 + r1 * r1 + r2 * r2 >= hij * hij or gs[q] != gi:
+                if r0 * r0 + r1 * r1 + r2 * r2 >= hij * hij:
                     continue
                 if count < cap:
                     out[count] = q
@@ -191,7 +197,7 @@ def _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart,
 
 
 @njit(parallel=True, cache=True)
-def forward_neighbours(lo, cell, dims, cstart, packed, gs, hd, nbr, cnt):
+def forward_neighbours(lo, cell, dims, cstart, packed, hd, nbr, cnt):
     """Rows (by slot) of forward neighbours (see :func:`_scan_cells`) of every slot; ``cnt[s]`` their number.
 
     The reach of a particle is (h_i + hd)/2 (``hd``: the largest support radius near its cell,
@@ -204,8 +210,7 @@ def forward_neighbours(lo, cell, dims, cstart, packed, gs, hd, nbr, cnt):
         cy = min(max(int((xi1 - lo[1]) / cell), 0), ny - 1)
         cz = min(max(int((xi2 - lo[2]) / cell), 0), nz - 1)
         reach = 0.5 * (hi + hd[(cx * ny + cy) * nz + cz])
-        cnt[s_i] = _scan_cells(s_i, xi0, xi1, xi2, hi, gs[s_i], reach, lo, cell, nx, ny, nz, cstart, packed, gs,
-                               nbr[s_i])
+        cnt[s_i] = _scan_cells(s_i, xi0, xi1, xi2, hi, reach, lo, cell, nx, ny, nz, cstart, packed, nbr[s_i])
 
 
 @njit(cache=True)
@@ -228,16 +233,19 @@ def mirror_pairs(nbr, cnt):
 
 
 @njit(parallel=True, cache=True)
-def fluid_state(packed, pv, order, nbr, cnt, rho_rest, rho0, k, mu, visc, gamma1, gamma2, alpha, dt, fe, ep, fe_out,
-                ep_out, rho_out, p_out, qs, det_out, stress_norm, plastic_norm, bad):
+def fluid_state(packed, pv, order, nbr, cnt, rho_scale, rho_ref, free, k, mu, visc, gamma1, gamma2, cap, alpha, dt,
+                fe, ep, fe_out, ep_out, rho_out, p_out, qs, det_out, stress_norm, plastic_norm, bad):
     """First pass: density, pressure, trial F_e (with plastic return) and sigma / rho~^2 of every particle.
 
     Works in slots (cell order, :func:`bin_particles`): ``nbr[s, :cnt[s]]`` are the slots of the neighbours
-    (same group, r < h_ij) of slot s, found by :func:`forward_neighbours` and :func:`mirror_pairs`, and
-    particle i = ``order[s]``.  ``fe``/``ep`` (N, 9, by particle) are the committed elastic deformation
+    (any spheroid, r < h_ij) of slot s, found by :func:`forward_neighbours` and :func:`mirror_pairs`, and
+    particle i = ``order[s]``.  The density is scaled by ``rho_scale`` (the calibration of the SPH sum, or the
+    own-rest reference); where ``free`` (the free-surface reference) rho~ is the larger of that and
+    rho_ref / det F_e; the pressure is ``k (rho~ - rho_ref)``; the plastic strain is capped at ``gamma2`` only
+    where ``cap`` (the paper's law).  ``fe``/``ep`` (N, 9, by particle) are the committed elastic deformation
     gradient and plastic strain; the trial values go to ``fe_out``/``ep_out`` (committed by the caller once
-    the step is taken).  ``qs`` (N, 8, by slot) receives sigma/rho~^2 as (xx, yy, zz, xy, xz, yz), then rho~
-    and the viscosity, for :func:`fluid_forces`.  ``bad[i]`` is set where det F_e <= 0.
+    the step is taken).  ``qs`` (N, 9, by slot) receives dev(sigma)/rho~^2 as (xx, yy, zz, xy, xz, yz), then
+    rho~, the viscosity and p/rho~^2, for :func:`fluid_forces`.  ``bad[i]`` is set where det F_e <= 0.
     """
     n = packed.shape[0]
     for s_i in prange(n):
@@ -277,10 +285,7 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_rest, rho0, k, mu, visc, gamma1
             g20 += u2 * r0
             g21 += u2 * r1
             g22 += u2 * r2
-        rt = rho0[i] * rho / rho_rest[i]
-        rho_out[i] = rt
-        pr = k[i] * (rt - rho0[i])
-        p_out[i] = pr
+        rt = rho * rho_scale[i]
         # L = G A^-1 (A symmetric): inverse by cofactors
         c00 = a11 * a22 - a12 * a12
         c01 = a02 * a12 - a01 * a22
@@ -303,17 +308,47 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_rest, rho0, k, mu, visc, gamma1
             l20 = g20 * b00 + g21 * b01 + g22 * b02
             l21 = g20 * b01 + g21 * b11 + g22 * b12
             l22 = g20 * b02 + g21 * b12 + g22 * b22
-        # trial F_e = (I + dt L) F_e
+        # trial F_e = (I - dt/2 L)^-1 (I + dt/2 L) F_e: the midpoint (Hughes-Winget) update, incrementally
+        # objective -- a spin (antisymmetric L) gives an exact rotation, so det F_e and the stress do not change
+        hd = 0.5 * dt
+        p00 = 1.0 + hd * l00  # P = I + dt/2 L
+        p01 = hd * l01
+        p02 = hd * l02
+        p10 = hd * l10
+        p11 = 1.0 + hd * l11
+        p12 = hd * l12
+        p20 = hd * l20
+        p21 = hd * l21
+        p22 = 1.0 + hd * l22
+        n00 = 1.0 - hd * l00  # Q = I - dt/2 L, inverted by cofactors
+        n01 = -hd * l01
+        n02 = -hd * l02
+        n10 = -hd * l10
+        n11 = 1.0 - hd * l11
+        n12 = -hd * l12
+        n20 = -hd * l20
+        n21 = -hd * l21
+        n22 = 1.0 - hd * l22
+        k00 = n11 * n22 - n12 * n21
+        k01 = n02 * n21 - n01 * n22
+        k02 = n01 * n12 - n02 * n11
+        k10 = n12 * n20 - n10 * n22
+        k11 = n00 * n22 - n02 * n20
+        k12 = n02 * n10 - n00 * n12
+        k20 = n10 * n21 - n11 * n20
+        k21 = n01 * n20 - n00 * n21
+        k22 = n00 * n11 - n01 * n10
+        dq = 1.0 / (n00 * k00 + n01 * k10 + n02 * k20)
+        m00 = dq * (k00 * p00 + k01 * p10 + k02 * p20)  # M = Q^-1 P
+        m01 = dq * (k00 * p01 + k01 * p11 + k02 * p21)
+        m02 = dq * (k00 * p02 + k01 * p12 + k02 * p22)
+        m10 = dq * (k10 * p00 + k11 * p10 + k12 * p20)
+        m11 = dq * (k10 * p01 + k11 * p11 + k12 * p21)
+        m12 = dq * (k10 * p02 + k11 * p12 + k12 * p22)
+        m20 = dq * (k20 * p00 + k21 * p10 + k22 * p20)
+        m21 = dq * (k20 * p01 + k21 * p11 + k22 * p21)
+        m22 = dq * (k20 * p02 + k21 * p12 + k22 * p22)
         F = fe[i]
-        m00 = 1.0 + dt * l00
-        m01 = dt * l01
-        m02 = dt * l02
-        m10 = dt * l10
-        m11 = 1.0 + dt * l11
-        m12 = dt * l12
-        m20 = dt * l20
-        m21 = dt * l21
-        m22 = 1.0 + dt * l22
         f00 = m00 * F[0] + m01 * F[3] + m02 * F[6]
         f01 = m00 * F[1] + m01 * F[4] + m02 * F[7]
         f02 = m00 * F[2] + m01 * F[5] + m02 * F[8]
@@ -331,6 +366,14 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_rest, rho0, k, mu, visc, gamma1
             jac_c = 1.0
         else:
             jac_c = jac ** (-1.0 / 3.0)
+        if free[i] and jac > 0.0:
+            # free surface: a kernel cut by the surface under-reads the density, so the particle's own volume
+            # (det F_e, from the corrected velocity gradient, exact at the surface too) reads it instead when
+            # larger; tension needs both to say the particle is expanded
+            rt = max(rt, rho_ref[i] / jac)
+        rho_out[i] = rt
+        pr = k[i] * (rt - rho_ref[i])
+        p_out[i] = pr
         # isochoric Green strain of Fbar = J^-1/3 F_e and its deviatoric part (algorithm 2 line 25)
         s2 = jac_c * jac_c
         e00 = 0.5 * (s2 * (f00 * f00 + f10 * f10 + f20 * f20) - 1.0)
@@ -345,7 +388,8 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_rest, rho0, k, mu, visc, gamma1
         d22 = e22 - tr3
         dn = math.sqrt(d00 * d00 + d11 * d11 + d22 * d22 + 2.0 * (e01 * e01 + e02 * e02 + e12 * e12))
         if gamma2[i] > 0.0 and dn > gamma1[i] and jac > 0.0:
-            # algorithm 2 lines 27-29: return toward the elastic limit, plastic strain capped at gamma2
+            # algorithm 2 lines 27-29: return toward the elastic limit (with the paper's law, plastic strain
+            # capped at gamma2; the default Maxwell-like law has no cap, so steady shear keeps relaxing)
             sc = alpha[i] * (dn - gamma1[i]) / dn
             n00 = q00 + sc * d00
             n11 = q11 + sc * d11
@@ -354,7 +398,7 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_rest, rho0, k, mu, visc, gamma1
             n02 = q02 + sc * e02
             n12 = q12 + sc * e12
             nn = math.sqrt(n00 * n00 + n11 * n11 + n22 * n22 + 2.0 * (n01 * n01 + n02 * n02 + n12 * n12))
-            if nn > gamma2[i]:
+            if cap[i] and nn > gamma2[i]:
                 pcap = gamma2[i] / nn
                 n00 *= pcap
                 n11 *= pcap
@@ -420,15 +464,17 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_rest, rho0, k, mu, visc, gamma1
         b12 = s2 * (f10 * f20 + f11 * f21 + f12 * f22)
         bt = (b00 + b11 + b22) / 3.0
         cm = mu[i] / jac if jac > 0.0 else 0.0
-        s00 = cm * (b00 - bt) - pr
-        s11 = cm * (b11 - bt) - pr
-        s22 = cm * (b22 - bt) - pr
+        s00 = cm * (b00 - bt)  # deviatoric part
+        s11 = cm * (b11 - bt)
+        s22 = cm * (b22 - bt)
         s01 = cm * b01
         s02 = cm * b02
         s12 = cm * b12
-        stress_norm[i] = math.sqrt(s00 * s00 + s11 * s11 + s22 * s22 + 2.0 * (s01 * s01 + s02 * s02 + s12 * s12))
+        stress_norm[i] = math.sqrt((s00 - pr) ** 2 + (s11 - pr) ** 2 + (s22 - pr) ** 2
+                                   + 2.0 * (s01 * s01 + s02 * s02 + s12 * s12))
         inv = 1.0 / (rt * rt)
         qo = qs[s_i]
+        qo[8] = pr * inv
         qo[0] = s00 * inv
         qo[1] = s11 * inv
         qo[2] = s22 * inv
@@ -468,21 +514,28 @@ def fluid_forces(packed, pv, order, nbr, cnt, qs, force):
             h2 = hij * hij
             c6 = SPIKY_GRAD_NORM / (h2 * h2 * h2)
             hr = hij - r
-            # grad_i W_spiky = dW/dr (x_i - x_j)/r
+            # grad_i W_spiky = dW/dr (x_i - x_j)/r = g (x_i - x_j) / (m_i m_j)
             g = -mi * mj * c6 * hr * hr / r
-            e0 = g * d0
-            e1 = g * d1
-            e2 = g * d2
-            s00 = qi[0] + qj[0]
-            s11 = qi[1] + qj[1]
-            s22 = qi[2] + qj[2]
-            s01 = qi[3] + qj[3]
-            s02 = qi[4] + qj[4]
-            s12 = qi[5] + qj[5]
-            c = 0.5 * (qi[7] + qj[7]) * vol_i * mj / qj[6] * c6 * hr
-            f0 += s00 * e0 + s01 * e1 + s02 * e2 + c * (pv[j, 0] - pv[s_i, 0])
-            f1 += s01 * e0 + s11 * e1 + s12 * e2 + c * (pv[j, 1] - pv[s_i, 1])
-            f2 += s02 * e0 + s12 * e1 + s22 * e2 + c * (pv[j, 2] - pv[s_i, 2])
+            # stress along the pair axis: the pressure, and 5/2 r^T dev(sigma) r / r^2, the central form whose
+            # continuum limit is div dev(sigma) (as the full tensor's, for a traceless stress): every pair force is
+            # central, so angular momentum is conserved exactly
+            dev = ((qi[0] + qj[0]) * d0 * d0 + (qi[1] + qj[1]) * d1 * d1 + (qi[2] + qj[2]) * d2 * d2
+                   + 2.0 * ((qi[3] + qj[3]) * d0 * d1 + (qi[4] + qj[4]) * d0 * d2 + (qi[5] + qj[5]) * d1 * d2))
+            normal = DEV_CENTRAL * dev / (r * r) - (qi[8] + qj[8])
+            # central viscosity (Monaghan 1997, Cleary 1998): along the pair axis, from the approach speed
+            # (v_j - v_i).r_ij, with F(r) = -W'_poly6(r)/r = 6 N (h^2 - r^2)^2 / h^9 (bounded as r -> 0);
+            # 2 (d + 2) = 10 makes its continuum limit mu lap v + 2 mu grad div v
+            w0 = pv[j, 0] - pv[s_i, 0]
+            w1 = pv[j, 1] - pv[s_i, 1]
+            w2 = pv[j, 2] - pv[s_i, 2]
+            approach = w0 * d0 + w1 * d1 + w2 * d2
+            qq = h2 - r * r
+            c = (VISC_CENTRAL * 0.5 * (qi[7] + qj[7]) * vol_i * mj / qj[6] * POLY6_GRAD_NORM / (h2 * h2 * h2 * h2 * hij)
+                 * qq * qq * approach / (r * r))
+            t = normal * g + c
+            f0 += t * d0
+            f1 += t * d1
+            f2 += t * d2
         force[i, 0] += f0
         force[i, 1] += f1
         force[i, 2] += f2
@@ -496,21 +549,31 @@ class FluidModel:
     idx : (Nf,) int64 indices of the fluid particles in the simulation's arrays
     x0, m, h, group : rest positions, masses, support radii and spheroid ids of all particles
     k, mu, visc, gamma1, gamma2, alpha, rho0 : (N,) per-particle material arrays (only ``idx`` rows are used)
+    free_surface : (N,) bool, default all True: single rest density with a free surface (pressure clamped at
+        zero, one support radius per spheroid, the SPH sum calibrated per spheroid); False: the own-rest-density
+        reference (p = k (rho0 rho_i / rho_i^rest - rho0), per-particle support radii)
+    cap : (N,) bool, default all False: cap the plastic strain at ``gamma2`` (the paper's law); False: the
+        Maxwell-like law without a cap
     """
 
-    def __init__(self, idx, x0, m, h, group, k, mu, visc, gamma1, gamma2, alpha, rho0):
+    def __init__(self, idx, x0, m, h, group, k, mu, visc, gamma1, gamma2, alpha, rho0, free_surface=None,
+                 cap=None):
         from ..neighbors import neighbour_list
 
         self.idx = np.ascontiguousarray(idx, np.int64)
         self.n = len(self.idx)
         self.all = self.n == len(m) and bool(np.all(self.idx == np.arange(len(m))))
         sel = self.idx
+        n_all = len(m)
 
         def take(a):
             return np.ascontiguousarray(np.asarray(a, np.float64)[sel])
 
+        def take_flag(a, default):
+            a = np.full(n_all, default) if a is None else np.asarray(a, np.bool_)
+            return np.ascontiguousarray(a[sel])
+
         self.m = take(m)
-        self.h = take(h)
         self.group = np.ascontiguousarray(np.asarray(group, np.int64)[sel])
         self.k = take(k)
         self.mu = take(mu)
@@ -519,10 +582,30 @@ class FluidModel:
         self.gamma2 = take(gamma2)
         self.alpha = take(alpha)
         self.rho0 = take(rho0)
-        self.radius = float(self.h.max())
+        self.free = take_flag(free_surface, True)
+        self.cap = take_flag(cap, False)
         x = np.ascontiguousarray(np.asarray(x0, np.float64)[sel])
-        start, index = neighbour_list(x, self.radius)
-        self.rho_rest = fluid_density(x, self.m, self.h, self.group, start, index)
+        self.h = take(h)
+        # the SPH density of each spheroid alone at rest: the own-rest reference, and the calibration of the
+        # free-surface reference (one value per spheroid, from the particles whose support lies inside it)
+        self.rho_rest = np.empty(self.n)
+        self.rho_scale = np.empty(self.n)
+        for g in np.unique(self.group):
+            rows = np.flatnonzero(self.group == g)
+            free = self.free[rows]
+            if free.any():  # one support radius per spheroid: the pressure depends on positions, not labels
+                self.h[rows[free]] = np.median(self.h[rows])
+            xg = np.ascontiguousarray(x[rows])
+            start, index = neighbour_list(xg, float(self.h[rows].max()))
+            rho = fluid_density(xg, self.m[rows], self.h[rows], start, index)
+            self.rho_rest[rows] = rho
+            centre = (self.m[rows, None] * xg).sum(0) / self.m[rows].sum()
+            dist = np.linalg.norm(xg - centre, axis=1)
+            inside = dist + self.h[rows] < dist.max()
+            bulk = np.quantile(rho[inside], BULK_QUANTILE) if inside.any() else rho.max()
+            self.rho_scale[rows] = np.where(free, self.rho0[rows] / bulk, self.rho0[rows] / rho)
+        self.rho_ref = self.rho0.copy()
+        self.radius = float(self.h.max())
         n = self.n
         eye = np.tile(np.eye(3).reshape(1, 9), (n, 1))
         self.fe = eye.copy()
@@ -531,7 +614,7 @@ class FluidModel:
         self.ep_trial = np.zeros((n, 9))
         self.rho = self.rho0.copy()
         self.p = np.zeros(n)
-        self.qs = np.zeros((n, 8))  # by slot: sigma / rho~^2 (6), rho~, viscosity
+        self.qs = np.zeros((n, 9))  # by slot: dev(sigma) / rho~^2 (6), rho~, viscosity, p / rho~^2
         self.det = np.ones(n)
         self.stress_norm = np.zeros(n)
         self.plastic_norm = np.zeros(n)
@@ -540,8 +623,7 @@ class FluidModel:
         self.builds = 0
         self.pairs_last = 0
         self.order = np.arange(n, dtype=np.int64)
-        rest_count = int(np.diff(start).max()) if n else 0
-        self.nbr = np.empty((n, rest_count + 16), np.int32)  # neighbour table (ELL rows), widened on overflow
+        self.nbr = np.empty((n, 48), np.int32)  # neighbour table (ELL rows), widened on overflow
         self.cnt = np.zeros(n, np.int32)
 
     def _local(self, a):
@@ -554,22 +636,25 @@ class FluidModel:
         cell = CELL_FRACTION * self.radius
         budget = max(8 * len(x), 27)  # sparse layouts: grow the cells, keep memory linear in N
         dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
-        while int(np.prod(dims)) > budget:
+        while np.prod(dims.astype(np.float64)) > budget:  # float: no int64 overflow for a runaway extent
             cell *= 1.25
             dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
-        cstart, order, packed, pv, gs, hc = bin_particles(x, v, self.m, self.h, self.group, lo, cell, dims)
+        cstart, order, packed, pv, hc = bin_particles(x, v, self.m, self.h, lo, cell, dims)
         hd = dilate_max(hc, dims, int(math.ceil(self.radius / cell)))
-        return lo, cell, dims, cstart, order, packed, pv, gs, hd
+        return lo, cell, dims, cstart, order, packed, pv, hd
 
     def compute(self, x_all, v_all, dt, force_all):
         """Rebuild the neighbourhoods, update density/pressure/trial F_e, and add the fluid forces."""
         x = self._local(x_all)
         v = self._local(v_all)
-        lo, cell, dims, cstart, order, packed, pv, gs, hd = self._grid(x, v)
+        if not (np.abs(x).max(initial=0.0) < RUNAWAY and np.isfinite(v).all()):
+            self.bad[:] = True  # blown up within a frame: the frame's check names the step limit broken
+            return
+        lo, cell, dims, cstart, order, packed, pv, hd = self._grid(x, v)
         self.order = order
         self.builds += 1
         while True:
-            forward_neighbours(lo, cell, dims, cstart, packed, gs, hd, self.nbr, self.cnt)
+            forward_neighbours(lo, cell, dims, cstart, packed, hd, self.nbr, self.cnt)
             mirror_pairs(self.nbr, self.cnt)
             most = int(self.cnt.max()) if self.n else 0
             if most <= self.nbr.shape[1]:
@@ -577,9 +662,9 @@ class FluidModel:
             self.nbr = np.empty((self.n, most + 16), np.int32)  # overflow (compressed region): widen, redo
         self.pairs_last = int(self.cnt.sum())
         self.bad[:] = False
-        fluid_state(packed, pv, order, self.nbr, self.cnt, self.rho_rest, self.rho0, self.k, self.mu, self.visc,
-                    self.gamma1, self.gamma2, self.alpha, dt, self.fe, self.ep, self.fe_trial, self.ep_trial, self.rho,
-                    self.p, self.qs, self.det, self.stress_norm, self.plastic_norm, self.bad)
+        fluid_state(packed, pv, order, self.nbr, self.cnt, self.rho_scale, self.rho_ref, self.free, self.k, self.mu,
+                    self.visc, self.gamma1, self.gamma2, self.cap, self.alpha, dt, self.fe, self.ep, self.fe_trial,
+                    self.ep_trial, self.rho, self.p, self.qs, self.det, self.stress_norm, self.plastic_norm, self.bad)
         if self.all:
             fluid_forces(packed, pv, order, self.nbr, self.cnt, self.qs, force_all)
         else:
@@ -600,6 +685,22 @@ class FluidModel:
         self.ep, self.ep_trial = self.ep_trial, self.ep
 
 
+
+
+def bulk_stiffness(material: dict) -> float:
+    """The equation-of-state stiffness k of a fluid material: its ``stiffness``, or for ``"auto"`` the bulk
+    modulus of its Young's modulus and Poisson ratio over its rest density, K / rho0 = E / (3 (1 - 2 nu) rho0)."""
+    if material["stiffness"] != "auto":
+        return float(material["stiffness"])
+    e, nu = material["youngs_modulus"], material["poisson_ratio"]
+    return e / (3.0 * (1.0 - 2.0 * nu) * material["rest_density"])
+
+
+#: Courant number of the sound-speed limit dt <= CFL h / (c + |v|max) (h: the smallest support radius)
+CFL = 0.4
+#: Explicit viscous limit dt <= VISCOUS_NUMBER h^2 rho0 / mu_v (h: support radius; the central viscosity blew up
+#: above 0.015-0.022 at 400 particles, 0.0125 keeps a margin)
+VISCOUS_NUMBER = 0.0125
 
 
 class FluidTerm(Term):
@@ -624,9 +725,12 @@ class FluidTerm(Term):
 
         mu = state.per_particle(scenario, lambda mat: lame(mat["youngs_modulus"], mat["poisson_ratio"])[1])
         alpha = state.per_particle(scenario, lambda mat: creep_fraction(mat["creep_time"], state.dt))
-        self.model = FluidModel(idx, state.x0, state.m, state.h, state.spheroid, per_particle("stiffness"), mu,
-                                per_particle("viscosity"), per_particle("elastic_limit"),
-                                per_particle("plastic_limit"), alpha, state.rho0)
+        free_surface = state.per_particle(scenario, lambda mat: mat["pressure_reference"] == "free_surface") > 0.5
+        cap = state.per_particle(scenario, lambda mat: mat["plastic_law"] == "capped") > 0.5
+        self.model = FluidModel(idx, state.x0, state.m, state.h, state.spheroid,
+                                state.per_particle(scenario, bulk_stiffness), mu, per_particle("viscosity"),
+                                per_particle("elastic_limit"), per_particle("plastic_limit"), alpha, state.rho0,
+                                free_surface=free_surface, cap=cap)
 
     def add_forces(self, state, force):
         fl = self.model
@@ -639,22 +743,54 @@ class FluidTerm(Term):
     def commit(self, state):
         self.model.commit()
 
+    def step_limits(self, state, moving: bool = True) -> dict[str, float]:
+        """The explicit step limits of the fluid (time): ``"sound"`` -- CFL h / (c + |v|max) with the wave speed
+        c = sqrt((k rho0 + 4/3 mu) / rho0) of the equation of state and the shear modulus, and ``"viscous"`` --
+        0.0125 h^2 rho0 / mu_v; h is each particle's support radius, the smallest limit over the particles is
+        kept.  ``moving=False`` leaves out |v|max (the material's limits, as the unstable-run messages report)."""
+        fl = self.model
+        v = fl._local(state.v)
+        speed = float(np.sqrt((v * v).sum(1)).max()) if fl.n and moving else 0.0
+        wave = np.sqrt(fl.k + (4.0 / 3.0) * fl.mu / fl.rho0)
+        sound = float((CFL * fl.h / (wave + speed)).min())
+        with np.errstate(divide="ignore"):
+            viscous = float((VISCOUS_NUMBER * fl.h * fl.h * fl.rho0 / fl.visc).min())
+        return {"sound": sound, "viscous": viscous}
+
+    def stable_dt(self, state) -> float:
+        """The largest stable time step of the fluid: the smaller of :meth:`step_limits`."""
+        return min(self.step_limits(state).values())
+
+    def _broken_limit(self, state) -> str:
+        """What the unstable-run messages name as the cause: the step limit dt breaks, if any."""
+        dt = state.dt
+        limits = self.step_limits(state, moving=False)  # the velocities of a blown-up run say nothing
+        broken = [name for name, limit in sorted(limits.items(), key=lambda kv: kv[1]) if dt > limit]
+        if not broken:
+            return (f"dt = {dt:g} is within the fluid's step limits (sound {limits['sound']:.3g}, viscous "
+                    f"{limits['viscous']:.3g}); the fluid stiffness is too small for the attraction")
+        what = {"sound": "the sound-speed (CFL) limit of the stiffness and shear modulus",
+                "viscous": "the explicit viscous limit 0.0125 h^2 rho0 / viscosity"}
+        tightest = limits[broken[0]]
+        return (f"dt = {dt:g} exceeds " + " and ".join(f"{what[name]}, {limits[name]:.3g}" for name in broken)
+                + f" (try solver.dt <= {tightest:.3g})")
+
     def check(self, state, frame):
         fl = self.model
-        dt = state.dt
         if fl.bad.any():
             raise SimulationUnstable(f"frame {frame}: fluid particles inverted (det F_e <= 0 at "
-                                     f"{int(fl.bad.sum())} particles); dt = {dt:g} too large for the "
-                                     "fluid stiffness/shear modulus (try a smaller solver.dt)")
+                                     f"{int(fl.bad.sum())} particles); {self._broken_limit(state)}")
         ratio = fl.rho / fl.rho0
         if ratio.max() > 3.0 or ratio.min() < 0.2:
             raise SimulationUnstable(f"frame {frame}: fluid density ratio left [0.2, 3] ({ratio.min():.3g}-"
-                                     f"{ratio.max():.3g}); the fluid stiffness is too small for the attraction, "
-                                     f"or dt = {dt:g} too large")
+                                     f"{ratio.max():.3g}); {self._broken_limit(state)}")
 
     def describe(self):
-        return f"fluid: {self.model.n} particles (neighbourhoods rebuilt every step)"
+        fl = self.model
+        return (f"fluid: {fl.n} particles (neighbourhoods rebuilt every step, across spheroids; "
+                f"{int(fl.free.sum())} with the free-surface pressure, {int(fl.cap.sum())} with the capped "
+                "plastic law)")
 
 
 __all__ = ["bin_particles", "dilate_max", "forward_neighbours", "mirror_pairs", "fluid_density", "fluid_state",
-           "fluid_forces", "FluidModel", "FluidTerm"]
+           "fluid_forces", "FluidModel", "FluidTerm", "bulk_stiffness"]
