@@ -203,7 +203,7 @@ def main() -> int:
     a.plot(ar["t"], ar["disp"])
     a.set_xlabel("time")
     a.set_ylabel("max |x - x0|")
-    a.set_title(f"4. 1,600 particles at rest, dt = stable_dt = {ar['dt']:.2g}")
+    a.set_title(f"4. 1,600 at rest, dt = stable_dt = {ar['dt']:.2g}")
     fig.tight_layout()
     fig.savefig(args.out / "fluid_validation.png", dpi=90)
     return 0
