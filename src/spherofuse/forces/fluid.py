@@ -1,41 +1,40 @@
 """Fluid-based model (paper §2.2-2.3, eq. 7-8, 10-11, 13-17, algorithm 2): SPH pressure, viscosity and an
 updated-Lagrangian elastic-plastic stress, over neighbourhoods rebuilt every step.
 
-Each fluid particle i interacts with the particles j of its own spheroid closer than the symmetric support
-h_ij = (h_i + h_j) / 2 (the spheroids interact through pull, Lennard-Jones, collisions and adhesion links, as
-solid ones do).  Per step:
+Each fluid particle i interacts with the fluid particles j of ANY spheroid closer than the symmetric support
+h_ij = (h_i + h_j) / 2, so touching fluid spheroids are one continuum (the spheroid index is only a label; the
+spheroids also interact through pull, Lennard-Jones, collisions and adhesion links).  Per step:
 
     rho_i   = m_i W_poly6(0, h_i) + sum_j m_j W_poly6(r_ij, h_ij)                      (eq. 10-11)
-    rho~_i  = rho0 rho_i / rho_i^rest                                                   (own rest reference)
+    rho~_i  = max(c_s rho_i, rho0 / det F_e,i)                                          (free surface, default)
     p_i     = k (rho~_i - rho0)                                                         (eq. 8)
 
-rho_i^rest is particle i's SPH density in the sampled rest state, so a sphere at rest has p = 0 everywhere
-(surface particles, whose kernels are truncated, would otherwise start under tension).
+c_s calibrates the SPH sum of spheroid s (rho0 over the 90th percentile of its bulk particles' rest sums); a
+kernel cut by the free surface under-reads the density, and the particle's own volume det F_e reads the
+compression there instead.  ``pressure_reference = "own_rest"`` gives the first implementation's
+rho~_i = rho0 rho_i / rho_i^rest (each particle's own rest density).
 
 The elastic-plastic force (algorithm 2 lines 20-31) uses an elastic deformation gradient per particle,
 advanced with the velocity gradient L_i measured over the current neighbours (so the reference shape follows
 the plastic flow -- the paper's "reference shape updated every step"):
 
     L_i     = [sum_j w_ij (v_j - v_i) r_ij^T] A_i^-1,   A_i = sum_j w_ij r_ij r_ij^T    (MLS, exact for linear v)
-    F_e    <- (I + dt L_i) F_e
+    F_e    <- (I - dt/2 L_i)^-1 (I + dt/2 L_i) F_e                                     (midpoint: objective)
     Fbar    = det(F_e)^(-1/3) F_e,  E = 1/2 (Fbar^T Fbar - I),  D = dev E               (errata 3, 6)
-    if |D| > gamma1:   dE_p = alpha (|D| - gamma1)/|D| D,  E_p <- (E_p + dE_p) min(1, gamma2/|E_p + dE_p|)
-                       F_e <- F_e (I - dE_p_applied)  (made exactly isochoric)          (alg. 2 lines 25-29)
-    sigma_i = mu dev(Fbar Fbar^T) / det F_e - p_i I                                    (Cauchy stress)
+    if |D| > gamma1:   dE_p = alpha (|D| - gamma1)/|D| D,  E_p <- E_p + dE_p  (capped at gamma2 with
+                       plastic_law = "capped", the paper's law; the default "maxwell" has no cap)
+                       F_e <- F_e (I - dE_p)  (made exactly isochoric)                  (alg. 2 lines 25-29)
+    S_i     = mu dev(Fbar Fbar^T) / det F_e,   sigma_i = S_i - p_i I                   (Cauchy stress)
 
-The volumetric response of the fluid is the equation of state alone (no volume-conservation force, paper
-§2.3), the shape response the deviatoric neo-Hookean stress with the shear modulus mu of errata 5: the split of
-elastic-plastic SPH (Libersky et al. 1993; Gray, Monaghan & Swift 2001).  Because the pressure reference is
-each particle's own rest density while the volume det F_e follows the flow, plastic rearrangement can change a
-fluid spheroid's volume permanently (paper §3.2); the solid model's volume term forbids that.
+Forces: every pair force is central, equal and opposite, so linear and angular momentum are conserved exactly:
 
-Forces, in the symmetric SPH form that conserves linear momentum exactly (pairwise antisymmetric):
+    f_i = sum_j m_i m_j [5/2 rhat^T (S_i/rho~_i^2 + S_j/rho~_j^2) rhat - p_i/rho~_i^2 - p_j/rho~_j^2]
+              grad_i W_spiky(r_ij, h_ij)                                                (eq. 14-15)
+        + 10 mu_v sum_j V_i V_j ((v_j - v_i).rhat) rhat F(r_ij),  F = -W'_poly6 / r      (eq. 16, central)
 
-    f_i = m_i sum_j m_j (sigma_i / rho~_i^2 + sigma_j / rho~_j^2) grad_i W_spiky(r_ij, h_ij)     (eq. 14-15)
-        + mu_visc sum_j (m_i / rho~_i)(m_j / rho~_j) (v_j - v_i) lap W_visc(r_ij, h_ij)          (eq. 16-17)
-
-With sigma = -p I the first line is eq. (14) times m_i; the spiky gradient and the viscosity Laplacian are
-normalised as in errata 7.  Viscosity acts on relative velocity only.
+5/2 = (d + 2)/2 makes the central deviatoric force tend to div S, 10 = 2 (d + 2) the viscosity to
+mu_v lap v + 2 mu_v grad div v (Monaghan 1997, Cleary 1998).  The explicit step limits are in
+:meth:`FluidTerm.step_limits`.
 """
 
 from __future__ import annotations
