@@ -29,7 +29,7 @@ def deviator(e00, e11, e22, e01, e02, e12):
 @njit(cache=True, inline="always")
 def plastic_return(p00, p11, p22, p01, p02, p12, d00, d11, d22, d01, d02, d12, dn, gamma1, gamma2, alpha):
     """The plastic strain after one return (call only where ``dn > gamma1``): E_p + alpha (|D| - gamma1)/|D| D,
-    capped at norm ``gamma2``.  Returns its six components (xx, yy, zz, xy, xz, yz)."""
+    capped at norm ``gamma2`` (``math.inf``: no cap).  Returns its six components (xx, yy, zz, xy, xz, yz)."""
     s = alpha * (dn - gamma1) / dn
     q00 = p00 + s * d00
     q11 = p11 + s * d11
