@@ -74,7 +74,7 @@ def grid_shape(x: np.ndarray, cell: float, budget: int, fit_budget: bool = False
     if fit_budget and np.prod(np.ceil(extent / cell)) > budget:
         cell = max(cell, float((np.prod(extent) / budget) ** (1.0 / 3.0)) * 1.01)
     dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
-    while int(np.prod(dims)) > budget:  # guard for very flat boxes
+    while np.prod(dims.astype(np.float64)) > budget:  # flat boxes; float: no int64 overflow for a runaway extent
         cell *= 1.25
         dims = np.maximum(np.ceil(extent / cell).astype(np.int64), 1)
     return lo, cell, dims

@@ -1,41 +1,40 @@
 """Fluid-based model (paper §2.2-2.3, eq. 7-8, 10-11, 13-17, algorithm 2): SPH pressure, viscosity and an
 updated-Lagrangian elastic-plastic stress, over neighbourhoods rebuilt every step.
 
-Each fluid particle i interacts with the particles j of its own spheroid closer than the symmetric support
-h_ij = (h_i + h_j) / 2 (the spheroids interact through pull, Lennard-Jones, collisions and adhesion links, as
-solid ones do).  Per step:
+Each fluid particle i interacts with the fluid particles j of ANY spheroid closer than the symmetric support
+h_ij = (h_i + h_j) / 2, so touching fluid spheroids are one continuum (the spheroid index is only a label; the
+spheroids also interact through pull, Lennard-Jones, collisions and adhesion links).  Per step:
 
     rho_i   = m_i W_poly6(0, h_i) + sum_j m_j W_poly6(r_ij, h_ij)                      (eq. 10-11)
-    rho~_i  = rho0 rho_i / rho_i^rest                                                   (own rest reference)
+    rho~_i  = max(c_s rho_i, rho0 / det F_e,i)                                          (free surface, default)
     p_i     = k (rho~_i - rho0)                                                         (eq. 8)
 
-rho_i^rest is particle i's SPH density in the sampled rest state, so a sphere at rest has p = 0 everywhere
-(surface particles, whose kernels are truncated, would otherwise start under tension).
+c_s calibrates the SPH sum of spheroid s (rho0 over the 90th percentile of its bulk particles' rest sums); a
+kernel cut by the free surface under-reads the density, and the particle's own volume det F_e reads the
+compression there instead.  ``pressure_reference = "own_rest"`` gives the first implementation's
+rho~_i = rho0 rho_i / rho_i^rest (each particle's own rest density).
 
 The elastic-plastic force (algorithm 2 lines 20-31) uses an elastic deformation gradient per particle,
 advanced with the velocity gradient L_i measured over the current neighbours (so the reference shape follows
 the plastic flow -- the paper's "reference shape updated every step"):
 
     L_i     = [sum_j w_ij (v_j - v_i) r_ij^T] A_i^-1,   A_i = sum_j w_ij r_ij r_ij^T    (MLS, exact for linear v)
-    F_e    <- (I + dt L_i) F_e
+    F_e    <- (I - dt/2 L_i)^-1 (I + dt/2 L_i) F_e                                     (midpoint: objective)
     Fbar    = det(F_e)^(-1/3) F_e,  E = 1/2 (Fbar^T Fbar - I),  D = dev E               (errata 3, 6)
-    if |D| > gamma1:   dE_p = alpha (|D| - gamma1)/|D| D,  E_p <- (E_p + dE_p) min(1, gamma2/|E_p + dE_p|)
-                       F_e <- F_e (I - dE_p_applied)  (made exactly isochoric)          (alg. 2 lines 25-29)
-    sigma_i = mu dev(Fbar Fbar^T) / det F_e - p_i I                                    (Cauchy stress)
+    if |D| > gamma1:   dE_p = alpha (|D| - gamma1)/|D| D,  E_p <- E_p + dE_p  (capped at gamma2 with
+                       plastic_law = "capped", the paper's law; the default "maxwell" has no cap)
+                       F_e <- F_e (I - dE_p)  (made exactly isochoric)                  (alg. 2 lines 25-29)
+    S_i     = mu dev(Fbar Fbar^T) / det F_e,   sigma_i = S_i - p_i I                   (Cauchy stress)
 
-The volumetric response of the fluid is the equation of state alone (no volume-conservation force, paper
-§2.3), the shape response the deviatoric neo-Hookean stress with the shear modulus mu of errata 5: the split of
-elastic-plastic SPH (Libersky et al. 1993; Gray, Monaghan & Swift 2001).  Because the pressure reference is
-each particle's own rest density while the volume det F_e follows the flow, plastic rearrangement can change a
-fluid spheroid's volume permanently (paper §3.2); the solid model's volume term forbids that.
+Forces: every pair force is central, equal and opposite, so linear and angular momentum are conserved exactly:
 
-Forces, in the symmetric SPH form that conserves linear momentum exactly (pairwise antisymmetric):
+    f_i = sum_j m_i m_j [5/2 rhat^T (S_i/rho~_i^2 + S_j/rho~_j^2) rhat - p_i/rho~_i^2 - p_j/rho~_j^2]
+              grad_i W_spiky(r_ij, h_ij)                                                (eq. 14-15)
+        + 10 mu_v sum_j V_i V_j ((v_j - v_i).rhat) rhat F(r_ij),  F = -W'_poly6 / r      (eq. 16, central)
 
-    f_i = m_i sum_j m_j (sigma_i / rho~_i^2 + sigma_j / rho~_j^2) grad_i W_spiky(r_ij, h_ij)     (eq. 14-15)
-        + mu_visc sum_j (m_i / rho~_i)(m_j / rho~_j) (v_j - v_i) lap W_visc(r_ij, h_ij)          (eq. 16-17)
-
-With sigma = -p I the first line is eq. (14) times m_i; the spiky gradient and the viscosity Laplacian are
-normalised as in errata 7.  Viscosity acts on relative velocity only.
+5/2 = (d + 2)/2 makes the central deviatoric force tend to div S, 10 = 2 (d + 2) the viscosity to
+mu_v lap v + 2 mu_v grad div v (Monaghan 1997, Cleary 1998).  The explicit step limits are in
+:meth:`FluidTerm.step_limits`.
 """
 
 from __future__ import annotations
@@ -59,17 +58,27 @@ MIN_MOMENT_RCOND = 1e-6
 #: Cell size of the per-step neighbour grid, as a fraction of the largest support radius (1/4, 1/3 and 1/2 measured
 #: within 6 % of each other; pruning the scanned columns to the search ball measured slower).
 CELL_FRACTION = 0.5
+#: 2 (d + 2) in 3-D: the central viscosity sum_j V_j ((v_j - v_i).r) r F(r) tends to (lap v + 2 grad div v) / 10
+VISC_CENTRAL = 10.0
+#: 6 x the poly6 normalisation: -W'_poly6(r) / r = POLY6_GRAD_NORM (h^2 - r^2)^2 / h^9
+POLY6_GRAD_NORM = 6.0 * POLY6_NORM
+#: (d + 2) / 2 in 3-D: sum_j (r^T D r / r^2) grad W tends to 2/5 div D for a traceless D, the full tensor's to div D
+DEV_CENTRAL = 2.5
+#: Positions beyond this (or not finite) mean the run blew up within a frame (no grid can bin them)
+RUNAWAY = 1e9
+#: Free-surface reference: the SPH sum at rest of this quantile of a spheroid's bulk particles (those whose
+#: support lies inside it) is read as rho0, so the sampled sphere starts (nearly) free of pressure
+BULK_QUANTILE = 0.9
 
 
 @njit(cache=True)
-def pack_cells(x, v, m, h, group, order, cid, ncell):
+def pack_cells(x, v, m, h, order, cid, ncell):
     """The particles in cell order ("slots", :func:`spherofuse.neighbors.bin_into_cells`): ``packed`` (N, 4) =
-    (x, y, z, h), ``pv`` (N, 4) = (vx, vy, vz, m) and ``gs`` (N,) = group, so the neighbour loops read
-    neighbouring particles from nearby memory; and ``hc`` (ncell,), the largest support radius in each cell."""
+    (x, y, z, h) and ``pv`` (N, 4) = (vx, vy, vz, m), so the neighbour loops read neighbouring particles from
+    nearby memory; and ``hc`` (ncell,), the largest support radius in each cell."""
     n = x.shape[0]
     packed = np.empty((n, 4))
     pv = np.empty((n, 4))
-    gs = np.empty(n, np.int64)
     hc = np.zeros(ncell)
     for q in range(n):
         i = order[q]
@@ -81,25 +90,21 @@ def pack_cells(x, v, m, h, group, order, cid, ncell):
         pv[q, 1] = v[i, 1]
         pv[q, 2] = v[i, 2]
         pv[q, 3] = m[i]
-        gs[q] = group[i]
         c = cid[i]
         hc[c] = max(hc[c], h[i])
-    return packed, pv, gs, hc
+    return packed, pv, hc
 
 
 @njit(parallel=True, cache=True)
-def fluid_density(x, m, h, group, start, index):
-    """Raw SPH density (eq. 11) over same-group neighbours with the symmetric support h_ij."""
+def fluid_density(x, m, h, start, index):
+    """Raw SPH density (eq. 11) over the neighbours of any spheroid, with the symmetric support h_ij."""
     n = x.shape[0]
     rho = np.empty(n)
     for i in prange(n):
-        gi = group[i]
         hi = h[i]
         acc = m[i] * poly6(0.0, hi)
         for p in range(start[i], start[i + 1]):
             j = index[p]
-            if group[j] != gi:
-                continue
             d0 = x[j, 0] - x[i, 0]
             d1 = x[j, 1] - x[i, 1]
             d2 = x[j, 2] - x[i, 2]
@@ -109,8 +114,8 @@ def fluid_density(x, m, h, group, start, index):
 
 
 @njit(cache=True)
-def _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart, packed, gs, out):
-    """Forward neighbours (same group, r < h_ij, later in cell order: slot > ``s_i``) of the particle at slot
+def _scan_cells(s_i, xi0, xi1, xi2, hi, reach, lo, cell, nx, ny, nz, cstart, packed, out):
+    """Forward neighbours (any spheroid, r < h_ij, later in cell order: slot > ``s_i``) of the particle at slot
     ``s_i``, written to ``out`` as slots; returns their number (which may exceed ``len(out)``: only the first
     ``len(out)`` are written).  Each pair is found once, by its earlier particle; :func:`mirror_pairs` adds it
     to the other row."""
@@ -130,7 +135,7 @@ def _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart,
                 r1 = packed[q, 1] - xi1
                 r2 = packed[q, 2] - xi2
                 hij = 0.5 * (hi + packed[q, 3])
-                if r0 * r0 + r1 * r1 + r2 * r2 >= hij * hij or gs[q] != gi:
+                if r0 * r0 + r1 * r1 + r2 * r2 >= hij * hij:
                     continue
                 if count < cap:
                     out[count] = q
@@ -139,7 +144,7 @@ def _scan_cells(s_i, xi0, xi1, xi2, hi, gi, reach, lo, cell, nx, ny, nz, cstart,
 
 
 @njit(parallel=True, cache=True)
-def forward_neighbours(lo, cell, dims, cstart, packed, gs, hd, nbr, cnt):
+def forward_neighbours(lo, cell, dims, cstart, packed, hd, nbr, cnt):
     """Rows (by slot) of forward neighbours (see :func:`_scan_cells`) of every slot; ``cnt[s]`` their number.
 
     The reach of a particle is (h_i + hd)/2 (``hd``: the largest support radius near its cell,
@@ -152,8 +157,7 @@ def forward_neighbours(lo, cell, dims, cstart, packed, gs, hd, nbr, cnt):
         cy = min(max(int((xi1 - lo[1]) / cell), 0), ny - 1)
         cz = min(max(int((xi2 - lo[2]) / cell), 0), nz - 1)
         reach = 0.5 * (hi + hd[(cx * ny + cy) * nz + cz])
-        cnt[s_i] = _scan_cells(s_i, xi0, xi1, xi2, hi, gs[s_i], reach, lo, cell, nx, ny, nz, cstart, packed, gs,
-                               nbr[s_i])
+        cnt[s_i] = _scan_cells(s_i, xi0, xi1, xi2, hi, reach, lo, cell, nx, ny, nz, cstart, packed, nbr[s_i])
 
 
 @njit(cache=True)
@@ -176,16 +180,19 @@ def mirror_pairs(nbr, cnt):
 
 
 @njit(parallel=True, cache=True)
-def fluid_state(packed, pv, order, nbr, cnt, rho_rest, rho0, k, mu, visc, gamma1, gamma2, alpha, dt, fe, ep, fe_out,
-                ep_out, rho_out, p_out, qs, det_out, stress_norm, plastic_norm, bad):
+def fluid_state(packed, pv, order, nbr, cnt, rho_scale, rho_ref, free, k, mu, visc, gamma1, gamma2, cap, alpha, dt,
+                fe, ep, fe_out, ep_out, rho_out, p_out, qs, det_out, stress_norm, plastic_norm, bad):
     """First pass: density, pressure, trial F_e (with plastic return) and sigma / rho~^2 of every particle.
 
     Works in slots (cell order, :func:`pack_cells`): ``nbr[s, :cnt[s]]`` are the slots of the neighbours
-    (same group, r < h_ij) of slot s, found by :func:`forward_neighbours` and :func:`mirror_pairs`, and
-    particle i = ``order[s]``.  ``fe``/``ep`` (N, 9, by particle) are the committed elastic deformation
+    (any spheroid, r < h_ij) of slot s, found by :func:`forward_neighbours` and :func:`mirror_pairs`, and
+    particle i = ``order[s]``.  The density is scaled by ``rho_scale`` (the calibration of the SPH sum, or the
+    own-rest reference); where ``free`` (the free-surface reference) rho~ is the larger of that and
+    rho_ref / det F_e; the pressure is ``k (rho~ - rho_ref)``; the plastic strain is capped at ``gamma2`` only
+    where ``cap`` (the paper's law).  ``fe``/``ep`` (N, 9, by particle) are the committed elastic deformation
     gradient and plastic strain; the trial values go to ``fe_out``/``ep_out`` (committed by the caller once
-    the step is taken).  ``qs`` (N, 8, by slot) receives sigma/rho~^2 as (xx, yy, zz, xy, xz, yz), then rho~
-    and the viscosity, for :func:`fluid_forces`.  ``bad[i]`` is set where det F_e <= 0.
+    the step is taken).  ``qs`` (N, 9, by slot) receives dev(sigma)/rho~^2 as (xx, yy, zz, xy, xz, yz), then
+    rho~, the viscosity and p/rho~^2, for :func:`fluid_forces`.  ``bad[i]`` is set where det F_e <= 0.
     """
     n = packed.shape[0]
     for s_i in prange(n):
@@ -225,10 +232,7 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_rest, rho0, k, mu, visc, gamma1
             g20 += u2 * r0
             g21 += u2 * r1
             g22 += u2 * r2
-        rt = rho0[i] * rho / rho_rest[i]
-        rho_out[i] = rt
-        pr = k[i] * (rt - rho0[i])
-        p_out[i] = pr
+        rt = rho * rho_scale[i]
         # L = G A^-1 (A symmetric): inverse by cofactors
         c00 = a11 * a22 - a12 * a12
         c01 = a02 * a12 - a01 * a22
@@ -251,17 +255,47 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_rest, rho0, k, mu, visc, gamma1
             l20 = g20 * b00 + g21 * b01 + g22 * b02
             l21 = g20 * b01 + g21 * b11 + g22 * b12
             l22 = g20 * b02 + g21 * b12 + g22 * b22
-        # trial F_e = (I + dt L) F_e
+        # trial F_e = (I - dt/2 L)^-1 (I + dt/2 L) F_e: the midpoint (Hughes-Winget) update, incrementally
+        # objective -- a spin (antisymmetric L) gives an exact rotation, so det F_e and the stress do not change
+        hd = 0.5 * dt
+        p00 = 1.0 + hd * l00  # P = I + dt/2 L
+        p01 = hd * l01
+        p02 = hd * l02
+        p10 = hd * l10
+        p11 = 1.0 + hd * l11
+        p12 = hd * l12
+        p20 = hd * l20
+        p21 = hd * l21
+        p22 = 1.0 + hd * l22
+        n00 = 1.0 - hd * l00  # Q = I - dt/2 L, inverted by cofactors
+        n01 = -hd * l01
+        n02 = -hd * l02
+        n10 = -hd * l10
+        n11 = 1.0 - hd * l11
+        n12 = -hd * l12
+        n20 = -hd * l20
+        n21 = -hd * l21
+        n22 = 1.0 - hd * l22
+        k00 = n11 * n22 - n12 * n21
+        k01 = n02 * n21 - n01 * n22
+        k02 = n01 * n12 - n02 * n11
+        k10 = n12 * n20 - n10 * n22
+        k11 = n00 * n22 - n02 * n20
+        k12 = n02 * n10 - n00 * n12
+        k20 = n10 * n21 - n11 * n20
+        k21 = n01 * n20 - n00 * n21
+        k22 = n00 * n11 - n01 * n10
+        dq = 1.0 / (n00 * k00 + n01 * k10 + n02 * k20)
+        m00 = dq * (k00 * p00 + k01 * p10 + k02 * p20)  # M = Q^-1 P
+        m01 = dq * (k00 * p01 + k01 * p11 + k02 * p21)
+        m02 = dq * (k00 * p02 + k01 * p12 + k02 * p22)
+        m10 = dq * (k10 * p00 + k11 * p10 + k12 * p20)
+        m11 = dq * (k10 * p01 + k11 * p11 + k12 * p21)
+        m12 = dq * (k10 * p02 + k11 * p12 + k12 * p22)
+        m20 = dq * (k20 * p00 + k21 * p10 + k22 * p20)
+        m21 = dq * (k20 * p01 + k21 * p11 + k22 * p21)
+        m22 = dq * (k20 * p02 + k21 * p12 + k22 * p22)
         F = fe[i]
-        m00 = 1.0 + dt * l00
-        m01 = dt * l01
-        m02 = dt * l02
-        m10 = dt * l10
-        m11 = 1.0 + dt * l11
-        m12 = dt * l12
-        m20 = dt * l20
-        m21 = dt * l21
-        m22 = 1.0 + dt * l22
         f00 = m00 * F[0] + m01 * F[3] + m02 * F[6]
         f01 = m00 * F[1] + m01 * F[4] + m02 * F[7]
         f02 = m00 * F[2] + m01 * F[5] + m02 * F[8]
@@ -279,6 +313,14 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_rest, rho0, k, mu, visc, gamma1
             jac_c = 1.0
         else:
             jac_c = jac ** (-1.0 / 3.0)
+        if free[i] and jac > 0.0:
+            # free surface: a kernel cut by the surface under-reads the density, so the particle's own volume
+            # (det F_e, from the corrected velocity gradient, exact at the surface too) reads it instead when
+            # larger; tension needs both to say the particle is expanded
+            rt = max(rt, rho_ref[i] / jac)
+        rho_out[i] = rt
+        pr = k[i] * (rt - rho_ref[i])
+        p_out[i] = pr
         # isochoric Green strain of Fbar = J^-1/3 F_e and its deviatoric part (algorithm 2 line 25)
         s2 = jac_c * jac_c
         e00 = 0.5 * (s2 * (f00 * f00 + f10 * f10 + f20 * f20) - 1.0)
@@ -289,9 +331,11 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_rest, rho0, k, mu, visc, gamma1
         e12 = 0.5 * s2 * (f01 * f02 + f11 * f12 + f21 * f22)
         d00, d11, d22, dn = deviator(e00, e11, e22, e01, e02, e12)
         if gamma2[i] > 0.0 and dn > gamma1[i] and jac > 0.0:
-            # algorithm 2 lines 27-29: return toward the elastic limit, plastic strain capped at gamma2
+            # algorithm 2 lines 27-29: return toward the elastic limit (with the paper's law, plastic strain
+            # capped at gamma2; the default Maxwell-like law has no cap, so steady shear keeps relaxing)
             n00, n11, n22, n01, n02, n12 = plastic_return(q00, q11, q22, q01, q02, q12, d00, d11, d22, e01, e02,
-                                                          e12, dn, gamma1[i], gamma2[i], alpha[i])
+                                                          e12, dn, gamma1[i], gamma2[i] if cap[i] else math.inf,
+                                                          alpha[i])
             # the applied increment moves the reference shape: F_e <- F_e (I - dE_p), made isochoric
             z00 = 1.0 - (n00 - q00)
             z11 = 1.0 - (n11 - q11)
@@ -350,15 +394,17 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_rest, rho0, k, mu, visc, gamma1
         b12 = s2 * (f10 * f20 + f11 * f21 + f12 * f22)
         bt = (b00 + b11 + b22) / 3.0
         cm = mu[i] / jac if jac > 0.0 else 0.0
-        s00 = cm * (b00 - bt) - pr
-        s11 = cm * (b11 - bt) - pr
-        s22 = cm * (b22 - bt) - pr
+        s00 = cm * (b00 - bt)  # deviatoric part
+        s11 = cm * (b11 - bt)
+        s22 = cm * (b22 - bt)
         s01 = cm * b01
         s02 = cm * b02
         s12 = cm * b12
-        stress_norm[i] = math.sqrt(s00 * s00 + s11 * s11 + s22 * s22 + 2.0 * (s01 * s01 + s02 * s02 + s12 * s12))
+        stress_norm[i] = math.sqrt((s00 - pr) ** 2 + (s11 - pr) ** 2 + (s22 - pr) ** 2
+                                   + 2.0 * (s01 * s01 + s02 * s02 + s12 * s12))
         inv = 1.0 / (rt * rt)
         qo = qs[s_i]
+        qo[8] = pr * inv
         qo[0] = s00 * inv
         qo[1] = s11 * inv
         qo[2] = s22 * inv
@@ -398,21 +444,28 @@ def fluid_forces(packed, pv, order, nbr, cnt, qs, force):
             h2 = hij * hij
             c6 = SPIKY_GRAD_NORM / (h2 * h2 * h2)
             hr = hij - r
-            # grad_i W_spiky = dW/dr (x_i - x_j)/r
+            # grad_i W_spiky = dW/dr (x_i - x_j)/r = g (x_i - x_j) / (m_i m_j)
             g = -mi * mj * c6 * hr * hr / r
-            e0 = g * d0
-            e1 = g * d1
-            e2 = g * d2
-            s00 = qi[0] + qj[0]
-            s11 = qi[1] + qj[1]
-            s22 = qi[2] + qj[2]
-            s01 = qi[3] + qj[3]
-            s02 = qi[4] + qj[4]
-            s12 = qi[5] + qj[5]
-            c = 0.5 * (qi[7] + qj[7]) * vol_i * mj / qj[6] * c6 * hr
-            f0 += s00 * e0 + s01 * e1 + s02 * e2 + c * (pv[j, 0] - pv[s_i, 0])
-            f1 += s01 * e0 + s11 * e1 + s12 * e2 + c * (pv[j, 1] - pv[s_i, 1])
-            f2 += s02 * e0 + s12 * e1 + s22 * e2 + c * (pv[j, 2] - pv[s_i, 2])
+            # stress along the pair axis: the pressure, and 5/2 r^T dev(sigma) r / r^2, the central form whose
+            # continuum limit is div dev(sigma) (as the full tensor's, for a traceless stress): every pair force is
+            # central, so angular momentum is conserved exactly
+            dev = ((qi[0] + qj[0]) * d0 * d0 + (qi[1] + qj[1]) * d1 * d1 + (qi[2] + qj[2]) * d2 * d2
+                   + 2.0 * ((qi[3] + qj[3]) * d0 * d1 + (qi[4] + qj[4]) * d0 * d2 + (qi[5] + qj[5]) * d1 * d2))
+            normal = DEV_CENTRAL * dev / (r * r) - (qi[8] + qj[8])
+            # central viscosity (Monaghan 1997, Cleary 1998): along the pair axis, from the approach speed
+            # (v_j - v_i).r_ij, with F(r) = -W'_poly6(r)/r = 6 N (h^2 - r^2)^2 / h^9 (bounded as r -> 0);
+            # 2 (d + 2) = 10 makes its continuum limit mu lap v + 2 mu grad div v
+            w0 = pv[j, 0] - pv[s_i, 0]
+            w1 = pv[j, 1] - pv[s_i, 1]
+            w2 = pv[j, 2] - pv[s_i, 2]
+            approach = w0 * d0 + w1 * d1 + w2 * d2
+            qq = h2 - r * r
+            c = (VISC_CENTRAL * 0.5 * (qi[7] + qj[7]) * vol_i * mj / qj[6] * POLY6_GRAD_NORM / (h2 * h2 * h2 * h2 * hij)
+                 * qq * qq * approach / (r * r))
+            t = normal * g + c
+            f0 += t * d0
+            f1 += t * d1
+            f2 += t * d2
         force[i, 0] += f0
         force[i, 1] += f1
         force[i, 2] += f2
@@ -426,19 +479,29 @@ class FluidModel:
     idx : (Nf,) int64 indices of the fluid particles in the simulation's arrays
     x0, m, h, group : rest positions, masses, support radii and spheroid ids of all particles
     k, mu, visc, gamma1, gamma2, alpha, rho0 : (N,) per-particle material arrays (only ``idx`` rows are used)
+    free_surface : (N,) bool, default all True: single rest density with a free surface (pressure clamped at
+        zero, one support radius per spheroid, the SPH sum calibrated per spheroid); False: the own-rest-density
+        reference (p = k (rho0 rho_i / rho_i^rest - rho0), per-particle support radii)
+    cap : (N,) bool, default all False: cap the plastic strain at ``gamma2`` (the paper's law); False: the
+        Maxwell-like law without a cap
     """
 
-    def __init__(self, idx, x0, m, h, group, k, mu, visc, gamma1, gamma2, alpha, rho0):
+    def __init__(self, idx, x0, m, h, group, k, mu, visc, gamma1, gamma2, alpha, rho0, free_surface=None,
+                 cap=None):
         self.idx = np.ascontiguousarray(idx, np.int64)
         self.n = len(self.idx)
         self.all = self.n == len(m) and bool(np.all(self.idx == np.arange(len(m))))
         sel = self.idx
+        n_all = len(m)
 
         def take(a):
             return np.ascontiguousarray(np.asarray(a, np.float64)[sel])
 
+        def take_flag(a, default):
+            a = np.full(n_all, default) if a is None else np.asarray(a, np.bool_)
+            return np.ascontiguousarray(a[sel])
+
         self.m = take(m)
-        self.h = take(h)
         self.group = np.ascontiguousarray(np.asarray(group, np.int64)[sel])
         self.k = take(k)
         self.mu = take(mu)
@@ -447,10 +510,30 @@ class FluidModel:
         self.gamma2 = take(gamma2)
         self.alpha = take(alpha)
         self.rho0 = take(rho0)
-        self.radius = float(self.h.max())
+        self.free = take_flag(free_surface, True)
+        self.cap = take_flag(cap, False)
         x = np.ascontiguousarray(np.asarray(x0, np.float64)[sel])
-        start, index = neighbour_list(x, self.radius)
-        self.rho_rest = fluid_density(x, self.m, self.h, self.group, start, index)
+        self.h = take(h)
+        # the SPH density of each spheroid alone at rest: the own-rest reference, and the calibration of the
+        # free-surface reference (one value per spheroid, from the particles whose support lies inside it)
+        self.rho_rest = np.empty(self.n)
+        self.rho_scale = np.empty(self.n)
+        for g in np.unique(self.group):
+            rows = np.flatnonzero(self.group == g)
+            free = self.free[rows]
+            if free.any():  # one support radius per spheroid: the pressure depends on positions, not labels
+                self.h[rows[free]] = np.median(self.h[rows])
+            xg = np.ascontiguousarray(x[rows])
+            start, index = neighbour_list(xg, float(self.h[rows].max()))
+            rho = fluid_density(xg, self.m[rows], self.h[rows], start, index)
+            self.rho_rest[rows] = rho
+            centre = (self.m[rows, None] * xg).sum(0) / self.m[rows].sum()
+            dist = np.linalg.norm(xg - centre, axis=1)
+            inside = dist + self.h[rows] < dist.max()
+            bulk = np.quantile(rho[inside], BULK_QUANTILE) if inside.any() else rho.max()
+            self.rho_scale[rows] = np.where(free, self.rho0[rows] / bulk, self.rho0[rows] / rho)
+        self.rho_ref = self.rho0.copy()
+        self.radius = float(self.h.max())
         n = self.n
         eye = np.tile(np.eye(3).reshape(1, 9), (n, 1))
         self.fe = eye.copy()
@@ -459,7 +542,7 @@ class FluidModel:
         self.ep_trial = np.zeros((n, 9))
         self.rho = self.rho0.copy()
         self.p = np.zeros(n)
-        self.qs = np.zeros((n, 8))  # by slot: sigma / rho~^2 (6), rho~, viscosity
+        self.qs = np.zeros((n, 9))  # by slot: dev(sigma) / rho~^2 (6), rho~, viscosity, p / rho~^2
         self.det = np.ones(n)
         self.stress_norm = np.zeros(n)
         self.plastic_norm = np.zeros(n)
@@ -468,8 +551,7 @@ class FluidModel:
         self.builds = 0
         self.pairs_last = 0
         self.order = np.arange(n, dtype=np.int64)
-        rest_count = int(np.diff(start).max()) if n else 0
-        self.nbr = np.empty((n, rest_count + 16), np.int32)  # neighbour table (ELL rows), widened on overflow
+        self.nbr = np.empty((n, 48), np.int32)  # neighbour table (ELL rows), widened on overflow
         self.cnt = np.zeros(n, np.int32)
 
     def _local(self, a):
@@ -480,19 +562,22 @@ class FluidModel:
         :mod:`spherofuse.neighbors`; sparse layouts grow the cells, keeping memory linear in N)."""
         lo, cell, dims = grid_shape(x, CELL_FRACTION * self.radius, max(8 * len(x), 27))
         _, cid, cstart, order = bin_into_cells(x, lo, cell, dims)
-        packed, pv, gs, hc = pack_cells(x, v, self.m, self.h, self.group, order, cid, len(cstart) - 1)
+        packed, pv, hc = pack_cells(x, v, self.m, self.h, order, cid, len(cstart) - 1)
         hd = dilate_max(hc, dims, int(math.ceil(self.radius / cell)))
-        return lo, cell, dims, cstart, order, packed, pv, gs, hd
+        return lo, cell, dims, cstart, order, packed, pv, hd
 
     def compute(self, x_all, v_all, dt, force_all):
         """Rebuild the neighbourhoods, update density/pressure/trial F_e, and add the fluid forces."""
         x = self._local(x_all)
         v = self._local(v_all)
-        lo, cell, dims, cstart, order, packed, pv, gs, hd = self._grid(x, v)
+        if not (np.abs(x).max(initial=0.0) < RUNAWAY and np.isfinite(v).all()):
+            self.bad[:] = True  # blown up within a frame: the frame's check names the step limit broken
+            return
+        lo, cell, dims, cstart, order, packed, pv, hd = self._grid(x, v)
         self.order = order
         self.builds += 1
         while True:
-            forward_neighbours(lo, cell, dims, cstart, packed, gs, hd, self.nbr, self.cnt)
+            forward_neighbours(lo, cell, dims, cstart, packed, hd, self.nbr, self.cnt)
             mirror_pairs(self.nbr, self.cnt)
             most = int(self.cnt.max()) if self.n else 0
             if most <= self.nbr.shape[1]:
@@ -500,9 +585,9 @@ class FluidModel:
             self.nbr = np.empty((self.n, most + 16), np.int32)  # overflow (compressed region): widen, redo
         self.pairs_last = int(self.cnt.sum())
         self.bad[:] = False
-        fluid_state(packed, pv, order, self.nbr, self.cnt, self.rho_rest, self.rho0, self.k, self.mu, self.visc,
-                    self.gamma1, self.gamma2, self.alpha, dt, self.fe, self.ep, self.fe_trial, self.ep_trial, self.rho,
-                    self.p, self.qs, self.det, self.stress_norm, self.plastic_norm, self.bad)
+        fluid_state(packed, pv, order, self.nbr, self.cnt, self.rho_scale, self.rho_ref, self.free, self.k, self.mu,
+                    self.visc, self.gamma1, self.gamma2, self.cap, self.alpha, dt, self.fe, self.ep, self.fe_trial,
+                    self.ep_trial, self.rho, self.p, self.qs, self.det, self.stress_norm, self.plastic_norm, self.bad)
         if self.all:
             fluid_forces(packed, pv, order, self.nbr, self.cnt, self.qs, force_all)
         else:
@@ -523,6 +608,22 @@ class FluidModel:
         self.ep, self.ep_trial = self.ep_trial, self.ep
 
 
+
+
+def bulk_stiffness(material: dict) -> float:
+    """The equation-of-state stiffness k of a fluid material: its ``stiffness``, or for ``"auto"`` the bulk
+    modulus of its Young's modulus and Poisson ratio over its rest density, K / rho0 = E / (3 (1 - 2 nu) rho0)."""
+    if material["stiffness"] != "auto":
+        return float(material["stiffness"])
+    e, nu = material["youngs_modulus"], material["poisson_ratio"]
+    return e / (3.0 * (1.0 - 2.0 * nu) * material["rest_density"])
+
+
+#: Courant number of the sound-speed limit dt <= CFL h / (c + |v|max) (h: the smallest support radius)
+CFL = 0.4
+#: Explicit viscous limit dt <= VISCOUS_NUMBER h^2 rho0 / mu_v (h: support radius; the central viscosity blew up
+#: above 0.015-0.022 at 400 particles, 0.0125 keeps a margin)
+VISCOUS_NUMBER = 0.0125
 
 
 class FluidTerm(Term):
@@ -547,9 +648,12 @@ class FluidTerm(Term):
 
         mu = state.per_particle(scenario, lambda mat: lame(mat["youngs_modulus"], mat["poisson_ratio"])[1])
         alpha = state.per_particle(scenario, lambda mat: creep_fraction(mat["creep_time"], state.dt))
-        self.model = FluidModel(idx, state.x0, state.m, state.h, state.spheroid, per_particle("stiffness"), mu,
-                                per_particle("viscosity"), per_particle("elastic_limit"),
-                                per_particle("plastic_limit"), alpha, state.rho0)
+        free_surface = state.per_particle(scenario, lambda mat: mat["pressure_reference"] == "free_surface") > 0.5
+        cap = state.per_particle(scenario, lambda mat: mat["plastic_law"] == "capped") > 0.5
+        self.model = FluidModel(idx, state.x0, state.m, state.h, state.spheroid,
+                                state.per_particle(scenario, bulk_stiffness), mu, per_particle("viscosity"),
+                                per_particle("elastic_limit"), per_particle("plastic_limit"), alpha, state.rho0,
+                                free_surface=free_surface, cap=cap)
 
     def add_forces(self, state, force):
         fl = self.model
@@ -562,22 +666,54 @@ class FluidTerm(Term):
     def commit(self, state):
         self.model.commit()
 
+    def step_limits(self, state, moving: bool = True) -> dict[str, float]:
+        """The explicit step limits of the fluid (time): ``"sound"`` -- CFL h / (c + |v|max) with the wave speed
+        c = sqrt((k rho0 + 4/3 mu) / rho0) of the equation of state and the shear modulus, and ``"viscous"`` --
+        0.0125 h^2 rho0 / mu_v; h is each particle's support radius, the smallest limit over the particles is
+        kept.  ``moving=False`` leaves out |v|max (the material's limits, as the unstable-run messages report)."""
+        fl = self.model
+        v = fl._local(state.v)
+        speed = float(np.sqrt((v * v).sum(1)).max()) if fl.n and moving else 0.0
+        wave = np.sqrt(fl.k + (4.0 / 3.0) * fl.mu / fl.rho0)
+        sound = float((CFL * fl.h / (wave + speed)).min())
+        with np.errstate(divide="ignore"):
+            viscous = float((VISCOUS_NUMBER * fl.h * fl.h * fl.rho0 / fl.visc).min())
+        return {"sound": sound, "viscous": viscous}
+
+    def stable_dt(self, state) -> float:
+        """The largest stable time step of the fluid: the smaller of :meth:`step_limits`."""
+        return min(self.step_limits(state).values())
+
+    def _broken_limit(self, state) -> str:
+        """What the unstable-run messages name as the cause: the step limit dt breaks, if any."""
+        dt = state.dt
+        limits = self.step_limits(state, moving=False)  # the velocities of a blown-up run say nothing
+        broken = [name for name, limit in sorted(limits.items(), key=lambda kv: kv[1]) if dt > limit]
+        if not broken:
+            return (f"dt = {dt:g} is within the fluid's step limits (sound {limits['sound']:.3g}, viscous "
+                    f"{limits['viscous']:.3g}); the fluid stiffness is too small for the attraction")
+        what = {"sound": "the sound-speed (CFL) limit of the stiffness and shear modulus",
+                "viscous": "the explicit viscous limit 0.0125 h^2 rho0 / viscosity"}
+        tightest = limits[broken[0]]
+        return (f"dt = {dt:g} exceeds " + " and ".join(f"{what[name]}, {limits[name]:.3g}" for name in broken)
+                + f" (try solver.dt <= {tightest:.3g})")
+
     def check(self, state, frame):
         fl = self.model
-        dt = state.dt
         if fl.bad.any():
             raise SimulationUnstable(f"frame {frame}: fluid particles inverted (det F_e <= 0 at "
-                                     f"{int(fl.bad.sum())} particles); dt = {dt:g} too large for the "
-                                     "fluid stiffness/shear modulus (try a smaller solver.dt)")
+                                     f"{int(fl.bad.sum())} particles); {self._broken_limit(state)}")
         ratio = fl.rho / fl.rho0
         if ratio.max() > 3.0 or ratio.min() < 0.2:
             raise SimulationUnstable(f"frame {frame}: fluid density ratio left [0.2, 3] ({ratio.min():.3g}-"
-                                     f"{ratio.max():.3g}); the fluid stiffness is too small for the attraction, "
-                                     f"or dt = {dt:g} too large")
+                                     f"{ratio.max():.3g}); {self._broken_limit(state)}")
 
     def describe(self):
-        return f"fluid: {self.model.n} particles (neighbourhoods rebuilt every step)"
+        fl = self.model
+        return (f"fluid: {fl.n} particles (neighbourhoods rebuilt every step, across spheroids; "
+                f"{int(fl.free.sum())} with the free-surface pressure, {int(fl.cap.sum())} with the capped "
+                "plastic law)")
 
 
 __all__ = ["pack_cells", "forward_neighbours", "mirror_pairs", "fluid_density", "fluid_state",
-           "fluid_forces", "FluidModel", "FluidTerm"]
+           "fluid_forces", "FluidModel", "FluidTerm", "bulk_stiffness"]
