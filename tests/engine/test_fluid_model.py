@@ -18,8 +18,9 @@ def single(model="fluid", particles=120, **material):
     return Simulation(Scenario.from_dict({
         "materials": {"c": mat},
         "spheroids": [{"centre": [0.3, -0.2, 0.1], "radius": 1.0, "particles": particles, "material": "c"}],
-        # the squeeze below is calibrated at the paper's step and damping
-        "solver": {"dt": 0.01}, "medium": {"damping_mode": "absolute"},
+        # the solid's squeeze below is calibrated at the paper's step and damping; the fluid takes the stable
+        # step of its own sound speed and viscous limit (0.01 is above the latter for these materials)
+        "solver": {"dt": 0.01 if model == "solid" else "auto"}, "medium": {"damping_mode": "absolute"},
     }))
 
 
@@ -114,14 +115,15 @@ def test_compressed_flow_raises_pressure_at_the_surface_too():
     sim = single()
     fl = sim.fluid
     c = sim.x0.mean(0)
-    for _ in range(20):  # prescribed flow v = -0.1 (x - c) for t = 0.2: volume 0.94
+    steps = int(round(0.2 / sim.state.dt))
+    for _ in range(steps):  # prescribed flow v = -0.1 (x - c) for t = 0.2: volume 0.94
         sim.v[:] = -0.1 * (sim.x - c)
         fl.compute(sim.x, sim.v, sim.state.dt, np.zeros_like(sim.x))
         fl.commit()
         sim.x += sim.state.dt * sim.v
     fl.compute(sim.x, 0 * sim.v, sim.state.dt, np.zeros_like(sim.x))
     surface = np.linalg.norm(sim.x0 - c, axis=1) > 0.8
-    assert (fl.p[surface] > 0.9 * fl.k[surface] * (np.exp(3 * 0.1 * 0.2) - 1)).all()
+    assert (fl.p[surface] > 0.9 * fl.k[surface] * (np.exp(3 * 0.1 * steps * sim.state.dt) - 1)).all()
 
 
 def test_pressure_depends_on_positions_not_labels():
