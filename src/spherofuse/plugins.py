@@ -16,6 +16,7 @@ or register a class defined in your own code with :func:`spherofuse.register_ter
 from __future__ import annotations
 
 import hashlib
+import importlib.machinery
 import importlib.util
 import inspect
 import os
@@ -39,16 +40,22 @@ def load_plugin(path: str | os.PathLike) -> list[str]:
     """
     path = Path(path)
     label = str(path)
-    if path.suffix != ".py":
+    if path.suffix.lower() != ".py":
         raise InputError(f"plugin {label}: expected a Python file (.py)")
-    if not path.is_file():
+    if not path.exists():
         raise InputError(f"plugin {label}: does not exist")
+    if path.is_dir():
+        raise InputError(f"plugin {label}: is a folder, not a Python file")
+    if not path.is_file():
+        raise InputError(f"plugin {label}: is not a regular file")
     key = str(path.resolve())
     if key in _LOADED:
         return list(_LOADED[key])
     before = {cls.name for cls in registry.terms()}
     module_name = f"spherofuse_plugin_{path.stem}_{hashlib.sha1(key.encode()).hexdigest()[:8]}"
-    spec = importlib.util.spec_from_file_location(module_name, path)
+    # an explicit loader: the suffix may be upper case (UP.PY), which the default suffix lookup does not know
+    loader = importlib.machinery.SourceFileLoader(module_name, str(path))
+    spec = importlib.util.spec_from_file_location(module_name, path, loader=loader)
     if spec is None or spec.loader is None:
         raise InputError(f"plugin {label}: cannot be imported")
     module = importlib.util.module_from_spec(spec)
@@ -59,11 +66,15 @@ def load_plugin(path: str | os.PathLike) -> list[str]:
         sys.modules.pop(module_name, None)
         _forget_since(before)
         raise InputError(f"plugin {label}: {exc}") from None
-    except Exception as exc:
+    except (KeyboardInterrupt, GeneratorExit):
+        sys.modules.pop(module_name, None)
+        _forget_since(before)
+        raise
+    except BaseException as exc:  # SystemExit too: a plug-in must not end the program while it is imported
         sys.modules.pop(module_name, None)
         _forget_since(before)
         line = _plugin_line(exc, path)
-        raise InputError(f"plugin {label}{line}: {type(exc).__name__}: {exc}") from exc
+        raise InputError(f"plugin {label}{line}: {describe_exception(exc)}") from exc
     for cls in registry.terms():  # the terms the file registered itself: record where they came from
         if cls.name not in before and cls.source is None:
             cls.source = label
@@ -96,6 +107,13 @@ def load_plugins(paths) -> list[str]:
 def loaded_plugins() -> dict[str, list[str]]:
     """Plug-in files loaded in this process (resolved path -> the names of their terms)."""
     return {k: list(v) for k, v in _LOADED.items()}
+
+
+def describe_exception(exc: BaseException) -> str:
+    """``"Type: message"`` of an exception raised by plug-in code (SystemExit: "called sys.exit(...)")."""
+    if isinstance(exc, SystemExit):
+        return f"called sys.exit({exc.code!r}) (a plug-in may not end the program)"
+    return f"{type(exc).__name__}: {exc}"
 
 
 def _forget_since(before: set[str]) -> None:

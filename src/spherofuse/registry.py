@@ -30,6 +30,13 @@ _BUILTINS_LOADED = False
 _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 #: top-level scenario tables that belong to the core schema (a term may not claim them)
 CORE_TABLES = ("solver", "sampling", "units", "materials", "spheroids", "layout", "interactions")
+#: metrics.csv columns the engine writes itself (Simulation.metrics), and the prefixes of its per-pair and
+#: per-spheroid columns: a term may not report a column of these names
+ENGINE_METRICS = ("time", "kinetic_energy", "mean_density", "max_abs_J_minus_1", "body_volume_ratio",
+                  "overlap_fraction", "dt")
+ENGINE_METRIC_PREFIXES = ("com_distance_", "volume_ratio_")
+#: per-particle data the engine stores itself in every frame (besides the solver.fields choices)
+ENGINE_FIELDS = ("spheroid", "velocity", "position", "x", "v")
 
 
 def _load_builtins() -> None:
@@ -42,7 +49,7 @@ def _load_builtins() -> None:
 def _problem(cls) -> str | None:
     """Why ``cls`` cannot be registered (None when it can): every part of a term must be declared."""
     from .forces.base import HOOKS, Term
-    from .schema import Key
+    from .schema import KINDS, Key
 
     if not (isinstance(cls, type) and issubclass(cls, Term)) or cls is Term:
         return "not a subclass of spherofuse.forces.base.Term"
@@ -63,11 +70,32 @@ def _problem(cls) -> str | None:
             return "keys must be a dict of spherofuse.schema.Key"
         if not cls.keys:
             return f"table {cls.table!r} declares no keys"
+        for key_name, key in cls.keys.items():
+            if not isinstance(key_name, str) or not _NAME.match(key_name):
+                return f"key {key_name!r} must be lower-case letters, digits and underscores"
+            if key.kind not in KINDS:
+                return f"key {key_name!r}: kind {key.kind!r} is unknown; allowed kinds: {', '.join(KINDS)}"
+            if key.default is not None:
+                try:
+                    key.coerce(f"{cls.table}.{key_name}", key.default)
+                except InputError as exc:
+                    return f"default of key {key_name!r} is invalid: {exc}"
     elif cls.keys:
         return "declares keys but no table to hold them"
-    for column in cls.metric_defaults:
-        if not isinstance(column, str) or not column:
-            return "metric_defaults must map column names to values"
+    if isinstance(cls.order, bool) or not isinstance(cls.order, int):
+        return f"order {cls.order!r} must be an integer"
+    if not isinstance(cls.title, str):
+        return f"title {cls.title!r} must be a string"
+    if not isinstance(cls.metric_defaults, dict):
+        return "metric_defaults must be a dict of column name -> number"
+    for column, default in cls.metric_defaults.items():
+        if not isinstance(column, str) or not _NAME.match(column):
+            return f"metric_defaults: column {column!r} must be lower-case letters, digits and underscores"
+        if isinstance(default, bool) or not isinstance(default, int | float):
+            return f"metric_defaults: the default of column {column!r} must be a number, got {default!r}"
+    if not isinstance(cls.field_names, tuple) or not all(isinstance(f, str) and _NAME.match(f)
+                                                         for f in cls.field_names):
+        return f"field_names {cls.field_names!r} must be a tuple of lower-case names"
     if cls.field_names and cls.fields is Term.fields:
         return "declares field_names but does not implement fields(state)"
     if cls.metric_defaults and cls.metrics is Term.metrics:
@@ -92,6 +120,9 @@ def register_term(cls: type, *, source: str | None = None, replace: bool = False
     if source is not None:
         cls.source = str(source)
     _load_builtins()  # built-ins first, so that a plug-in cannot take their names or tables
+    taken = _taken_output(cls)
+    if taken:
+        raise InputError(f"{where}term {cls.name!r}: {taken}")
     for other in list(_TERMS):
         if other is cls:
             return cls
@@ -108,6 +139,29 @@ def register_term(cls: type, *, source: str | None = None, replace: bool = False
     if builtin:
         _BUILTIN.add(cls)
     return cls
+
+
+def _taken_output(cls: type) -> str | None:
+    """Why a metrics column or field of ``cls`` clashes with the engine's or another term's (None: no clash)."""
+    from .scenario import SOLVER_KEYS
+
+    def owner(other):
+        return "spherofuse" if other in _BUILTIN else f"plugin {other.source}" if other.source else "Python code"
+
+    others = [other for other in _TERMS if other is not cls and other.name != cls.name]
+    for column in cls.metric_defaults:
+        if column in ENGINE_METRICS or column.startswith(ENGINE_METRIC_PREFIXES):
+            return f"metrics column {column!r} belongs to the engine's metrics.csv columns"
+        for other in others:
+            if column in other.metric_defaults:
+                return f"metrics column {column!r} is already reported by term {other.name!r} ({owner(other)})"
+    for field in cls.field_names:
+        if field in SOLVER_KEYS["fields"].choices or field in ENGINE_FIELDS:
+            return f"field {field!r} belongs to the engine's per-particle fields"
+        for other in others:
+            if field in other.field_names:
+                return f"field {field!r} is already stored by term {other.name!r} ({owner(other)})"
+    return None
 
 
 def is_builtin(cls: type) -> bool:

@@ -13,6 +13,9 @@ from typing import Any
 
 from .errors import InputError
 
+#: the kinds of value a :class:`Key` can take
+KINDS = ("float", "int", "bool", "str", "vec3", "float_or_auto", "str_list")
+
 
 @dataclass(frozen=True)
 class Key:

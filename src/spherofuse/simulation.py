@@ -34,6 +34,7 @@ from .forces.pull import centres_of_mass
 from .integrate import all_finite, damp_relative_motion, kinetic_energy, update_positions, update_velocities
 from .io.runfolder import git_commit, run_simulation  # noqa: F401 (git_commit: kept importable from here)
 from .neighbors import VerletList, neighbour_list
+from .plugins import describe_exception
 from .scenario import Scenario
 from .state import initial_state
 
@@ -145,19 +146,29 @@ class Simulation:
         st.time = origin + count * self.frame_time
         self._frame_clock = (origin, count)
 
-    @staticmethod
-    def _guard(term, hook, call, *args):
-        """Call a term's hook; a plug-in's failure (other than a spherofuse error) names the plug-in."""
+    def _guard(self, term, hook, call, *args):
+        """Call a term's hook; a plug-in's failure (other than a spherofuse error) or broken contract names it.
+
+        For a plug-in term the result of the hook is checked against the hook's contract, and the state's
+        positions and velocities must still be (N, 3) float64 arrays afterwards (the kernels read them).
+        """
+        source = getattr(term, "source", None)
         try:
-            return call(*args)
+            result = call(*args)
         except SpherofuseError:
             raise
-        except Exception as exc:
-            source = getattr(term, "source", None)
+        except (KeyboardInterrupt, GeneratorExit):
+            raise
+        except BaseException as exc:  # SystemExit too: a plug-in must not end a run half-way with status 0
             if source is None:
                 raise
             raise TermError(f"term {term.name!r} (plugin {source}) failed in {hook}: "
-                            f"{type(exc).__name__}: {exc}") from exc
+                            f"{describe_exception(exc)}") from exc
+        if source is not None:
+            why = _broken_contract(term, hook, result, self.state, self.scenario.solver["fields"])
+            if why:
+                raise TermError(f"term {term.name!r} (plugin {source}) broke the contract of {hook}: {why}")
+        return result
 
     # ---- the state's arrays ----------------------------------------------------------------------------
     x = property(lambda self: self.state.x, lambda self, value: setattr(self.state, "x", value),
@@ -227,6 +238,9 @@ class Simulation:
             st.pairs.update(st.x)
         for t in self._forces:
             self._guard(t, "add_forces", t.add_forces, st, f)
+            if type(t).source is not None and not all_finite(f):  # blame the plug-in, not the step
+                raise TermError(f"term {t.name!r} (plugin {type(t).source}) added non-finite (NaN/inf) forces "
+                                f"in add_forces at step {st.steps_done + 1}")
         return f
 
     def step(self, n: int = 1, _keep_dt: bool = False) -> None:
@@ -385,7 +399,8 @@ class Simulation:
         plugins = self.plugin_files()
         for t in self.terms:
             source = type(t).source
-            lines.append(t.describe() + (f" (plugin {source}, sha256 {plugins[source]})" if source else ""))
+            line = self._guard(t, "describe", t.describe)
+            lines.append(line + (f" (plugin {source}, sha256 {plugins[source]})" if source else ""))
         return lines
 
     def plugin_files(self) -> dict[str, str]:
@@ -416,6 +431,53 @@ class Simulation:
                              f"(time {self.state.time:g}); a run folder starts from the scenario's initial state "
                              "so that its scenario.toml reproduces it: run Simulation(sim.scenario).run(out)")
         return run_simulation(self, out, force=force, progress=progress)
+
+
+def _broken_contract(term, hook: str, result, state, wanted) -> str | None:
+    """Why what a plug-in's hook returned, or left in ``state``, breaks the hook's contract (None: it is fine).
+
+    ``term`` is the instance (the class for ``setup`` and ``metrics``); ``wanted``: the fields of solver.fields.
+    """
+    cls = term if isinstance(term, type) else type(term)
+    for name in ("x", "v"):
+        a = getattr(state, name, None)
+        if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.shape == (state.n, 3)
+                and a.flags.c_contiguous):
+            got = (f"{a.dtype} array of shape {a.shape}" if isinstance(a, np.ndarray) else type(a).__name__)
+            return f"state.{name} must stay a C-contiguous ({state.n}, 3) float64 array, got {got}"
+    if hook == "setup":
+        if result is not None and not isinstance(result, Term):
+            return f"must return an instance of the term or None, got {type(result).__name__}"
+    elif hook == "stable_dt":
+        if isinstance(result, bool) or not isinstance(result, int | float | np.floating | np.integer) \
+                or math.isnan(result) or result <= 0:
+            return f"must return a positive number (math.inf: no limit), got {result!r}"
+    elif hook == "metrics":
+        if not isinstance(result, dict):
+            return f"must return a dict of column -> number, got {type(result).__name__}"
+        for column, value in result.items():
+            if column not in cls.metric_defaults:  # not a column of metrics.csv: ignored
+                continue
+            if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
+                return f"column {column!r} must be a number, got {type(value).__name__}"
+    elif hook == "fields":
+        if not isinstance(result, dict):
+            return f"must return a dict of field name -> (N,) array, got {type(result).__name__}"
+        for name in cls.field_names:
+            if name not in wanted:
+                continue
+            if name not in result:
+                return f"did not return the declared field {name!r}"
+            try:
+                shape = np.shape(np.asarray(result[name], np.float64))
+            except (TypeError, ValueError):
+                return f"field {name!r} is not an array of numbers"
+            if shape != (state.n,):
+                return f"field {name!r} must have shape ({state.n},), got {shape}"
+    elif hook == "describe":
+        if not isinstance(result, str):
+            return f"must return a string, got {type(result).__name__}"
+    return None
 
 
 def run_scenario(scenario: Scenario, out, force: bool = False, progress: bool = False) -> Path:

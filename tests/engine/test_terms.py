@@ -92,6 +92,24 @@ class _Complete(Term):
     ({"field_names": ("my_field",)}, "does not implement fields"),
     ({"name": "links"}, "name 'links' is already registered by spherofuse"),
     ({"table": "interactions.links"}, "table [interactions.links] is already registered"),
+    ({"order": "first"}, "order 'first' must be an integer"),
+    ({"order": True}, "order True must be an integer"),
+    ({"keys": {"strength": Key("float", "notafloat")}}, "default of key 'strength' is invalid"),
+    ({"keys": {"strength": Key("nonsense_type", 1.0)}},
+     "kind 'nonsense_type' is unknown; allowed kinds: float, int, bool, str, vec3, float_or_auto, str_list"),
+    ({"keys": {"strength": Key("number", 1.0)}}, "kind 'number' is unknown"),
+    ({"metric_defaults": ["a"], "metrics": lambda self, st: {}}, "metric_defaults must be a dict"),
+    ({"metric_defaults": {"my_column": "zero"}, "metrics": lambda self, st: {}}, "must be a number, got 'zero'"),
+    ({"field_names": "my_field", "fields": lambda self, st: {}}, "must be a tuple of lower-case names"),
+    ({"field_names": (3,), "fields": lambda self, st: {}}, "must be a tuple of lower-case names"),
+    # a plug-in may not take over the engine's or another term's outputs
+    ({"metric_defaults": {"kinetic_energy": 0.0}, "metrics": lambda self, st: {}},
+     "metrics column 'kinetic_energy' belongs to the engine"),
+    ({"metric_defaults": {"volume_ratio_0": 0.0}, "metrics": lambda self, st: {}},
+     "metrics column 'volume_ratio_0' belongs to the engine"),
+    ({"metric_defaults": {"n_links": 0}, "metrics": lambda self, st: {}},
+     "metrics column 'n_links' is already reported by term 'links' (spherofuse)"),
+    ({"field_names": ("density",), "fields": lambda self, st: {}}, "field 'density' belongs to the engine"),
 ])
 def test_a_half_registered_term_is_refused(clean_registry, change, why):
     attrs = {}
@@ -231,3 +249,107 @@ def test_plugin_flag_on_demo_and_view(tmp_path):
     # the live view's child run loads the same plug-ins (the viewer itself never imports them)
     cmd = default_run_command(Path("s.toml"), Path("out"), plugins=[str(PLUGIN)])
     assert cmd[-2:] == ["--plugin", str(PLUGIN.resolve())] and cmd[2:4] == ["spherofuse", "run"]
+
+
+# ---- a hostile plug-in: every way of breaking the contract is one line naming the term and the file -------------
+HOSTILE_SCENARIO = PLUGIN_SCENARIO.read_text().replace("uniform_field]", "hostile]").replace(
+    "acceleration = [0.0, 0.0, -0.01]", "strength = 1.0").replace("frames = 50", "frames = 3").replace(
+    "particles = 100", "particles = 40")
+
+
+def _hostile(**attrs):
+    """A registered plug-in term 'hostile' (source hostile.py) with the given hooks and attributes."""
+    def add_forces(self, state, force):
+        pass
+
+    def setup(cls, scenario, state):
+        return cls() if cls.options(scenario) is not None else None
+
+    body = {"name": "hostile", "table": "interactions.hostile", "keys": {"strength": Key("float", 1.0)},
+            "setup": classmethod(setup), "add_forces": add_forces, **attrs}
+    return registry.register_term(type("Hostile", (Term,), body), source="hostile.py")
+
+
+def _set_x_none(self, state):
+    state.x = None
+
+
+@pytest.mark.parametrize("attrs, call, why", [
+    ({"setup": classmethod(lambda cls, sc, st: 42)}, None,
+     "broke the contract of setup: must return an instance of the term or None, got int"),
+    ({"metric_defaults": {"hostile_m": 0.0}, "metrics": lambda self, st: "str"}, "metrics",
+     "broke the contract of metrics: must return a dict"),
+    ({"metric_defaults": {"hostile_m": 0.0}, "metrics": lambda self, st: {"hostile_m": "x"}}, "metrics",
+     "column 'hostile_m' must be a number"),
+    ({"field_names": ("hostile_f",), "fields": lambda self, st: {"hostile_f": np.zeros(3)}}, "fields",
+     "field 'hostile_f' must have shape (40,)"),
+    ({"prepare": _set_x_none}, "step", "broke the contract of prepare: state.x must stay a C-contiguous"),
+    ({"prepare": lambda self, st: setattr(st, "v", st.v.astype(np.float32))}, "step", "state.v must stay"),
+    ({"add_forces": lambda self, st, f: f.__setitem__(0, np.nan)}, "step",
+     "added non-finite (NaN/inf) forces in add_forces at step 1"),
+    ({"describe": lambda self: 1 / 0}, "describe", "failed in describe: ZeroDivisionError"),
+    ({"describe": lambda self: 5}, "describe", "broke the contract of describe: must return a string"),
+    ({"stable_dt": lambda self, st: "big"}, None, "broke the contract of stable_dt"),
+    ({"add_forces": lambda self, st, f: (_ for _ in ()).throw(SystemExit(0))}, "step",
+     "failed in add_forces: called sys.exit(0)"),
+])
+def test_a_hook_breaking_its_contract_names_the_plugin(clean_registry, attrs, call, why):
+    _hostile(**attrs)
+    sc = Scenario.from_toml_string(HOSTILE_SCENARIO)
+    if "field_names" in attrs:
+        sc = sc.with_overrides({"solver.fields": ["hostile_f"]})
+    with pytest.raises(TermError) as caught:
+        sim = Simulation(sc)
+        {"metrics": sim.metrics, "fields": sim.fields, "describe": sim.describe,
+         "step": lambda: sim.step(1)}[call]()
+    assert "term 'hostile' (plugin hostile.py) " in str(caught.value)
+    assert why in str(caught.value)
+    assert "\n" not in str(caught.value)
+
+
+def _plugin_file(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_sys_exit_in_a_plugin_is_an_error_naming_the_file(clean_registry, tmp_path, capsys):
+    for code, shown in (("0", "sys.exit(0)"), ('"bye"', "sys.exit('bye')")):
+        p = _plugin_file(tmp_path, f"quits{len(code)}.py", f"import sys\nsys.exit({code})\n")
+        assert main(["check", str(PLUGIN_SCENARIO), "-q", "--plugin", str(p)]) == 2
+        err = capsys.readouterr().err
+        assert f"plugin {p}, line 2: called {shown}" in err and len(err.strip().splitlines()) == 1
+    # a hook raising SystemExit(0) ends the run with status 1 and the term named, not status 0 after frame 1
+    hook = PLUGIN.read_text().replace("add_uniform_field(state.m,",
+                                      "raise SystemExit(0)\n        add_uniform_field(state.m,")
+    p = _plugin_file(tmp_path, "exits_in_hook.py", hook)
+    small = _plugin_file(tmp_path, "small.toml", PLUGIN_SCENARIO.read_text().replace("frames = 50", "frames = 3"))
+    assert main(["run", str(small), "--out", str(tmp_path / "run"), "-q", "--plugin", str(p)]) == 1
+    err = capsys.readouterr().err
+    assert f"term 'uniform_field' (plugin {p}) failed in add_forces: called sys.exit(0)" in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_a_bad_key_in_a_plugin_file_is_refused_at_check(clean_registry, tmp_path, capsys):
+    p = _plugin_file(tmp_path, "badkey.py", PLUGIN.read_text().replace('Key("vec3", [0.0, 0.0, 0.0]',
+                                                                       'Key("vec3", "notavector"'))
+    assert main(["check", str(PLUGIN_SCENARIO), "-q", "--plugin", str(p)]) == 2
+    err = capsys.readouterr().err
+    assert f"plugin {p}: term 'uniform_field': default of key 'acceleration' is invalid" in err
+    assert "uniform_field" not in [cls.name for cls in registry.terms()]
+
+
+def test_plugin_path_reasons(clean_registry, tmp_path):
+    folder = tmp_path / "x.py"
+    folder.mkdir()
+    with pytest.raises(InputError, match=f"plugin {folder}: is a folder"):
+        load_plugin(folder)
+    if hasattr(__import__("os"), "mkfifo"):
+        fifo = tmp_path / "pipe.py"
+        __import__("os").mkfifo(fifo)
+        with pytest.raises(InputError, match=f"plugin {fifo}: is not a regular file"):
+            load_plugin(fifo)
+    upper = _plugin_file(tmp_path, "UP.PY", PLUGIN.read_text())
+    assert load_plugin(upper) == ["uniform_field"]
+    with pytest.raises(InputError, match="expected a Python file"):
+        load_plugin(tmp_path / "notes.txt")
