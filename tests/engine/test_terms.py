@@ -353,3 +353,10 @@ def test_plugin_path_reasons(clean_registry, tmp_path):
     assert load_plugin(upper) == ["uniform_field"]
     with pytest.raises(InputError, match="expected a Python file"):
         load_plugin(tmp_path / "notes.txt")
+
+
+def test_a_failing_describe_writes_no_run_folder(clean_registry, tmp_path):
+    _hostile(describe=lambda self: 1 / 0)
+    with pytest.raises(TermError, match="failed in describe"):
+        Simulation(Scenario.from_toml_string(HOSTILE_SCENARIO)).run(tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()

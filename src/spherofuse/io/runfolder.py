@@ -57,6 +57,7 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
     from tqdm import tqdm
 
     sc = sim.scenario
+    term_lines = sim.describe()  # first: a plug-in's describe() that fails does so before anything is written
     out = prepare_output_dir(out, force=force, purpose="run")
     solver = sc.solver
     frames, per_frame = solver["frames"], solver["steps_per_frame"]
@@ -72,7 +73,7 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
         f"scenario {sc['name']}: {sim.n_spheroids} spheroids, {sim.n} particles, seed {sc.seed}",
         f"frames {frames} x {per_frame} steps, dt {solver['dt']} ({sim.state.dt:.5g} at the start; stable step "
         f"{sim.stable_dt()[0]:.5g}), threads {sim.threads}",
-        *sim.describe(),  # rest spacing, models, one line per active term
+        *term_lines,  # rest spacing, models, one line per active term
     ]
     attrs = {
         "spherofuse_version": __version__,
