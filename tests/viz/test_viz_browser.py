@@ -146,3 +146,23 @@ def test_live_viewer_page(chromium, tmp_path):
         srv.shutdown()
         srv.server_close()
         state.stop_run()
+
+
+def test_nearly_constant_series_are_drawn(chromium, viz_run, tmp_path):
+    # a series varying only in its last bit (0.7116865880426915 vs ...17) once made the tick loop run away
+    # ("RangeError: Invalid array length") and left every plot but the first blank; constant ones too
+    import pandas as pd
+
+    run = tmp_path / "run"
+    shutil.copytree(viz_run, run)
+    met = pd.read_csv(run / "metrics.csv")
+    tiny = np.where(np.arange(len(met)) % 2, 0.7116865880426915, 0.7116865880426917)
+    for col in met.columns:
+        if col not in ("frame", "step", "time", "time_h"):
+            met[col] = 3.0 if col == "max_abs_J_minus_1" else tiny
+    met.to_csv(run / "metrics.csv", index=False, float_format="%.17g")
+    page = write_report(run, tmp_path / "report.html")
+    dom, console = run_chromium(chromium, page.as_uri())
+    st = page_status(dom)
+    assert st["errors"] == [] and not [c for c in console if "Uncaught" in c or "rror" in c], (st, console)
+    assert st["ready"] and st["plots"] == 4 and dom.count("sf-plot-canvas") >= 4

@@ -581,18 +581,30 @@
   // -------------------------------------------------------------------- plots
   const PALETTE = ["#d62728", "#2ca02c", "#1f77b4", "#ff7f0e", "#9467bd", "#17becf", "#bcbd22", "#e377c2", "#8c564b", "#7f7f7f"];
 
+  // An axis range with room for ticks: a constant or nearly constant series (a range below ~1e-9 of its
+  // magnitude, down to the last bit of a double) is padded, else the tick step would not advance a float.
+  function padRange(lo, hi) {
+    const scale = Math.max(Math.abs(lo), Math.abs(hi));
+    if (!(hi - lo > scale * 1e-9)) { const d = scale > 0 ? scale * 0.05 : 1; lo -= d; hi += d; }
+    return [lo, hi];
+  }
   function niceTicks(lo, hi, n) {
-    if (!(hi > lo)) { hi = lo + 1; }
+    [lo, hi] = padRange(lo, hi);
     const raw = (hi - lo) / n, e = Math.pow(10, Math.floor(Math.log10(raw)));
     const m = raw / e, step = (m < 1.5 ? 1 : m < 3 ? 2 : m < 7 ? 5 : 10) * e;
-    const ticks = [];
-    for (let t = Math.ceil(lo / step) * step; t <= hi + step * 1e-9; t += step) ticks.push(Math.abs(t) < step * 1e-9 ? 0 : t);
+    const ticks = [], first = Math.ceil(lo / step);
+    // ticks by index, not by repeated addition, and never more than a screenful
+    for (let k = 0; k <= 4 * n + 2; k++) {
+      const t = (first + k) * step;
+      if (!(t <= hi + step * 1e-9)) break;
+      ticks.push(Math.abs(t) < step * 1e-9 ? 0 : t);
+    }
     ticks.step = step;
     return ticks;
   }
   function tickText(t, step) {
     const a = Math.max(Math.abs(t), step);
-    if (a >= 1e5 || a < 1e-3) return t.toExponential(Math.max(0, Math.ceil(Math.log10(a / step)) - 1));
+    if (a >= 1e5 || a < 1e-3) return t.toExponential(Math.min(20, Math.max(0, Math.ceil(Math.log10(a / step)) - 1)));
     return t.toFixed(Math.max(0, -Math.floor(Math.log10(step) + 1e-9)));
   }
 
@@ -626,7 +638,8 @@
     if (!isFinite(x0)) { x0 = 0; x1 = 1; }
     if (!isFinite(y0)) { y0 = 0; y1 = 1; }
     if (!(x1 > x0)) x1 = x0 + 1;
-    if (!(y1 > y0)) { const d = Math.abs(y0) > 0 ? Math.abs(y0) * 0.05 : 1; y0 -= d; y1 += d; }
+    [x0, x1] = padRange(x0, x1);
+    [y0, y1] = padRange(y0, y1);
     const pad = (y1 - y0) * 0.06; y0 -= pad; y1 += pad;
     this.x0 = x0; this.x1 = x1;
     const X = function (v) { return m.l + ((v - x0) / (x1 - x0)) * (w - m.l - m.r); };
