@@ -181,3 +181,66 @@ def test_compare_analyses_only_the_sampled_frame(tmp_path, make_run, monkeypatch
     assert len(seen) == 3 and list(every["fusion_type"]) == ["low", "medium", "complete"]
     # the last frame's sample is the one the full analysis gives
     assert last.iloc[0]["doublet_length_um"] == pytest.approx(every.iloc[-1]["doublet_length_um"])
+
+
+def _vitro(path, **overrides):
+    cols = {"fusion_type": ["low", "medium", "complete"], "doublet_length_um": [300.0, 280.0, 250.0],
+            "doublet_width_um": [150.0, 160.0, 170.0], "contact_length_um": [60.0, 100.0, 140.0]}
+    cols.update(overrides)
+    pd.DataFrame(cols).to_csv(path, index=False)
+    return path
+
+
+@pytest.mark.parametrize(("overrides", "words"), [
+    ({"doublet_length_um": [300.0, 1e308, 250.0]}, ("doublet_length_um", "data row 2", "1e+308")),
+    ({"doublet_width_um": [150.0, 160.0, -1e308]}, ("doublet_width_um", "data row 3")),
+    ({"contact_length_um": [-5.0, 100.0, 140.0]}, ("contact_length_um", "data row 1", "-5")),
+    ({"contact_length_um": [60.0, 0.0, 140.0]}, ("contact_length_um", "data row 2", "> 0")),
+    ({"fusion_type": ["low", "wild", "complete"]}, ("fusion_type", "'wild'", "data row 2", "none, low")),
+    ({"fusion_type": ["=cmd|' /C calc'!A0", "low", "low"]}, ("fusion_type", "data row 1", "=cmd")),
+])
+def test_in_vitro_values_outside_the_allowed_are_refused(tmp_path, overrides, words):
+    with pytest.raises(InputError) as exc:
+        read_in_vitro(_vitro(tmp_path / "v.csv", **overrides))
+    assert all(w in str(exc.value) for w in words), str(exc.value)
+    ok = read_in_vitro(_vitro(tmp_path / "ok.csv", fusion_type=["Low fusion", "medium", "complete"]))
+    assert list(ok["fusion_type"]) == ["low", "medium", "complete"]
+
+
+def test_in_vitro_row_count_is_bounded(tmp_path, monkeypatch):
+    import time
+
+    from spherofuse.analysis import stats as st
+
+    p = tmp_path / "big.csv"
+    n = st.MAX_IN_VITRO_ROWS + 1
+    pd.DataFrame({"fusion_type": ["low"] * n, "doublet_length_um": np.full(n, 300.0),
+                  "doublet_width_um": np.full(n, 150.0), "contact_length_um": np.full(n, 60.0)}).to_csv(p)
+    start = time.perf_counter()
+    with pytest.raises(InputError, match=f"more than {st.MAX_IN_VITRO_ROWS} rows"):
+        read_in_vitro(p)
+    assert time.perf_counter() - start < 20  # a refusal, not an analysis (loaded machine: generous)
+    monkeypatch.setattr(st, "MAX_IN_VITRO_ROWS", n)
+    assert len(read_in_vitro(p)) == n
+
+
+def test_compare_extreme_in_vitro_is_one_line_and_writes_nothing(tmp_path, capsys, make_run):
+    runs = _runs(tmp_path, [(20.0,), (22.0,)], make_run)
+    vitro = _vitro(tmp_path / "v.csv", doublet_length_um=[1e308, -1e308, 250.0])
+    out = tmp_path / "o"
+    assert main(["compare", "--in-vitro", str(vitro), "--in-silico", *runs, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "doublet_length_um" in err[0] and "data row 1" in err[0], err
+    assert not out.exists()
+
+
+def test_compare_names_the_missing_silhouette(tmp_path, capsys, make_run):
+    sim = make_run(tmp_path / "sim", [sy.doublet_ball_cloud(1.0, 20.0, 0.1, 0.1)])
+    assert main(["analyze", str(sim), "--particle-radius", "0.1", "--every", "1", "--no-silhouette", "-q"]) == 0
+    vitro = _vitro(tmp_path / "v.csv")
+    args = ["compare", "--in-vitro", str(vitro), "--in-silico", str(sim), "--length-scale", "300", "-q"]
+    assert main([*args, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no silhouette measures" in err[0] and "--source 3d" in err[0], err
+    assert "physical units" not in err[0]
+    assert main([*args, "--source", "3d", "--out", str(tmp_path / "o3")]) == 0

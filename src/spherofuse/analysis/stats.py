@@ -26,6 +26,11 @@ VARIABLES = (
     ("contact_length_um", "Doublet contact length"),
 )
 
+#: The most measurement rows an in-vitro table may hold (a microscopy study has tens to thousands).
+MAX_IN_VITRO_ROWS = 100_000
+#: The largest length (µm) taken as a measurement: a metre; beyond is a unit or typing error.
+MAX_IN_VITRO_LENGTH_UM = 1e12
+
 
 def stars(p: float, alpha: float = 0.05) -> str:
     """Significance flag as in the paper's table 5: ``ns`` or ``*`` (p < alpha), ``**`` (< 0.01), ``***``."""
@@ -98,11 +103,14 @@ def read_in_vitro(path: str | os.PathLike, variables=VARIABLES):
 
     The table needs the variable columns (µm) and a ``fusion_type`` column (``fusion_class``, as written by
     ``measure``, is used when ``fusion_type`` is absent).  Rows whose ``status`` is not ``ok`` are skipped.
+    Every fusion type must be one of ``FUSION_CLASSES`` ("... fusion" and capitals are accepted) and every
+    length a positive number of µm up to ``MAX_IN_VITRO_LENGTH_UM`` (blank for missing).
 
     Raises
     ------
     InputError
-        If the file is missing or unreadable, or a required column is missing (named).
+        If the file is missing or unreadable or holds more than ``MAX_IN_VITRO_ROWS`` rows, a required column
+        is missing, or a value is not allowed (column and data row named).
     """
     import pandas as pd
 
@@ -112,9 +120,13 @@ def read_in_vitro(path: str | os.PathLike, variables=VARIABLES):
     if path.stat().st_size > MAX_TEXT_INPUT_BYTES:
         raise InputError(f"in_vitro: {path} is larger than {MAX_TEXT_INPUT_BYTES / 1e6:.3g} MB")
     try:
-        df = pd.read_csv(path)
+        # one row more than allowed is enough to refuse, and a huge table is not parsed to the end first
+        df = pd.read_csv(path, nrows=MAX_IN_VITRO_ROWS + 1)
     except Exception as exc:
         raise InputError(f"in_vitro: {path} is not a readable CSV ({str(exc).splitlines()[0][:100]})") from None
+    if len(df) > MAX_IN_VITRO_ROWS:
+        raise InputError(f"in_vitro: {path.name} holds more than {MAX_IN_VITRO_ROWS} rows; allowed at most "
+                         f"{MAX_IN_VITRO_ROWS} measurements")
     if "fusion_type" not in df.columns:
         if "fusion_class" in df.columns:
             df["fusion_type"] = df["fusion_class"]
@@ -141,12 +153,26 @@ def read_in_vitro(path: str | os.PathLike, variables=VARIABLES):
                              f"row {row + 1}); allowed numbers in µm (blank for missing)")
         if np.isinf(values).any():
             raise InputError(f"in_vitro: {path.name} column '{col}' holds an infinite value")
+        out_of_range = values.notna() & ~((values > 0) & (values <= MAX_IN_VITRO_LENGTH_UM))
+        if out_of_range.any():
+            row = int(out_of_range.to_numpy().nonzero()[0][0])
+            raise InputError(f"in_vitro: {path.name} column '{col}' holds {values.iloc[row]:.6g} (data row "
+                             f"{int(df.index[row]) + 1}); allowed lengths in µm > 0 and <= "
+                             f"{MAX_IN_VITRO_LENGTH_UM:g} (blank for missing)")
         df[col] = values
         usable = usable or bool(values.notna().any())
     if not usable:
         raise InputError(f"in_vitro: {path.name} holds no number in {', '.join(c for c, _ in variables)} "
                          "(every value is blank or NaN)")
-    df["fusion_type"] = df["fusion_type"].astype(str).str.strip().str.lower().str.replace(" fusion", "")
+    types = df["fusion_type"].astype(str).str.strip().str.lower().str.replace(" fusion", "")
+    unknown = ~types.isin(FUSION_CLASSES)
+    if unknown.any():
+        # refused, not carried into comparison.csv: an arbitrary cell (a "=cmd|..." formula) is not a type
+        row = int(unknown.to_numpy().nonzero()[0][0])
+        raise InputError(f"in_vitro: {path.name} column 'fusion_type' holds "
+                         f"{str(df['fusion_type'].iloc[row])[:30]!r} (data row {int(df.index[row]) + 1}); "
+                         f"allowed {', '.join(FUSION_CLASSES)}")
+    df["fusion_type"] = types
     return df
 
 
@@ -215,9 +241,7 @@ def in_silico_samples(run_dirs, *, source: str = "silhouette", sample: str = "la
             for col, _ in variables:
                 need = p + pre + col
                 if need not in mdf.columns:
-                    raise InputError(f"run_dirs: {rd.name}'s morphology lacks '{need}' (the run has no "
-                                     "physical units: pass length_scale=UM_PER_UNIT)"
-                                     if col.endswith("_um") else f"run_dirs: {rd.name} lacks '{need}'")
+                    raise InputError(_missing_measure(rd, mdf, need, p + pre, length_scale))
             for _, r in picked.iterrows():
                 ftype = types[n_run].strip().lower() if types is not None else str(r.get(cls_col, ""))
                 row = {"run": str(rd), "frame": r.get("frame", np.nan), "fusion_type": ftype}
@@ -225,6 +249,19 @@ def in_silico_samples(run_dirs, *, source: str = "silhouette", sample: str = "la
                     row[col] = r[p + pre + col]
                 rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _missing_measure(rd: Path, mdf, need: str, prefix: str, length_scale) -> str:
+    """What a run's morphology lacks for ``need``, named by its cause (no silhouette, no units, no column)."""
+    if prefix.endswith("silhouette_") and not any(c.startswith(prefix) for c in mdf.columns):
+        return (f"run_dirs: {rd.name}'s morphology has no silhouette measures ('{need}'): it was analysed "
+                "without the silhouette; use source=3d or re-run `spherofuse analyze` with the silhouette")
+    unit_free = need[: -len("_um")] if need.endswith("_um") else None
+    if unit_free is not None and length_scale is None and unit_free in mdf.columns:
+        return (f"run_dirs: {rd.name}'s morphology lacks '{need}' (the run has no physical units: pass "
+                "length_scale=UM_PER_UNIT)")
+    return f"run_dirs: {rd.name}'s morphology lacks '{need}'" + (
+        f" (nor '{unit_free}' to scale)" if unit_free is not None and length_scale is not None else "")
 
 
 def compare_tables(vitro, silico, variables=VARIABLES, alpha: float = 0.05):
