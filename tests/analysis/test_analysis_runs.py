@@ -116,3 +116,20 @@ def test_mean_density_from_metrics(tmp_path, make_run):
         run / "metrics.csv", index=False)
     assert main(["analyze", str(run), "--no-silhouette", "-q"]) == 0
     assert pd.read_csv(run / "morphology.csv")["mean_density"].tolist() == [0.9, 0.95]
+
+
+def test_run_summary_names_its_volume_source(tmp_path, make_run):
+    # right after `run` the volume is the particles' iso-surface; once surfaces/ holds the frame's mesh,
+    # analyze (and the summary) use the mesh, whose volume differs: the line says which one it is
+    import trimesh
+
+    from spherofuse.analysis.summary import run_summary
+
+    run = make_run(tmp_path / "run", [sy.doublet_ball_cloud(1.0, 30.0, 0.1, 0.1)])
+    line = run_summary(run)
+    assert "(particle iso-surface)" in line and "surface mesh" not in line, line
+    (run / "surfaces").mkdir()
+    trimesh.creation.icosphere(subdivisions=3, radius=1.0).export(run / "surfaces" / "construct_00000.ply")
+    line = run_summary(run)
+    assert "(surface mesh)" in line and "iso-surface" not in line, line
+    assert "volume 4.1" in line  # the unit sphere's mesh (4.19 less the facets' shortfall)

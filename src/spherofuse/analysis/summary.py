@@ -2,7 +2,10 @@
 
 A lab user's first question after a run is "did they fuse, and how far?": the final centre distance (from
 ``metrics.csv``), the contact (neck) length, the fusion class and the volume of the construct (from the
-morphology of the last frame, :func:`.morphology.analyze_run`, so the numbers are the ones ``analyze`` writes).
+morphology of the last frame, :func:`.morphology.analyze_run`, with its 3D measures).  The volume names its
+source: the construct's surface mesh (``surfaces/construct_NNNNN.ply``) when one exists for that frame, else
+the particles' kernel iso-surface.  Right after ``run`` there is usually no mesh yet, so a later ``analyze``
+of the same frame, once ``surfaces`` has written one, can report a different volume; the label tells them apart.
 """
 
 from __future__ import annotations
@@ -56,14 +59,24 @@ def _length(row: dict, key: str, unit: str) -> str:
     return f"{_number(row.get(key)):.4g} {unit}"
 
 
+#: How the summary names ``morphology.analyze_frame``'s ``volume_source``.
+VOLUME_SOURCES = {"mesh": "surface mesh", "particles": "particle iso-surface"}
+
+
 def describe(row: dict, unit: str = "length units") -> str:
-    """One sentence of the fusion state in ``row`` (see :func:`final_row` or a row of ``morphology.csv``)."""
+    """One sentence of the fusion state in ``row`` (see :func:`final_row` or a row of ``morphology.csv``).
+
+    The volume is followed by its source in brackets (``VOLUME_SOURCES``) when the row names one.
+    """
     n = int(row.get("n_spheroids", 2))
     volume = _number(row.get("volume"))
     if "volume_um3" in row and np.isfinite(_number(row["volume_um3"])):
         vol = f"volume {_number(row['volume_um3']):.4g} µm³"
     else:
         vol = f"volume {volume:.4g} {unit}³"
+    source = VOLUME_SOURCES.get(str(row.get("volume_source", "")))
+    if source:
+        vol += f" ({source})"
     if n == 2 and "fusion_class" in row:
         parts = []
         if "com_distance_0_1" in row:
@@ -92,6 +105,6 @@ def describe(row: dict, unit: str = "length units") -> str:
 
 
 def run_summary(run_dir: str | os.PathLike) -> str:
-    """``"final state (time T): centre distance D, contact C, fusion class K, volume V"`` of a run folder."""
+    """``"final state (frame F, time T): centre distance D, contact C, fusion class K, volume V (source)"``."""
     row = final_row(run_dir)
     return f"final state (frame {int(row['frame'])}, time {_number(row['time']):.4g}): {describe(row)}"
