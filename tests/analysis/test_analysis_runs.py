@@ -133,3 +133,21 @@ def test_run_summary_names_its_volume_source(tmp_path, make_run):
     line = run_summary(run)
     assert "(surface mesh)" in line and "iso-surface" not in line, line
     assert "volume 4.1" in line  # the unit sphere's mesh (4.19 less the facets' shortfall)
+
+
+def test_plot_single_spheroid_skips_the_panels_without_data(tmp_path, make_run, capsys):
+    # one spheroid has no neck or doublet lengths: those plots are skipped, said in one line, and no
+    # matplotlib warning ("No artists with labels found to put in legend") reaches stderr
+    import warnings
+
+    pts, labels = sy.doublet_lattice(1.0, 10.0, 0.25)
+    one = (pts[labels == 0], labels[labels == 0])
+    run = make_run(tmp_path / "run", [one, one])
+    out = tmp_path / "plots"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert main(["plot", str(run), "--out", str(out)]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert [ln for ln in err if ln.startswith("skipped")] == ["skipped sin2_theta, dimensions: no data for this run"]
+    assert not [ln for ln in err if "Warning" in ln], err
+    assert sorted(p.name for p in out.glob("*.png")) == ["mean_density.png", "volume_area.png"]

@@ -353,7 +353,11 @@ def cmd_plot(args) -> int:
     if len(df) == 0:
         raise InputError(f"RUN_DIR: {csv} holds no frames")
     out = prepare_output_dir(args.out or run_dir / "plots", args.force, inputs=[run_dir], purpose="plot")
-    files = time_series(df, out, title=run_dir.name, formats=("png", "svg") if args.svg else ("png",))
+    skipped: list[str] = []
+    files = time_series(df, out, title=run_dir.name, formats=("png", "svg") if args.svg else ("png",),
+                        skipped=skipped)
     if not args.quiet:
+        if skipped:
+            sys.stderr.write(f"skipped {', '.join(skipped)}: no data for this run\n")
         sys.stderr.write(f"wrote {len(files)} files to {out}/\n")
     return 0

@@ -38,11 +38,28 @@ def _series(df, names: list[str], units: str):
     return out
 
 
-def time_series(df, out: str | os.PathLike, title: str = "", formats=("png", "svg")) -> list[Path]:
+def _finish(fig, ax, out: Path, stem: str, formats, skipped: list | None, fontsize: float = 8) -> list[Path]:
+    """Save a panel with its legend, or, when nothing was drawn on it (no data for this run), skip it."""
+    plt = _plt()
+    if not any(np.isfinite(np.asarray(line.get_ydata(), float)).any() for line in ax.get_lines()):
+        plt.close(fig)
+        if skipped is not None:
+            skipped.append(stem)
+        return []
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=fontsize)
+    written = _save(fig, out, stem, formats)
+    plt.close(fig)
+    return written
+
+
+def time_series(df, out: str | os.PathLike, title: str = "", formats=("png", "svg"),
+                skipped: list | None = None) -> list[Path]:
     """Draw sin^2(theta), mean density, length/width/contact and volume/area against time.
 
     ``df`` is a morphology table (``analyze``); physical columns (``time_h``, ``_um``) are used when present.
-    Returns the files written.
+    A plot with no data for this run (sin^2(theta) and the doublet lengths of a single spheroid) is not
+    written; its name is appended to ``skipped`` when given.  Returns the files written.
     """
     plt = _plt()
     out = Path(out)
@@ -67,9 +84,7 @@ def time_series(df, out: str | os.PathLike, title: str = "", formats=("png", "sv
     ax.set_ylabel("sin²θ = (neck radius / spheroid radius)²")
     ax.set_ylim(-0.02, 1.02)
     ax.set_title((title + ": " if title else "") + "fusion dynamics (fig. 22)")
-    ax.legend(fontsize=8)
-    written += _save(fig, out, "sin2_theta", formats)
-    plt.close(fig)
+    written += _finish(fig, ax, out, "sin2_theta", formats, skipped)
 
     fig, ax = plt.subplots(figsize=(6, 4))
     if "mean_density" in df.columns and np.isfinite(df["mean_density"].astype(float)).any():
@@ -79,9 +94,7 @@ def time_series(df, out: str | os.PathLike, title: str = "", formats=("png", "sv
     ax.set_xlabel(tlabel)
     ax.set_ylabel("density (simulation units)")
     ax.set_title((title + ": " if title else "") + "mean density (fig. 23)")
-    ax.legend(fontsize=8)
-    written += _save(fig, out, "mean_density", formats)
-    plt.close(fig)
+    written += _finish(fig, ax, out, "mean_density", formats, skipped)
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for p in prefixes:
@@ -94,9 +107,7 @@ def time_series(df, out: str | os.PathLike, title: str = "", formats=("png", "sv
     ax.set_xlabel(tlabel)
     ax.set_ylabel(f"length ({lu})")
     ax.set_title((title + ": " if title else "") + "doublet length, width, contact")
-    ax.legend(fontsize=7)
-    written += _save(fig, out, "dimensions", formats)
-    plt.close(fig)
+    written += _finish(fig, ax, out, "dimensions", formats, skipped, fontsize=7)
 
     fig, ax1 = plt.subplots(figsize=(6, 4))
     vcol = "volume_um3" if phys and "volume_um3" in df.columns else "volume"
@@ -108,7 +119,10 @@ def time_series(df, out: str | os.PathLike, title: str = "", formats=("png", "sv
     ax2.set_ylabel(f"area ({'µm²' if phys else 'sim. units'})", color="C3")
     ax1.set_xlabel(tlabel)
     ax1.set_title((title + ": " if title else "") + "volume and area")
-    written += _save(fig, out, "volume_area", formats)
+    if np.isfinite(df[vcol].astype(float)).any() or np.isfinite(df[acol].astype(float)).any():
+        written += _save(fig, out, "volume_area", formats)
+    elif skipped is not None:
+        skipped.append("volume_area")
     plt.close(fig)
     return written
 
