@@ -150,6 +150,9 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"spherofuse {args.verb}: interrupted\n")
         return 130
     finally:
+        from .io.files import record_prepared
+
+        record_prepared()  # what the verb wrote is spherofuse's: a later --force may replace it
         sys.unraisablehook = hook
         for sig, handler in previous.items():
             signal.signal(sig, handler)

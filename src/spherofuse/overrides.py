@@ -88,5 +88,7 @@ def expand_parameter(base: Scenario, pattern: str, where: str) -> list[str]:
     else:
         hits = [pattern] if pattern in valid else []
     if not hits:
-        raise InputError(f"{where}: {pattern}: no such parameter; valid: {', '.join(valid)}")
+        from .scenario import summarise_paths
+
+        raise InputError(f"{where}: {pattern}: no such parameter; valid: {summarise_paths(list(valid))}")
     return hits

@@ -124,6 +124,12 @@ def default_dict() -> dict:
     }
 
 
+def summarise_paths(paths: list[str], limit: int = 12) -> str:
+    """At most ``limit`` of ``paths``, then how many more (a message stays one readable line)."""
+    shown = ", ".join(paths[:limit])
+    return shown + (f" ... and {len(paths) - limit} more" if len(paths) > limit else "")
+
+
 class Scenario:
     """A validated scenario: a nested dict with every default filled in.
 
@@ -233,16 +239,19 @@ class Scenario:
         valid = set(self.parameter_paths())
         for path, value in overrides.items():
             if path not in valid:
-                raise InputError(f"{path}: no such parameter; valid: {', '.join(sorted(valid))}")
+                raise InputError(f"{path}: no such parameter; valid: {summarise_paths(sorted(valid))}")
             parts = path.split(".")
             node: Any = raw
-            for part in parts[:-1]:
-                node = node[int(part)] if isinstance(node, list) else node[part]
-            last = parts[-1]
-            if isinstance(node, list):
-                node[int(last)] = value
-            else:
-                node[last] = value
+            try:
+                for part in parts[:-1]:
+                    node = node[int(part)] if isinstance(node, list) else node[part]
+                last = parts[-1]
+                if isinstance(node, list):
+                    node[int(last)] = value
+                else:
+                    node[last] = value
+            except (KeyError, IndexError, ValueError, TypeError):
+                raise InputError(f"{path}: no such parameter in this scenario") from None
         if "layout" in raw:  # a layout regenerates its spheroids, unless a spheroid itself is overridden
             if any(p.startswith("spheroids.") for p in overrides):
                 del raw["layout"]
@@ -262,6 +271,20 @@ class Scenario:
 
     def __repr__(self) -> str:
         return f"Scenario(name={self.data['name']!r}, spheroids={len(self.spheroids)})"
+
+
+def _check_name(where: str, name: str, what: str, dot_ok: bool = False) -> None:
+    """Refuse a material or spheroid name that the run folder's files cannot hold (control characters: HDF5
+    attributes and CSV headers) or, for a material, that a dotted ``--set``/study path cannot name (a ``.``)."""
+    if not isinstance(name, str) or not name:
+        raise InputError(f"{where}: a {what} name must be non-empty text")
+    bad = next((c for c in name if ord(c) < 32 or ord(c) == 127), None)
+    if bad is not None:
+        raise InputError(f"{where}: the {what} name holds the control character {bad!r}; allowed printable "
+                         "characters only")
+    if not dot_ok and "." in name:
+        raise InputError(f"{where}: a {what} name may not contain '.' (parameter paths such as "
+                         f"materials.NAME.youngs_modulus are dotted); rename it, e.g. {name.replace('.', '_')!r}")
 
 
 def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
@@ -294,6 +317,7 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
         raise InputError("materials: at least one material table is required, e.g. [materials.cells]")
     out["materials"] = {}
     for name, table in mats.items():
+        _check_name(f"materials.{name!r}", name, "material")
         out["materials"][name] = resolve_table(f"materials.{name}", table, MATERIAL_KEYS)
 
     sph = raw.get("spheroids")
@@ -320,6 +344,7 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
                              f"defined: {', '.join(out['materials'])}")
         if not s["name"]:
             s["name"] = f"spheroid{i}"
+        _check_name(f"spheroids.{i}.name", s["name"], "spheroid", dot_ok=True)
         out["spheroids"].append(s)
     from .limits import check_scenario  # memory, disk, run time, lengths, seed (before any O(S^2) check)
 

@@ -193,3 +193,10 @@ def test_a_damaged_frame_is_reported_not_polled_for_ever(tmp_path, synthetic_run
         assert status == 400 and "NaN" in body["error"]
     finally:
         srv.close()
+
+
+@pytest.mark.parametrize("value", [-1.0, 1e308])
+def test_rerun_with_a_value_the_scenario_refuses_keeps_the_current_run(live, tmp_path, value):
+    status, body = live.rerun([{"material": "cells", "key": "youngs_modulus", "value": value}])
+    assert status == 400 and "youngs_modulus" in body["error"] and "\n" not in body["error"]
+    assert _runs(tmp_path / "ws") == ["run-1.input.toml"] and live.state.run_dir.name == "run-1"

@@ -167,12 +167,67 @@ def marker_of(folder: str | os.PathLike) -> dict | None:
 
 
 def write_marker(folder: str | os.PathLike, purpose: str = "") -> None:
-    """Mark ``folder`` as made by spherofuse (so that ``force`` may replace it later)."""
+    """Mark ``folder`` as made by spherofuse (so that ``force`` may replace it later), recording what it
+    holds now as spherofuse's (nothing, for a folder :func:`prepare_output_dir` just made)."""
     from .. import __version__
 
     data = {"written_by": "spherofuse", "version": __version__, "purpose": purpose,
-            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}
+            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "entries": [name.rstrip("/") for name in _entries(Path(folder))]}
     (Path(folder) / MARKER).write_text(json.dumps(data) + "\n", encoding="utf-8")
+
+
+#: Folders :func:`prepare_output_dir` made in this process; :func:`record_prepared` lists their entries.
+_PREPARED: list[Path] = []
+
+
+def record_outputs(folder: str | os.PathLike, names: Iterable[str] | None = None) -> None:
+    """Add ``names`` (default: every entry ``folder`` holds now) to the marker's list of entries spherofuse
+    wrote; a folder without a marker is left alone.  Only entries in that list (or sub-folders that are
+    themselves spherofuse's through and through) are ever removed by ``force``."""
+    folder = Path(folder)
+    data = marker_of(folder)
+    if data is None:
+        return
+    try:
+        new = [n.rstrip("/") for n in _entries(folder)] if names is None else list(names)
+        listed = data.get("entries") if isinstance(data.get("entries"), list) else []
+        merged = sorted({*map(str, listed), *(n for n in new if not n.endswith(".partial"))})
+        if merged == sorted(map(str, listed)):
+            return
+        data["entries"] = merged
+        with atomic_path(folder / MARKER, record=False) as tmp:
+            tmp.write_text(json.dumps(data) + "\n", encoding="utf-8")
+    except OSError:
+        pass  # a folder we cannot update stays conservative: its unlisted entries are refused by force
+
+
+def record_prepared() -> None:
+    """Record everything the folders prepared in this process hold as spherofuse's (they were empty when
+    made); called when a verb ends, whether it succeeded or not."""
+    while _PREPARED:
+        record_outputs(_PREPARED.pop())
+
+
+def _foreign_entries(folder: Path, data: dict | None) -> list[str]:
+    """The entries of a marked ``folder`` that spherofuse did not write (not in its marker's list, and not a
+    sub-folder that is spherofuse's through and through)."""
+    if data is None:
+        return _entries(folder)
+    listed = set(map(str, data.get("entries") or [])) if isinstance(data.get("entries"), list) else set()
+    foreign = []
+    for entry in _entries(folder):
+        name = entry.rstrip("/")
+        if name in listed and not (folder / name).is_symlink():
+            sub = marker_of(folder / name) if entry.endswith("/") else None
+            if sub is None or not _foreign_entries(folder / name, sub):
+                continue
+        elif entry.endswith("/") and not (folder / name).is_symlink():
+            sub = marker_of(folder / name)
+            if sub is not None and not _foreign_entries(folder / name, sub):
+                continue
+        foreign.append(entry)
+    return foreign
 
 
 def protected_reason(folder: Path, inputs: Iterable[str | os.PathLike] = ()) -> str | None:
@@ -232,6 +287,8 @@ def prepare_output_dir(path: str | os.PathLike, force: bool = False, *,
             shutil.rmtree(out)
         out.mkdir(parents=True, exist_ok=True)
         write_marker(out, purpose)
+        _PREPARED.append(out)
+        record_outputs(out.parent, [out.name])  # e.g. a run folder's render/ or plots/
     except OSError as exc:
         where = exc.filename or out
         raise InputError(f"out: cannot write into {out} ({where}: {exc.strerror or exc})") from None
@@ -258,10 +315,11 @@ def check_output_dir(path: str | os.PathLike, force: bool = False, *,
         if not force:
             raise InputError(f"out: {out} already holds {what} ({_summary(held)}); choose another folder"
                              + (" or pass force=True to replace them" if ours else ""))
-        if not ours:
-            raise InputError(f"out: {out} holds {len(held)} entries not written by spherofuse "
-                             f"({_summary(held)}); force replaces only a folder spherofuse made: choose a new "
-                             "or empty folder")
+        foreign = _foreign_entries(out, ours)
+        if foreign:
+            raise InputError(f"out: {out} holds {len(foreign)} entries not written by spherofuse "
+                             f"({_summary(foreign)}); force replaces only what spherofuse wrote: move them or "
+                             "choose a new or empty folder")
     if exists:
         refuse_protected(out, force, inputs)
     return out, held
@@ -307,8 +365,10 @@ def writable_folder(path: str | os.PathLike, what: str = "out") -> Path:
 
 
 @contextlib.contextmanager
-def atomic_path(final: str | os.PathLike) -> Iterator[Path]:
+def atomic_path(final: str | os.PathLike, *, record: bool = True) -> Iterator[Path]:
     """Yield a temporary path beside ``final``; rename it to ``final`` only if the block succeeds.
+
+    With ``record``, a file written into a folder spherofuse made is added to that folder's marker.
 
     Examples
     --------
@@ -321,6 +381,8 @@ def atomic_path(final: str | os.PathLike) -> Iterator[Path]:
     try:
         yield tmp
         os.replace(tmp, final)
+        if record:
+            record_outputs(final.parent, [final.name])
     finally:
         with contextlib.suppress(OSError):
             if tmp.is_dir():

@@ -118,6 +118,9 @@ def run_point(spec: dict, settings: WorkerSettings | None = None) -> dict:
     record["sim_cpu_s"] = sim_cpu  # CPU seconds of this process: the run's cost whatever else loads the machine
     run_dir.mkdir(parents=True, exist_ok=True)
     write_json_atomic(run_dir / POINT_FILE, record)
+    from ..io.files import record_prepared
+
+    record_prepared()  # the point's run folder is spherofuse's (a worker never reaches the CLI's own record)
     return record
 
 

@@ -317,6 +317,9 @@ def reconstruct(run_dir, method: str = "particles", spacing: float | None = None
             os.replace(metrics_tmp, out_dir / ".surface_metrics.csv.partial")
             os.replace(tmp, final)
             os.replace(out_dir / ".surface_metrics.csv.partial", metrics_final)
+            from ..io.files import record_outputs
+
+            record_outputs(out_dir, ["surfaces", "surface_metrics.csv"])  # spherofuse's, for a later --force
             if old.exists():
                 shutil.rmtree(old)
         except BaseException:

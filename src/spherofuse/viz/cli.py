@@ -176,23 +176,21 @@ def _render(args) -> int:
 
 
 def _view_target(args):
-    """The scenario to view with the ``--set`` values applied: its resolved TOML in a temporary folder."""
-    if not args.overrides:
-        return args.target
-    import tempfile
+    """The input to view and, with ``--set``, the resolved scenario text to run (plug-ins loaded first, so that
+    ``--set`` may name their terms); nothing is written here and the input itself stays ``force``-protected."""
     from pathlib import Path
 
+    from ..plugins import load_plugins
+
+    load_plugins(args.plugin)
+    if not args.overrides:
+        return args.target, None
     from ..scenario import Scenario
 
     target = Path(args.target)
     if not (target.is_file() and target.suffix == ".toml"):
         raise InputError(f"--set: changes a SCENARIO.toml; {target} is not a scenario file")
-    scenario = apply_overrides(Scenario.from_toml(target), args.overrides)
-    resolved = Path(tempfile.mkdtemp(prefix="spherofuse-view-")) / target.name
-    resolved.write_text(scenario.to_toml(), encoding="utf-8")
-    if args.out is None:                # the default workspace is named after the file, as without --set
-        args.out = str(Path("view_runs") / target.stem)
-    return resolved
+    return target, apply_overrides(Scenario.from_toml(target), args.overrides).to_toml()
 
 
 def _view(args) -> int:
@@ -204,8 +202,10 @@ def _view(args) -> int:
     if args.seconds is not None and not (math.isfinite(args.seconds) and args.seconds >= 0):
         raise InputError(f"--seconds: {args.seconds}; allowed a number of seconds >= 0")
 
+    target, scenario_text = _view_target(args)
     serve(
-        _view_target(args),
+        target,
+        scenario_text=scenario_text,
         out=args.out,
         force=args.force,
         port=args.port,

@@ -151,6 +151,7 @@ class ViewState:
         scenario: Path | None = None,
         workspace: Path | None = None,
         run_command=default_run_command,
+        scenario_text: str | None = None,
     ):
         self.token = secrets.token_urlsafe(24)  # proves a request comes from the page this server sent
         self.lock = threading.Lock()
@@ -162,7 +163,9 @@ class ViewState:
         self.run_command = run_command
         self.scenario = scenario
         self.workspace = workspace
-        self.scenario_text = scenario.read_text(encoding="utf-8") if scenario is not None else None
+        if scenario_text is None and scenario is not None:
+            scenario_text = scenario.read_text(encoding="utf-8")
+        self.scenario_text = scenario_text
         self.run_dir = run_dir
         self.log_path: Path | None = None
         if scenario is not None:
@@ -334,6 +337,8 @@ class ViewState:
                 "rerun: this viewer shows a run folder; start it with a SCENARIO.toml to run again"
             )
         text = edit_scenario(self.scenario_text, edits, defaults=self.resolved_params())
+        # refused (HTTP 400, the current run kept) before a child starts on a scenario it would refuse
+        check_scenario_text(text, source="edits", base_dir=self.scenario.parent)
         self.start_run(text)
         return {
             "state": f"started {self.run_dir.name}",
@@ -508,16 +513,35 @@ class _Server(ThreadingHTTPServer):
         sys.stderr.write(f"spherofuse view: request from {client_address[0]} failed ({type(exc).__name__})\n")
 
 
-def make_state(target, *, out=None, force: bool = False, run_command=default_run_command) -> ViewState:
-    """Check ``target`` (a run folder or a scenario file) and build the server's state."""
+def check_scenario_text(text: str, source: str = "scenario", base_dir=None) -> None:
+    """Validate a scenario as ``spherofuse check`` does (plug-ins must be loaded already); raise the one-line
+    InputError naming the key at fault and the allowed values."""
+    from ..scenario import Scenario
+
+    sc = Scenario.from_toml_string(text, source=source, base_dir=base_dir)
+    if sc.solver["dt"] != "auto":  # a given step must be below the stable step of the active terms
+        from ..simulation import Simulation
+
+        Simulation(sc)
+
+
+def make_state(target, *, out=None, force: bool = False, run_command=default_run_command,
+               scenario_text: str | None = None) -> ViewState:
+    """Check ``target`` (a run folder or a scenario file) and build the server's state.
+
+    ``scenario_text``: the scenario to run instead of the file's own text (``--set`` applied); ``target`` is
+    still the input that ``force`` never replaces.  The scenario is validated before anything is written.
+    """
     from ..io.files import prepare_output_dir, read_text_input
 
     target = Path(target)
     if target.suffix == ".toml" and not target.is_dir():
-        material_params(read_text_input(target, "target"))  # refuse bad TOML before anything starts
+        text = scenario_text if scenario_text is not None else read_text_input(target, "target")
+        material_params(text)  # refuse bad TOML before anything starts
+        check_scenario_text(text, source=str(target), base_dir=target.parent)
         workspace = Path(out) if out is not None else Path("view_runs") / target.stem
         prepare_output_dir(workspace, force, inputs=[target], purpose="view")
-        return ViewState(scenario=target, workspace=workspace, run_command=run_command)
+        return ViewState(scenario=target, workspace=workspace, run_command=run_command, scenario_text=text)
     if target.is_dir():
         RunData(target).close()  # no frames, no trajectory: one-line error
         return ViewState(run_dir=target)
@@ -548,22 +572,24 @@ def serve(
     stream=None,
     run_command=default_run_command,
     plugins=(),
+    scenario_text: str | None = None,
 ) -> None:
     """Serve the viewer until interrupted (or for ``seconds``).
 
     ``plugins``: plug-in files (``--plugin``) the live run of a scenario loads (the viewer itself never imports
-    them: the run is a child ``spherofuse run``).
+    them: the run is a child ``spherofuse run``); they are loaded here too, to validate the scenario before
+    anything is written.  ``scenario_text``: the scenario to run instead of ``target``'s text (``--set``).
     """
     if plugins:
-        for p in plugins:
-            if not Path(p).is_file():
-                raise InputError(f"plugin {p}: does not exist")
+        from ..plugins import load_plugins
+
+        load_plugins(plugins)
         base_command = run_command
 
         def run_command(scenario, out):
             return base_command(scenario, out, plugins=plugins)
 
-    state = make_state(target, out=out, force=force, run_command=run_command)
+    state = make_state(target, out=out, force=force, run_command=run_command, scenario_text=scenario_text)
     server = start_server(state, port)
     url = f"http://127.0.0.1:{server.server_address[1]}/"
     if not quiet and stream is not None:
@@ -589,6 +615,7 @@ def serve(
 __all__ = [
     "COLORMAPS",
     "ViewState",
+    "check_scenario_text",
     "edit_scenario",
     "make_state",
     "material_params",
