@@ -82,9 +82,10 @@ def expand_parameter(base: Scenario, pattern: str, where: str) -> list[str]:
     if not isinstance(pattern, str) or not pattern:
         raise InputError(f"{where}: expected a dotted parameter path such as materials.cells.youngs_modulus")
     valid = base.parameter_paths()
-    if "*" in pattern:
-        n = pattern.count(".")
-        hits = [p for p in valid if p.count(".") == n and fnmatch.fnmatchcase(p, pattern)]
+    if "*" in pattern:  # component by component, so that a name holding a "." is one component
+        want = pattern.split(".")
+        hits = [".".join(map(str, parts)) for parts in base.parameter_parts() if len(parts) == len(want)
+                and all(fnmatch.fnmatchcase(str(c), w) for c, w in zip(parts, want, strict=True))]
     else:
         hits = [pattern] if pattern in valid else []
     if not hits:

@@ -69,8 +69,9 @@ MATERIAL_KEYS = {
     "model": Key("str", "solid", "", "Continuum model: 'solid' (paper §2.1, MLS elastic-plastic with volume "
                  "conservation) or 'fluid' (paper §2.2, SPH pressure + viscosity + elastic-plastic force over "
                  "neighbourhoods rebuilt every step; see docs/physics.md).", choices=("solid", "fluid")),
-    "youngs_modulus": Key("float", 1.0, "stress", "Young's modulus E (paper table 1: 0.5-3.5).",
-                          lo=0.0, lo_open=True),
+    "youngs_modulus": Key("float", 1.0, "stress", "Young's modulus E (paper table 1: 0.5-3.5; at most 1e12, "
+                          "where the stable step of any run is far too small to finish).",
+                          lo=0.0, hi=1e12, lo_open=True),
     "poisson_ratio": Key("float", 0.45, "1", "Poisson ratio nu (paper table 1: 0.35-0.49; errata 5).",
                          lo=-1.0, hi=0.5, lo_open=True, hi_open=True),
     "law": Key("str", "neo_hookean", "", "Solid model only: stress law. 'st_venant_kirchhoff' is the "
@@ -204,17 +205,52 @@ class Scenario:
 
     def get(self, path: str) -> Any:
         """Value at a dotted path such as ``materials.cells.youngs_modulus`` or ``spheroids.0.radius``."""
+        parts = self.path_parts(path)
+        if parts is None:
+            raise InputError(f"{path}: no such parameter; valid: {summarise_paths(self.parameter_paths())}")
         node: Any = self.data
-        for part in path.split("."):
-            if isinstance(node, list):
-                if not part.isdigit() or int(part) >= len(node):
-                    raise InputError(f"{path}: no such parameter; valid: {', '.join(self.parameter_paths())}")
-                node = node[int(part)]
-            elif isinstance(node, dict) and part in node:
-                node = node[part]
-            else:
-                raise InputError(f"{path}: no such parameter; valid: {', '.join(self.parameter_paths())}")
+        for part in parts:
+            node = node[part]
         return node
+
+    def path_parts(self, path: str) -> tuple | None:
+        """The keys and indices a dotted ``path`` names, or None.  A name holding a ``.`` (``[materials."a.b"]``)
+        is matched whole: at each level the longest key that fits is tried first."""
+        def split(node, text):
+            if isinstance(node, list):
+                head, dot, rest = text.partition(".")
+                if not (head.isdigit() and int(head) < len(node)):
+                    return None
+                sub = split(node[int(head)], rest) if dot else ()
+                return None if sub is None else (int(head), *sub)
+            if isinstance(node, dict):
+                for key in sorted((k for k in node if isinstance(k, str) and (text == k or text.startswith(k + "."))),
+                                  key=len, reverse=True):
+                    if text == key:
+                        return (key,)
+                    sub = split(node[key], text[len(key) + 1:])
+                    if sub is not None:
+                        return (key, *sub)
+            return None
+
+        return split(self.data, path) if isinstance(path, str) and path else None
+
+    def parameter_parts(self) -> list[tuple]:
+        """:meth:`parameter_paths` as tuples of keys and indices (a name holding a ``.`` stays one part)."""
+        out: list[tuple] = []
+
+        def walk(prefix, node):
+            if isinstance(node, dict):
+                for k, v in node.items():
+                    walk((*prefix, k), v)
+            elif isinstance(node, list) and node and isinstance(node[0], dict):
+                for i, v in enumerate(node):
+                    walk((*prefix, i), v)
+            else:
+                out.append(prefix)
+
+        walk((), self.data)
+        return out
 
     def parameter_paths(self) -> list[str]:
         """Every dotted path holding a scalar or vector value (what a study may vary)."""
@@ -240,18 +276,13 @@ class Scenario:
         for path, value in overrides.items():
             if path not in valid:
                 raise InputError(f"{path}: no such parameter; valid: {summarise_paths(sorted(valid))}")
-            parts = path.split(".")
+            parts = self.path_parts(path)
+            if parts is None:
+                raise InputError(f"{path}: no such parameter; valid: {summarise_paths(sorted(valid))}")
             node: Any = raw
-            try:
-                for part in parts[:-1]:
-                    node = node[int(part)] if isinstance(node, list) else node[part]
-                last = parts[-1]
-                if isinstance(node, list):
-                    node[int(last)] = value
-                else:
-                    node[last] = value
-            except (KeyError, IndexError, ValueError, TypeError):
-                raise InputError(f"{path}: no such parameter in this scenario") from None
+            for part in parts[:-1]:
+                node = node[part]
+            node[parts[-1]] = value
         if "layout" in raw:  # a layout regenerates its spheroids, unless a spheroid itself is overridden
             if any(p.startswith("spheroids.") for p in overrides):
                 del raw["layout"]
@@ -273,18 +304,15 @@ class Scenario:
         return f"Scenario(name={self.data['name']!r}, spheroids={len(self.spheroids)})"
 
 
-def _check_name(where: str, name: str, what: str, dot_ok: bool = False) -> None:
-    """Refuse a material or spheroid name that the run folder's files cannot hold (control characters: HDF5
-    attributes and CSV headers) or, for a material, that a dotted ``--set``/study path cannot name (a ``.``)."""
+def _check_name(where: str, name: str, what: str) -> None:
+    """Refuse a material or spheroid name that the run folder's files cannot hold (control characters, NUL
+    among them: HDF5 attributes, CSV headers).  A ``.`` is fine: dotted paths match the longest name."""
     if not isinstance(name, str) or not name:
         raise InputError(f"{where}: a {what} name must be non-empty text")
     bad = next((c for c in name if ord(c) < 32 or ord(c) == 127), None)
     if bad is not None:
         raise InputError(f"{where}: the {what} name holds the control character {bad!r}; allowed printable "
                          "characters only")
-    if not dot_ok and "." in name:
-        raise InputError(f"{where}: a {what} name may not contain '.' (parameter paths such as "
-                         f"materials.NAME.youngs_modulus are dotted); rename it, e.g. {name.replace('.', '_')!r}")
 
 
 def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
@@ -344,7 +372,7 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
                              f"defined: {', '.join(out['materials'])}")
         if not s["name"]:
             s["name"] = f"spheroid{i}"
-        _check_name(f"spheroids.{i}.name", s["name"], "spheroid", dot_ok=True)
+        _check_name(f"spheroids.{i}.name", s["name"], "spheroid")
         out["spheroids"].append(s)
     from .limits import check_scenario  # memory, disk, run time, lengths, seed (before any O(S^2) check)
 

@@ -64,11 +64,15 @@ def _with_material(name_toml: str) -> str:
         'material = "cells"', f"material = {name_toml}")
 
 
-def test_dotted_material_name_is_refused_in_one_line(verb, tmp_path):
+def test_dotted_material_name_resolves_for_set_and_star(verb, tmp_path):
+    """[materials."a.b"]: the dotted path matches the longest name; no traceback, no contradiction."""
     scen = tmp_path / "m_dot.toml"
     scen.write_text(_with_material('"a.b"'))
-    verb.refused(["check", scen, "--set", "materials.a.b.youngs_modulus=2"], contains="'.'")
-    verb.refused(["check", scen, "--set", "materials.*.youngs_modulus=2"], contains="'.'")
+    for path in ("materials.a.b.youngs_modulus", "materials.*.youngs_modulus"):
+        code, out, err = verb(["check", scen, "--set", f"{path}=2"])
+        assert code == 0, err
+        assert Scenario.from_toml_string(out).materials["a.b"]["youngs_modulus"] == 2.0
+    verb.refused(["check", scen, "--set", "materials.a.youngs_modulus=2"], contains="no such parameter")
 
 
 def test_control_character_in_a_name_is_refused_before_a_run(verb, tmp_path):

@@ -126,7 +126,8 @@ def test_live_viewer_page(chromium, tmp_path):
 
     fake = Path(__file__).with_name("viz_fake_run.py")
     scen = tmp_path / "s.toml"
-    scen.write_text('[materials.cells]\nmodel = "solid"\nyoung_modulus = 2.0\n')
+    scen.write_text('[materials.cells]\nmodel = "solid"\nyoungs_modulus = 2.0\n\n[[spheroids]]\n'
+                    'centre = [0.0, 0.0, 0.0]\nradius = 1.0\nmaterial = "cells"\n')  # valid: the viewer checks it
     state = make_state(
         scen,
         out=tmp_path / "ws",
@@ -141,7 +142,7 @@ def test_live_viewer_page(chromium, tmp_path):
         dom, console = run_chromium(chromium, f"http://127.0.0.1:{srv.server_address[1]}/", budget_ms=3000)
         st = page_status(dom)
         assert st["errors"] == [] and st["ready"] and st["frames"] == 8 and st["framesDrawn"] >= 1, st
-        assert "young_modulus" in dom and "finished: 8 frames" in dom
+        assert "youngs_modulus" in dom and "finished: 8 frames" in dom
     finally:
         srv.shutdown()
         srv.server_close()

@@ -26,11 +26,11 @@ seed = 3
 
 [materials.cells]
 model = "solid"
-young_modulus = 1.5   # kPa-ish
+youngs_modulus = 1.5   # kPa-ish
 poisson_ratio = 0.3
-fixed = true
 
 [[spheroids]]
+centre = [0.0, 0.0, 0.0]
 radius = 1.0
 material = "cells"
 """
@@ -78,10 +78,10 @@ class Server:
 
 def test_params_and_edits_keep_the_text():
     params = material_params(SCENARIO)
-    assert [(p["key"], p["value"]) for p in params] == [("young_modulus", 1.5), ("poisson_ratio", 0.3)]
-    new = edit_scenario(SCENARIO, [{"material": "cells", "key": "young_modulus", "value": 4.0}])
-    assert "young_modulus = 4.0   # kPa-ish" in new and new.replace("4.0", "1.5") == SCENARIO
-    with pytest.raises(InputError, match=r"allowed: cells.young_modulus, cells.poisson_ratio"):
+    assert [(p["key"], p["value"]) for p in params] == [("youngs_modulus", 1.5), ("poisson_ratio", 0.3)]
+    new = edit_scenario(SCENARIO, [{"material": "cells", "key": "youngs_modulus", "value": 4.0}])
+    assert "youngs_modulus = 4.0   # kPa-ish" in new and new.replace("4.0", "1.5") == SCENARIO
+    with pytest.raises(InputError, match=r"allowed: cells.youngs_modulus, cells.poisson_ratio"):
         edit_scenario(SCENARIO, [{"material": "cells", "key": "model", "value": 1}])
     # a parameter the file leaves to its default (named by the resolved scenario) is added under its table
     added = edit_scenario(
@@ -130,14 +130,14 @@ def test_view_scenario_live_and_rerun(tmp_path):
         assert got == 12 and "running" in seen and "finished" in seen  # frames seen while the run went on
         assert srv.get("/api/params")["params"][0] == {
             "material": "cells",
-            "key": "young_modulus",
+            "key": "youngs_modulus",
             "value": 1.5,
         }
         bad = srv.post("/api/rerun", {"edits": [{"material": "cells", "key": "nope", "value": 1}]})
         assert bad["status"] == 400 and "allowed" in bad["error"]
-        r = srv.post("/api/rerun", {"edits": [{"material": "cells", "key": "young_modulus", "value": 7.0}]})
+        r = srv.post("/api/rerun", {"edits": [{"material": "cells", "key": "youngs_modulus", "value": 7.0}]})
         assert r["generation"] == 2 and r["run_dir"].endswith("run-2")
-        assert "young_modulus = 7.0" in (tmp_path / "ws" / "run-2.input.toml").read_text()
+        assert "youngs_modulus = 7.0" in (tmp_path / "ws" / "run-2.input.toml").read_text()
         t0 = time.monotonic()
         while (
             not srv.get("/api/frames?from=0")["state"].startswith("finished") and time.monotonic() - t0 < 30

@@ -1,7 +1,7 @@
 """Stand-in for ``spherofuse run SCENARIO --out OUT -q`` in the live-view tests.
 
 Writes a synthetic doublet frame by frame (sleeping between frames, so a reader sees a growing file) and
-copies the scenario's ``young_modulus`` into the trajectory's ``seed`` attribute, so a test can tell which
+copies the scenario's ``youngs_modulus`` into the trajectory's ``seed`` attribute, so a test can tell which
 parameters a run was started with.
 """
 
@@ -41,7 +41,7 @@ with TrajectoryWriter(
         "first": [0, len(ball)],
         "last": [len(ball), n],
     },
-    attrs={"units": {"system": "simulation"}, "seed": float(doc["materials"]["cells"]["young_modulus"])},
+    attrs={"units": {"system": "simulation"}, "seed": float(doc["materials"]["cells"]["youngs_modulus"])},
     fields=("density",),
 ) as w:
     for f in range(n_frames):

@@ -17,6 +17,7 @@ sockets (reading ``/dev/zero`` never ends; opening a FIFO blocks until a writer 
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import datetime as _dt
 import json
@@ -179,6 +180,7 @@ def write_marker(folder: str | os.PathLike, purpose: str = "") -> None:
 
 #: Folders :func:`prepare_output_dir` made in this process; :func:`record_prepared` lists their entries.
 _PREPARED: list[Path] = []
+atexit.register(lambda: record_prepared())
 
 
 def record_outputs(folder: str | os.PathLike, names: Iterable[str] | None = None) -> None:
@@ -301,6 +303,7 @@ def check_output_dir(path: str | os.PathLike, force: bool = False, *,
     folder and what it holds now."""
     out = Path(path)
     inputs = list(inputs)
+    record_prepared()  # what this process wrote so far (a library caller never reaches the CLI's record)
     try:
         exists = out.exists()
         if exists and not out.is_dir():
@@ -309,6 +312,8 @@ def check_output_dir(path: str | os.PathLike, force: bool = False, *,
     except OSError as exc:
         raise InputError(f"out: cannot use {out} ({exc.strerror or exc})") from None
     ours = marker_of(out) if exists else None
+    if exists:
+        refuse_protected(out, force, inputs)  # first: the reason force may never touch it at all
     if held:
         what = (f"results of spherofuse {ours.get('purpose') or ''}".rstrip() if ours
                 else f"{len(held)} entries not written by spherofuse")
@@ -320,8 +325,6 @@ def check_output_dir(path: str | os.PathLike, force: bool = False, *,
             raise InputError(f"out: {out} holds {len(foreign)} entries not written by spherofuse "
                              f"({_summary(foreign)}); force replaces only what spherofuse wrote: move them or "
                              "choose a new or empty folder")
-    if exists:
-        refuse_protected(out, force, inputs)
     return out, held
 
 
