@@ -126,3 +126,14 @@ def test_view_validates_the_scenario_before_creating_anything(verb, tmp_path):
     verb.refused(["view", good, "--plugin", tmp_path / "notpy.txt", *args], absent=[ws], contains="plugin")
     (tmp_path / "boom.py").write_text("raise RuntimeError('boom')\n")
     verb.refused(["view", good, "--plugin", tmp_path / "boom.py", *args], absent=[ws], contains="boom")
+
+
+def test_view_loads_plugins_before_set_and_needs_them(verb, tmp_path):
+    plugins = Path(__file__).resolve().parents[2] / "examples" / "plugins"
+    scen = plugins / "uniform_field.toml"
+    verb.refused(["view", scen, "--out", tmp_path / "ws0", "--seconds", "0", "--port", "0", "-q"],
+                 absent=[tmp_path / "ws0"], contains="uniform_field")
+    code, _, err = verb(["view", scen, "--plugin", plugins / "uniform_field.py", "--set", "solver.frames=3",
+                         "--out", tmp_path / "ws1", "--seconds", "0", "--port", "0", "-q"])
+    assert code == 0, err
+    assert "frames = 3" in (tmp_path / "ws1" / "run-1.input.toml").read_text()
