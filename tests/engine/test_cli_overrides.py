@@ -109,11 +109,12 @@ def test_view_set_runs_the_overridden_scenario(tiny, tmp_path):
 
     from spherofuse.viz.cli import _view_target
 
-    args = argparse.Namespace(target=str(tiny), overrides=["materials.cells.youngs_modulus=3"], out=None)
-    resolved = _view_target(args)
-    assert resolved.name == "tiny.toml" and resolved.parent != tiny.parent
-    assert Scenario.from_toml(resolved).materials["cells"]["youngs_modulus"] == 3
-    assert args.out.endswith("tiny")                 # the workspace is still named after the user's file
+    args = argparse.Namespace(target=str(tiny), overrides=["materials.cells.youngs_modulus=3"], out=None,
+                              plugin=[])
+    target, text = _view_target(args)
+    assert target == tiny                # the real input: force never replaces its folder; no temporary copy
+    assert Scenario.from_toml_string(text).materials["cells"]["youngs_modulus"] == 3
+    assert args.out is None              # the workspace defaults to view_runs/<the user's file name>
 
 
 def test_first_run_says_it_compiles(tmp_path, monkeypatch):
