@@ -89,7 +89,11 @@ def expand_parameter(base: Scenario, pattern: str, where: str) -> list[str]:
     else:
         hits = [pattern] if pattern in valid else []
     if not hits:
+        import difflib
+
         from .scenario import summarise_paths
 
-        raise InputError(f"{where}: {pattern}: no such parameter; valid: {summarise_paths(list(valid))}")
+        close = difflib.get_close_matches(pattern, valid, n=4, cutoff=0.6)  # the likely typo's target first
+        shown = close + [p for p in valid if p not in close]
+        raise InputError(f"{where}: {pattern}: no such parameter; valid: {summarise_paths(shown)}")
     return hits

@@ -38,7 +38,7 @@ def test_unknown_parameter_lists_valid_ones(tmp_path, capsys):
         load_study(p)
     msg = str(e.value)
     assert "materials.cells.youngs_modulu: no such parameter" in msg
-    assert "materials.cells.youngs_modulus" in msg and "interactions.pull.strength" in msg
+    assert "materials.cells.youngs_modulus" in msg and "more" in msg  # the close match first; a short list
     out = tmp_path / "out"
     status, err = run_cli(["sweep", str(p), "--out", str(out), "--in-process"], capsys)
     assert status == 2 and len(err) == 1 and err[0].startswith("spherofuse sweep: error: axes.0.parameter")
