@@ -30,14 +30,16 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..kernels import POLY6_NORM, poly6
+from ..kernels import POLY6_NORM
 from ..schema import Key
 from .base import Term
+from .density import other_spheroid_colour
 from .elastic import lame
 
 #: contacts one particle can have at once across a flat interface (the stiffness bound of the stable step of the
 #: pair interactions: Lennard-Jones, links)
 MAX_CONTACTS = 6
+
 
 @njit(cache=True, inline="always")
 def _poly6_slope(r, h):
@@ -48,24 +50,8 @@ def _poly6_slope(r, h):
     return -6.0 * r * POLY6_NORM / h**9 * q * q
 
 
-@njit(parallel=True, cache=True)
-def other_colour(x, vol, h, group, start, index):
-    """c_i = sum_{j of another spheroid} v_j W_poly6(|x_ij|, h_i) over a cross-spheroid CSR list."""
-    n = x.shape[0]
-    c = np.zeros(n)
-    for i in prange(n):
-        hi = h[i]
-        acc = 0.0
-        for p in range(start[i], start[i + 1]):
-            j = index[p]
-            if group[j] == group[i]:
-                continue
-            d0 = x[j, 0] - x[i, 0]
-            d1 = x[j, 1] - x[i, 1]
-            d2 = x[j, 2] - x[i, 2]
-            acc += vol[j] * poly6(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), hi)
-        c[i] = acc
-    return c
+# the overlap measure's kernel fill, c_i = sum_{j of another spheroid} v_j W_poly6(|x_ij|, h_i): one kernel
+other_colour = other_spheroid_colour
 
 
 @njit(parallel=True, cache=True)
