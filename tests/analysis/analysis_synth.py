@@ -173,3 +173,37 @@ def microscope_image(a_px: float = 90.0, theta_deg: float = 45.0, *, kind: str =
     out = np.round(img * top).astype(np.uint8 if bits <= 8 else np.uint16)
     t = truth(a_px, theta_deg)
     return out, {k: t[k] for k in ("length", "width", "contact", "sin2_theta")}
+
+
+def filled_doublet(a: float, sin2_theta: float, spacing: float, seed: int = 0, rotate: bool = False):
+    """A cubic lattice ``spacing`` apart filling two overlapping balls of radius ``a``, as a run's particles do.
+
+    The balls' centres are ``2 a cos(theta)`` apart, so the exact sin^2(theta) of the union is ``sin2_theta``.
+    Kept are the lattice points at least ``spacing / 2`` inside the union (exact distance to its boundary: to
+    the far cap of either ball, or to the rim circle of the neck), so that the union of balls of radius
+    ``spacing / 2`` around them is the doublet up to the lattice steps, as for the particles of
+    :func:`spherofuse.geometry.sample_sphere`.  The lattice has a random offset, and a random orientation when
+    ``rotate`` (else its axes are the doublet's, as in a ``pair`` layout).  Labels: the side of the neck plane.
+    """
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    neck = a * np.sqrt(sin2_theta)
+    half = np.sqrt(a * a - neck * neck)
+    n = int((a + half) / spacing) + 3
+    g = np.arange(-n, n + 1) * spacing
+    pts = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) + rng.uniform(-0.5, 0.5, 3) * spacing
+    if rotate:
+        pts = pts @ Rotation.random(random_state=int(rng.integers(1 << 31))).as_matrix().T
+    rho = np.linalg.norm(pts[:, 1:], axis=1)
+    rim = np.hypot(rho - neck, pts[:, 0])
+    depth = np.full(len(pts), -np.inf)
+    for sign in (-1.0, 1.0):
+        v = pts - [sign * half, 0.0, 0.0]
+        dist = np.linalg.norm(v, axis=1)
+        nearest_x = sign * half + a * v[:, 0] / np.maximum(dist, 1e-12)
+        on_cap = sign * nearest_x >= 0.0         # the nearest sphere point is on this ball's outer cap
+        inside = dist <= a
+        depth = np.where(inside, np.maximum(depth, np.where(on_cap, a - dist, rim)), depth)
+    pts = pts[depth >= 0.5 * spacing - 1e-9]
+    return pts, (pts[:, 0] > 0).astype(int)

@@ -93,6 +93,36 @@ def test_separate_spheroids_have_no_contact():
     assert s["contact"] == 0.0 and _rel(s["length"], 4.4) < 5e-3
 
 
+# Mean error of sin^2(theta) over lattice offsets, measured (validation/morphology/neck_resolution.md): at most
+# 0.03 at spacing 0.16, 0.05 at 0.24, 0.09 at 0.32 and 0.13 at 0.4 (2.5 spacings per radius: the lattice offset
+# alone moves a sin^2 of 0.5 between 0.26 and 0.64).
+NECK_TOLERANCE = {0.16: 0.04, 0.24: 0.07, 0.32: 0.1, 0.4: 0.15}
+
+
+@pytest.mark.parametrize("spacing", sorted(NECK_TOLERANCE))
+@pytest.mark.parametrize("rotate", [False, True], ids=["aligned", "rotated"])
+def test_sin2_theta_of_particle_filled_doublets_is_unbiased(spacing, rotate):
+    """The 3D neck recovers the exact sin^2(theta) of two overlapping balls filled with a lattice of particles."""
+    for sin2 in (0.1, 0.25, 0.5, 0.88):
+        got = [measure_pair(*sy.filled_doublet(1.0, sin2, spacing, seed=seed, rotate=rotate), 0.5 * spacing)
+               ["sin2_theta"] for seed in range(4)]
+        assert abs(np.mean(got) - sin2) <= NECK_TOLERANCE[spacing], (sin2, got)
+
+
+def test_exact_lattice_of_touching_spheroids_has_contact():
+    """A jitter-free cubic lattice whose two halves touch face to face, stored as float32 as in a trajectory.
+
+    The balls of radius spacing/2 of the two facing layers only touch, so the union of balls has no area
+    between them: the neck is the face (the whole cross-section of the block), not 0.
+    """
+    g = np.arange(10) * 0.2
+    pts = np.stack(np.meshgrid(g, g[:6], g[:6], indexing="ij"), -1).reshape(-1, 3).astype(np.float32)
+    lab = (pts[:, 0] > 0.9).astype(int)
+    m = measure_pair(pts.astype(np.float64), lab, 0.1)
+    assert m["contact"] > 0.9 * m["width"]
+    assert m["fusion_class"] == "complete"
+
+
 def test_principal_extents_of_doublet():
     pts, lab = sy.doublet_ball_cloud(1.0, 60.0, R_BALL, 0.04)
     ext, axes = principal_extents(pts, R_BALL)

@@ -9,7 +9,14 @@ nearest-neighbour spacing at rest) around the particles.  Its measures are exact
   (convex hull, every pair of hull vertices), ``+ 2r``;
 - neck: the deepest waist of the cross-section diameter profile ``w(s)``; the cross-section of the union at
   ``s`` is the union of discs of radius ``sqrt(r^2 - (s - s_i)^2)``, and its diameter is the largest caliper
-  width over 180 directions (relative error below 2e-4).
+  width over 180 directions (relative error below 2e-4).  Between two layers of particles ``L`` apart (the
+  median nearest-neighbour spacing) this union pinches to nothing when ``r = L/2`` (balls that only touch), so
+  the waist would be found in a lattice gap, not at the neck: at 100 particles per spheroid a true sin^2(theta)
+  of 0.50 measured 0.29-0.32 and an exact lattice of touching spheroids measured contact 0.  The profile is
+  therefore the largest ``w`` within ``+-(L/2 - r/2)`` along the axis (:func:`layer_window`): every point is
+  then within ``r/2`` of a layer, where a ball's disc still has ``sqrt(1 - 1/4) = 0.87`` of its radius.  Where
+  the balls overlap well (``r >= L``) the window is 0 and the profile is the exact one of the union.
+  Measured against particle-filled truncated-sphere doublets (``validation/morphology/neck_resolution.md``).
 
 Volume and area come from the run's surface mesh ``surfaces/construct_{frame:05d}.ply`` when it exists
 (:func:`mesh_volume_area`), otherwise from an iso-surface of the particles' normalised kernel sum
@@ -72,6 +79,16 @@ def _section_diameters(s_sorted, y, z, radius, queries, cosd, sind):
     return out
 
 
+def layer_window(spacing: float, radius: float) -> float:
+    """Half-width along the axis of the running maximum that bridges the gaps between particle layers.
+
+    Layers ``spacing`` apart leave a point at most ``spacing/2`` from a layer; a window of
+    ``spacing/2 - radius/2`` brings it to ``radius/2`` of one, where the ball's disc keeps 0.87 of its radius.
+    0 when the balls overlap enough (``radius >= spacing``).
+    """
+    return max(0.0, 0.5 * float(spacing) - 0.5 * float(radius))
+
+
 def orthonormal_basis(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit vectors completing ``u`` to a right-handed orthonormal basis."""
     u = u / np.linalg.norm(u)
@@ -109,7 +126,7 @@ def principal_extents(points: np.ndarray, radius: float) -> tuple[np.ndarray, np
 
 
 def measure_pair(points: np.ndarray, labels: np.ndarray, radius: float, *, thresholds=DEFAULT_THRESHOLDS,
-                 neck_tolerance: float = 0.01, n_directions: int = 180) -> dict:
+                 neck_tolerance: float = 0.01, n_directions: int = 180, spacing: float | None = None) -> dict:
     """3D doublet measures of the union of balls of two labelled particle groups (labels 0 and 1 here).
 
     Parameters
@@ -118,6 +135,8 @@ def measure_pair(points: np.ndarray, labels: np.ndarray, radius: float, *, thres
     labels : (N,) which spheroid each particle belongs to (two distinct values)
     radius : particle (ball) radius
     thresholds, neck_tolerance : see :mod:`.profile`
+    spacing : the particle layer spacing ``L`` that sets the profile's window (:func:`layer_window`); by
+        default the median nearest-neighbour distance of ``points``
 
     Returns
     -------
@@ -142,8 +161,20 @@ def measure_pair(points: np.ndarray, labels: np.ndarray, radius: float, *, thres
     ang = np.linspace(0.0, np.pi, n_directions, endpoint=False)
     cosd, sind = np.cos(ang), np.sin(ang)
 
+    if spacing is None:
+        from scipy.spatial import cKDTree
+
+        d, _ = cKDTree(points).query(points, k=2) if len(points) > 1 else (np.zeros((1, 2)), None)
+        spacing = float(np.median(d[:, 1]))
+    window = layer_window(spacing, radius)
+    offsets = np.linspace(-window, window, 9) if window > 0 else np.zeros(1)
+
     def profile(q):
-        return _section_diameters(ss, yy, zz, float(radius), np.ascontiguousarray(q, np.float64), cosd, sind)
+        # the largest section within +-window: the neck, not a gap between two layers of particles
+        q = np.ascontiguousarray(q, np.float64)
+        shifted = np.ascontiguousarray((q[:, None] + offsets[None, :]).ravel())
+        w = _section_diameters(ss, yy, zz, float(radius), shifted, cosd, sind)
+        return w.reshape(len(q), len(offsets)).max(axis=1)
 
     neck = find_neck(profile, float(ss[0] - radius), float(ss[-1] + radius), n_samples=400,
                      tolerance=neck_tolerance, refine=6)
