@@ -96,10 +96,13 @@ def test_plot(tmp_path, make_run):
     frames = [sy.doublet_lattice(1.0, th, 0.25) for th in (10.0, 10.0)]
     frames[1][0][frames[1][1] == 1] -= [0.3, 0.0, 0.0]         # the second spheroid moved in: fusing
     run = make_run(tmp_path / "run", frames, units={"system": "physical", "length_um": 150.0, "time_h": 2.0})
+    # the engine's fused-body columns (metrics.csv, issue 11) get their own panel
+    pd.DataFrame({"frame": [0, 1], "time": [0.0, 1.0], "body_volume_ratio": [1.0, 0.97],
+                  "overlap_fraction": [0.0, 0.015]}).to_csv(run / "metrics.csv", index=False)
     out = tmp_path / "plots"
     assert main(["plot", str(run), "--out", str(out), "--svg", "-q"]) == 0   # analyses in memory
     import imageio.v3 as iio
-    for stem in ("sin2_theta", "mean_density", "dimensions", "volume_area"):
+    for stem in ("sin2_theta", "mean_density", "dimensions", "volume_area", "body"):
         png = out / f"{stem}.png"
         assert png.stat().st_size > 10_000 and (out / f"{stem}.svg").stat().st_size > 10_000
         img = iio.imread(png)[..., :3].astype(float)
@@ -148,6 +151,20 @@ def test_plot_single_spheroid_skips_the_panels_without_data(tmp_path, make_run, 
         warnings.simplefilter("error")
         assert main(["plot", str(run), "--out", str(out)]) == 0
     err = capsys.readouterr().err.strip().splitlines()
-    assert [ln for ln in err if ln.startswith("skipped")] == ["skipped sin2_theta, dimensions: no data for this run"]
+    # (no metrics.csv in this folder: no fused-body columns either)
+    assert [ln for ln in err if ln.startswith("skipped")] == [
+        "skipped sin2_theta, dimensions, body: no data for this run"]
     assert not [ln for ln in err if "Warning" in ln], err
     assert sorted(p.name for p in out.glob("*.png")) == ["mean_density.png", "volume_area.png"]
+
+
+def test_add_engine_metrics_maps_the_body_columns_by_frame(tmp_path):
+    from spherofuse.analysis.plots import add_engine_metrics
+
+    df = pd.DataFrame({"frame": [0, 5], "time": [0.0, 5.0]})
+    assert add_engine_metrics(df, tmp_path / "missing.csv") is df           # no metrics: nothing added
+    pd.DataFrame({"frame": range(6), "body_volume_ratio": np.linspace(1.0, 0.95, 6),
+                  "overlap_fraction": np.linspace(0.0, 0.05, 6)}).to_csv(tmp_path / "m.csv", index=False)
+    got = add_engine_metrics(df, tmp_path / "m.csv")
+    assert got["body_volume_ratio"].tolist() == pytest.approx([1.0, 0.95])
+    assert got["overlap_fraction"].tolist() == pytest.approx([0.0, 0.05])

@@ -198,3 +198,20 @@ def test_embedded_meshes_are_decimated(tmp_path):
     small = Mesh(verts, faces)
     assert check_watertight(small)
     assert abs(volume_area(small)[0] / sphere.volume - 1) < 0.01          # the shape is kept
+
+
+def test_report_plots_the_fused_body(tmp_path):
+    """A real run's metrics.csv carries the fused body's volume ratio and overlap fraction; the page plots both."""
+    from spherofuse.scenario import Scenario
+    from spherofuse.simulation import Simulation
+    from spherofuse.viz.report import read_tables
+
+    sc = Scenario.default().with_overrides({"solver.frames": 2, "solver.steps_per_frame": 2})
+    run = Simulation(sc).run(tmp_path / "run", progress=False)
+    met = {t["name"]: t for t in read_tables(run)}["metrics.csv"]
+    plots = {p["title"]: p for p in met["plots"]}
+    for col in ("body_volume_ratio", "overlap_fraction"):
+        assert col in plots, list(plots)
+        y = plots[col]["series"][0]["y"]
+        assert len(y) == 3 and all(v is not None and np.isfinite(v) for v in y)
+    assert plots["body_volume_ratio"]["series"][0]["y"][0] == pytest.approx(1.0, abs=0.02)

@@ -331,7 +331,7 @@ def cmd_plot(args) -> int:
 
     from ..io.files import prepare_output_dir
     from .morphology import analyze_run
-    from .plots import time_series
+    from .plots import add_engine_metrics, time_series
 
     run_dir = Path(args.run_dir)
     if not run_dir.is_dir():
@@ -352,6 +352,7 @@ def cmd_plot(args) -> int:
         df = analyze_run(run_dir, progress=not args.quiet)
     if len(df) == 0:
         raise InputError(f"RUN_DIR: {csv} holds no frames")
+    df = add_engine_metrics(df, run_dir / "metrics.csv")   # the fused body's volume and overlap, by frame
     out = prepare_output_dir(args.out or run_dir / "plots", args.force, inputs=[run_dir], purpose="plot")
     skipped: list[str] = []
     files = time_series(df, out, title=run_dir.name, formats=("png", "svg") if args.svg else ("png",),

@@ -118,8 +118,13 @@ def _doublet_row(prefix: str, m3: dict, m2: dict | None) -> dict:
 
 def analyze_frame(points: np.ndarray, labels: np.ndarray, radius: float, opts: AnalyzeOptions,
                   spacing: float, volume_per_particle: float, mass: np.ndarray | None = None,
-                  density: np.ndarray | None = None, mesh_path: str | os.PathLike | None = None) -> dict:
-    """All morphology columns of one frame (see the module docstring)."""
+                  density: np.ndarray | None = None, mesh_path: str | os.PathLike | None = None,
+                  layer_spacing: float | None = None) -> dict:
+    """All morphology columns of one frame (see the module docstring).
+
+    ``layer_spacing`` is the particles' own spacing at rest, which sets the 3D neck's layer window
+    (:func:`.shape3d.layer_window`); by default the frame's median nearest-neighbour distance.
+    """
     from scipy.spatial import cKDTree
 
     from .shape3d import measure_pair, mesh_volume_area, particle_volume_area, principal_extents
@@ -127,7 +132,7 @@ def analyze_frame(points: np.ndarray, labels: np.ndarray, radius: float, opts: A
     row: dict = {}
     ids = np.unique(labels)
     if len(ids) == 2:
-        m3 = measure_pair(points, labels, radius, thresholds=opts.thresholds)
+        m3 = measure_pair(points, labels, radius, thresholds=opts.thresholds, spacing=layer_spacing)
         m2 = silhouette_measures(points, radius, opts.view, opts.silhouette_pixels, opts.thresholds) \
             if opts.silhouette else None
         row.update(_doublet_row("", m3, m2))
@@ -144,7 +149,8 @@ def analyze_frame(points: np.ndarray, labels: np.ndarray, radius: float, opts: A
                 sel = (labels == i) | (labels == j)
                 if touching:
                     n_touch += 1
-                    m3 = measure_pair(points[sel], labels[sel], radius, thresholds=opts.thresholds)
+                    m3 = measure_pair(points[sel], labels[sel], radius, thresholds=opts.thresholds,
+                                      spacing=layer_spacing)
                     m2 = silhouette_measures(points[sel], radius, opts.view, opts.silhouette_pixels,
                                              opts.thresholds) if opts.silhouette else None
                 else:
@@ -211,6 +217,7 @@ def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, 
         labels = traj.spheroid
         rest = traj.rest_position if traj.rest_position is not None else traj.positions(0)
         spacing = median_spacing(rest)
+        layer_spacing = spacing             # the particles' own spacing, whatever ball radius is given
         if opts.particle_radius:            # the given ball radius also sets the spacing of the volume grid
             radius, spacing = opts.particle_radius, 2.0 * opts.particle_radius
         else:
@@ -234,7 +241,8 @@ def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, 
             if not mesh.exists():
                 mesh = mesh.with_suffix(".obj")
             row = {"frame": f, "time": float(time[f])}
-            row.update(analyze_frame(x, labels, radius, opts, spacing, vpp, traj.mass, dens, mesh))
+            row.update(analyze_frame(x, labels, radius, opts, spacing, vpp, traj.mass, dens, mesh,
+                                     layer_spacing=layer_spacing))
             rows.append(row)
         units = dict(traj.units)
         if opts.radius_um is not None or opts.hours_per_time is not None:

@@ -55,10 +55,12 @@ def _finish(fig, ax, out: Path, stem: str, formats, skipped: list | None, fontsi
 
 def time_series(df, out: str | os.PathLike, title: str = "", formats=("png", "svg"),
                 skipped: list | None = None) -> list[Path]:
-    """Draw sin^2(theta), mean density, length/width/contact and volume/area against time.
+    """Draw sin^2(theta), mean density, length/width/contact, volume/area and the fused body against time.
 
     ``df`` is a morphology table (``analyze``); physical columns (``time_h``, ``_um``) are used when present.
-    A plot with no data for this run (sin^2(theta) and the doublet lengths of a single spheroid) is not
+    The fused-body panel (``body``) draws the engine's ``body_volume_ratio`` and ``overlap_fraction``
+    (metrics.csv, merged by frame: :func:`add_engine_metrics`).  A plot with no data for this run (sin^2(theta)
+    and the doublet lengths of a single spheroid, the body panel of a table without those columns) is not
     written; its name is appended to ``skipped`` when given.  Returns the files written.
     """
     plt = _plt()
@@ -124,7 +126,54 @@ def time_series(df, out: str | os.PathLike, title: str = "", formats=("png", "sv
     elif skipped is not None:
         skipped.append("volume_area")
     plt.close(fig)
+
+    # the fused body (issue 11): its volume over the start and the share of particles inside another spheroid
+    fig, ax1 = plt.subplots(figsize=(6, 4))
+    drawn = False
+    if "body_volume_ratio" in df.columns and np.isfinite(df["body_volume_ratio"].astype(float)).any():
+        ax1.plot(t, df["body_volume_ratio"].astype(float), color="C0", label="body volume / start")
+        drawn = True
+    ax1.set_ylabel("fused body volume / start", color="C0")
+    ax2 = ax1.twinx()
+    if "overlap_fraction" in df.columns and np.isfinite(df["overlap_fraction"].astype(float)).any():
+        ax2.plot(t, 100.0 * df["overlap_fraction"].astype(float), color="C3", label="inside another spheroid")
+        drawn = True
+    ax2.set_ylabel("particles inside another spheroid (%)", color="C3")
+    ax1.set_xlabel(tlabel)
+    ax1.set_title((title + ": " if title else "") + "fused body: volume and overlap")
+    if drawn:
+        written += _save(fig, out, "body", formats)
+    elif skipped is not None:
+        skipped.append("body")
+    plt.close(fig)
     return written
+
+
+#: The engine's fused-body columns of metrics.csv that ``plot`` draws (docs/formats.md).
+BODY_COLUMNS = ("body_volume_ratio", "overlap_fraction")
+
+
+def add_engine_metrics(df, metrics_csv):
+    """``df`` (a morphology table) with the fused-body columns of ``metrics_csv`` added by frame.
+
+    A missing or unreadable metrics file, or one without the columns (a run of an older engine), adds nothing.
+    """
+    import pandas as pd
+
+    path = Path(metrics_csv)
+    if "frame" not in df.columns or not path.is_file():
+        return df
+    try:
+        m = pd.read_csv(path)
+    except (ValueError, OSError, pd.errors.ParserError):
+        return df
+    if "frame" not in m.columns:
+        return df
+    df = df.copy()
+    for col in BODY_COLUMNS:
+        if col in m.columns and col not in df.columns:
+            df[col] = df["frame"].map(dict(zip(m["frame"], m[col], strict=True)))
+    return df
 
 
 def box_plots(vitro, silico, variables, out: str | os.PathLike, formats=("png", "svg")) -> list[Path]:
