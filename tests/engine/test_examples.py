@@ -52,11 +52,11 @@ def test_example_runs_a_few_steps(path, tmp_path):
     assert (out / "trajectory.h5").is_file() and (out / "scenario.toml").is_file()
 
 
-#: rows whose measured class differs from their name (listed in examples/README.md): the spheroids of fig 15a sit
-#: at the Lennard-Jones distance with a neck too thin for "low" (sin^2 theta 0.008)
-# measured with the contact pressure at 100 particles per spheroid (examples/README.md says why they differ)
-MEASURED_OTHERWISE = {"table3_fig16_medium": "low", "table4_fig19a_complete": "medium",
-                      "table4_fig19b_complete": "medium"}
+#: rows whose measured class differs from their name at 100 particles per spheroid (examples/README.md says why):
+#: 19(a) ends on the medium/complete boundary (sin^2 theta 0.73; within the measure's +-0.1 at this spacing, and
+#: complete, 0.79, at 400 particles), 19(b) is medium at both resolutions (0.69 and 0.67: its neck stops there
+#: under the row's pull and hydrogel, the physics, not the measure).
+MEASURED_OTHERWISE = {"table4_fig19a_complete": "medium", "table4_fig19b_complete": "medium"}
 
 SOLID_ROWS = [f for f in FILES if f.stem.startswith("table")
               and all(m["model"] == "solid" for m in Scenario.from_toml(f).materials.values())]
@@ -73,7 +73,8 @@ def test_solid_table_rows_show_their_fusion_class(path):
     for _ in range(sc.solver["frames"]):
         sim.advance_frame()
     # the one fusion classification (spherofuse.fusion): sin^2(theta) of the 3D neck, as `analyze` measures it
-    m = measure_pair(sim.x, sim.spheroid, 0.5 * float(np.median(nearest_spacing(sim.x0))))
+    spacing = float(np.median(nearest_spacing(sim.x0)))
+    m = measure_pair(sim.x, sim.spheroid, 0.5 * spacing, spacing=spacing)
     named = path.stem.rsplit("_", 1)[-1]
     assert m["fusion_class"] == MEASURED_OTHERWISE.get(path.stem, named), m["sin2_theta"]
     diameter = sc.spheroids[0]["radius"] + sc.spheroids[1]["radius"]
