@@ -207,3 +207,26 @@ def filled_doublet(a: float, sin2_theta: float, spacing: float, seed: int = 0, r
         depth = np.where(inside, np.maximum(depth, np.where(on_cap, a - dist, rim)), depth)
     pts = pts[depth >= 0.5 * spacing - 1e-9]
     return pts, (pts[:, 0] > 0).astype(int)
+
+
+def sampled_truncated_doublet(n: int, sin2_theta: float, rotation=None):
+    """Two spheres sampled as a run samples them (:func:`spherofuse.geometry.sample_sphere`, radius 1) and cut flat.
+
+    Centres ``2 cos(theta)`` apart; each sphere keeps its particles on its own side of the mid-plane, and the
+    second is moved so that the two flat faces of the unions of balls (radius spacing/2) meet, as two spheroids
+    pressed together by the contact pressure.  Returns points, labels, the spacing and the exact sin^2(theta) of
+    the two truncated spheres at their faces (the mean of both, which differ by the lattice steps).
+    """
+    from spherofuse.geometry import sample_sphere
+
+    p, s = sample_sphere(1.0, n)
+    if rotation is not None:
+        p = p @ np.asarray(rotation).T
+    h = np.sqrt(1.0 - sin2_theta)
+    a, b = p - [h, 0.0, 0.0], p + [h, 0.0, 0.0]
+    a, b = a[a[:, 0] <= 0.0], b[b[:, 0] >= 0.0]
+    face_a, face_b = a[:, 0].max() + s / 2, b[:, 0].min() - s / 2
+    exact = 0.5 * ((1.0 - (face_a + h) ** 2) + (1.0 - (face_b - h) ** 2))
+    b = b - [face_b - face_a, 0.0, 0.0]
+    pts = np.vstack([a, b])
+    return pts, np.r_[np.zeros(len(a), int), np.ones(len(b), int)], s, exact

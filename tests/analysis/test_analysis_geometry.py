@@ -109,6 +109,27 @@ def test_sin2_theta_of_particle_filled_doublets_is_unbiased(spacing, rotate):
         assert abs(np.mean(got) - sin2) <= NECK_TOLERANCE[spacing], (sin2, got)
 
 
+def test_sin2_theta_of_sampled_truncated_doublets():
+    """Spheres sampled as a run samples them, pressed flat against each other (faces meeting).
+
+    The union of balls pinches to nothing at the faces, so without the layer window the contact was 0 here.
+    With it the V-shaped neck is read high at low fusion (measured, validation/morphology/neck_resolution.md:
+    +0.08 to +0.15 at 100 and 400 particles per spheroid for sin^2 0.01-0.36, within 0.05 above 0.75 but for
+    one orientation at 400 that reads 0.59 for 0.80).
+    """
+    from scipy.spatial.transform import Rotation
+
+    for n in (100, 400):
+        for sin2 in (0.1, 0.5, 0.88):
+            got, exact = [], []
+            for k in range(4):
+                pts, lab, s, t = sy.sampled_truncated_doublet(n, sin2, Rotation.random(random_state=k).as_matrix())
+                got.append(measure_pair(pts, lab, 0.5 * s, spacing=s)["sin2_theta"])
+                exact.append(t)
+            assert min(got) > 0.05                                   # never the pinched face: contact > 0
+            assert -0.1 <= np.mean(got) - np.mean(exact) <= 0.16, (n, sin2, got, exact)
+
+
 def test_exact_lattice_of_touching_spheroids_has_contact():
     """A jitter-free cubic lattice whose two halves touch face to face, stored as float32 as in a trajectory.
 
