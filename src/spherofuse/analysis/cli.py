@@ -98,10 +98,12 @@ def register(sub) -> None:
     _common(p, out_help="output folder (default: comparison)")
     p.set_defaults(func=cmd_compare, flag_aliases={"run_dirs": "--in-silico", "types": "--in-silico-types"})
 
-    p = sub.add_parser("plot", help="time series of a run's morphology (sin²θ, density, sizes, volume/area)",
+    p = sub.add_parser("plot", help="time series of a run's morphology (sin²θ, density, sizes, volume/area, "
+                                    "fused body)",
                        description="Plot RUN_DIR/morphology.csv over time (analysing the run first if it has "
                                    "none): sin²θ (paper fig. 22), mean density (fig. 23), doublet length, width "
-                                   "and neck, volume and area; PNG (and SVG with --svg) in RUN_DIR/plots.")
+                                   "and neck, volume and area, and the fused body's volume ratio and overlap "
+                                   "fraction (from metrics.csv); PNG (and SVG with --svg) in RUN_DIR/plots.")
     p.add_argument("run_dir", metavar="RUN_DIR")
     p.add_argument("--svg", action="store_true", help="also write SVG beside each PNG")
     _common(p, out_help="output folder (default RUN_DIR/plots)")
