@@ -43,8 +43,10 @@ def test_single_spheroids_one_round_body(tmp_path):
     for n, row in zip((2, 3), df.itertuples(), strict=True):
         s = rd.single(n)
         t = s["truth"]
-        # one round body: no neck (complete fusion, contact = width), length and width = its diameters
-        assert row.fusion_class == "complete" and row.contact_length_um == row.doublet_width_um
+        # one round body, not a fused doublet: no neck, so no contact, sin^2(theta) or fusion class;
+        # length and width = its diameters
+        assert row.bodies == 1 and row.fusion_class == "single"
+        assert np.isnan(row.contact_length_um) and np.isnan(row.sin2_theta) and np.isnan(row.fusion_angle_deg)
         assert row.aspect_ratio < 1.1
         assert abs(row.doublet_length_um / (rd.PIXEL_UM * t.length) - 1) < LW_TOL
         assert abs(row.doublet_width_um / (rd.PIXEL_UM * t.width) - 1) < LW_TOL

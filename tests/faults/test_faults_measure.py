@@ -165,6 +165,23 @@ CASES = [
      "cx.tif"),
     ("unknown-suffix-given", lambda d: [str((d / "a.bmp").write_bytes(b"BM") and d / "a.bmp"), "--pixel-size", "1"],
      "a.bmp"),
+    # scale: non-square pixels are refused, with or without --pixel-size; a unit that is no length gives no scale
+    ("non-square-tiff-resolution", lambda d: [str(_tif(d / "aniso.tif", _doublet_image(), resolution=(8000, 4000),
+                                                       resolutionunit=3))], "not square"),
+    ("non-square-given-size", lambda d: [str(_tif(d / "aniso.tif", _doublet_image(), resolution=(8000, 4000),
+                                                  resolutionunit=3)), "--pixel-size", "1"], "not square"),
+    ("non-square-imagej", lambda d: [str(_tif(d / "ij.tif", _doublet_image(), imagej=True, resolution=(0.8, 0.5),
+                                              metadata={"unit": "micron"}))], "not square"),
+    ("non-square-ome", lambda d: [str(_tif(d / "o.ome.tif", _doublet_image(), ome=True,
+                                           metadata={"PhysicalSizeX": 1.0, "PhysicalSizeY": 2.0}))], "not square"),
+    ("imagej-unit-pixel", lambda d: [str(_tif(d / "px.tif", _doublet_image(), imagej=True, resolution=(0.8, 0.8),
+                                              metadata={"unit": "pixel"}))], "ImageJ unit 'pixel'"),
+    ("imagej-unit-unknown", lambda d: [str(_tif(d / "u.tif", _doublet_image(), imagej=True, resolution=(2.0, 2.0),
+                                                metadata={"unit": "furlong"}))], "ImageJ unit 'furlong'"),
+    ("series-frame-lacks-scale", lambda d: [str(((d / "ts").mkdir(), _png(d / "ts" / "t0.png"),
+                                                 _tif(d / "ts" / "t1.tif", _doublet_image(), resolution=(1e4, 1e4),
+                                                      resolutionunit=3))[0] or d / "ts"), "--series"],
+     "t0.png"),
     ("one-bad-in-folder", lambda d: [str(((d / "imgs").mkdir(), _png(d / "imgs" / "good.png"),
                                           (d / "imgs" / "bad.png").write_text("x"))[0] or d / "imgs"),
                                      "--pixel-size", "1"], "bad.png"),
@@ -220,3 +237,25 @@ def test_good_input_is_measured(tmp_path, capsys):
     assert rc == 0, capsys.readouterr().err
     df = pd.read_csv(tmp_path / "o" / "measurements.csv")
     assert df["status"].tolist() == ["ok"] and abs(df["doublet_length_um"][0] - 114) < 3
+
+
+def test_folder_with_some_unscaled_files(tmp_path, capsys):
+    """A folder where some files state a pixel size and some do not: those with one are measured, the others
+    are rows with a ``skipped`` status and are named on stderr."""
+    import pandas as pd
+
+    folder = tmp_path / "imgs"
+    folder.mkdir()
+    _png(folder / "plain.png")
+    _tif(folder / "scaled.tif", _doublet_image(), resolution=(1e4, 1e4), resolutionunit=3)   # 1 µm per pixel
+    _tif(folder / "pixel.tif", _doublet_image(), imagej=True, resolution=(1.0, 1.0), metadata={"unit": "pixel"})
+    rc = main(["measure", str(folder), "--out", str(tmp_path / "o"), "--no-overlays"])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert "skipped 2 file(s) without a pixel size" in err and "plain.png" in err and "pixel.tif" in err
+    df = pd.read_csv(tmp_path / "o" / "measurements.csv")
+    df.index = df["file"].map(lambda p: Path(p).name)
+    assert df.loc["scaled.tif", "status"] == "ok" and df.loc["scaled.tif", "pixel_size_um"] == pytest.approx(1.0)
+    assert df.loc["plain.png", "status"].startswith("skipped: no pixel size")
+    assert "ImageJ unit 'pixel'" in df.loc["pixel.tif", "status"]
+    assert np.isnan(df.loc["plain.png", "doublet_length_um"])

@@ -152,10 +152,14 @@ def cmd_analyze(args) -> int:
 
 
 # ----------------------------------------------------------------------------------------------- measure
-MEASURE_COLUMNS = ("file", "series", "frame", "time_h", "time_source", "status", "doublet_length_um",
+MEASURE_COLUMNS = ("file", "series", "frame", "time_h", "time_source", "status", "bodies", "doublet_length_um",
                    "doublet_width_um", "contact_length_um", "sin2_theta", "fusion_angle_deg", "aspect_ratio",
                    "projected_area_um2", "volume_um3", "surface_area_um2", "fusion_class", "pixel_size_um",
                    "pixel_size_source", "polarity", "smooth_px", "edge_blur_px", "overlay")
+
+
+#: the ``fusion_class`` of an outline with no neck: one body, not a fused doublet
+ONE_BODY = "single"
 
 
 def _finite(value, flag: str, allowed: str, low: float, strict: bool) -> None:
@@ -221,12 +225,20 @@ def cmd_measure(args) -> int:
                              "--plane K")
         read_micrograph(f, channel=channel, project=args.project, plane=args.plane, pages=args.pages)
         headers.append(mg)             # decoded once here (a truncated file fails now), again for the work
+    skipped = []
     if args.pixel_size is None:
-        lacking = [mg.path.name for mg in headers if mg.pixel_size is None]
-        if lacking:
+        lacking = [mg for mg in headers if mg.pixel_size is None]
+        if lacking and (args.series or len(lacking) == len(headers)):
+            # a time-lapse needs every frame's scale; a lone file or a folder of unscaled files has nothing
+            # to measure
+            names = [mg.path.name + (f" ({mg.scale_note})" if mg.scale_note else "") for mg in lacking]
             more = f" and {len(lacking) - 3} more" if len(lacking) > 3 else ""
-            raise InputError(f"--pixel-size: needed (µm per pixel): {', '.join(lacking[:3])}{more} state no "
-                             "pixel size in their metadata")
+            what = "state no pixel size" if not any(mg.scale_note for mg in lacking) else "give no pixel size"
+            raise InputError(f"--pixel-size: needed (µm per pixel): {', '.join(names[:3])}{more} {what} "
+                             "in their metadata")
+        # several files, some with their scale: those are measured, the others listed as skipped
+        skipped = lacking
+        headers = [mg for mg in headers if mg.pixel_size is not None]
     if args.series and any(mg.size("T") > 1 for mg in headers):
         raise InputError("--series: the files are frames of one time-lapse, but some hold several frames "
                          "themselves; measure such a stack on its own")
@@ -235,6 +247,17 @@ def cmd_measure(args) -> int:
                           auto_scale=not args.fixed_smooth)
     out = prepare_output_dir(args.out or "measurements", args.force)
     rows = []
+    for mg in skipped:
+        row = dict.fromkeys(MEASURE_COLUMNS, np.nan)
+        row.update({"file": str(mg.path), "frame": 0, "series": "", "time_source": "none",
+                    "pixel_size_source": "none",
+                    "status": "skipped: no pixel size in the file" + (f" ({mg.scale_note})" if mg.scale_note
+                                                                     else "") + "; give --pixel-size"})
+        rows.append(row)
+    if skipped and not args.quiet:
+        names = ", ".join(mg.path.name for mg in skipped[:5]) + (f" and {len(skipped) - 5} more"
+                                                                if len(skipped) > 5 else "")
+        sys.stderr.write(f"skipped {len(skipped)} file(s) without a pixel size (give --pixel-size): {names}\n")
     used_names: set[str] = set()
     series_name = Path(args.images[0]).name if args.series else None
     for k_file, mg in enumerate(tqdm(headers, disable=args.quiet, desc="measure", unit="file")):
@@ -261,11 +284,16 @@ def cmd_measure(args) -> int:
                 rows.append(row)
                 continue
             m = res.measures
-            row.update({"status": "ok", "doublet_length_um": m.length, "doublet_width_um": m.width,
-                        "contact_length_um": m.contact, "sin2_theta": m.sin2_theta,
-                        "fusion_angle_deg": m.fusion_angle_deg, "aspect_ratio": m.aspect_ratio,
+            # no neck: one round body (a single spheroid, or a doublet fused into one: an image cannot tell),
+            # not a doublet with a contact, so no contact length, sin^2(theta), fusion angle or class
+            one = not m.has_waist
+            row.update({"status": "ok", "bodies": 1 if one else 2, "doublet_length_um": m.length,
+                        "doublet_width_um": m.width, "contact_length_um": np.nan if one else m.contact,
+                        "sin2_theta": np.nan if one else m.sin2_theta,
+                        "fusion_angle_deg": np.nan if one else m.fusion_angle_deg, "aspect_ratio": m.aspect_ratio,
                         "projected_area_um2": m.projected_area, "volume_um3": m.volume_of_revolution,
-                        "surface_area_um2": m.area_of_revolution, "fusion_class": m.fusion_class,
+                        "surface_area_um2": m.area_of_revolution,
+                        "fusion_class": ONE_BODY if one else m.fusion_class,
                         "polarity": res.diagnostics.get("polarity"), "smooth_px": res.diagnostics.get("smooth_px"),
                         "edge_blur_px": res.diagnostics.get("edge_blur_px")})
             if not args.no_overlays:
@@ -286,8 +314,8 @@ def cmd_measure(args) -> int:
         df.to_csv(tmp, index=False, float_format="%.6g")
     n_ok = int((df["status"] == "ok").sum())
     if not args.quiet:
-        sys.stderr.write(f"wrote {out / 'measurements.csv'}: {n_ok} measured, {len(df) - n_ok} without a "
-                         "doublet\n")
+        sys.stderr.write(f"wrote {out / 'measurements.csv'}: {n_ok} measured, {len(df) - n_ok - len(skipped)} "
+                         f"without a doublet, {len(skipped)} skipped\n")
     return 0
 
 

@@ -367,7 +367,7 @@ def _trace(g: np.ndarray, gs: np.ndarray, sigma: float, polarity: str, opts: Seg
     gmed = float(np.median(grad)) if grad.size else 0.0
     blur = 1.0 / (np.sqrt(2 * np.pi) * gmed) if gmed > 0 else 0.0
     return out, {"polarity": polarity, "noise_sd": noise, "contrast": contrast, "n_objects": len(chosen),
-                 "edge_blur_px": blur, "smooth_px": sigma, "mask": obj}
+                 "edge_blur_px": blur, "smooth_px": sigma, "mask": obj, "background": B}
 
 
 def _noise_sd(g: np.ndarray, region: np.ndarray) -> float:
@@ -474,14 +474,15 @@ def draw_overlay(result: ImageResult, path: str | os.PathLike, title: str = "", 
     t_lo, t_hi = geo["t_range"]
     seg(geo["width_s"], t_lo, t_hi, "#ff3df5", f"width {m.width:.4g} {unit}")
     tmin, tmax = prof.bounds(np.array([geo["neck_s"]]))
-    if np.isfinite(tmin[0]):     # drawn with the measured (blur-corrected) length, centred on the chord
+    if m.has_waist and np.isfinite(tmin[0]):     # drawn with the measured (blur-corrected) length, centred
         mid, half = 0.5 * (tmin[0] + tmax[0]), 0.5 * m.contact / ps
         seg(geo["neck_s"], mid - half, mid + half, "#39ff14", f"neck {m.contact:.4g} {unit}")
     ax.set_xlim(-0.5, w - 0.5)
     ax.set_ylim(h - 0.5, -0.5)
     ax.axis("off")
     ax.legend(loc="lower right", fontsize=8, framealpha=0.7)
-    fig.text(0.01, 0.95, (title + "  " if title else "") +
-             f"sin²θ={m.sin2_theta:.3f} ({m.fusion_class}), pixel {ps:g} {unit}", fontsize=8)
+    what = (f"sin²θ={m.sin2_theta:.3f} ({m.fusion_class})" if m.has_waist
+            else "one body (no neck): a single spheroid, not a fused doublet")
+    fig.text(0.01, 0.95, (title + "  " if title else "") + f"{what}, pixel {ps:g} {unit}", fontsize=8)
     fig.savefig(path, format="png")
     plt.close(fig)

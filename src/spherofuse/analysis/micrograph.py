@@ -16,13 +16,18 @@ of several planes needs one of them.  Frames: every frame is measured (a time-la
 Scale (µm per pixel), in this order:
 
 1. OME ``PhysicalSizeX`` with its unit (source ``ome``);
-2. ImageJ's ``unit`` with the resolution tag (``imagej``);
+2. ImageJ's ``unit`` with the resolution tag (``imagej``).  An OME size or ImageJ unit that is not a length
+   in a known unit (ImageJ's ``pixel``, say) gives no scale (``--pixel-size`` is then needed, and the error
+   says why): the resolution tag is not read on its own then, since it counts pixels per that unit;
 3. the TIFF resolution tag with its unit (centimetre or inch; ``tiff-resolution``).  A resolution in inch
    coarser than 1000 pixels per inch (more than 25.4 µm per pixel) is a screen or print density, not a
    microscope's scale; when its value read as pixels per µm gives 0.05-50 µm per pixel it is taken so
    (``tiff-resolution-per-um``: software such as MATLAB writes pixels per µm and leaves the unit tag at its
    default, inch), otherwise it is ignored;
 4. a PNG's ``pHYs`` density, as 3 (``png-density``).
+
+A file whose pixels are not square (x and y sizes differ by more than 1 %) is refused: the outline would be
+measured distorted.
 
 Time between frames: OME ``TimeIncrement`` (or the planes' ``DeltaT``) with its unit, or ImageJ's
 ``finterval`` (seconds).
@@ -69,6 +74,8 @@ class Micrograph:
     frame_interval_h : hours between frames from the file (None when not stated)
     time_source : ``ome``, ``imagej`` or ``none``
     channel_names : names of the channels (OME ``Channel Name`` or ImageJ labels) when the file gives them
+    scale_note : why the file's metadata gives no scale although it states one (e.g. an ImageJ unit that is
+        not a length); empty otherwise
     frames : the grey frames in [0, 1] (filled by :func:`read_micrograph`)
     """
 
@@ -81,6 +88,7 @@ class Micrograph:
     frame_interval_h: float | None = None
     time_source: str = "none"
     channel_names: list = field(default_factory=list)
+    scale_note: str = ""
     frames: list = field(default_factory=list)
 
     def size(self, letter: str) -> int:
@@ -167,6 +175,8 @@ def _open_pil(path: Path) -> Micrograph:
         size, src = _scale_from_resolution(float(dpi[0]), "inch")
         if size is not None:
             mg.pixel_size, mg.pixel_size_source = size, "png-density"
+            if len(dpi) > 1:
+                _check_square(path, size, _scale_from_resolution(float(dpi[1]), "inch")[0])
     return mg
 
 
@@ -196,7 +206,7 @@ def _open_tiff(path: Path, pages: str) -> Micrograph:
             page = tif.pages[0]
             rgb = int(page.photometric) == 2
             tags = {t.name: t.value for t in page.tags.values()
-                    if t.name in ("XResolution", "ResolutionUnit")}
+                    if t.name in ("XResolution", "YResolution", "ResolutionUnit")}
             ome = tif.ome_metadata if tif.is_ome else None
             ij = tif.imagej_metadata if tif.is_imagej else None
     except Exception as exc:  # any decoder failure is a bad file
@@ -211,19 +221,38 @@ def _open_tiff(path: Path, pages: str) -> Micrograph:
     mg = Micrograph(path=path, axes=axes, shape=shape, dtype=dtype)
     if ome:
         _ome_metadata(mg, ome)
-    if mg.pixel_size is None and ij:
+    if mg.pixel_size is None and not mg.scale_note and ij:
         _imagej_metadata(mg, ij, tags)
     elif ij and mg.frame_interval_h is None:
         _imagej_metadata(mg, ij, tags, scale=False)
-    if mg.pixel_size is None and "XResolution" in tags:
-        res = tags["XResolution"]
-        value = res[0] / res[1] if isinstance(res, tuple) and res[1] else float(res if not isinstance(res, tuple)
-                                                                                  else 0.0)
+    # the resolution tag is read on its own only when no OME or ImageJ unit said what it means (an ImageJ
+    # file's tag counts pixels per its own unit, which may be no length at all)
+    if mg.pixel_size is None and not mg.scale_note and "XResolution" in tags:
+        value = _ratio(tags["XResolution"])
         unit = {1: "none", 2: "inch", 3: "cm"}.get(int(tags.get("ResolutionUnit", 2)), "none")
         size, src = _scale_from_resolution(value, unit)
         if size is not None:
             mg.pixel_size, mg.pixel_size_source = size, src
+            if "YResolution" in tags:
+                _check_square(path, size, _scale_from_resolution(_ratio(tags["YResolution"]), unit)[0])
     return mg
+
+
+def _ratio(res) -> float:
+    """A TIFF RATIONAL tag value (numerator, denominator) or a number, as a float (0 when undefined)."""
+    if isinstance(res, tuple):
+        return res[0] / res[1] if len(res) == 2 and res[1] else 0.0
+    try:
+        return float(res)
+    except (TypeError, ValueError):
+        return 0.0
+
+
+def _check_square(path: Path, x_um: float | None, y_um: float | None) -> None:
+    """Refuse a file whose pixels are not square: the outline would be measured distorted."""
+    if x_um is not None and y_um is not None and abs(y_um / x_um - 1.0) > 0.01:
+        raise _fail(path, f"its pixels are not square ({x_um:.4g} µm wide, {y_um:.4g} µm high); resample it "
+                          "to square pixels first")
 
 
 def _scale_from_resolution(pixels_per_unit: float, unit: str) -> tuple[float | None, str]:
@@ -265,6 +294,10 @@ def _ome_metadata(mg: Micrograph, xml: str) -> None:
     size = _length_um(pixels.get("PhysicalSizeX"), pixels.get("PhysicalSizeXUnit"))
     if size is not None:
         mg.pixel_size, mg.pixel_size_source = size, "ome"
+        _check_square(mg.path, size, _length_um(pixels.get("PhysicalSizeY"), pixels.get("PhysicalSizeYUnit")))
+    elif pixels.get("PhysicalSizeX") is not None:
+        mg.scale_note = (f"its OME PhysicalSizeX {pixels.get('PhysicalSizeX')!r} "
+                         f"{pixels.get('PhysicalSizeXUnit', 'µm')!r} is not a length in a known unit")
     mg.channel_names = [c.get("Name") or "" for c in pixels if c.tag.endswith("Channel")]
     dt = pixels.get("TimeIncrement")
     unit = pixels.get("TimeIncrementUnit", "s")
@@ -286,12 +319,16 @@ def _imagej_metadata(mg: Micrograph, ij: dict, tags: dict, scale: bool = True) -
     labels = ij.get("Labels")
     if isinstance(labels, (list, tuple)) and mg.size("C") > 1 and len(labels) >= mg.size("C"):
         mg.channel_names = [str(s) for s in labels[:mg.size("C")]]
-    if scale and "XResolution" in tags:
-        res = tags["XResolution"]
-        ppu = res[0] / res[1] if isinstance(res, tuple) and res[1] else 0.0
-        size = _length_um(1.0 / ppu, str(ij.get("unit", "")) or None) if ppu > 0 else None
-        if size is not None and ij.get("unit"):
+    unit = str(ij.get("unit", "")).strip()
+    if scale and unit and "XResolution" in tags:
+        ppu = _ratio(tags["XResolution"])
+        size = _length_um(1.0 / ppu, unit) if ppu > 0 else None
+        if size is not None:
             mg.pixel_size, mg.pixel_size_source = size, "imagej"
+            ppu_y = _ratio(tags.get("YResolution", 0.0))
+            _check_square(mg.path, size, _length_um(1.0 / ppu_y, unit) if ppu_y > 0 else None)
+        else:
+            mg.scale_note = f"its ImageJ unit {unit!r} is not a length unit ({', '.join(_LENGTH_UNITS_UM)})"
     fi = ij.get("finterval")
     try:
         fi = float(fi) if fi is not None else None

@@ -102,7 +102,8 @@ def read_in_vitro(path: str | os.PathLike, variables=VARIABLES):
     """Read an in-vitro measurement table; returns a DataFrame with ``fusion_type`` and the variables.
 
     The table needs the variable columns (µm) and a ``fusion_type`` column (``fusion_class``, as written by
-    ``measure``, is used when ``fusion_type`` is absent).  Rows whose ``status`` is not ``ok`` are skipped.
+    ``measure``, is used when ``fusion_type`` is absent).  Rows whose ``status`` is not ``ok``, and ``measure``'s
+    rows of one body (``bodies`` 1: no neck, not a doublet), are skipped.
     Every fusion type must be one of ``FUSION_CLASSES`` ("... fusion" and capitals are accepted) and every
     length a positive number of µm up to ``MAX_IN_VITRO_LENGTH_UM`` (blank for missing).
 
@@ -138,6 +139,8 @@ def read_in_vitro(path: str | os.PathLike, variables=VARIABLES):
             raise InputError(f"in_vitro: {path.name} lacks the required column '{col}'")
     if "status" in df.columns:
         df = df[df["status"].astype(str) == "ok"]
+    if "bodies" in df.columns:      # measure's rows of one body (no neck): not a doublet, no fusion type
+        df = df[pd.to_numeric(df["bodies"], errors="coerce") != 1]
     df = df.copy()
     if len(df) == 0:
         raise InputError(f"in_vitro: {path.name} holds no measurement rows (a header only, or no row with "
