@@ -188,6 +188,37 @@ def _check_measure_options(args) -> None:
         raise InputError(f"--smooth: {args.smooth}; allowed at most 1000 pixels")
 
 
+#: largest relative difference in length or width between a chosen channel's outline and all channels'
+#: (the accuracy asked of ``measure`` on real images)
+CHANNEL_TOLERANCE = 0.05
+
+
+def _channel_check(m, composite, pixel: float, opts, thresholds, name) -> str:
+    """Why a chosen channel's outline is not the body's ("" when it agrees with all channels together).
+
+    One channel of a stack may show only some of the cells (a FUCCI colour marks cells in one phase: a sparse
+    ring at the rim), and its outline is then the outline of a sparse speckle, not of the body.  The maximum
+    over all channels shows every cell; when the chosen channel's length or width differs from it by more than
+    ``CHANNEL_TOLERANCE``, or only one of them has a neck, the row is not ``ok`` (its numbers stay, for
+    reading) and the status says so.
+    """
+    from .image import NoDoublet, measure_image
+
+    try:
+        ref = measure_image(composite, pixel, opts, thresholds).measures
+    except NoDoublet:
+        return ""
+    diffs = {"length": m.length / ref.length - 1.0, "width": m.width / ref.width - 1.0}
+    worst = max(diffs, key=lambda k: abs(diffs[k]))
+    if abs(diffs[worst]) > CHANNEL_TOLERANCE:
+        return (f"channel {name} disagrees with all channels together ({worst} {100 * diffs[worst]:+.0f} %): it "
+                "shows too few cells to outline the body; measure without --channel or choose another channel")
+    if m.has_waist != ref.has_waist:
+        return (f"channel {name} disagrees with all channels together (a neck in only one of them): measure "
+                "without --channel or choose another channel")
+    return ""
+
+
 def cmd_measure(args) -> int:
     import numpy as np
     import pandas as pd
@@ -262,7 +293,11 @@ def cmd_measure(args) -> int:
     series_name = Path(args.images[0]).name if args.series else None
     for k_file, mg in enumerate(tqdm(headers, disable=args.quiet, desc="measure", unit="file")):
         f = mg.path
+        # a chosen channel of several is checked against all of them together (see _channel_check)
+        several = channel is not None and (mg.size("C") > 1 or mg.size("S") in (3, 4))
         mg = read_micrograph(f, channel=channel, project=args.project, plane=args.plane, pages=args.pages)
+        composite = (read_micrograph(f, channel=None, project=args.project, plane=args.plane, pages=args.pages)
+                     if several else None)
         pixel = args.pixel_size if args.pixel_size is not None else mg.pixel_size
         source = "option" if args.pixel_size is not None else mg.pixel_size_source
         n_frames = len(mg.frames)
@@ -284,10 +319,12 @@ def cmd_measure(args) -> int:
                 rows.append(row)
                 continue
             m = res.measures
+            disagreement = (_channel_check(m, composite.frames[k], pixel, opts, thresholds, args.channel)
+                            if composite is not None else "")
             # no neck: one round body (a single spheroid, or a doublet fused into one: an image cannot tell),
             # not a doublet with a contact, so no contact length, sin^2(theta), fusion angle or class
             one = not m.has_waist
-            row.update({"status": "ok", "bodies": 1 if one else 2, "doublet_length_um": m.length,
+            row.update({"status": disagreement or "ok", "bodies": 1 if one else 2, "doublet_length_um": m.length,
                         "doublet_width_um": m.width, "contact_length_um": np.nan if one else m.contact,
                         "sin2_theta": np.nan if one else m.sin2_theta,
                         "fusion_angle_deg": np.nan if one else m.fusion_angle_deg, "aspect_ratio": m.aspect_ratio,
@@ -310,6 +347,9 @@ def cmd_measure(args) -> int:
                 row["overlay"] = str(final.relative_to(out))
             rows.append(row)
     df = pd.DataFrame(rows, columns=list(MEASURE_COLUMNS))
+    flagged = df["status"].astype(str).str.startswith("channel ")
+    if flagged.any():     # also when quiet: numbers that are not trustworthy must not pass unnoticed
+        sys.stderr.write(f"warning: {int(flagged.sum())} row(s) not ok: {df.loc[flagged, 'status'].iloc[0]}\n")
     with atomic_path(out / "measurements.csv") as tmp:
         df.to_csv(tmp, index=False, float_format="%.6g")
     n_ok = int((df["status"] == "ok").sum())
