@@ -244,3 +244,17 @@ def test_compare_names_the_missing_silhouette(tmp_path, capsys, make_run):
     assert len(err) == 1 and "no silhouette measures" in err[0] and "--source 3d" in err[0], err
     assert "physical units" not in err[0]
     assert main([*args, "--source", "3d", "--out", str(tmp_path / "o3")]) == 0
+
+
+def test_in_vitro_skips_measure_rows_of_one_body(tmp_path):
+    """``measure`` writes one body (no neck) as ``bodies`` 1, class ``single``: not a doublet, so not a sample."""
+    p = tmp_path / "m.csv"
+    pd.DataFrame({"status": ["ok", "ok", "ok"], "bodies": [2, 1, 2], "doublet_length_um": [500.0, 300.0, 520.0],
+                  "doublet_width_um": [300.0, 300.0, 310.0], "contact_length_um": [150.0, np.nan, 200.0],
+                  "fusion_class": ["medium", "single", "medium"]}).to_csv(p, index=False)
+    df = read_in_vitro(p)
+    assert len(df) == 2 and set(df["fusion_type"]) == {"medium"}
+    pd.DataFrame({"status": ["ok"], "bodies": [1], "doublet_length_um": [300.0], "doublet_width_um": [300.0],
+                  "contact_length_um": [np.nan], "fusion_class": ["single"]}).to_csv(p, index=False)
+    with pytest.raises(InputError, match="no measurement rows"):
+        read_in_vitro(p)

@@ -12,8 +12,13 @@ body's scale, half-level edge), ``otsu-closing`` (nuclei by Otsu's threshold, a 
 filled, largest component) and ``chan-vese`` (morphological Chan-Vese active contour, scikit-image, started
 from the Otsu mask of the image smoothed by 4 pixels).
 
-Run: ``python validation/morphology/validate_real_images.py`` (about 20 minutes on 2 loaded cores); writes
-``real_image_accuracy.csv``, ``real_image_methods.csv`` and ``real_images.md`` here.
+Section 3 measures the truth's own uncertainty (the true neck under equally fair hull definitions: a barely
+touching pair's neck moves by up to 11 %); section 4 what ``measure --channel N`` reports for each channel
+(checked against all channels together, from section 1's numbers).
+
+Run: ``python validation/morphology/validate_real_images.py`` (about 20 minutes on 2 loaded cores; ``--part truth``
+or ``--part report`` alone: a minute); writes ``real_image_accuracy.csv``, ``real_image_methods.csv``,
+``real_image_truth.csv`` and ``real_images.md`` here.
 """
 
 from __future__ import annotations
@@ -120,6 +125,72 @@ def method_table() -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _alt_hull(stack: np.ndarray, otsu_factor: float = 1.0, closing_px: int = 15) -> np.ndarray:
+    """:func:`real_doublets.hull_mask` with another threshold (``otsu_factor`` x Otsu) or closing radius."""
+    from scipy import ndimage as ndi
+    from skimage import measure, morphology
+    from skimage.filters import threshold_otsu
+
+    mx = stack.max(axis=0).astype(float)
+    nuclei = mx > otsu_factor * threshold_otsu(mx)
+    body = ndi.binary_closing(np.pad(nuclei, 20), structure=morphology.disk(closing_px))[20:-20, 20:-20]
+    labels = measure.label(body)
+    areas = np.bincount(labels.ravel())
+    areas[0] = 0
+    return morphology.convex_hull_image(nuclei & (labels == int(areas.argmax())))
+
+
+def truth_table() -> pd.DataFrame:
+    """How much the true neck moves under equally fair definitions of the bodies' hulls (same doublet image).
+
+    The doublets are placed as ``real_doublets.doublet`` places them (from the standard hulls); only the hull
+    of each body is redefined: Otsu's threshold x 0.8 or x 1.25, the closing that joins rim cells 8 or 25
+    pixels instead of 15.
+    """
+    rows = []
+    variants = {"otsu x0.8": {"otsu_factor": 0.8}, "otsu x1.25": {"otsu_factor": 1.25},
+                "closing 8 px": {"closing_px": 8}, "closing 25 px": {"closing_px": 25}}
+    for a, b in PAIRS:
+        (sa, _), (sb, _) = rd.load(a), rd.load(b)
+        shape = (max(sa.shape[1], sb.shape[1]), max(sa.shape[2], sb.shape[2]))
+        ma, mb = rd._common(rd.hull_mask(sa), shape), rd._common(rd.hull_mask(sb), shape)
+        alt = {k: (rd._common(_alt_hull(sa, **kw), shape), rd._common(_alt_hull(sb, **kw), shape))
+               for k, kw in variants.items()}
+        ca, cb = np.nonzero(ma.any(axis=0))[0], np.nonzero(mb.any(axis=0))[0]
+        diameter = 0.5 * (2 * np.sqrt(ma.sum() / np.pi) + 2 * np.sqrt(mb.sum() / np.pi))
+        for f in OVERLAPS:
+            shift = int(round(0.5 * (ca.min() + ca.max()) + f * diameter - 0.5 * (cb.min() + cb.max())))
+            width = shape[1] + shift
+            t0 = rd.truth(rd._place(ma, 0, width) | rd._place(mb, shift, width))
+            for name, (xa, xb) in alt.items():
+                t1 = rd.truth(rd._place(xa, 0, width) | rd._place(xb, shift, width))
+                rows.append({"pair": f"{a}+{b}", "overlap": f, "variant": name, "true_neck_px": t0.contact,
+                             "neck_change_pct": 100 * (t1.contact / t0.contact - 1),
+                             "width_change_pct": 100 * (t1.width / t0.width - 1)})
+        print("truth", a, b, flush=True)
+    return pd.DataFrame(rows)
+
+
+def channel_check_table(acc: pd.DataFrame) -> pd.DataFrame:
+    """What ``measure --channel N`` reports: each channel's outline against all channels' (the rule of
+    ``spherofuse.analysis.cli._channel_check``: length or width off by more than 5 %, or a neck in only one),
+    from the accuracy table (both were measured on the same doublet)."""
+    from spherofuse.analysis.cli import CHANNEL_TOLERANCE
+
+    ref = acc[acc["source"] == "tif-all"].set_index(["case", "overlap"])
+    rows = []
+    for src in ("tif-c0", "tif-c1", "tif-c2", "tif-c3"):
+        c = acc[acc["source"] == src].set_index(["case", "overlap"]).loc[ref.index]
+        dl = (1 + c["length_err_pct"] / 100) / (1 + ref["length_err_pct"] / 100) - 1
+        dw = (1 + c["width_err_pct"] / 100) / (1 + ref["width_err_pct"] / 100) - 1
+        flagged = (np.maximum(dl.abs(), dw.abs()) > CHANNEL_TOLERANCE) | (c["has_waist"] != ref["has_waist"])
+        bad = (c["length_err_pct"].abs() > 5) | (c["width_err_pct"].abs() > 5)
+        rows.append({"channel": src, "cases": len(c), "off_by_over_5pct": int(bad.sum()),
+                     "flagged": int(flagged.sum()), "off_but_ok": int((bad & ~flagged).sum()),
+                     "within_but_flagged": int((~bad & flagged).sum())})
+    return pd.DataFrame(rows)
+
+
 def _md(df: pd.DataFrame) -> list[str]:
     cols = list(df.columns)
     out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
@@ -132,7 +203,7 @@ def main() -> None:
     import argparse
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--part", default="all", choices=("all", "accuracy", "methods"),
+    ap.add_argument("--part", default="all", choices=("all", "accuracy", "methods", "truth", "report"),
                     help="recompute this part only (the report is written from both CSV files)")
     args = ap.parse_args()
     t0 = time.time()
@@ -140,6 +211,8 @@ def main() -> None:
         accuracy_table().to_csv(HERE / "real_image_accuracy.csv", index=False, float_format="%.4f")
     if args.part in ("all", "methods"):
         method_table().to_csv(HERE / "real_image_methods.csv", index=False, float_format="%.4f")
+    if args.part in ("all", "truth"):
+        truth_table().to_csv(HERE / "real_image_truth.csv", index=False, float_format="%.4f")
     acc = pd.read_csv(HERE / "real_image_accuracy.csv")
     met = pd.read_csv(HERE / "real_image_methods.csv")
     out = ["# Real micrographs (generated by validate_real_images.py)", "",
@@ -162,6 +235,19 @@ def main() -> None:
               "seconds"]].copy()
     ms.loc[ms["overlap"].isna(), "neck_err_pct"] = np.nan
     out += _md(ms)
+    tr = pd.read_csv(HERE / "real_image_truth.csv")
+    out += ["", "## 3. The truth's own uncertainty: the true neck under equally fair hull definitions", "",
+            "Largest |change| % of the true neck (and of the true width) over the three pairs, when each body's "
+            "hull is drawn with Otsu's threshold x 0.8 or x 1.25, or rim cells joined by an 8- or 25-pixel closing "
+            "instead of 15 (the same doublet image).", ""]
+    ts = tr.groupby(["overlap", "variant"], sort=False).agg(
+        true_neck_px=("true_neck_px", "min"), neck_change=("neck_change_pct", lambda v: v.abs().max()),
+        width_change=("width_change_pct", lambda v: v.abs().max())).reset_index()
+    out += _md(ts)
+    out += ["", "## 4. `--channel N` checked against all channels (a sparse channel is not ok)", "",
+            "Per channel over the 20 cases of section 1: how many are off by more than 5 % in length or width "
+            "(against the truth), how many `measure` flags (status not ok), and the misses both ways.", ""]
+    out += _md(channel_check_table(acc))
     out += ["", f"(run time {time.time() - t0:.0f} s)", ""]
     (HERE / "real_images.md").write_text("\n".join(out), encoding="utf-8")
 
