@@ -3,8 +3,9 @@
 Doublets are two copies of real single spheroids side by side (maximum projection), their truth the union
 of the bodies' hulls (``real_doublets.py``).  Required: length and width within 5 %, neck within 10 %, a single
 spheroid one round body (no neck) with its diameter within 5 %; the TIFF stacks are measured without
-``--pixel-size`` (scale from their resolution tag).  Accuracy over all overlaps and channels:
-``validation/morphology/real_images.md``.
+``--pixel-size`` (scale from their resolution tag), by default over all channels (their maximum).  Two
+barely touching cases are strict expected failures: their neck is not yet within 10 %.  Accuracy over all
+overlaps and channels: ``validation/morphology/real_images.md``.
 """
 
 from __future__ import annotations
@@ -59,8 +60,14 @@ def test_single_spheroids_one_round_body(tmp_path):
                    - 1) < LW_TOL
 
 
-# (left, right, centre distance / diameter, source): fused barely (0.9) to well (0.6)
-DOUBLETS = [(2, 2, 0.9, "png"), (3, 3, 0.9, "tif"), (2, 3, 0.8, "png"), (2, 2, 0.8, "tif"),
+# the neck of some barely touching doublets (centre distance 0.98 and 0.95 diameters) is not yet measured
+# within 10 % (the body-scale smoothing fills the cusp; validation/morphology/real_images.md): expected to
+# fail, strictly, so that a fix shows
+_BARELY = pytest.mark.xfail(strict=True, reason="neck of barely touching doublets: up to 54 % (real_images.md)")
+# (left, right, centre distance / diameter, source): barely touching (0.98) to well fused (0.6)
+DOUBLETS = [(2, 2, 0.98, "png"), (3, 3, 0.95, "tif"),
+            pytest.param(2, 2, 0.98, "tif", marks=_BARELY), pytest.param(3, 3, 0.95, "png", marks=_BARELY),
+            (2, 2, 0.9, "png"), (3, 3, 0.9, "tif"), (2, 3, 0.8, "png"), (2, 2, 0.8, "tif"),
             (3, 3, 0.7, "png"), (2, 3, 0.7, "tif"), (2, 2, 0.6, "png"), (3, 3, 0.6, "tif"),
             (3, 3, 0.8, "hollow"), (2, 3, 0.7, "nuclei")]
 
@@ -82,6 +89,18 @@ def test_real_doublets(tmp_path, a, b, overlap, source):
     assert row["status"] == "ok" and row["pixel_size_source"] == "tiff-resolution-per-um"
     _check(row["doublet_length_um"], row["doublet_width_um"], row["contact_length_um"], d["truth"], rd.PIXEL_UM,
            source)
+
+
+def test_sparse_channel_is_not_ok(tmp_path):
+    """Channel 1 (green FUCCI: a sparse ring of cells at the rim) cannot outline the body: the row says so,
+    instead of passing wrong numbers on as ``ok``."""
+    d = rd.doublet(2, 2, 0.9)
+    path = rd.write_stack(tmp_path / "doublet.tif", d["stack"])
+    df, _ = _measure_cli(tmp_path, [path], "--channel", "1", "--no-overlays")
+    status = df["status"].iloc[0]
+    assert status.startswith("channel 1 disagrees with all channels together"), status
+    # the numbers it would have passed on are indeed off (width) -- the check is not a false alarm
+    assert abs(df["doublet_width_um"].iloc[0] / (rd.PIXEL_UM * d["truth"].width) - 1) > LW_TOL
 
 
 def test_time_lapse_hyperstack(tmp_path):

@@ -51,10 +51,12 @@ def register(sub) -> None:
                                    "read from the file (OME, ImageJ, resolution tags) unless --pixel-size.")
     p.add_argument("images", metavar="IMAGES", nargs="+", help="image files or folders")
     p.add_argument("--pixel-size", type=float, default=None, metavar="UM",
-                   help="µm per pixel (default: from each file's metadata; needed when a file has none)")
+                   help="µm per pixel (default: from each file's metadata; needed when a file has none: "
+                        "of several files, those without one are skipped and named)")
     p.add_argument("--channel", default=None, metavar="N|NAME",
                    help="channel to measure: index from 0 or a name in the file (default: luminance of RGB, "
-                        "maximum over the channels of a stack)")
+                        "maximum over the channels of a stack); checked against all channels together, a "
+                        "row that disagrees is not ok")
     p.add_argument("--project", default=None, choices=PROJECTIONS,
                    help="combine the planes (Z) of a stack: max or mean projection")
     p.add_argument("--plane", type=int, default=None, metavar="K", help="use plane K (from 0) of a Z stack")
