@@ -248,7 +248,8 @@ def main() -> None:
             "Per channel over the 20 cases of section 1: how many are off by more than 5 % in length or width "
             "(against the truth), how many `measure` flags (status not ok), and the misses both ways.", ""]
     out += _md(channel_check_table(acc))
-    out += ["", f"(run time {time.time() - t0:.0f} s)", ""]
+    out += ["", f"(recomputed here: {args.part}, in {time.time() - t0:.0f} s; the accuracy part takes about 10 "
+            "minutes on the loaded 2-core machine)", ""]
     (HERE / "real_images.md").write_text("\n".join(out), encoding="utf-8")
 
 
