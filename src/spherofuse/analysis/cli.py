@@ -51,10 +51,12 @@ def register(sub) -> None:
                                    "read from the file (OME, ImageJ, resolution tags) unless --pixel-size.")
     p.add_argument("images", metavar="IMAGES", nargs="+", help="image files or folders")
     p.add_argument("--pixel-size", type=float, default=None, metavar="UM",
-                   help="µm per pixel (default: from each file's metadata; needed when a file has none)")
+                   help="µm per pixel (default: from each file's metadata; needed when a file has none: "
+                        "of several files, those without one are skipped and named)")
     p.add_argument("--channel", default=None, metavar="N|NAME",
                    help="channel to measure: index from 0 or a name in the file (default: luminance of RGB, "
-                        "maximum over the channels of a stack)")
+                        "maximum over the channels of a stack); checked against all channels together, a "
+                        "row that disagrees is not ok")
     p.add_argument("--project", default=None, choices=PROJECTIONS,
                    help="combine the planes (Z) of a stack: max or mean projection")
     p.add_argument("--plane", type=int, default=None, metavar="K", help="use plane K (from 0) of a Z stack")
@@ -154,10 +156,14 @@ def cmd_analyze(args) -> int:
 
 
 # ----------------------------------------------------------------------------------------------- measure
-MEASURE_COLUMNS = ("file", "series", "frame", "time_h", "time_source", "status", "doublet_length_um",
+MEASURE_COLUMNS = ("file", "series", "frame", "time_h", "time_source", "status", "bodies", "doublet_length_um",
                    "doublet_width_um", "contact_length_um", "sin2_theta", "fusion_angle_deg", "aspect_ratio",
                    "projected_area_um2", "volume_um3", "surface_area_um2", "fusion_class", "pixel_size_um",
                    "pixel_size_source", "polarity", "smooth_px", "edge_blur_px", "overlay")
+
+
+#: the ``fusion_class`` of an outline with no neck: one body, not a fused doublet
+ONE_BODY = "single"
 
 
 def _finite(value, flag: str, allowed: str, low: float, strict: bool) -> None:
@@ -184,6 +190,37 @@ def _check_measure_options(args) -> None:
         raise InputError("--plane: not allowed with --project (one plane or a projection of all)")
     if args.smooth > 1000:
         raise InputError(f"--smooth: {args.smooth}; allowed at most 1000 pixels")
+
+
+#: largest relative difference in length or width between a chosen channel's outline and all channels'
+#: (the accuracy asked of ``measure`` on real images)
+CHANNEL_TOLERANCE = 0.05
+
+
+def _channel_check(m, composite, pixel: float, opts, thresholds, name) -> str:
+    """Why a chosen channel's outline is not the body's ("" when it agrees with all channels together).
+
+    One channel of a stack may show only some of the cells (a FUCCI colour marks cells in one phase: a sparse
+    ring at the rim), and its outline is then the outline of a sparse speckle, not of the body.  The maximum
+    over all channels shows every cell; when the chosen channel's length or width differs from it by more than
+    ``CHANNEL_TOLERANCE``, or only one of them has a neck, the row is not ``ok`` (its numbers stay, for
+    reading) and the status says so.
+    """
+    from .image import NoDoublet, measure_image
+
+    try:
+        ref = measure_image(composite, pixel, opts, thresholds).measures
+    except NoDoublet:
+        return ""
+    diffs = {"length": m.length / ref.length - 1.0, "width": m.width / ref.width - 1.0}
+    worst = max(diffs, key=lambda k: abs(diffs[k]))
+    if abs(diffs[worst]) > CHANNEL_TOLERANCE:
+        return (f"channel {name} disagrees with all channels together ({worst} {100 * diffs[worst]:+.0f} %): it "
+                "shows too few cells to outline the body; measure without --channel or choose another channel")
+    if m.has_waist != ref.has_waist:
+        return (f"channel {name} disagrees with all channels together (a neck in only one of them): measure "
+                "without --channel or choose another channel")
+    return ""
 
 
 def cmd_measure(args) -> int:
@@ -223,12 +260,20 @@ def cmd_measure(args) -> int:
                              "--plane K")
         read_micrograph(f, channel=channel, project=args.project, plane=args.plane, pages=args.pages)
         headers.append(mg)             # decoded once here (a truncated file fails now), again for the work
+    skipped = []
     if args.pixel_size is None:
-        lacking = [mg.path.name for mg in headers if mg.pixel_size is None]
-        if lacking:
+        lacking = [mg for mg in headers if mg.pixel_size is None]
+        if lacking and (args.series or len(lacking) == len(headers)):
+            # a time-lapse needs every frame's scale; a lone file or a folder of unscaled files has nothing
+            # to measure
+            names = [mg.path.name + (f" ({mg.scale_note})" if mg.scale_note else "") for mg in lacking]
             more = f" and {len(lacking) - 3} more" if len(lacking) > 3 else ""
-            raise InputError(f"--pixel-size: needed (µm per pixel): {', '.join(lacking[:3])}{more} state no "
-                             "pixel size in their metadata")
+            what = "state no pixel size" if not any(mg.scale_note for mg in lacking) else "give no pixel size"
+            raise InputError(f"--pixel-size: needed (µm per pixel): {', '.join(names[:3])}{more} {what} "
+                             "in their metadata")
+        # several files, some with their scale: those are measured, the others listed as skipped
+        skipped = lacking
+        headers = [mg for mg in headers if mg.pixel_size is not None]
     if args.series and any(mg.size("T") > 1 for mg in headers):
         raise InputError("--series: the files are frames of one time-lapse, but some hold several frames "
                          "themselves; measure such a stack on its own")
@@ -237,11 +282,26 @@ def cmd_measure(args) -> int:
                           auto_scale=not args.fixed_smooth)
     out = prepare_output_dir(args.out or "measurements", args.force)
     rows = []
+    for mg in skipped:
+        row = dict.fromkeys(MEASURE_COLUMNS, np.nan)
+        row.update({"file": str(mg.path), "frame": 0, "series": "", "time_source": "none",
+                    "pixel_size_source": "none",
+                    "status": "skipped: no pixel size in the file" + (f" ({mg.scale_note})" if mg.scale_note
+                                                                     else "") + "; give --pixel-size"})
+        rows.append(row)
+    if skipped and not args.quiet:
+        names = ", ".join(mg.path.name for mg in skipped[:5]) + (f" and {len(skipped) - 5} more"
+                                                                if len(skipped) > 5 else "")
+        sys.stderr.write(f"skipped {len(skipped)} file(s) without a pixel size (give --pixel-size): {names}\n")
     used_names: set[str] = set()
     series_name = Path(args.images[0]).name if args.series else None
     for k_file, mg in enumerate(tqdm(headers, disable=args.quiet, desc="measure", unit="file")):
         f = mg.path
+        # a chosen channel of several is checked against all of them together (see _channel_check)
+        several = channel is not None and (mg.size("C") > 1 or mg.size("S") in (3, 4))
         mg = read_micrograph(f, channel=channel, project=args.project, plane=args.plane, pages=args.pages)
+        composite = (read_micrograph(f, channel=None, project=args.project, plane=args.plane, pages=args.pages)
+                     if several else None)
         pixel = args.pixel_size if args.pixel_size is not None else mg.pixel_size
         source = "option" if args.pixel_size is not None else mg.pixel_size_source
         n_frames = len(mg.frames)
@@ -263,11 +323,18 @@ def cmd_measure(args) -> int:
                 rows.append(row)
                 continue
             m = res.measures
-            row.update({"status": "ok", "doublet_length_um": m.length, "doublet_width_um": m.width,
-                        "contact_length_um": m.contact, "sin2_theta": m.sin2_theta,
-                        "fusion_angle_deg": m.fusion_angle_deg, "aspect_ratio": m.aspect_ratio,
+            disagreement = (_channel_check(m, composite.frames[k], pixel, opts, thresholds, args.channel)
+                            if composite is not None else "")
+            # no neck: one round body (a single spheroid, or a doublet fused into one: an image cannot tell),
+            # not a doublet with a contact, so no contact length, sin^2(theta), fusion angle or class
+            one = not m.has_waist
+            row.update({"status": disagreement or "ok", "bodies": 1 if one else 2, "doublet_length_um": m.length,
+                        "doublet_width_um": m.width, "contact_length_um": np.nan if one else m.contact,
+                        "sin2_theta": np.nan if one else m.sin2_theta,
+                        "fusion_angle_deg": np.nan if one else m.fusion_angle_deg, "aspect_ratio": m.aspect_ratio,
                         "projected_area_um2": m.projected_area, "volume_um3": m.volume_of_revolution,
-                        "surface_area_um2": m.area_of_revolution, "fusion_class": m.fusion_class,
+                        "surface_area_um2": m.area_of_revolution,
+                        "fusion_class": ONE_BODY if one else m.fusion_class,
                         "polarity": res.diagnostics.get("polarity"), "smooth_px": res.diagnostics.get("smooth_px"),
                         "edge_blur_px": res.diagnostics.get("edge_blur_px")})
             if not args.no_overlays:
@@ -284,12 +351,15 @@ def cmd_measure(args) -> int:
                 row["overlay"] = str(final.relative_to(out))
             rows.append(row)
     df = pd.DataFrame(rows, columns=list(MEASURE_COLUMNS))
+    flagged = df["status"].astype(str).str.startswith("channel ")
+    if flagged.any():     # also when quiet: numbers that are not trustworthy must not pass unnoticed
+        sys.stderr.write(f"warning: {int(flagged.sum())} row(s) not ok: {df.loc[flagged, 'status'].iloc[0]}\n")
     with atomic_path(out / "measurements.csv") as tmp:
         df.to_csv(tmp, index=False, float_format="%.6g")
     n_ok = int((df["status"] == "ok").sum())
     if not args.quiet:
-        sys.stderr.write(f"wrote {out / 'measurements.csv'}: {n_ok} measured, {len(df) - n_ok} without a "
-                         "doublet\n")
+        sys.stderr.write(f"wrote {out / 'measurements.csv'}: {n_ok} measured, {len(df) - n_ok - len(skipped)} "
+                         f"without a doublet, {len(skipped)} skipped\n")
     return 0
 
 
