@@ -10,7 +10,16 @@ analysis side reads trajectory files through :mod:`spherofuse.io` only.  The nam
 so ``import spherofuse.io`` does not load the solver.
 """
 
+import os as _os
+
 __version__ = "0.1.0"
+
+# Numba's OpenMP threading layer makes idle worker threads spin (the OpenMP default, OMP_WAIT_POLICY=ACTIVE);
+# on a machine shared with other jobs the spinning threads take the cores the working ones need, and two
+# threads measured 2-10x slower than one.  PASSIVE makes them sleep (benchmarks/bench_threads.py).  It must be
+# in the environment before the OpenMP runtime loads (at Numba's first parallel launch); a value the user set
+# is kept.
+_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 _LAZY = {
     "Scenario": "spherofuse.scenario",

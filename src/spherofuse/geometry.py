@@ -12,7 +12,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
+
+from .neighbors import neighbour_list_within
 
 N_SUPPORT_NEIGHBOURS = 15
 
@@ -28,16 +31,46 @@ def fibonacci_sphere(n: int) -> np.ndarray:
     return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
 
 
-def _interior_lattice(radius: float, spacing: float) -> np.ndarray:
-    """Cubic-lattice points (through the centre) at least 0.8 spacing inside the surface layer."""
+def _lattice_extent(radius: float, spacing: float):
+    """Half-width m (in spacings) and squared radius bound of the interior lattice, or None when it is empty."""
     shell = radius - 0.5 * spacing
     limit = shell - 0.8 * spacing
     if limit < 0:
+        return None
+    return int(math.floor(limit / spacing)) + 1, limit * limit + 1e-12
+
+
+def _interior_lattice(radius: float, spacing: float) -> np.ndarray:
+    """Cubic-lattice points (through the centre) at least 0.8 spacing inside the surface layer."""
+    extent = _lattice_extent(radius, spacing)
+    if extent is None:
         return np.zeros((0, 3))
-    m = int(math.floor(limit / spacing)) + 1
+    m, bound = extent
     g = np.arange(-m, m + 1) * spacing
     pts = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
-    return pts[np.einsum("ij,ij->i", pts, pts) <= limit * limit + 1e-12]
+    return pts[np.einsum("ij,ij->i", pts, pts) <= bound]
+
+
+@njit(cache=True)
+def _count_lattice(m, spacing, bound):
+    """How many points :func:`_interior_lattice` keeps, without building them (the same products and sums,
+    (x x + y y) + z z, so the same count to the last rounding)."""
+    count = 0
+    for a in range(-m, m + 1):
+        x = a * spacing
+        for b in range(-m, m + 1):
+            y = b * spacing
+            xy = x * x + y * y
+            for c in range(-m, m + 1):
+                z = c * spacing
+                if xy + z * z <= bound:
+                    count += 1
+    return count
+
+
+def _interior_count(radius: float, spacing: float) -> int:
+    extent = _lattice_extent(radius, spacing)
+    return 0 if extent is None else int(_count_lattice(extent[0], float(spacing), extent[1]))
 
 
 def sample_sphere(radius: float, n: int, jitter: float = 0.0, rng: np.random.Generator | None = None):
@@ -52,7 +85,7 @@ def sample_sphere(radius: float, n: int, jitter: float = 0.0, rng: np.random.Gen
 
     def excess(s):
         shell = radius - 0.5 * s
-        return len(_interior_lattice(radius, s)) + 4.0 * math.pi * shell * shell / (s * s) - target
+        return _interior_count(radius, s) + 4.0 * math.pi * shell * shell / (s * s) - target
 
     lo, hi = radius * 1e-3, 2.0 * radius
     for _ in range(80):  # bisection: excess decreases with the spacing (up to lattice steps)
@@ -76,34 +109,39 @@ def sample_sphere(radius: float, n: int, jitter: float = 0.0, rng: np.random.Gen
     return points, spacing
 
 
-def support_radii(points: np.ndarray, k: int = N_SUPPORT_NEIGHBOURS) -> np.ndarray:
-    """Distance from each point to its ``k``-th nearest neighbour (errata 8)."""
+def _workers() -> int:
+    """Threads for the k-d tree queries: Numba's thread count (``solver.threads`` / NUMBA_NUM_THREADS)."""
+    import numba
+
+    return max(1, int(numba.get_num_threads()))
+
+
+def support_and_spacing(points: np.ndarray, k: int = N_SUPPORT_NEIGHBOURS) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`support_radii` and :func:`nearest_spacing` of ``points`` from one k-d tree query."""
     if len(points) <= k:
         raise ValueError(f"need more than {k} points to form neighbourhoods, got {len(points)}")
-    d, _ = cKDTree(points).query(points, k=k + 1)
-    return d[:, k].copy()
+    d, _ = cKDTree(points).query(points, k=k + 1, workers=_workers())
+    return d[:, k].copy(), d[:, 1].copy()
+
+
+def support_radii(points: np.ndarray, k: int = N_SUPPORT_NEIGHBOURS) -> np.ndarray:
+    """Distance from each point to its ``k``-th nearest neighbour (errata 8)."""
+    return support_and_spacing(points, k)[0]
 
 
 def nearest_spacing(points: np.ndarray) -> np.ndarray:
     """Distance from each point to its nearest neighbour."""
-    d, _ = cKDTree(points).query(points, k=2)
+    d, _ = cKDTree(points).query(points, k=2, workers=_workers())
     return d[:, 1].copy()
 
 
 def rest_neighbourhoods(points: np.ndarray, h: np.ndarray, group: np.ndarray):
     """Neighbours j != i of each particle within its support radius h_i and in the same group (spheroid).
 
+    The radius is h_i (1 - 1e-12): the neighbour at exactly h_i (the 15th, whose kernel weight is zero) and
+    those at the same distance up to rounding are left out.  One Numba cell-list pass
+    (:func:`spherofuse.neighbors.neighbour_list_within`), no Python loop over particles.
+
     Returns CSR arrays ``(start, index)``: the neighbours of i are ``index[start[i]:start[i+1]]``, sorted.
     """
-    tree = cKDTree(points)
-    lists = tree.query_ball_point(points, r=h * (1.0 - 1e-12))
-    counts = np.zeros(len(points) + 1, np.int64)
-    flat = []
-    for i, nb in enumerate(lists):
-        nb = np.asarray(sorted(nb), dtype=np.int64)
-        nb = nb[(nb != i) & (group[nb] == group[i])]
-        counts[i + 1] = len(nb)
-        flat.append(nb)
-    start = np.cumsum(counts)
-    index = np.concatenate(flat) if flat else np.zeros(0, np.int64)
-    return start, index
+    return neighbour_list_within(points, np.asarray(h, np.float64) * (1.0 - 1e-12), group)

@@ -193,6 +193,73 @@ def neighbour_list(x: np.ndarray, radius: float, group: np.ndarray | None = None
 
 
 @njit(parallel=True, cache=True)
+def _scan_radii(x, radii, group, lo, cell, start, order, dims, out_start, counts, out_index, fill):
+    """Count (fill=False) or write (fill=True) the j != i of the same group with |x_j - x_i| <= radii[i],
+    scanning the cells that overlap the cube of half-side radii[i] around x_i."""
+    n = x.shape[0]
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    for i in prange(n):
+        c = 0
+        base = out_start[i] if fill else 0
+        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+        gi = group[i]
+        ri = radii[i]
+        ri2 = ri * ri
+        bx0 = max(int((xi0 - ri - lo[0]) / cell), 0)
+        bx1 = min(int((xi0 + ri - lo[0]) / cell), nx - 1)
+        by0 = max(int((xi1 - ri - lo[1]) / cell), 0)
+        by1 = min(int((xi1 + ri - lo[1]) / cell), ny - 1)
+        bz0 = max(int((xi2 - ri - lo[2]) / cell), 0)
+        bz1 = min(int((xi2 + ri - lo[2]) / cell), nz - 1)
+        for ax in range(bx0, bx1 + 1):
+            for ay in range(by0, by1 + 1):
+                row = (ax * ny + ay) * nz  # cells (ax, ay, bz0..bz1) are consecutive: one contiguous range
+                for k in range(start[row + bz0], start[row + bz1 + 1]):
+                    j = order[k]
+                    if j == i or group[j] != gi:
+                        continue
+                    d0 = x[j, 0] - xi0
+                    d1 = x[j, 1] - xi1
+                    d2 = x[j, 2] - xi2
+                    if d0 * d0 + d1 * d1 + d2 * d2 <= ri2:
+                        if fill:
+                            out_index[base + c] = j
+                        c += 1
+        if not fill:
+            counts[i] = c
+
+
+#: Cell size of :func:`neighbour_list_within` as a fraction of the largest radius (each particle scans the
+#: cells overlapping its own search cube, so smaller radii scan fewer cells)
+WITHIN_CELL_FRACTION = 0.5
+
+
+def neighbour_list_within(x: np.ndarray, radii: np.ndarray, group: np.ndarray):
+    """The j != i of the same group within a per-particle radius of i (|x_j - x_i| <= ``radii[i]``).
+
+    One uniform-grid cell list (the row of i is not symmetric: j may be in i's row and not i in j's).
+    Returns CSR ``(start, index)``, each row in increasing order.
+    """
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    radii = np.ascontiguousarray(radii, dtype=np.float64)
+    group = np.ascontiguousarray(group, dtype=np.int64)
+    n = x.shape[0]
+    if n == 0:
+        return np.zeros(1, np.int64), np.zeros(0, np.int64)
+    lo, cell, dims = grid_shape(x, WITHIN_CELL_FRACTION * float(radii.max()), max(8 * n, 27), fit_budget=True)
+    _, _, cstart, order = bin_into_cells(x, lo, cell, dims)
+    counts = np.zeros(n, np.int64)
+    start = np.zeros(n + 1, np.int64)
+    dummy = np.zeros(1, np.int64)
+    _scan_radii(x, radii, group, lo, cell, cstart, order, dims, start, counts, dummy, False)
+    np.cumsum(counts, out=start[1:])
+    index = np.empty(int(start[-1]), np.int64)
+    _scan_radii(x, radii, group, lo, cell, cstart, order, dims, start, counts, index, True)
+    _sort_rows(start, index)
+    return start, index
+
+
+@njit(parallel=True, cache=True)
 def max_displacement_sq(x, x_ref):
     """Largest squared displacement since ``x_ref`` (decides when the Verlet list is rebuilt)."""
     n = x.shape[0]
@@ -232,4 +299,5 @@ class VerletList:
         return True
 
 
-__all__ = ["neighbour_list", "VerletList", "max_displacement_sq", "grid_shape", "bin_into_cells", "dilate_max"]
+__all__ = ["neighbour_list", "neighbour_list_within", "VerletList", "max_displacement_sq", "grid_shape",
+           "bin_into_cells", "dilate_max"]

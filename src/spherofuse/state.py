@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .geometry import nearest_spacing, sample_sphere, support_radii
+from .geometry import sample_sphere, support_and_spacing
 
 if TYPE_CHECKING:
     from .scenario import Scenario
@@ -90,7 +90,7 @@ def initial_state(scenario: Scenario) -> State:
     sc = scenario
     rng = np.random.default_rng(sc.seed)
     jitter = sc["sampling"]["jitter"]
-    pos, group, mass, h = [], [], [], []
+    pos, group, mass, h, nearest = [], [], [], [], []
     table = {"centre": [], "radius": [], "material": [], "model": [], "first": [], "last": []}
     first = 0
     for s_index, s in enumerate(sc.spheroids):
@@ -101,7 +101,9 @@ def initial_state(scenario: Scenario) -> State:
         group.append(np.full(len(pts), s_index))
         volume = 4.0 / 3.0 * math.pi * s["radius"] ** 3
         mass.append(np.full(len(pts), mat["rest_density"] * volume / len(pts)))
-        h.append(sc["sampling"]["support_scale"] * support_radii(pts))
+        support, near = support_and_spacing(pts)  # one k-d tree query for both
+        h.append(sc["sampling"]["support_scale"] * support)
+        nearest.append(near)
         table["centre"].append(s["centre"])
         table["radius"].append(s["radius"])
         table["material"].append(s["material"])
@@ -117,8 +119,7 @@ def initial_state(scenario: Scenario) -> State:
     rho0 = np.empty(len(x0))
     for s_index, s in enumerate(sc.spheroids):
         rho0[spheroid == s_index] = sc.materials[s["material"]]["rest_density"]
-    spacing = float(np.median(np.concatenate(
-        [nearest_spacing(x0[spheroid == s]) for s in range(len(sc.spheroids))])))
+    spacing = float(np.median(np.concatenate(nearest)))
     n = len(x0)
     return State(x=x0.copy(), v=np.zeros_like(x0), x0=x0, m=m, h=np.concatenate(h), vol=m / rho0, rho0=rho0,
                  spheroid=spheroid, material=material, material_names=names,

@@ -6,6 +6,7 @@ import pytest
 
 from spherofuse.forces.elastic import (
     ST_VENANT_KIRCHHOFF,
+    force_weights,
     lame,
     mls_forces,
     mls_stress,
@@ -38,7 +39,9 @@ class MLSBody:
         self.start, self.index = rest_neighbourhoods(self.x0, self.h, group)
         self.d, bad = mls_weights(self.x0, self.h, self.start, self.index)
         assert len(bad) == 0
-        self.rev = reverse_neighbourhoods(self.start, self.index, n)
+        rev_start, rev_pair, rev_owner = reverse_neighbourhoods(self.start, self.index, n)
+        dsum, d_rev = force_weights(self.start, self.d, rev_pair)
+        self.rev = (dsum, rev_start, rev_owner, d_rev)
         lam, mu = lame(youngs, poisson)
         self.lam = np.full(n, lam)
         self.mu = np.full(n, mu)
@@ -65,7 +68,7 @@ class MLSBody:
                    self.g2, self.alpha, self.plastic, self.pv, self.det_f, self.sn, self.pn,
                    self.law)
         f = np.zeros_like(x)
-        mls_forces(self.start, self.index, self.d, *self.rev, self.pv, f)
+        mls_forces(*self.rev, self.pv, f)
         return f
 
     def gradients(self, x):

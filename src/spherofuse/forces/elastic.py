@@ -51,12 +51,12 @@ def lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
     return e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), e / (2.0 * (1.0 + nu))
 
 
-@njit(cache=True)
+@njit(parallel=True, cache=True)
 def _mls_weights(x0, h, start, index, d, wsum, min_rcond):
     """d_ij = A_i^-1 x_ij w_ij for every rest pair; returns the indices of ill-conditioned moment matrices."""
     n = x0.shape[0]
     bad = np.zeros(n, np.bool_)
-    for i in range(n):
+    for i in prange(n):
         a = np.zeros((3, 3))
         hi = h[i]
         for p in range(start[i], start[i + 1]):
@@ -105,17 +105,33 @@ def mls_weights(x0: np.ndarray, h: np.ndarray, start: np.ndarray, index: np.ndar
     return d, bad
 
 
+@njit(cache=True)
+def _reverse(start, index, n):
+    rev_start = np.zeros(n + 1, np.int64)
+    for p in range(index.shape[0]):
+        rev_start[index[p] + 1] += 1
+    for k in range(n):
+        rev_start[k + 1] += rev_start[k]
+    fill = rev_start[:-1].copy()
+    rev_pair = np.empty(index.shape[0], np.int64)
+    rev_owner = np.empty(index.shape[0], np.int64)
+    for i in range(n):  # counting sort by neighbour, stable: each reverse row in increasing pair slot
+        for p in range(start[i], start[i + 1]):
+            k = index[p]
+            q = fill[k]
+            rev_pair[q] = p
+            rev_owner[q] = i
+            fill[k] = q + 1
+    return rev_start, rev_pair, rev_owner
+
+
 def reverse_neighbourhoods(start: np.ndarray, index: np.ndarray, n: int):
     """For each particle k, the pair slots p (and their owners i) in which k appears as a neighbour.
 
-    Returns CSR ``(rev_start, rev_pair, rev_owner)`` so the force on k can be gathered without atomics.
+    Returns CSR ``(rev_start, rev_pair, rev_owner)`` so the force on k can be gathered without atomics; each
+    reverse row is in increasing pair slot (a stable counting sort, O(pairs)).
     """
-    counts = np.diff(start)
-    owner = np.repeat(np.arange(n, dtype=np.int64), counts)
-    order = np.argsort(index, kind="stable").astype(np.int64)
-    rev_start = np.zeros(n + 1, np.int64)
-    np.cumsum(np.bincount(index, minlength=n), out=rev_start[1:])
-    return rev_start, order, owner[order]
+    return _reverse(np.ascontiguousarray(start, np.int64), np.ascontiguousarray(index, np.int64), int(n))
 
 
 @njit(parallel=True, cache=True)
@@ -291,11 +307,17 @@ def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, 
         stress_norm[i] = math.sqrt(acc) * abs(inv_j)
 
 
-@njit(parallel=True, cache=True)
-def mls_forces(start, index, d, rev_start, rev_pair, rev_owner, pv, force):
-    """Gather the elastic-plastic forces: f_k = sum_j v_k P_k d_kj - sum_{i: k in N(i)} v_i P_i d_ik (adds)."""
-    n = force.shape[0]
-    for k in prange(n):
+@njit(cache=True)
+def _weight_sums(start, d, rev_pair):
+    n = start.shape[0] - 1
+    d_rev = np.empty((rev_pair.shape[0], 3))
+    for q in range(rev_pair.shape[0]):
+        p = rev_pair[q]
+        d_rev[q, 0] = d[p, 0]
+        d_rev[q, 1] = d[p, 1]
+        d_rev[q, 2] = d[p, 2]
+    dsum = np.zeros((n, 3))
+    for k in range(n):
         s0 = 0.0
         s1 = 0.0
         s2 = 0.0
@@ -303,15 +325,43 @@ def mls_forces(start, index, d, rev_start, rev_pair, rev_owner, pv, force):
             s0 += d[p, 0]
             s1 += d[p, 1]
             s2 += d[p, 2]
+        dsum[k, 0] = s0
+        dsum[k, 1] = s1
+        dsum[k, 2] = s2
+    return dsum, d_rev
+
+
+def force_weights(start: np.ndarray, d: np.ndarray, rev_pair: np.ndarray):
+    """The constant parts of :func:`mls_forces`, computed once at set-up (d is fixed at rest).
+
+    Returns ``dsum`` (N, 3), sum_j d_kj of each particle k (summed in row order), and ``d_rev`` (M, 3), the
+    weights d_ik in reverse-pair order (``d[rev_pair]``), so the gather of :func:`mls_forces` reads them
+    sequentially instead of at random.
+    """
+    d = np.ascontiguousarray(d, np.float64)
+    return _weight_sums(start, d, rev_pair)
+
+
+@njit(parallel=True, cache=True)
+def mls_forces(dsum, rev_start, rev_owner, d_rev, pv, force):
+    """Gather the elastic-plastic forces: f_k = v_k P_k sum_j d_kj - sum_{i: k in N(i)} v_i P_i d_ik (adds).
+
+    ``dsum`` and ``d_rev`` are from :func:`force_weights`; ``rev_start``/``rev_owner`` from
+    :func:`reverse_neighbourhoods`.
+    """
+    n = force.shape[0]
+    for k in prange(n):
+        s0 = dsum[k, 0]
+        s1 = dsum[k, 1]
+        s2 = dsum[k, 2]
         f0 = pv[k, 0] * s0 + pv[k, 1] * s1 + pv[k, 2] * s2
         f1 = pv[k, 3] * s0 + pv[k, 4] * s1 + pv[k, 5] * s2
         f2 = pv[k, 6] * s0 + pv[k, 7] * s1 + pv[k, 8] * s2
         for q in range(rev_start[k], rev_start[k + 1]):
-            p = rev_pair[q]
             o = rev_owner[q]
-            d0 = d[p, 0]
-            d1 = d[p, 1]
-            d2 = d[p, 2]
+            d0 = d_rev[q, 0]
+            d1 = d_rev[q, 1]
+            d2 = d_rev[q, 2]
             f0 -= pv[o, 0] * d0 + pv[o, 1] * d1 + pv[o, 2] * d2
             f1 -= pv[o, 3] * d0 + pv[o, 4] * d1 + pv[o, 5] * d2
             f2 -= pv[o, 6] * d0 + pv[o, 7] * d1 + pv[o, 8] * d2
@@ -366,7 +416,8 @@ class SolidTerm(Term):
             s = int(state.spheroid[bad[0]])
             raise InputError(f"spheroids.{s}.particles: {len(bad)} particles have degenerate MLS "
                              "neighbourhoods; use more particles (or less sampling jitter)")
-        self.rev_start, self.rev_pair, self.rev_owner = reverse_neighbourhoods(self.nb_start, self.nb_index, n)
+        self.rev_start, rev_pair, self.rev_owner = reverse_neighbourhoods(self.nb_start, self.nb_index, n)
+        self.mls_dsum, self.mls_d_rev = force_weights(self.nb_start, self.mls_d, rev_pair)
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
         self._dt = state.dt
@@ -376,7 +427,8 @@ class SolidTerm(Term):
     def alpha(self):
         """Per-particle fraction of the plastic return applied per step (depends on dt, which may change)."""
         if self._alpha_dt != self._dt:
-            self._alpha = np.asarray([creep_fraction(t, self._dt) for t in self.creep_time])
+            times, which = np.unique(self.creep_time, return_inverse=True)  # a few materials: one value each
+            self._alpha = np.asarray([creep_fraction(t, self._dt) for t in times])[which.reshape(-1)]
             self._alpha_dt = self._dt
         return self._alpha
 
@@ -394,8 +446,7 @@ class SolidTerm(Term):
 
     def add_forces(self, state, force):
         self.stress(state)
-        mls_forces(self.nb_start, self.nb_index, self.mls_d, self.rev_start, self.rev_pair, self.rev_owner,
-                   self.pv, force)
+        mls_forces(self.mls_dsum, self.rev_start, self.rev_owner, self.mls_d_rev, self.pv, force)
 
     def check(self, state, frame):
         det = state.fields["volume_ratio"][~self.fluid]
@@ -415,7 +466,7 @@ def creep_fraction(creep_time: float, dt: float) -> float:
 
 
 __all__ = ["LAWS", "NEO_HOOKEAN", "ST_VENANT_KIRCHHOFF", "SOLID_COURANT",
-           "lame", "mls_weights", "reverse_neighbourhoods", "mls_stress", "mls_forces",
+           "lame", "mls_weights", "reverse_neighbourhoods", "force_weights", "mls_stress", "mls_forces",
            "stored_energy", "SolidTerm",
            "creep_fraction"]
 
