@@ -1,5 +1,6 @@
 """Fluid-based model (paper §2.2-2.3, eq. 7-8, 10-11, 13-17, algorithm 2): SPH pressure, viscosity and an
-updated-Lagrangian elastic-plastic stress, over neighbourhoods rebuilt every step.
+updated-Lagrangian elastic-plastic stress, over neighbourhoods that follow the particles (a Verlet table with a
+skin, rebuilt once some particle has moved half the skin: :data:`SKIN_FRACTION`).
 
 Each fluid particle i interacts with the fluid particles j of ANY spheroid closer than the symmetric support
 h_ij = (h_i + h_j) / 2, so touching fluid spheroids are one continuum (the spheroid index is only a label; the
@@ -46,7 +47,7 @@ from numba import njit, prange
 
 from ..errors import SimulationUnstable
 from ..kernels import POLY6_NORM, SPIKY_NORM, poly6
-from ..neighbors import bin_into_cells, dilate_max, grid_shape, neighbour_list
+from ..neighbors import bin_into_cells, dilate_max, grid_shape, max_displacement_sq, neighbour_list
 from .base import Term
 from .plasticity import deviator, plastic_return
 
@@ -58,6 +59,10 @@ MIN_MOMENT_RCOND = 1e-6
 #: Cell size of the per-step neighbour grid, as a fraction of the largest support radius (1/4, 1/3 and 1/2 measured
 #: within 6 % of each other; pruning the scanned columns to the search ball measured slower).
 CELL_FRACTION = 0.5
+#: Skin of the fluid's Verlet list, as a fraction of the largest support radius: the table holds the pairs
+#: closer than h_ij + skin and is rebuilt only once some particle has moved skin / 2 since the last build (every
+#: pair closer than h_ij now is then in it, by the triangle inequality); the passes skip the pairs beyond h_ij
+SKIN_FRACTION = 0.1
 #: 2 (d + 2) in 3-D: the central viscosity sum_j V_j ((v_j - v_i).r) r F(r) tends to (lap v + 2 grad div v) / 10
 VISC_CENTRAL = 10.0
 #: 6 x the poly6 normalisation: -W'_poly6(r) / r = POLY6_GRAD_NORM (h^2 - r^2)^2 / h^9
@@ -96,6 +101,25 @@ def pack_cells(x, v, m, h, order, cid, ncell):
 
 
 @njit(parallel=True, cache=True)
+def pack_slots(x, v, m, h, order):
+    """:func:`pack_cells` without the grid: the particles in the slot order of the last neighbour build."""
+    n = x.shape[0]
+    packed = np.empty((n, 4))
+    pv = np.empty((n, 4))
+    for q in prange(n):
+        i = order[q]
+        packed[q, 0] = x[i, 0]
+        packed[q, 1] = x[i, 1]
+        packed[q, 2] = x[i, 2]
+        packed[q, 3] = h[i]
+        pv[q, 0] = v[i, 0]
+        pv[q, 1] = v[i, 1]
+        pv[q, 2] = v[i, 2]
+        pv[q, 3] = m[i]
+    return packed, pv
+
+
+@njit(parallel=True, cache=True)
 def fluid_density(x, m, h, start, index):
     """Raw SPH density (eq. 11) over the neighbours of any spheroid, with the symmetric support h_ij."""
     n = x.shape[0]
@@ -114,8 +138,8 @@ def fluid_density(x, m, h, start, index):
 
 
 @njit(cache=True)
-def _scan_cells(s_i, xi0, xi1, xi2, hi, reach, lo, cell, nx, ny, nz, cstart, packed, out):
-    """Forward neighbours (any spheroid, r < h_ij, later in cell order: slot > ``s_i``) of the particle at slot
+def _scan_cells(s_i, xi0, xi1, xi2, hi, reach, skin, lo, cell, nx, ny, nz, cstart, packed, out):
+    """Forward neighbours (any spheroid, r < h_ij + skin, later in cell order: slot > ``s_i``) of the particle at slot
     ``s_i``, written to ``out`` as slots; returns their number (which may exceed ``len(out)``: only the first
     ``len(out)`` are written).  Each pair is found once, by its earlier particle; :func:`mirror_pairs` adds it
     to the other row."""
@@ -134,7 +158,7 @@ def _scan_cells(s_i, xi0, xi1, xi2, hi, reach, lo, cell, nx, ny, nz, cstart, pac
                 r0 = packed[q, 0] - xi0
                 r1 = packed[q, 1] - xi1
                 r2 = packed[q, 2] - xi2
-                hij = 0.5 * (hi + packed[q, 3])
+                hij = 0.5 * (hi + packed[q, 3]) + skin
                 if r0 * r0 + r1 * r1 + r2 * r2 >= hij * hij:
                     continue
                 if count < cap:
@@ -144,11 +168,11 @@ def _scan_cells(s_i, xi0, xi1, xi2, hi, reach, lo, cell, nx, ny, nz, cstart, pac
 
 
 @njit(parallel=True, cache=True)
-def forward_neighbours(lo, cell, dims, cstart, packed, hd, nbr, cnt):
+def forward_neighbours(lo, cell, dims, cstart, packed, hd, skin, nbr, cnt):
     """Rows (by slot) of forward neighbours (see :func:`_scan_cells`) of every slot; ``cnt[s]`` their number.
 
-    The reach of a particle is (h_i + hd)/2 (``hd``: the largest support radius near its cell,
-    :func:`dilate_max`), which covers every j with r_ij < h_ij.
+    The reach of a particle is (h_i + hd)/2 + skin (``hd``: the largest support radius near its cell,
+    :func:`dilate_max`), which covers every j with r_ij < h_ij + skin.
     """
     nx, ny, nz = dims[0], dims[1], dims[2]
     for s_i in prange(packed.shape[0]):
@@ -156,8 +180,9 @@ def forward_neighbours(lo, cell, dims, cstart, packed, hd, nbr, cnt):
         cx = min(max(int((xi0 - lo[0]) / cell), 0), nx - 1)
         cy = min(max(int((xi1 - lo[1]) / cell), 0), ny - 1)
         cz = min(max(int((xi2 - lo[2]) / cell), 0), nz - 1)
-        reach = 0.5 * (hi + hd[(cx * ny + cy) * nz + cz])
-        cnt[s_i] = _scan_cells(s_i, xi0, xi1, xi2, hi, reach, lo, cell, nx, ny, nz, cstart, packed, nbr[s_i])
+        reach = 0.5 * (hi + hd[(cx * ny + cy) * nz + cz]) + skin
+        cnt[s_i] = _scan_cells(s_i, xi0, xi1, xi2, hi, reach, skin, lo, cell, nx, ny, nz, cstart, packed,
+                               nbr[s_i])
 
 
 @njit(cache=True)
@@ -184,15 +209,16 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_scale, rho_ref, free, k, mu, vi
                 fe, ep, fe_out, ep_out, rho_out, p_out, qs, det_out, stress_norm, plastic_norm, bad):
     """First pass: density, pressure, trial F_e (with plastic return) and sigma / rho~^2 of every particle.
 
-    Works in slots (cell order, :func:`pack_cells`): ``nbr[s, :cnt[s]]`` are the slots of the neighbours
-    (any spheroid, r < h_ij) of slot s, found by :func:`forward_neighbours` and :func:`mirror_pairs`, and
+    Works in slots (cell order, :func:`pack_cells`): ``nbr[s, :cnt[s]]`` are the slots of the candidate
+    neighbours (any spheroid, r < h_ij + skin at the last build) of slot s, found by :func:`forward_neighbours`
+    and :func:`mirror_pairs` (those now beyond h_ij are skipped), and
     particle i = ``order[s]``.  The density is scaled by ``rho_scale`` (the calibration of the SPH sum, or the
     own-rest reference); where ``free`` (the free-surface reference) rho~ is the larger of that and
     rho_ref / det F_e; the pressure is ``k (rho~ - rho_ref)``; the plastic strain is capped at ``gamma2`` only
     where ``cap`` (the paper's law).  ``fe``/``ep`` (N, 9, by particle) are the committed elastic deformation
     gradient and plastic strain; the trial values go to ``fe_out``/``ep_out`` (committed by the caller once
     the step is taken).  ``qs`` (N, 9, by slot) receives dev(sigma)/rho~^2 as (xx, yy, zz, xy, xz, yz), then
-    rho~, the viscosity and p/rho~^2, for :func:`fluid_forces`.  ``bad[i]`` is set where det F_e <= 0.
+    the volume m/rho~, the viscosity and p/rho~^2, for :func:`fluid_forces`.  ``bad[i]`` is set where det F_e <= 0.
     """
     n = packed.shape[0]
     for s_i in prange(n):
@@ -210,6 +236,8 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_scale, rho_ref, free, k, mu, vi
             rr = r0 * r0 + r1 * r1 + r2 * r2
             hij = 0.5 * (hi + packed[j, 3])
             h2 = hij * hij
+            if rr >= h2:  # in the skin of the Verlet list, not a neighbour now
+                continue
             h4 = h2 * h2
             qq = h2 - rr
             w = POLY6_NORM / (h4 * h4 * hij) * qq * qq * qq  # poly6(r, h_ij), eq. (10)
@@ -411,7 +439,7 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_scale, rho_ref, free, k, mu, vi
         qo[3] = s01 * inv
         qo[4] = s02 * inv
         qo[5] = s12 * inv
-        qo[6] = rt
+        qo[6] = pv[s_i, 3] / rt  # volume m / rho~: one division per particle, not per pair
         qo[7] = visc[i]
 
 
@@ -427,31 +455,37 @@ def fluid_forces(packed, pv, order, nbr, cnt, qs, force):
         xi0, xi1, xi2, hi = packed[s_i, 0], packed[s_i, 1], packed[s_i, 2], packed[s_i, 3]
         mi = pv[s_i, 3]
         qi = qs[s_i]
-        vol_i = mi / qi[6]
+        vol_i = qi[6]
         f0 = f1 = f2 = 0.0
         for p in range(cnt[s_i]):
             j = nbr[s_i, p]
             d0 = xi0 - packed[j, 0]
             d1 = xi1 - packed[j, 1]
             d2 = xi2 - packed[j, 2]
-            r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            rr = d0 * d0 + d1 * d1 + d2 * d2
             hij = 0.5 * (hi + packed[j, 3])
-            if r >= hij or r == 0.0:
+            h2 = hij * hij
+            if rr >= h2 or rr == 0.0:  # beyond the support (in the skin of the Verlet table), or coincident
                 continue
+            r = math.sqrt(rr)
+            inv_r = 1.0 / r  # reciprocals once per pair: one square root and two divisions
+            inv_rr = inv_r * inv_r
+            inv_h = 1.0 / hij
+            inv_h2 = inv_h * inv_h
+            inv_h6 = inv_h2 * inv_h2 * inv_h2
             qj = qs[j]
             mj = pv[j, 3]
             # spiky gradient dW/dr = -45/(pi h^6) (h - r)^2 and viscosity Laplacian 45/(pi h^6) (h - r) (errata 7)
-            h2 = hij * hij
-            c6 = SPIKY_GRAD_NORM / (h2 * h2 * h2)
+            c6 = SPIKY_GRAD_NORM * inv_h6
             hr = hij - r
             # grad_i W_spiky = dW/dr (x_i - x_j)/r = g (x_i - x_j) / (m_i m_j)
-            g = -mi * mj * c6 * hr * hr / r
+            g = -mi * mj * c6 * hr * hr * inv_r
             # stress along the pair axis: the pressure, and 5/2 r^T dev(sigma) r / r^2, the central form whose
             # continuum limit is div dev(sigma) (as the full tensor's, for a traceless stress): every pair force is
             # central, so angular momentum is conserved exactly
             dev = ((qi[0] + qj[0]) * d0 * d0 + (qi[1] + qj[1]) * d1 * d1 + (qi[2] + qj[2]) * d2 * d2
                    + 2.0 * ((qi[3] + qj[3]) * d0 * d1 + (qi[4] + qj[4]) * d0 * d2 + (qi[5] + qj[5]) * d1 * d2))
-            normal = DEV_CENTRAL * dev / (r * r) - (qi[8] + qj[8])
+            normal = DEV_CENTRAL * dev * inv_rr - (qi[8] + qj[8])
             # central viscosity (Monaghan 1997, Cleary 1998): along the pair axis, from the approach speed
             # (v_j - v_i).r_ij, with F(r) = -W'_poly6(r)/r = 6 N (h^2 - r^2)^2 / h^9 (bounded as r -> 0);
             # 2 (d + 2) = 10 makes its continuum limit mu lap v + 2 mu grad div v
@@ -459,9 +493,9 @@ def fluid_forces(packed, pv, order, nbr, cnt, qs, force):
             w1 = pv[j, 1] - pv[s_i, 1]
             w2 = pv[j, 2] - pv[s_i, 2]
             approach = w0 * d0 + w1 * d1 + w2 * d2
-            qq = h2 - r * r
-            c = (VISC_CENTRAL * 0.5 * (qi[7] + qj[7]) * vol_i * mj / qj[6] * POLY6_GRAD_NORM / (h2 * h2 * h2 * h2 * hij)
-                 * qq * qq * approach / (r * r))
+            qq = h2 - rr
+            c = (VISC_CENTRAL * 0.5 * (qi[7] + qj[7]) * vol_i * qj[6] * POLY6_GRAD_NORM * inv_h6 * inv_h2 * inv_h
+                 * qq * qq * approach * inv_rr)
             t = normal * g + c
             f0 += t * d0
             f1 += t * d1
@@ -542,7 +576,7 @@ class FluidModel:
         self.ep_trial = np.zeros((n, 9))
         self.rho = self.rho0.copy()
         self.p = np.zeros(n)
-        self.qs = np.zeros((n, 9))  # by slot: dev(sigma) / rho~^2 (6), rho~, viscosity, p / rho~^2
+        self.qs = np.zeros((n, 9))  # by slot: dev(sigma) / rho~^2 (6), m / rho~, viscosity, p / rho~^2
         self.det = np.ones(n)
         self.stress_norm = np.zeros(n)
         self.plastic_norm = np.zeros(n)
@@ -550,6 +584,9 @@ class FluidModel:
         self.force = np.zeros((n, 3))
         self.builds = 0
         self.pairs_last = 0
+        self.skin = SKIN_FRACTION * self.radius
+        self._x_ref = None  # positions at the last neighbour build
+        self._packed = None
         self.order = np.arange(n, dtype=np.int64)
         self.nbr = np.empty((n, 48), np.int32)  # neighbour table (ELL rows), widened on overflow
         self.cnt = np.zeros(n, np.int32)
@@ -558,32 +595,45 @@ class FluidModel:
         return a if self.all else np.ascontiguousarray(a[self.idx])
 
     def _grid(self, x, v):
-        """Bin the particles into cells of half the largest support radius (the engine's grid,
+        """Bin the particles into cells of half the largest support radius plus the skin (the engine's grid,
         :mod:`spherofuse.neighbors`; sparse layouts grow the cells, keeping memory linear in N)."""
-        lo, cell, dims = grid_shape(x, CELL_FRACTION * self.radius, max(8 * len(x), 27))
+        lo, cell, dims = grid_shape(x, CELL_FRACTION * (self.radius + self.skin), max(8 * len(x), 27))
         _, cid, cstart, order = bin_into_cells(x, lo, cell, dims)
         packed, pv, hc = pack_cells(x, v, self.m, self.h, order, cid, len(cstart) - 1)
-        hd = dilate_max(hc, dims, int(math.ceil(self.radius / cell)))
+        hd = dilate_max(hc, dims, int(math.ceil((self.radius + self.skin) / cell)))
         return lo, cell, dims, cstart, order, packed, pv, hd
 
-    def compute(self, x_all, v_all, dt, force_all):
-        """Rebuild the neighbourhoods, update density/pressure/trial F_e, and add the fluid forces."""
-        x = self._local(x_all)
-        v = self._local(v_all)
-        if not (np.abs(x).max(initial=0.0) < RUNAWAY and np.isfinite(v).all()):
-            self.bad[:] = True  # blown up within a frame: the frame's check names the step limit broken
-            return
+    def _build(self, x, v):
+        """Rebuild the Verlet table (pairs closer than h_ij + skin) and the slot order; returns the packed arrays."""
         lo, cell, dims, cstart, order, packed, pv, hd = self._grid(x, v)
         self.order = order
         self.builds += 1
         while True:
-            forward_neighbours(lo, cell, dims, cstart, packed, hd, self.nbr, self.cnt)
+            forward_neighbours(lo, cell, dims, cstart, packed, hd, self.skin, self.nbr, self.cnt)
             mirror_pairs(self.nbr, self.cnt)
             most = int(self.cnt.max()) if self.n else 0
             if most <= self.nbr.shape[1]:
                 break
             self.nbr = np.empty((self.n, most + 16), np.int32)  # overflow (compressed region): widen, redo
         self.pairs_last = int(self.cnt.sum())
+        self._x_ref = x.copy()
+        return packed, pv
+
+    def compute(self, x_all, v_all, dt, force_all):
+        """Update the neighbour table if needed, density/pressure/trial F_e, and add the fluid forces."""
+        x = self._local(x_all)
+        v = self._local(v_all)
+        if not (np.abs(x).max(initial=0.0) < RUNAWAY and np.isfinite(v).all()):
+            self.bad[:] = True  # blown up within a frame: the frame's check names the step limit broken
+            return
+        x = np.ascontiguousarray(x, np.float64)
+        if (self._x_ref is None or self._x_ref.shape != x.shape
+                or max_displacement_sq(x, self._x_ref) >= (0.5 * self.skin) ** 2):
+            packed, pv = self._build(x, v)
+        else:
+            packed, pv = pack_slots(x, np.ascontiguousarray(v, np.float64), self.m, self.h, self.order)
+        self._packed = packed
+        order = self.order
         self.bad[:] = False
         fluid_state(packed, pv, order, self.nbr, self.cnt, self.rho_scale, self.rho_ref, self.free, self.k, self.mu,
                     self.visc, self.gamma1, self.gamma2, self.cap, self.alpha, dt, self.fe, self.ep, self.fe_trial,
@@ -597,10 +647,14 @@ class FluidModel:
             force_all[self.idx] += f
 
     def neighbours(self, i: int) -> np.ndarray:
-        """Particle indices (in the fluid subset) of the neighbours of fluid particle ``i`` at the last
-        :meth:`compute`."""
+        """Particle indices (in the fluid subset) of the neighbours of fluid particle ``i`` (r_ij < h_ij) at the
+        last :meth:`compute`."""
         slot = int(np.flatnonzero(self.order == i)[0])
-        return self.order[self.nbr[slot, :self.cnt[slot]]]
+        row = self.nbr[slot, :self.cnt[slot]]
+        p = self._packed
+        r2 = ((p[row, :3] - p[slot, :3]) ** 2).sum(1)
+        hij = 0.5 * (p[row, 3] + p[slot, 3])
+        return self.order[row[r2 < hij * hij]]
 
     def commit(self):
         """Accept the trial elastic deformation gradients and plastic strains of the last :meth:`compute`."""
@@ -628,7 +682,8 @@ VISCOUS_NUMBER = 0.0125
 
 class FluidTerm(Term):
     """The fluid-based model (paper §2.2) on the particles of every material with ``model = "fluid"``: SPH
-    pressure, viscosity and elastic-plastic stress over neighbourhoods rebuilt every step (:class:`FluidModel`)."""
+    pressure, viscosity and elastic-plastic stress over neighbourhoods that follow the particles (a Verlet table
+    rebuilt on displacement, :class:`FluidModel`)."""
 
     name = "fluid"
     order = 20
@@ -710,10 +765,11 @@ class FluidTerm(Term):
 
     def describe(self):
         fl = self.model
-        return (f"fluid: {fl.n} particles (neighbourhoods rebuilt every step, across spheroids; "
+        return (f"fluid: {fl.n} particles (neighbourhoods across spheroids, Verlet table with a skin of "
+                f"{SKIN_FRACTION:g} h; "
                 f"{int(fl.free.sum())} with the free-surface pressure, {int(fl.cap.sum())} with the capped "
                 "plastic law)")
 
 
-__all__ = ["pack_cells", "forward_neighbours", "mirror_pairs", "fluid_density", "fluid_state",
+__all__ = ["pack_cells", "pack_slots", "forward_neighbours", "mirror_pairs", "fluid_density", "fluid_state",
            "fluid_forces", "FluidModel", "FluidTerm", "bulk_stiffness"]
