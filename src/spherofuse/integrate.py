@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from .jit import parallel_kernel
+
 
 @njit(cache=True)
 def all_finite(a):
@@ -70,7 +72,7 @@ def rigid_motions(x, v, m, first, last):
     return c, vel, w
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def damp_relative_motion(x, v, m, first, last, keep):
     """v <- v_rigid + keep (v - v_rigid), v_rigid = V + w x (x - c) of each particle's group (in place).
 
@@ -91,7 +93,7 @@ def damp_relative_motion(x, v, m, first, last, keep):
             v[i, 2] = q2 + keep * (v[i, 2] - q2)
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def update_velocities(v, force, m, dt, keep):
     """v <- keep (v + dt F / m) in place; ``keep`` = 1 - damping."""
     for i in prange(v.shape[0]):
@@ -100,7 +102,7 @@ def update_velocities(v, force, m, dt, keep):
             v[i, c] = keep * (v[i, c] + inv * force[i, c])
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def update_positions(x, v, dt):
     """x <- x + dt v in place."""
     for i in prange(x.shape[0]):

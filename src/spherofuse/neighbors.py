@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from .jit import parallel_kernel
+
 
 @njit(cache=True)
 def bin_into_cells(x, lo, cell, dims):
@@ -113,7 +115,7 @@ def dilate_max(hc, dims, k):
     return b
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def _scan(x, group, cross_only, cxyz, start, order, gmin, gmax, dims, r2, counts, out_start, out_index, fill):
     """Count (fill=False) or write (fill=True) the neighbours of every particle."""
     n = x.shape[0]
@@ -146,7 +148,7 @@ def _scan(x, group, cross_only, cxyz, start, order, gmin, gmax, dims, r2, counts
             counts[i] = c
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def _sort_rows(start, index):
     for i in prange(start.shape[0] - 1):
         index[start[i]:start[i + 1]].sort()
@@ -192,7 +194,7 @@ def neighbour_list(x: np.ndarray, radius: float, group: np.ndarray | None = None
     return start, index
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def _scan_radii(x, radii, group, lo, cell, start, order, dims, out_start, counts, out_index, fill):
     """Count (fill=False) or write (fill=True) the j != i of the same group with |x_j - x_i| <= radii[i],
     scanning the cells that overlap the cube of half-side radii[i] around x_i."""
@@ -259,7 +261,7 @@ def neighbour_list_within(x: np.ndarray, radii: np.ndarray, group: np.ndarray):
     return start, index
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def max_displacement_sq(x, x_ref):
     """Largest squared displacement since ``x_ref`` (decides when the Verlet list is rebuilt)."""
     n = x.shape[0]

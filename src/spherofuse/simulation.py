@@ -74,10 +74,11 @@ class Simulation:
         else:
             self.threads = min(wanted, numba.config.NUMBA_NUM_THREADS)
         self.terms = []
-        for cls in registry.stage_order():
-            term = self._guard(cls, "setup", cls.setup, sc, st)
-            if term is not None:
-                self.terms.append(term)
+        with self._threads():  # set-up kernels on the run's threads (one: their serial builds, spherofuse.jit)
+            for cls in registry.stage_order():
+                term = self._guard(cls, "setup", cls.setup, sc, st)
+                if term is not None:
+                    self.terms.append(term)
         cutoff = max([t.cutoff for t in self.terms] + [0.0])
         if cutoff > 0:  # one cross-spheroid pair list for every term with a cutoff
             st.pairs = VerletList(cutoff, sc.solver["neighbor_skin"] * cutoff, st.spheroid, cross_only=True)

@@ -30,6 +30,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from ..jit import parallel_kernel
 from ..kernels import POLY6_NORM
 from ..schema import Key
 from .base import Term
@@ -54,7 +55,7 @@ def _poly6_slope(r, h):
 other_colour = other_spheroid_colour
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def contact_forces(x, vol, h, group, start, index, modulus_k, threshold, colour, force):
     """Add the contact forces (module docstring) for colours ``colour``; returns the contact energy U.
 

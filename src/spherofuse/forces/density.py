@@ -5,12 +5,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
+from ..jit import parallel_kernel
 from ..kernels import poly6
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def sph_density(x, m, h, start, index):
     """Density of every particle from a CSR neighbour list that holds all particles within h_i."""
     n = x.shape[0]
@@ -28,7 +29,7 @@ def sph_density(x, m, h, start, index):
     return rho
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def other_spheroid_colour(x, vol, h, group, start, index):
     """c_i = sum_{j of another spheroid} v_j W_poly6(|x_j - x_i|, h_i): how much of i's kernel the other spheroids
     fill (about 1 deep inside another spheroid, 1/2 on its surface, below 1/2 outside: the overlap test)."""

@@ -32,6 +32,7 @@ from numba import njit, prange
 
 from ..errors import InputError, SimulationUnstable
 from ..geometry import rest_neighbourhoods
+from ..jit import parallel_kernel
 from ..kernels import poly6
 from .base import Term
 from .plasticity import deviator, plastic_return
@@ -51,7 +52,7 @@ def lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
     return e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), e / (2.0 * (1.0 + nu))
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def _mls_weights(x0, h, start, index, d, wsum, min_rcond):
     """d_ij = A_i^-1 x_ij w_ij for every rest pair; returns the indices of ill-conditioned moment matrices."""
     n = x0.shape[0]
@@ -134,7 +135,7 @@ def reverse_neighbourhoods(start: np.ndarray, index: np.ndarray, n: int):
     return _reverse(np.ascontiguousarray(start, np.int64), np.ascontiguousarray(index, np.int64), int(n))
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, plastic, pv, det_f,
                stress_norm, plastic_norm, law):
     """Per particle: F, plastic update (in place on ``plastic`` (N, 9)), and v_i P_i into ``pv`` (N, 9).
@@ -342,7 +343,7 @@ def force_weights(start: np.ndarray, d: np.ndarray, rev_pair: np.ndarray):
     return _weight_sums(start, d, rev_pair)
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def mls_forces(dsum, rev_start, rev_owner, d_rev, pv, force):
     """Gather the elastic-plastic forces: f_k = v_k P_k sum_j d_kj - sum_{i: k in N(i)} v_i P_i d_ik (adds).
 

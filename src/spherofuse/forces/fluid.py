@@ -46,6 +46,7 @@ import numpy as np
 from numba import njit, prange
 
 from ..errors import SimulationUnstable
+from ..jit import parallel_kernel
 from ..kernels import POLY6_NORM, SPIKY_NORM, poly6
 from ..neighbors import bin_into_cells, dilate_max, grid_shape, max_displacement_sq, neighbour_list
 from .base import Term
@@ -100,7 +101,7 @@ def pack_cells(x, v, m, h, order, cid, ncell):
     return packed, pv, hc
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def pack_slots(x, v, m, h, order):
     """:func:`pack_cells` without the grid: the particles in the slot order of the last neighbour build."""
     n = x.shape[0]
@@ -119,7 +120,7 @@ def pack_slots(x, v, m, h, order):
     return packed, pv
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def fluid_density(x, m, h, start, index):
     """Raw SPH density (eq. 11) over the neighbours of any spheroid, with the symmetric support h_ij."""
     n = x.shape[0]
@@ -167,7 +168,7 @@ def _scan_cells(s_i, xi0, xi1, xi2, hi, reach, skin, lo, cell, nx, ny, nz, cstar
     return count
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def forward_neighbours(lo, cell, dims, cstart, packed, hd, skin, nbr, cnt):
     """Rows (by slot) of forward neighbours (see :func:`_scan_cells`) of every slot; ``cnt[s]`` their number.
 
@@ -204,7 +205,7 @@ def mirror_pairs(nbr, cnt):
             cnt[j] = c + 1
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def fluid_state(packed, pv, order, nbr, cnt, rho_scale, rho_ref, free, k, mu, visc, gamma1, gamma2, cap, alpha, dt,
                 fe, ep, fe_out, ep_out, rho_out, p_out, qs, det_out, stress_norm, plastic_norm, bad):
     """First pass: density, pressure, trial F_e (with plastic return) and sigma / rho~^2 of every particle.
@@ -443,7 +444,7 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_scale, rho_ref, free, k, mu, vi
         qo[7] = visc[i]
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def fluid_forces(packed, pv, order, nbr, cnt, qs, force):
     """Second pass: add the stress (pressure + elastic-plastic, eq. 14-15) and viscosity (eq. 16-17) forces.
 

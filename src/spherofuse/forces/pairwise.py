@@ -20,6 +20,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from ..jit import parallel_kernel
 from ..schema import Key
 from .base import Term
 from .contact import MAX_CONTACTS
@@ -39,7 +40,7 @@ def lj_potential_scalar(r: float, epsilon: float, sigma: float) -> float:
     return 4.0 * epsilon * (s6 * s6 - s6)
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def lennard_jones_forces(x, start, index, epsilon, sigma, r_cut, force):
     """Add the Lennard-Jones force on every particle from its list neighbours closer than ``r_cut``.
 

@@ -21,6 +21,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from ..jit import parallel_kernel
 from ..schema import Key
 from .base import Term
 
@@ -76,7 +77,7 @@ def pull_partners(c, pull_range):
     return start, index, weight
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def _pull_on_particles(x, m, group, c, mass, pstart, pindex, pweight, strength, s2, force):
     for i in prange(x.shape[0]):
         a = group[i]
@@ -98,7 +99,7 @@ def _pull_on_particles(x, m, group, c, mass, pstart, pindex, pweight, strength, 
         force[i, 2] += f2
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def _pull_reactions(x, m, first, last, c, mass, pstart, pindex, pweight, strength, s2, total, energy):
     """Reaction on each spheroid b: minus the pull it exerts on the particles of its partners (same terms)."""
     for b in prange(c.shape[0]):
@@ -130,7 +131,7 @@ def _pull_reactions(x, m, first, last, c, mass, pstart, pindex, pweight, strengt
         energy[b] = e
 
 
-@njit(parallel=True, cache=True)
+@parallel_kernel
 def _share_reactions(m, group, mass, total, force):
     for i in prange(m.shape[0]):
         g = group[i]

@@ -1,0 +1,47 @@
+"""Numba kernels built twice: serial for one-thread runs, ``parallel=True`` for more (issue 15).
+
+A ``parallel=True`` kernel takes several times longer to compile than its serial twin, and small runs (below
+:data:`spherofuse.simulation.PARALLEL_MIN_PARTICLES`, such as ``spherofuse demo``) step on one thread, where the
+parallel build buys nothing.  :func:`parallel_kernel` compiles each build lazily on first use and calls the
+parallel one only when Numba runs more than one thread (``numba.get_num_threads()``, which
+``Simulation`` sets from ``solver.threads``), so a first small run compiles only serial code.  Both builds are
+the same Python function (``prange`` is ``range`` in the serial one) and give the same results: every kernel
+writes each particle's outputs from that particle's own loop.
+"""
+
+from __future__ import annotations
+
+import functools
+import types
+
+import numba
+from numba import njit
+
+
+class ParallelKernel:
+    """A kernel with a serial and a parallel Numba build of the same function (see the module docstring)."""
+
+    def __init__(self, fn):
+        functools.update_wrapper(self, fn)
+        self.py_func = fn
+        self.parallel = njit(parallel=True, cache=True)(fn)
+        # a twin with its own qualified name, so that the two builds get separate cache files
+        twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_serial", fn.__defaults__,
+                                  fn.__closure__)
+        twin.__qualname__ = fn.__qualname__ + "_serial"
+        twin.__module__ = fn.__module__
+        twin.__doc__ = fn.__doc__
+        self.serial = njit(cache=True)(twin)
+
+    def __call__(self, *args):
+        if numba.get_num_threads() > 1:
+            return self.parallel(*args)
+        return self.serial(*args)
+
+
+def parallel_kernel(fn) -> ParallelKernel:
+    """Decorator replacing ``@njit(parallel=True, cache=True)`` for kernels called from Python."""
+    return ParallelKernel(fn)
+
+
+__all__ = ["ParallelKernel", "parallel_kernel"]
