@@ -31,7 +31,8 @@ from spherofuse.simulation import Simulation  # noqa: E402
 def measure(model: str, n: int, reps: int, threads: tuple[int, ...]) -> dict[int, tuple[float, float]]:
     sc = solid_scenario(n, 0) if model == "solid" else fluid_scenario(n)
     sim = Simulation(sc)
-    steps = max(2, min(200, 2_000_000 // (n * (4 if model == "fluid" else 1))))
+    # short blocks: the scaled 20,000-particle solid doublet diverges at step 503 (in main too; a bench only)
+    steps = max(2, min(40, 2_000_000 // (n * (4 if model == "fluid" else 1))))
     for t in threads:  # compile and warm for each thread count
         sim.threads = t
         sim.step(2)
