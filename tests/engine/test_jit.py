@@ -42,3 +42,17 @@ def test_serial_and_parallel_builds_give_the_same_bits():
     finally:
         numba.set_num_threads(previous)
     assert np.array_equal(serial, parallel)
+
+
+def test_package_import_sets_a_passive_openmp_wait_policy_unless_the_user_set_one():
+    import os
+    import subprocess
+    import sys
+
+    code = "import os, spherofuse; print(os.environ['OMP_WAIT_POLICY'])"
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "PASSIVE"
+    out = subprocess.run([sys.executable, "-c", code], env={**env, "OMP_WAIT_POLICY": "ACTIVE"},
+                         capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "ACTIVE"
