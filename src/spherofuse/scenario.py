@@ -67,8 +67,10 @@ SAMPLING_KEYS = {
 
 MATERIAL_KEYS = {
     "model": Key("str", "solid", "", "Continuum model: 'solid' (paper §2.1, MLS elastic-plastic with volume "
-                 "conservation) or 'fluid' (paper §2.2, SPH pressure + viscosity + elastic-plastic force over "
-                 "neighbourhoods rebuilt every step; see docs/physics.md).", choices=("solid", "fluid")),
+                 "conservation), 'fluid' (paper §2.2, SPH pressure + viscosity + elastic-plastic force over "
+                 "neighbourhoods rebuilt every step; see docs/physics.md) or 'tissue' (an incompressible viscous "
+                 "liquid with surface tension in physical units, touching spheroids one continuum; docs/tissue.md).",
+                 choices=("solid", "fluid", "tissue")),
     "youngs_modulus": Key("float", 1.0, "stress", "Young's modulus E (paper table 1: 0.5-3.5).",
                           lo=0.0, lo_open=True),
     "poisson_ratio": Key("float", 0.45, "1", "Poisson ratio nu (paper table 1: 0.35-0.49; errata 5).",
@@ -86,8 +88,12 @@ MATERIAL_KEYS = {
                         "spheroid volume (paper table 1: 0.1-2.5).", lo=0.0, lo_open=True),
     "stiffness": Key("float", 1.0, "stress/(mass/length^3)", "Fluid model only: stiffness k of the equation of "
                      "state p = k (rho - rho0) (eq. 8; paper table 1: 0.1-3).", lo=0.0, lo_open=True),
-    "viscosity": Key("float", 1.0, "stress time", "Fluid model only: viscosity coefficient mu of eq. (16) "
-                     "(paper table 1: 0.1-3).", lo=0.0),
+    "viscosity": Key("float", 1.0, "stress time", "Fluid model: viscosity coefficient mu of eq. (16) "
+                     "(paper table 1: 0.1-3). Tissue model: dynamic viscosity in Pa·s, required (tissues 1e5-1e6 "
+                     "Pa·s, Forgacs et al. 1998).", lo=0.0),
+    "surface_tension": Key("float", 0.0, "mN/m", "Tissue model only, required: tissue surface tension (1.6-20 "
+                           "mN/m for chick embryonic tissues, Foty et al. 1996; ~6 mN/m S180 aggregates, Guevorkian "
+                           "et al. 2010).", lo=0.0),
 }
 
 SPHEROID_KEYS = {
@@ -287,8 +293,12 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
         if table in raw or registry.is_builtin(term_tables[table]):
             out[table] = resolve_table(table, raw.get(table), term_tables[table].keys)
     out["sampling"] = resolve_table("sampling", raw.get("sampling"), SAMPLING_KEYS)
+    tissue = _has_tissue(raw)
     if raw.get("units") is not None:
-        out["units"] = resolve_table("units", raw["units"], UNITS_KEYS)
+        out["units"] = resolve_table("units", raw["units"], TISSUE_UNITS_KEYS if tissue else UNITS_KEYS)
+    elif tissue:
+        raise InputError("units.length_um: required for model 'tissue' (its constants are physical: µm per "
+                         "simulation length)")
 
     mats = raw.get("materials")
     if not isinstance(mats, dict) or not mats:
@@ -296,6 +306,10 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
     out["materials"] = {}
     for name, table in mats.items():
         out["materials"][name] = resolve_table(f"materials.{name}", table, MATERIAL_KEYS)
+        if out["materials"][name]["model"] == "tissue":
+            from .forces.tissue import check_tissue_material
+
+            check_tissue_material(f"materials.{name}", table, out["materials"][name])
 
     sph = raw.get("spheroids")
     given = None
@@ -326,6 +340,8 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
         raise InputError("spheroids: give [layout] or [[spheroids]], not both (a resolved scenario holds both "
                          "only while they agree; delete the [[spheroids]] tables to regenerate them)")
     _check_overlap(out["spheroids"])
+    if tissue:
+        out["units"] = _tissue_units(out)
 
     inter = raw.get("interactions", {})
     allowed = registry.interaction_names()
@@ -339,8 +355,49 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
     for name in allowed:  # a plug-in's table only when given: other scenarios resolve as without the plug-in
         term = term_tables[f"interactions.{name}"]
         if name in inter or registry.is_builtin(term):
-            out["interactions"][name] = resolve_table(f"interactions.{name}", inter.get(name), term.keys)
+            given = inter.get(name)
+            if tissue and name in TISSUE_OFF_BY_DEFAULT and given is None:
+                given = {"enabled": False}  # a tissue fuses by its surface tension alone
+            out["interactions"][name] = resolve_table(f"interactions.{name}", given, term.keys)
     return out
+
+
+#: [units] of a tissue run: time and stress follow from the materials' surface tension and viscosity
+TISSUE_UNITS_KEYS = {
+    "length_um": UNITS_KEYS["length_um"],
+    "time_h": dataclasses.replace(UNITS_KEYS["time_h"], default=0.0, lo_open=False,
+                                  doc="Tissue runs: derived (η L / γ of the first tissue spheroid's material)."),
+    "stress_pa": dataclasses.replace(UNITS_KEYS["stress_pa"], default=0.0, lo_open=False,
+                                     doc="Tissue runs: derived (γ / L)."),
+}
+
+
+#: interactions that a scenario with tissue materials switches off unless it gives their table
+TISSUE_OFF_BY_DEFAULT = ("pull", "lennard_jones")
+
+
+def _has_tissue(raw: dict) -> bool:
+    mats = raw.get("materials")
+    return isinstance(mats, dict) and any(isinstance(t, dict) and t.get("model") == "tissue" for t in mats.values())
+
+
+def _tissue_units(out: dict) -> dict:
+    """[units] of a tissue run with time_h and stress_pa derived; given values must agree (a resolved file)."""
+    from .forces.tissue import derived_units, reference_tissue
+
+    units = dict(out["units"])
+    ref = reference_tissue(out)
+    if ref is None:
+        raise InputError("spheroids: model 'tissue' is used by a material but by no spheroid")
+    mat, _ = ref
+    derived = derived_units(units["length_um"], mat["surface_tension"], mat["viscosity"])
+    for key, value in derived.items():
+        given = units[key]
+        if given and not math.isclose(given, value, rel_tol=1e-9):
+            raise InputError(f"units.{key}: derived for model 'tissue' from length_um, surface_tension and "
+                             f"viscosity ({value:.10g}); remove it (got {given:g})")
+        units[key] = value
+    return units
 
 
 def solver_keys() -> dict[str, Key]:

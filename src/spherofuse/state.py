@@ -35,6 +35,7 @@ class State:
     fields : per-particle fields (N,): ``volume_ratio`` (det F), ``stress_norm``, ``plastic_strain``
     pairs : the cross-spheroid Verlet list shared by the terms with a cutoff (None when none needs it)
     dt : time step; time : simulated time; steps_done : steps taken
+    steps_per_frame : steps between output frames when a term chose the step itself (the tissue model), else None
     """
 
     x: np.ndarray
@@ -56,6 +57,7 @@ class State:
     pairs: Any = None
     time: float = 0.0
     steps_done: int = 0
+    steps_per_frame: int | None = None
 
     @property
     def n(self) -> int:

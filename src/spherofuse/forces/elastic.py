@@ -302,6 +302,7 @@ class SolidTerm(Term):
     def setup(cls, scenario, state):
         fluid = np.zeros(state.n, np.bool_)
         fluid[state.particles_of_model("fluid")] = True
+        fluid[state.particles_of_model("tissue")] = True  # not solid either: the tissue term moves them
         if fluid.all():
             return None
         return cls(scenario, state, fluid)

@@ -10,8 +10,9 @@ from .hydrogel import HydrogelTerm
 from .links import LinksTerm
 from .pairwise import CollisionsTerm, LennardJonesTerm
 from .pull import PullTerm
+from .tissue import TissueTerm
 
-BUILTIN_TERMS = (SolidTerm, FluidTerm, PullTerm, LennardJonesTerm, CollisionsTerm, LinksTerm, HydrogelTerm)
+BUILTIN_TERMS = (SolidTerm, FluidTerm, TissueTerm, PullTerm, LennardJonesTerm, CollisionsTerm, LinksTerm, HydrogelTerm)
 for _term in BUILTIN_TERMS:
     register_term(_term, builtin=True)
 

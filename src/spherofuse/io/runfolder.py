@@ -58,7 +58,8 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
     sc = sim.scenario
     out = prepare_output_dir(out, force=force)
     solver = sc.solver
-    frames, per_frame = solver["frames"], solver["steps_per_frame"]
+    frames = solver["frames"]
+    per_frame = sim.state.steps_per_frame or solver["steps_per_frame"]  # a term may choose the step (tissue)
     units = sc.units
     commit = git_commit()
     (out / "scenario.toml").write_text(sc.to_toml(), encoding="utf-8")
@@ -69,7 +70,7 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
         f"started {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')}",
         f"command {' '.join(sys.argv)}",
         f"scenario {sc['name']}: {sim.n_spheroids} spheroids, {sim.n} particles, seed {sc.seed}",
-        f"frames {frames} x {per_frame} steps, dt {solver['dt']:g}, threads {sim.threads}",
+        f"frames {frames} x {per_frame} steps, dt {sim.state.dt:g}, threads {sim.threads}",
         *sim.describe(),  # rest spacing, models, one line per active term
     ]
     attrs = {

@@ -1,0 +1,339 @@
+"""The tissue model: spheroids as one incompressible, very viscous liquid with a surface tension (tissue liquidity).
+
+Every particle of a material with ``model = "tissue"`` belongs to one continuum, whatever its spheroid: the
+neighbourhoods run over all tissue particles, so touching spheroids fuse like two drops, driven by the surface
+tension γ against the viscosity η on the visco-capillary time τ = η a0 / γ.  See ``docs/tissue.md`` for the
+derivations and the validation.
+
+Numerics (weakly compressible SPH, all in simulation units; γ and η are scaled to 1 for the reference material):
+
+- Kernel: Wendland C2 with one support radius H = ``SUPPORT_SPACINGS`` x the rest particle spacing.
+- Density by the continuity equation, dρ_i/dt = ρ_i Σ_j V_j (v_i - v_j)·∇_i W_ij (V_j = m_j / ρ_j), so a free
+  surface needs no correction; equation of state p_i = p_b + K (ρ_i/ρ_n - 1) with K chosen for a 1 % density
+  change under the Laplace pressure.
+- Pressure force F_i = -Σ_j V_i V_j (p_i + p_j) ∇_i W_ij.
+- Viscosity (Monaghan & Gingold 1983, Cleary 1998; Monaghan 2005 §6), a central pair force that conserves linear
+  and angular momentum and converges to η [∇²v + 2∇(∇·v)]:
+  F_i = Σ_j 2(d+2) η_ij V_i V_j (v_ij·r_ij) / (r_ij² + 0.01 H²) ∇_i W_ij,  η_ij = 2 η_i η_j / (η_i + η_j).
+- Surface tension from a pair potential (pairwise-force SPH, Tartakovsky & Panchenko 2016): the cohesion energy
+  E = -½ Σ_ij s V_i V_j w(r_ij), w(q) = 105/(4π H³) q² (1-q)², plus the background pressure p_b = s/2 that
+  cancels its bulk tension.  For a sharp interface of uniform particles the Kirkwood-Buff integral gives
+  γ = (s/8) (<r>_w - <r>_W) = (s/8)(5/8 - 5/12) H, hence s = 192 γ / (5 H) -- from the kernels alone, no fit.
+- Creeping flow with rescaled inertia: the particles carry a numerical density ρ_n = η² / (Oh² γ a) for a
+  numerical Ohnesorge number Oh (default 5, Reynolds number 1/Oh² = 0.04); ``validation/tissue`` shows that
+  halving or doubling the inertia leaves the sintering curve unchanged.  The step is the smaller of the viscous
+  limit 0.0625 h² ρ_n / η and the acoustic one 0.25 h / c (h = H/2), chosen automatically.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ..errors import InputError, SimulationUnstable
+from ..neighbors import VerletList
+from ..schema import Key
+from .base import Term
+
+#: support radius of the tissue kernels in rest particle spacings (about 65 neighbours, a0/H ~ 3 at 2,000 particles)
+SUPPORT_SPACINGS = 2.5
+WENDLAND_NORM = 21.0 / (2.0 * math.pi)
+COHESION_NORM = 105.0 / (4.0 * math.pi)
+#: <r>_W / H for the Wendland C2 kernel and <r>_w / H for the cohesion shape q² (1-q)² (first radial moments)
+WENDLAND_MEAN_R = 5.0 / 12.0
+COHESION_MEAN_R = 5.0 / 8.0
+#: cohesion strength per unit surface tension and inverse support: s = COHESION_PER_TENSION γ / H
+COHESION_PER_TENSION = 8.0 / (COHESION_MEAN_R - WENDLAND_MEAN_R)
+#: viscous and acoustic Courant numbers, with h = H/2 (Morris et al. 1997 give 0.125 for the viscous one; with
+#: this viscosity form and kernel 0.125 measured unstable at rest, 0.0625 stable)
+VISCOUS_COURANT = 0.0625
+ACOUSTIC_COURANT = 0.25
+SECONDS_PER_HOUR = 3600.0
+
+TISSUE_KEYS = {
+    "duration": Key("float", 10.0, "τ", "Tissue runs: simulated time in visco-capillary times τ = η a0 / γ of the "
+                    "first tissue spheroid (a0 its radius); the solver.frames frames are spread evenly over it and "
+                    "the step is chosen automatically (solver.dt and solver.steps_per_frame are not used).",
+                    lo=0.0, lo_open=True),
+    "ohnesorge": Key("float", 5.0, "1", "Numerical Ohnesorge number Oh = η / sqrt(ρ γ a0) that sets the rescaled "
+                     "inertia (real tissue: ~1e6); Reynolds number 1/Oh². 5 changes the sintering curve by well under "
+                     "2 % against 2.5 or 10 (validation/tissue); larger costs Oh² more steps.", lo=1.0),
+    "density_tolerance": Key("float", 0.01, "1", "Relative density change of the equation of state under the "
+                             "Laplace pressure 2γ/a0 (sets the bulk modulus K = 2γ/(a0 x this)).", lo=1e-4, hi=0.1),
+}
+
+
+# ---- kernels ------------------------------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def wendland(r, big_h):
+    """Wendland C2 kernel in 3D, support ``big_h``: 21/(2π H³) (1-q)⁴ (1+4q)."""
+    q = r / big_h
+    if q >= 1.0:
+        return 0.0
+    a = 1.0 - q
+    return WENDLAND_NORM / big_h**3 * a * a * a * a * (1.0 + 4.0 * q)
+
+
+@njit(cache=True, inline="always")
+def wendland_grad(r, big_h):
+    """dW/dr of the Wendland C2 kernel: -21/(2π H⁴) 20 q (1-q)³ (the gradient is this times r_hat)."""
+    q = r / big_h
+    if q >= 1.0:
+        return 0.0
+    a = 1.0 - q
+    return -20.0 * WENDLAND_NORM / big_h**4 * q * a * a * a
+
+
+@njit(cache=True, inline="always")
+def cohesion_grad(r, big_h):
+    """dw/dr of the cohesion shape w = 105/(4π H³) q² (1-q)²: repulsive below H/2, attractive beyond."""
+    q = r / big_h
+    if q >= 1.0:
+        return 0.0
+    return 2.0 * COHESION_NORM / big_h**4 * q * (1.0 - q) * (1.0 - 2.0 * q)
+
+
+@njit(parallel=True, cache=True)
+def tissue_state(vol0, rel_rho, cohesion, bulk, volume, pressure):
+    """Current volumes V0 / (ρ/ρ_n) and pressures s/2 + K (ρ/ρ_n - 1) of the tissue particles."""
+    for i in prange(vol0.shape[0]):
+        volume[i] = vol0[i] / rel_rho[i]
+        pressure[i] = 0.5 * cohesion[i] + bulk * (rel_rho[i] - 1.0)
+
+
+@njit(parallel=True, cache=True, fastmath=True)
+def tissue_forces(x, v, vol0, volume, pressure, eta, cohesion, start, index, big_h, force, drho, virial):
+    """Pressure, viscous and cohesive forces of the tissue particles (gather over a full CSR list, no atomics).
+
+    Parameters
+    ----------
+    x, v : (n, 3) positions and velocities of the tissue particles
+    vol0 : (n,) rest volumes; volume, pressure : (n,) from :func:`tissue_state`
+    eta : (n,) viscosities; cohesion : (n,) cohesion strengths s
+    start, index : neighbour list within at least ``big_h``
+    big_h : kernel support
+    force : (n, 3) output, the physical force on each particle
+    drho : (n,) output, d(ρ/ρ_n)/dt by the continuity equation
+    virial : (n,) output, the local mechanical pressure (1/(6 V_i)) Σ_j r_ij·F_ij of the conservative forces
+    """
+    n = x.shape[0]
+    eps = 0.01 * big_h * big_h
+    h2 = big_h * big_h
+    inv_h = 1.0 / big_h
+    grad_w = -20.0 * WENDLAND_NORM * inv_h**5  # dW/dr / r = grad_w (1-q)^3
+    grad_c = 2.0 * COHESION_NORM * inv_h**5  # dw/dr / r = grad_c (1-q)(1-2q)
+    for i in prange(n):
+        vi = volume[i]
+        pi = pressure[i]
+        v0i = vol0[i]
+        ei = eta[i]
+        si = cohesion[i]
+        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+        wi0, wi1, wi2 = v[i, 0], v[i, 1], v[i, 2]
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        div = 0.0
+        vir = 0.0
+        for k in range(start[i], start[i + 1]):
+            j = index[k]
+            d0 = xi0 - x[j, 0]
+            d1 = xi1 - x[j, 1]
+            d2 = xi2 - x[j, 2]
+            r2 = d0 * d0 + d1 * d1 + d2 * d2
+            if r2 >= h2:
+                continue
+            q = math.sqrt(r2) * inv_h
+            a = 1.0 - q
+            dw = grad_w * a * a * a  # grad_i W = dw * r_ij
+            dc = grad_c * a * (1.0 - 2.0 * q)
+            vj = volume[j]
+            ur = (wi0 - v[j, 0]) * d0 + (wi1 - v[j, 1]) * d1 + (wi2 - v[j, 2]) * d2
+            div += vj * ur * dw
+            eta_ij = 2.0 * ei * eta[j] / (ei + eta[j])
+            conservative = -vi * vj * (pi + pressure[j]) * dw + 0.5 * (si + cohesion[j]) * v0i * vol0[j] * dc
+            scale = conservative + 10.0 * eta_ij * vi * vj * ur / (r2 + eps) * dw
+            f0 += scale * d0
+            f1 += scale * d1
+            f2 += scale * d2
+            vir += conservative * r2
+        force[i, 0] = f0
+        force[i, 1] = f1
+        force[i, 2] = f2
+        drho[i] = v0i / vi * div
+        virial[i] = vir / (6.0 * vi)
+
+
+# ---- physical constants and scales ----------------------------------------------------------------------------
+def tissue_materials(scenario) -> list[str]:
+    """Names of the materials with ``model = "tissue"``."""
+    return [name for name, mat in scenario.materials.items() if mat["model"] == "tissue"]
+
+
+def reference_tissue(data: dict) -> tuple[dict, float] | None:
+    """The first tissue spheroid's material table and radius (simulation lengths) of a resolved scenario dict."""
+    for s in data["spheroids"]:
+        mat = data["materials"][s["material"]]
+        if mat["model"] == "tissue":
+            return mat, s["radius"]
+    return None
+
+
+def derived_units(length_um: float, surface_tension_mn_m: float, viscosity_pa_s: float) -> dict:
+    """The time and stress units of a tissue run: the simulation's γ and η of the reference material are 1.
+
+    time unit = η L / γ (L = one simulation length in metres), stress unit = γ / L.
+    """
+    length_m = length_um * 1e-6
+    gamma = surface_tension_mn_m * 1e-3
+    return {"time_h": viscosity_pa_s * length_m / gamma / SECONDS_PER_HOUR, "stress_pa": gamma / length_m}
+
+
+class TissueModel:
+    """Arrays and per-step work of the tissue particles ``idx`` (one continuum over all their spheroids)."""
+
+    def __init__(self, idx, x0, vol, spacing, gamma, eta, radius_min, ohnesorge, density_tolerance):
+        self.idx = np.ascontiguousarray(idx, np.int64)
+        self.n = len(self.idx)
+        self.all = self.n == len(x0) and bool(np.all(self.idx == np.arange(len(x0))))
+        self.vol0 = np.ascontiguousarray(vol[self.idx], np.float64)
+        self.big_h = SUPPORT_SPACINGS * spacing
+        self.eta = np.ascontiguousarray(eta, np.float64)
+        self.gamma = np.ascontiguousarray(gamma, np.float64)
+        self.cohesion = COHESION_PER_TENSION * self.gamma / self.big_h
+        # one numerical density for the continuum: every spheroid's Oh at least `ohnesorge`
+        self.rho = float(np.min(self.eta**2) / (ohnesorge**2 * float(np.max(self.gamma)) * radius_min))
+        # the stiffer of: the Laplace pressure, and the cohesion's surface force layer (of order s/3 per unit
+        # volume over a support, a force dipole whose net is zero), each changing the density by the tolerance
+        self.bulk = max(2.0 * float(np.max(self.gamma)) / radius_min,
+                        float(np.max(self.cohesion)) / 3.0) / density_tolerance
+        self.sound_speed = math.sqrt(self.bulk / self.rho)
+        h = 0.5 * self.big_h
+        self.dt_viscous = VISCOUS_COURANT * h * h * self.rho / float(np.max(self.eta))
+        self.dt_acoustic = ACOUSTIC_COURANT * h / self.sound_speed
+        self.dt_stable = min(self.dt_viscous, self.dt_acoustic)
+        self.rel_rho = np.ones(self.n)
+        self.drho = np.zeros(self.n)
+        self.force = np.zeros((self.n, 3))
+        self.virial = np.zeros(self.n)
+        self._volume = np.zeros(self.n)
+        self._pressure = np.zeros(self.n)
+        self.pairs = VerletList(self.big_h, 0.15 * self.big_h, np.zeros(self.n, np.int64), cross_only=False)
+
+    def _local(self, a):
+        return a if self.all else np.ascontiguousarray(a[self.idx])
+
+    def compute(self, x_all, v_all):
+        """Forces (physical, simulation units) at the given state into ``self.force``; also d(rel_rho)/dt."""
+        x = self._local(x_all)
+        v = self._local(v_all)
+        self.pairs.update(x)
+        tissue_state(self.vol0, self.rel_rho, self.cohesion, self.bulk, self._volume, self._pressure)
+        tissue_forces(x, v, self.vol0, self._volume, self._pressure, self.eta, self.cohesion, self.pairs.start,
+                      self.pairs.index, self.big_h, self.force, self.drho, self.virial)
+        return self.force
+
+    def advance_density(self, dt):
+        self.rel_rho += dt * self.drho
+
+    @property
+    def volume(self) -> np.ndarray:
+        """(n,) current particle volumes V0 / (ρ / ρ_n)."""
+        return self.vol0 / self.rel_rho
+
+    def mechanical_pressure(self, x_all, v_all) -> np.ndarray:
+        """(n,) local virial pressure of the conservative forces at the given state (measurement only)."""
+        self.compute(x_all, v_all)
+        return self.virial.copy()
+
+
+class TissueTerm(Term):
+    """The tissue model on the particles of every material with ``model = "tissue"``: one incompressible viscous
+    continuum with surface tension over all tissue spheroids (see ``docs/tissue.md``); the table sets how long a
+    tissue run lasts and its numerics."""
+
+    name = "tissue"
+    table = "tissue"
+    title = "[tissue] (tissue runs only: duration and numerics of model = \"tissue\")"
+    keys = TISSUE_KEYS
+    order = 25
+
+    @classmethod
+    def setup(cls, scenario, state):
+        idx = state.particles_of_model("tissue")
+        if len(idx) == 0:
+            return None
+        return cls(scenario, state, idx)
+
+    def __init__(self, scenario, state, idx):
+        opts = self.options(scenario)
+        ref = reference_tissue(scenario.data)
+        ref_mat, ref_radius = ref
+        gamma_ref, eta_ref = ref_mat["surface_tension"], ref_mat["viscosity"]
+        gamma = state.per_particle(scenario, lambda m: m["surface_tension"] / gamma_ref if m["model"] == "tissue"
+                                   else 0.0)[idx]
+        eta = state.per_particle(scenario, lambda m: m["viscosity"] / eta_ref if m["model"] == "tissue"
+                                 else 0.0)[idx]
+        radii = np.asarray(state.spheroid_table["radius"])[np.unique(state.spheroid[idx])]
+        spacing = float(np.median(np.concatenate(
+            [_spacing(state.x0[state.spheroid == s]) for s in np.unique(state.spheroid[idx])])))
+        self.model = TissueModel(idx, state.x0, state.vol, spacing, gamma, eta, float(radii.min()),
+                                 opts["ohnesorge"], opts["density_tolerance"])
+        self.tau = float(ref_radius)  # τ = η a0 / γ with γ = η = 1 for the reference material
+        self.duration = opts["duration"] * self.tau
+        frames = scenario.solver["frames"]
+        per_frame = max(1, math.ceil(self.duration / frames / self.model.dt_stable))
+        state.dt = self.duration / (frames * per_frame)
+        state.steps_per_frame = per_frame
+        # the engine's force is F_eng with a = F_eng / m, m = rest_density x V0; the tissue's inertia is ρ_n V0
+        self.force_scale = state.rho0[idx] / self.model.rho
+        self.keep = 1.0 - scenario.medium["damping"]
+        state.fields["volume_ratio"][idx] = 1.0
+
+    def add_forces(self, state, force):
+        model = self.model
+        f = model.compute(state.x, state.v)
+        force[model.idx] += f * self.force_scale[:, None]
+
+    def commit(self, state):
+        model = self.model
+        model.advance_density(state.dt)
+        state.fields["volume_ratio"][model.idx] = 1.0 / model.rel_rho
+
+    def correct_velocities(self, state, dt):
+        # the tissue's dissipation is its viscosity: undo the medium's per-step velocity damping on its particles
+        if self.keep != 1.0:
+            state.v[self.model.idx] /= self.keep
+
+    def check(self, state, frame):
+        ratio = self.model.rel_rho
+        if not np.isfinite(ratio).all() or ratio.min() < 0.8 or ratio.max() > 1.2:
+            raise SimulationUnstable(f"frame {frame}: tissue density left [0.8, 1.2] of its rest value "
+                                     f"({ratio.min():.3g}-{ratio.max():.3g}); tissue.density_tolerance is too large "
+                                     "or the step too long")
+
+    def describe(self):
+        m = self.model
+        return (f"tissue: {m.n} particles, support {m.big_h:.4g}, numerical density {m.rho:.4g}, bulk modulus "
+                f"{m.bulk:.4g}, step {m.dt_stable:.4g} (viscous {m.dt_viscous:.4g}, acoustic {m.dt_acoustic:.4g}), "
+                f"tau {self.tau:.4g}, duration {self.duration:.4g}")
+
+
+def _spacing(points: np.ndarray) -> np.ndarray:
+    from ..geometry import nearest_spacing
+
+    return nearest_spacing(points)
+
+
+def check_tissue_material(path: str, given: dict, resolved: dict) -> None:
+    """Raise :class:`InputError` unless a tissue material gives its physical constants."""
+    for key, what in (("surface_tension", "mN/m; tissues 1-20, Foty et al. 1996"),
+                      ("viscosity", "Pa s; tissues 1e5-1e6, Forgacs et al. 1998")):
+        if key not in given or not resolved[key] > 0:
+            raise InputError(f"{path}.{key}: required and > 0 for model 'tissue' ({what})")
+
+
+__all__ = ["TissueTerm", "TissueModel", "tissue_state", "tissue_forces", "wendland", "wendland_grad", "cohesion_grad",
+           "derived_units", "reference_tissue", "tissue_materials", "check_tissue_material", "TISSUE_KEYS"]

@@ -1,0 +1,120 @@
+"""The tissue model: its scenario keys and derived units, its kernels' constants, conservation, a short run."""
+
+import math
+
+import numpy as np
+import pytest
+
+from spherofuse.errors import InputError
+from spherofuse.forces import tissue as T
+from spherofuse.kernels import radial_integral
+from spherofuse.scenario import Scenario
+from spherofuse.simulation import Simulation
+
+
+def tissue_dict(particles=150, gap=0.0, viscosity=1e5, surface_tension=5.0, radius=1.0, units=None, **tissue):
+    return {
+        "materials": {"tissue": {"model": "tissue", "surface_tension": surface_tension, "viscosity": viscosity}},
+        "spheroids": [{"centre": [-radius - gap / 2, 0, 0], "radius": radius, "particles": particles,
+                       "material": "tissue"},
+                      {"centre": [radius + gap / 2, 0, 0], "radius": radius, "particles": particles,
+                       "material": "tissue"}],
+        "units": units or {"length_um": 118.0},
+        "tissue": {"duration": 0.05, **tissue},
+        "solver": {"frames": 2, "threads": 1},
+    }
+
+
+def test_time_and_stress_units_follow_from_tension_viscosity_and_length():
+    sc = Scenario.from_dict(tissue_dict())
+    u = sc.units
+    # time unit η L / γ: 1e5 Pa s x 118e-6 m / 5e-3 N/m = 2360 s
+    assert u["time_h"] == pytest.approx(1e5 * 118e-6 / 5e-3 / 3600.0, rel=1e-12)
+    assert u["stress_pa"] == pytest.approx(5e-3 / 118e-6, rel=1e-12)
+    again = Scenario.from_toml_string(sc.to_toml())  # the resolved file keeps the derived values and parses back
+    assert again.data == sc.data
+    assert not sc.interactions["pull"]["enabled"] and not sc.interactions["lennard_jones"]["enabled"]
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda d: d["materials"]["tissue"].pop("viscosity"), "materials.tissue.viscosity: required"),
+    (lambda d: d["materials"]["tissue"].pop("surface_tension"), "materials.tissue.surface_tension: required"),
+    (lambda d: d.pop("units"), "units.length_um: required for model 'tissue'"),
+    (lambda d: d["units"].update(time_h=1.0), "units.time_h: derived for model 'tissue'"),
+    (lambda d: d["tissue"].update(ohnesorge=0.5), "tissue.ohnesorge"),
+])
+def test_bad_tissue_input_names_the_key(change, message):
+    d = tissue_dict()
+    change(d)
+    with pytest.raises(InputError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        Scenario.from_dict(d)
+
+
+def test_kernel_constants_are_the_integrals_they_claim():
+    big_h = 0.7
+    assert radial_integral(np.vectorize(lambda r, h: T.wendland(r, h)), big_h) == pytest.approx(1.0, rel=1e-6)
+    r = np.linspace(0.0, big_h, 20001)
+    wend = np.array([T.wendland(x, big_h) for x in r])
+    coh = T.COHESION_NORM / big_h**3 * (r / big_h) ** 2 * (1 - r / big_h) ** 2
+    shell = 4 * np.pi * r**2
+    assert np.trapezoid(coh * shell, r) == pytest.approx(1.0, rel=1e-6)
+    assert np.trapezoid(r * wend * shell, r) / big_h == pytest.approx(T.WENDLAND_MEAN_R, rel=1e-6)
+    assert np.trapezoid(r * coh * shell, r) / big_h == pytest.approx(T.COHESION_MEAN_R, rel=1e-6)
+    # the gradients are the derivatives of the shapes
+    dw = np.gradient(wend, r)
+    assert np.allclose([T.wendland_grad(x, big_h) for x in r[100:-100]], dw[100:-100], atol=1e-4 * abs(dw).max())
+    dc = np.gradient(coh, r)
+    assert np.allclose([T.cohesion_grad(x, big_h) for x in r[100:-100]], dc[100:-100], atol=1e-4 * abs(dc).max())
+    # Kirkwood-Buff: γ = (s/8)(<r>_w - <r>_W) for the pair energy -s V V (w - W)
+    assert T.COHESION_PER_TENSION * (T.COHESION_MEAN_R - T.WENDLAND_MEAN_R) / 8.0 == pytest.approx(1.0)
+
+
+def test_forces_conserve_momentum_and_angular_momentum():
+    rng = np.random.default_rng(3)
+    n = 300
+    x = rng.uniform(-1, 1, (n, 3))
+    v = rng.normal(size=(n, 3))
+    vol0 = rng.uniform(0.5, 1.5, n) * 0.01
+    rel = rng.uniform(0.98, 1.02, n)
+    eta = rng.uniform(0.5, 2.0, n)
+    coh = rng.uniform(1.0, 3.0, n)
+    from spherofuse.neighbors import neighbour_list
+
+    big_h = 0.5
+    start, index = neighbour_list(x, big_h)
+    vol, p = np.zeros(n), np.zeros(n)
+    T.tissue_state(vol0, rel, coh, 50.0, vol, p)
+    f, drho, vir = np.zeros((n, 3)), np.zeros(n), np.zeros(n)
+    T.tissue_forces(x, v, vol0, vol, p, eta, coh, start, index, big_h, f, drho, vir)
+    scale = np.abs(f).max()
+    assert np.abs(f.sum(axis=0)).max() < 1e-10 * scale * n
+    assert np.abs(np.cross(x, f).sum(axis=0)).max() < 1e-10 * scale * n
+
+
+def test_short_run_keeps_volume_and_time_h_scales_with_viscosity(tmp_path):
+    sc = Scenario.from_dict(tissue_dict(particles=120))
+    sim = Simulation(sc)
+    term = sim.term("tissue")
+    assert sim.state.dt <= term.model.dt_stable * (1 + 1e-12)
+    assert sim.state.steps_per_frame * sim.state.dt * 2 == pytest.approx(0.05 * 1.0)
+    sim.step(sim.state.steps_per_frame * 2)
+    assert np.isfinite(sim.x).all()
+    assert sim.volume_ratio(0) == pytest.approx(1.0, abs=0.01)
+    # a neck forms: particles of the two spheroids within one spacing at the contact
+    gap = np.abs(sim.x[:, 0]).min()
+    assert gap < sim.spacing
+    slow = Scenario.from_dict(tissue_dict(particles=120, viscosity=2e5))
+    assert slow.units["time_h"] == pytest.approx(2 * sc.units["time_h"])
+    assert Simulation(slow).state.dt == pytest.approx(sim.state.dt)  # same simulation, twice the hours
+
+
+def test_run_folder_reports_time_in_hours(tmp_path):
+    import pandas as pd
+
+    sc = Scenario.from_dict(tissue_dict(particles=60))
+    out = Simulation(sc).run(tmp_path / "run", progress=False)
+    table = pd.read_csv(out / "metrics.csv")
+    assert np.allclose(table["time_h"], table["time"] * sc.units["time_h"])
+    assert table["time"].iloc[-1] == pytest.approx(0.05)
+    assert "tissue:" in (out / "run.log").read_text()
+    assert math.isclose(Scenario.from_toml(out / "scenario.toml").units["time_h"], sc.units["time_h"])

@@ -1,0 +1,77 @@
+"""Scenario builders and drivers of the tissue validation cases (used by the scripts beside this file).
+
+Every case runs the tissue model through :class:`spherofuse.Simulation` and measures the particles with
+:mod:`spherofuse.analysis.sintering`; nothing here knows the model's internals except the measured pressure.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from spherofuse import Scenario, Simulation
+from spherofuse.analysis.sintering import angle_from_length, angle_from_neck, doublet_geometry
+
+
+def tissue_material(surface_tension=5.0, viscosity=1e5, **extra) -> dict:
+    return {"model": "tissue", "surface_tension": surface_tension, "viscosity": viscosity, **extra}
+
+
+def doublet_scenario(particles=500, radius=1.0, surface_tension=5.0, viscosity=1e5, length_um=118.0,
+                     duration=10.0, frames=40, ohnesorge=5.0, threads=1, seed=1, **material) -> Scenario:
+    """Two equal touching tissue spheroids on the x axis (one material), run ``duration`` τ."""
+    return Scenario.from_dict({
+        "name": "sintering_doublet", "seed": seed,
+        "materials": {"tissue": tissue_material(surface_tension, viscosity, **material)},
+        "spheroids": [{"centre": [-radius, 0.0, 0.0], "radius": radius, "particles": particles, "material": "tissue"},
+                      {"centre": [radius, 0.0, 0.0], "radius": radius, "particles": particles, "material": "tissue"}],
+        "units": {"length_um": length_um},
+        "tissue": {"duration": duration, "ohnesorge": ohnesorge},
+        "solver": {"frames": frames, "threads": threads},
+    })
+
+
+def run_doublet(scenario: Scenario, progress=False) -> dict[str, np.ndarray]:
+    """Step a doublet scenario frame by frame; per frame: time (τ and h), neck and length over a0, the angles
+    from the neck and from the length (degrees), the volume ratio and the gyration radii over a0."""
+    sim = Simulation(scenario)
+    st = sim.state
+    term = sim.term("tissue")
+    a0 = scenario.spheroids[0]["radius"]
+    label = st.spheroid
+    rows = []
+    t0 = time.perf_counter()
+
+    def record():
+        g = doublet_geometry(st.x, label, st.spacing)
+        vol = float(np.sum(term.model.volume) / np.sum(term.model.vol0))
+        rows.append([st.time / term.tau, st.time * scenario.units["time_h"], g["neck"] / a0, g["length"] / a0,
+                     math.degrees(float(angle_from_neck(g["neck"] / a0))),
+                     math.degrees(float(angle_from_length(g["length"] / a0))), vol, *(g["gyration_radii"] / a0)])
+
+    record()
+    for frame in range(scenario.solver["frames"]):
+        sim.step(st.steps_per_frame)
+        record()
+        if progress:
+            print(f"  frame {frame + 1}: t/tau {rows[-1][0]:.3f} angle {rows[-1][4]:.1f} deg", flush=True)
+    out = np.asarray(rows)
+    names = ["t_tau", "time_h", "neck", "length", "angle_neck", "angle_length", "volume_ratio", "gyr0", "gyr1",
+             "gyr2"]
+    result = {k: out[:, i] for i, k in enumerate(names)}
+    result["wall_s"] = time.perf_counter() - t0
+    result["steps"] = st.steps_done
+    result["particles"] = st.n
+    result["gyration_single"] = _single_gyration(scenario) / a0
+    return result
+
+
+def _single_gyration(scenario: Scenario) -> float:
+    """sqrt(5 λ) of one sampled spheroid at rest (the same measure as the fused doublet's, for ratios)."""
+    from spherofuse.geometry import sample_sphere
+
+    s = scenario.spheroids[0]
+    pts, _ = sample_sphere(s["radius"], s["particles"])
+    return float(np.sqrt(5.0 * np.mean(np.sum(pts**2, axis=1)) / 3.0))
