@@ -41,7 +41,10 @@ def test_hexagonal_sheet_has_at_least_19():
 
 @pytest.mark.parametrize("path", FILES, ids=[f.stem for f in FILES])
 def test_example_runs_a_few_steps(path, tmp_path):
-    sc = Scenario.from_toml(path).with_overrides({"solver.frames": 2, "solver.steps_per_frame": 2})
+    overrides = {"solver.frames": 2, "solver.steps_per_frame": 2}
+    if any(m["model"] == "tissue" for m in Scenario.from_toml(path).materials.values()):
+        overrides["tissue.duration"] = 1e-3  # a tissue run chooses its own step: shorten its duration instead
+    sc = Scenario.from_toml(path).with_overrides(overrides)
     out = Simulation(sc).run(tmp_path / path.stem, progress=False)
     with (out / "metrics.csv").open(encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))

@@ -50,23 +50,24 @@ def test_bad_tissue_input_names_the_key(change, message):
         Scenario.from_dict(d)
 
 
-def test_kernel_constants_are_the_integrals_they_claim():
+def test_kernel_and_flat_colour_profile():
     big_h = 0.7
     assert radial_integral(np.vectorize(lambda r, h: T.wendland(r, h)), big_h) == pytest.approx(1.0, rel=1e-6)
     r = np.linspace(0.0, big_h, 20001)
     wend = np.array([T.wendland(x, big_h) for x in r])
-    coh = T.COHESION_NORM / big_h**3 * (r / big_h) ** 2 * (1 - r / big_h) ** 2
-    shell = 4 * np.pi * r**2
-    assert np.trapezoid(coh * shell, r) == pytest.approx(1.0, rel=1e-6)
-    assert np.trapezoid(r * wend * shell, r) / big_h == pytest.approx(T.WENDLAND_MEAN_R, rel=1e-6)
-    assert np.trapezoid(r * coh * shell, r) / big_h == pytest.approx(T.COHESION_MEAN_R, rel=1e-6)
-    # the gradients are the derivatives of the shapes
     dw = np.gradient(wend, r)
     assert np.allclose([T.wendland_grad(x, big_h) for x in r[100:-100]], dw[100:-100], atol=1e-4 * abs(dw).max())
-    dc = np.gradient(coh, r)
-    assert np.allclose([T.cohesion_grad(x, big_h) for x in r[100:-100]], dc[100:-100], atol=1e-4 * abs(dc).max())
-    # Kirkwood-Buff: γ = (s/8)(<r>_w - <r>_W) for the pair energy -s V V (w - W)
-    assert T.COHESION_PER_TENSION * (T.COHESION_MEAN_R - T.WENDLAND_MEAN_R) / 8.0 == pytest.approx(1.0)
+    # colour at depth d inside a sharp flat surface: 1/2 at the surface, 1 a support deep; check against a
+    # direct quadrature of the kernel over the filled half-space at one depth
+    c, d = T.flat_colour_profile(big_h)
+    assert c[0] == pytest.approx(0.5) and c[-1] == pytest.approx(1.0, abs=1e-6)
+    depth = 0.3 * big_h
+    rr = np.linspace(0, big_h, 801)[:, None]
+    mu = np.linspace(-1, 1, 801)[None, :]  # cos of the angle to the inward normal
+    w = np.array([T.wendland(x, big_h) for x in rr[:, 0]])[:, None]
+    inside = (depth + rr * mu) > 0  # points of the ball that lie in the filled half-space
+    direct = np.trapezoid(np.trapezoid(w * inside * 2 * np.pi * rr**2, mu[0], axis=1), rr[:, 0])
+    assert np.interp(depth, d, c) == pytest.approx(direct, abs=2e-3)
 
 
 def test_forces_conserve_momentum_and_angular_momentum():
@@ -77,15 +78,14 @@ def test_forces_conserve_momentum_and_angular_momentum():
     vol0 = rng.uniform(0.5, 1.5, n) * 0.01
     rel = rng.uniform(0.98, 1.02, n)
     eta = rng.uniform(0.5, 2.0, n)
-    coh = rng.uniform(1.0, 3.0, n)
     from spherofuse.neighbors import neighbour_list
 
     big_h = 0.5
     start, index = neighbour_list(x, big_h)
     vol, p = np.zeros(n), np.zeros(n)
-    T.tissue_state(vol0, rel, coh, 50.0, vol, p)
+    T.tissue_state(vol0, rel, 50.0, vol, p)
     f, drho, vir = np.zeros((n, 3)), np.zeros(n), np.zeros(n)
-    T.tissue_forces(x, v, vol0, vol, p, eta, coh, start, index, big_h, f, drho, vir)
+    T.tissue_forces(x, v, rel, vol, p, eta, start, index, big_h, f, drho, np.zeros((n, 3)), np.zeros(n), vir)
     scale = np.abs(f).max()
     assert np.abs(f.sum(axis=0)).max() < 1e-10 * scale * n
     assert np.abs(np.cross(x, f).sum(axis=0)).max() < 1e-10 * scale * n

@@ -9,20 +9,19 @@ Numerics (weakly compressible SPH, all in simulation units; γ and η are scaled
 
 - Kernel: Wendland C2 with one support radius H = ``SUPPORT_SPACINGS`` x the rest particle spacing.
 - Density by the continuity equation, dρ_i/dt = ρ_i Σ_j V_j (v_i - v_j)·∇_i W_ij (V_j = m_j / ρ_j), so a free
-  surface needs no correction; equation of state p_i = p_b + K (ρ_i/ρ_n - 1) with K chosen for a 1 % density
-  change under the Laplace pressure.
-- Pressure force F_i = -Σ_j V_i V_j (p_i + p_j) ∇_i W_ij.
+  surface needs no correction; equation of state p_i = K (ρ_i/ρ_n - 1), K chosen so that the Laplace pressure
+  changes the density by 1 %.
+- Pressure force F_i = -Σ_j V_i V_j (p_i + p_j) ∇_i W_ij (pairwise antisymmetric; zero pressure outside).
 - Viscosity (Monaghan & Gingold 1983, Cleary 1998; Monaghan 2005 §6), a central pair force that conserves linear
-  and angular momentum and converges to η [∇²v + 2∇(∇·v)]:
+  and angular momentum and converges to η [∇²v + 2∇(∇·v)] (η ∇²v in incompressible flow):
   F_i = Σ_j 2(d+2) η_ij V_i V_j (v_ij·r_ij) / (r_ij² + 0.01 H²) ∇_i W_ij,  η_ij = 2 η_i η_j / (η_i + η_j).
-- Surface tension from a pair potential (pairwise-force SPH, Tartakovsky & Panchenko 2016): the cohesion energy
-  E = -½ Σ_ij s V_i V_j w(r_ij), w(q) = 105/(4π H³) q² (1-q)², plus the background pressure p_b = s/2 that
-  cancels its bulk tension.  For a sharp interface of uniform particles the Kirkwood-Buff integral gives
-  γ = (s/8) (<r>_w - <r>_W) = (s/8)(5/8 - 5/12) H, hence s = 192 γ / (5 H) -- from the kernels alone, no fit.
+- Surface tension as a continuum surface force (Brackbill, Kothe & Zemach 1992; Morris 2000) on a free
+  surface: F_i = 2 γ κ_i V_i ∇c_i with the colour gradient ∇c_i = Σ_j V_j ∇_i W_ij and the curvature
+  κ_i = ∇·n (:func:`surface_tension_forces`); its net is removed so that momentum is conserved.
 - Creeping flow with rescaled inertia: the particles carry a numerical density ρ_n = η² / (Oh² γ a) for a
-  numerical Ohnesorge number Oh (default 5, Reynolds number 1/Oh² = 0.04); ``validation/tissue`` shows that
-  halving or doubling the inertia leaves the sintering curve unchanged.  The step is the smaller of the viscous
-  limit 0.0625 h² ρ_n / η and the acoustic one 0.25 h / c (h = H/2), chosen automatically.
+  numerical Ohnesorge number Oh (Reynolds number 1/Oh²); ``validation/tissue`` measures how much the sintering
+  curve changes when the inertia is halved or doubled.  The step is the smaller of the viscous limit
+  0.0625 h² ρ_n / η and the acoustic one 0.25 h / c (h = H/2, c² = K / ρ_n), chosen automatically.
 """
 
 from __future__ import annotations
@@ -40,12 +39,11 @@ from .base import Term
 #: support radius of the tissue kernels in rest particle spacings (about 65 neighbours, a0/H ~ 3 at 2,000 particles)
 SUPPORT_SPACINGS = 2.5
 WENDLAND_NORM = 21.0 / (2.0 * math.pi)
-COHESION_NORM = 105.0 / (4.0 * math.pi)
-#: <r>_W / H for the Wendland C2 kernel and <r>_w / H for the cohesion shape q² (1-q)² (first radial moments)
-WENDLAND_MEAN_R = 5.0 / 12.0
-COHESION_MEAN_R = 5.0 / 8.0
-#: cohesion strength per unit surface tension and inverse support: s = COHESION_PER_TENSION γ / H
-COHESION_PER_TENSION = 8.0 / (COHESION_MEAN_R - WENDLAND_MEAN_R)
+#: |∇c| H above which a particle has a normal and feels the surface force (a sharp flat surface: 1.5 at its
+#: edge; the interior: of order 0.01-0.1 from disorder)
+NORMAL_GRADIENT = 0.1
+#: the largest |κ| H (the first contact of two spheroids is a cusp)
+MAX_CURVATURE_SUPPORTS = 3.0
 #: viscous and acoustic Courant numbers, with h = H/2 (Morris et al. 1997 give 0.125 for the viscous one; with
 #: this viscosity form and kernel 0.125 measured unstable at rest, 0.0625 stable)
 VISCOUS_COURANT = 0.0625
@@ -57,9 +55,9 @@ TISSUE_KEYS = {
                     "first tissue spheroid (a0 its radius); the solver.frames frames are spread evenly over it and "
                     "the step is chosen automatically (solver.dt and solver.steps_per_frame are not used).",
                     lo=0.0, lo_open=True),
-    "ohnesorge": Key("float", 5.0, "1", "Numerical Ohnesorge number Oh = η / sqrt(ρ γ a0) that sets the rescaled "
-                     "inertia (real tissue: ~1e6); Reynolds number 1/Oh². 5 changes the sintering curve by well under "
-                     "2 % against 2.5 or 10 (validation/tissue); larger costs Oh² more steps.", lo=1.0),
+    "ohnesorge": Key("float", 3.0, "1", "Numerical Ohnesorge number Oh = η / sqrt(ρ γ a0) that sets the rescaled "
+                     "inertia (real tissue: ~1e6); Reynolds number 1/Oh² (0.11 at 3). The step, and so the cost, scales as "
+                     "1/Oh² (docs/tissue.md: how much the inertia changes the results).", lo=1.0),
     "density_tolerance": Key("float", 0.01, "1", "Relative density change of the equation of state under the "
                              "Laplace pressure 2γ/a0 (sets the bulk modulus K = 2γ/(a0 x this)).", lo=1e-4, hi=0.1),
 }
@@ -86,57 +84,51 @@ def wendland_grad(r, big_h):
     return -20.0 * WENDLAND_NORM / big_h**4 * q * a * a * a
 
 
-@njit(cache=True, inline="always")
-def cohesion_grad(r, big_h):
-    """dw/dr of the cohesion shape w = 105/(4π H³) q² (1-q)²: repulsive below H/2, attractive beyond."""
-    q = r / big_h
-    if q >= 1.0:
-        return 0.0
-    return 2.0 * COHESION_NORM / big_h**4 * q * (1.0 - q) * (1.0 - 2.0 * q)
-
-
 @njit(parallel=True, cache=True)
-def tissue_state(vol0, rel_rho, cohesion, bulk, volume, pressure):
-    """Current volumes V0 / (ρ/ρ_n) and pressures s/2 + K (ρ/ρ_n - 1) of the tissue particles."""
+def tissue_state(vol0, rel_rho, bulk, volume, pressure):
+    """Current volumes V0 / (ρ/ρ_n) and pressures K (ρ/ρ_n - 1) of the tissue particles."""
     for i in prange(vol0.shape[0]):
         volume[i] = vol0[i] / rel_rho[i]
-        pressure[i] = 0.5 * cohesion[i] + bulk * (rel_rho[i] - 1.0)
+        pressure[i] = bulk * (rel_rho[i] - 1.0)
 
 
 @njit(parallel=True, cache=True, fastmath=True)
-def tissue_forces(x, v, vol0, volume, pressure, eta, cohesion, start, index, big_h, force, drho, virial):
-    """Pressure, viscous and cohesive forces of the tissue particles (gather over a full CSR list, no atomics).
+def tissue_forces(x, v, rel_rho, volume, pressure, eta, start, index, big_h, force, drho, grad_c, colour,
+                  virial):
+    """Pressure and viscous forces, the continuity equation and the colour gradient (gather, no atomics).
 
     Parameters
     ----------
     x, v : (n, 3) positions and velocities of the tissue particles
-    vol0 : (n,) rest volumes; volume, pressure : (n,) from :func:`tissue_state`
-    eta : (n,) viscosities; cohesion : (n,) cohesion strengths s
-    start, index : neighbour list within at least ``big_h``
-    big_h : kernel support
-    force : (n, 3) output, the physical force on each particle
+    rel_rho : (n,) density over the numerical rest density
+    volume, pressure : (n,) from :func:`tissue_state`; eta : (n,) viscosities
+    start, index : neighbour list within at least ``big_h``; big_h : kernel support
+    force : (n, 3) output, the physical pressure + viscous force on each particle
     drho : (n,) output, d(ρ/ρ_n)/dt by the continuity equation
-    virial : (n,) output, the local mechanical pressure (1/(6 V_i)) Σ_j r_ij·F_ij of the conservative forces
+    grad_c : (n, 3) output, ∇c_i = Σ_j V_j ∇_i W_ij, the gradient of the colour (Shepard) field, pointing inward
+    colour : (n,) output, c_i = Σ_j V_j W_ij (self included): 1 inside, 1/2 at a sharp flat surface
+    virial : (n,) output, the local pressure (1/(6 V_i)) Σ_j r_ij·F_ij of the pressure forces
     """
     n = x.shape[0]
     eps = 0.01 * big_h * big_h
     h2 = big_h * big_h
     inv_h = 1.0 / big_h
     grad_w = -20.0 * WENDLAND_NORM * inv_h**5  # dW/dr / r = grad_w (1-q)^3
-    grad_c = 2.0 * COHESION_NORM * inv_h**5  # dw/dr / r = grad_c (1-q)(1-2q)
     for i in prange(n):
         vi = volume[i]
         pi = pressure[i]
-        v0i = vol0[i]
         ei = eta[i]
-        si = cohesion[i]
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
         wi0, wi1, wi2 = v[i, 0], v[i, 1], v[i, 2]
         f0 = 0.0
         f1 = 0.0
         f2 = 0.0
+        g0 = 0.0
+        g1 = 0.0
+        g2 = 0.0
         div = 0.0
         vir = 0.0
+        col = vi * WENDLAND_NORM * inv_h**3
         for k in range(start[i], start[i + 1]):
             j = index[k]
             d0 = xi0 - x[j, 0]
@@ -148,12 +140,15 @@ def tissue_forces(x, v, vol0, volume, pressure, eta, cohesion, start, index, big
             q = math.sqrt(r2) * inv_h
             a = 1.0 - q
             dw = grad_w * a * a * a  # grad_i W = dw * r_ij
-            dc = grad_c * a * (1.0 - 2.0 * q)
             vj = volume[j]
+            col += vj * WENDLAND_NORM * inv_h**3 * a * a * a * a * (1.0 + 4.0 * q)
             ur = (wi0 - v[j, 0]) * d0 + (wi1 - v[j, 1]) * d1 + (wi2 - v[j, 2]) * d2
             div += vj * ur * dw
+            g0 += vj * dw * d0
+            g1 += vj * dw * d1
+            g2 += vj * dw * d2
             eta_ij = 2.0 * ei * eta[j] / (ei + eta[j])
-            conservative = -vi * vj * (pi + pressure[j]) * dw + 0.5 * (si + cohesion[j]) * v0i * vol0[j] * dc
+            conservative = -vi * vj * (pi + pressure[j]) * dw
             scale = conservative + 10.0 * eta_ij * vi * vj * ur / (r2 + eps) * dw
             f0 += scale * d0
             f1 += scale * d1
@@ -162,8 +157,92 @@ def tissue_forces(x, v, vol0, volume, pressure, eta, cohesion, start, index, big
         force[i, 0] = f0
         force[i, 1] = f1
         force[i, 2] = f2
-        drho[i] = v0i / vi * div
+        grad_c[i, 0] = g0
+        grad_c[i, 1] = g1
+        grad_c[i, 2] = g2
+        colour[i] = col
+        drho[i] = rel_rho[i] * div
         virial[i] = vir / (6.0 * vi)
+
+
+@njit(parallel=True, cache=True, fastmath=True)
+def surface_tension_forces(x, volume, gamma, grad_c, colour, colour_bulk, depth_c, depth_d, start, index, big_h,
+                           force, curvature):
+    """Continuum surface force F_i = 2 γ_i κ_i V_i ∇c_i (Brackbill, Kothe & Zemach 1992) near the free surface.
+
+    The outward normal is n_i = -∇c_i / |∇c_i|; the curvature κ_i = ∇_s·n is the surface divergence of the
+    normals over the neighbours that have one (|∇c_j| H >= ``NORMAL_GRADIENT``): the SPH divergence with the
+    separations projected on i's tangent plane, normalised by the same neighbours' tangential moment, so that a
+    truncated neighbourhood still gives the divergence of a linear field (the renormalisation of Morris 2000).  The factor 2: the particles sample only the inner half of the colour field's transition
+    (∫ |∇c| dz over the inside of a sharp surface is c(inside) - c(surface) = 1/2).  A particle at depth d
+    (from its colour c_i / ``colour_bulk`` through the flat profile ``depth_c`` -> ``depth_d``; ``colour_bulk`` is
+    the colour inside the sampled tissue, 1 up to the lattice's discretisation) measures the curvature of its own
+    level set; the force uses the surface's, κ_s = κ / (1 + κ d/2), on the surface's area element
+    (1 - κ_s d/2)², so that the pressure jump is γ κ_s to first order in d κ.
+    """
+    n = x.shape[0]
+    h2 = big_h * big_h
+    inv_h = 1.0 / big_h
+    grad_w = -20.0 * WENDLAND_NORM * inv_h**5
+    threshold = NORMAL_GRADIENT * inv_h
+    kmax = MAX_CURVATURE_SUPPORTS * inv_h
+    for i in prange(n):
+        gi = math.sqrt(grad_c[i, 0] ** 2 + grad_c[i, 1] ** 2 + grad_c[i, 2] ** 2)
+        curvature[i] = 0.0
+        force[i, 0] = 0.0
+        force[i, 1] = 0.0
+        force[i, 2] = 0.0
+        if gi < threshold:
+            continue
+        n0, n1, n2 = -grad_c[i, 0] / gi, -grad_c[i, 1] / gi, -grad_c[i, 2] / gi
+        num = 0.0
+        den = 0.0
+        for k in range(start[i], start[i + 1]):
+            j = index[k]
+            gj = math.sqrt(grad_c[j, 0] ** 2 + grad_c[j, 1] ** 2 + grad_c[j, 2] ** 2)
+            if gj < threshold:
+                continue
+            d0 = x[i, 0] - x[j, 0]
+            d1 = x[i, 1] - x[j, 1]
+            d2 = x[i, 2] - x[j, 2]
+            r2 = d0 * d0 + d1 * d1 + d2 * d2
+            if r2 >= h2:
+                continue
+            b = 1.0 - math.sqrt(r2) * inv_h
+            dw = volume[j] * grad_w * b * b * b
+            dn = d0 * n0 + d1 * n1 + d2 * n2  # r_ij projected on the tangent plane of i
+            t0, t1, t2 = d0 - dn * n0, d1 - dn * n1, d2 - dn * n2
+            m0 = -grad_c[j, 0] / gj - n0
+            m1 = -grad_c[j, 1] / gj - n1
+            m2 = -grad_c[j, 2] / gj - n2
+            num += dw * (m0 * t0 + m1 * t1 + m2 * t2)
+            den += dw * (t0 * t0 + t1 * t1 + t2 * t2)
+        if den == 0.0:
+            continue
+        # surface divergence: Σ w (n_j - n_i)·t_ij ≈ -(∇_s·n / 2) Σ w |t_ij|² for a linear n (isotropic in the plane)
+        kappa = min(max(-2.0 * num / den, -kmax), kmax)
+        # the particle lies a depth d below the surface (from its colour value, flat profile): the surface's
+        # curvature is κ_s = κ / (1 + κ d / 2), and its force acts on the area (1 - κ_s d / 2)² of the surface's
+        d = np.interp(colour[i] / colour_bulk, depth_c, depth_d)
+        kappa_s = kappa / (1.0 + 0.5 * kappa * d)
+        shrink = 1.0 - 0.5 * kappa_s * d
+        curvature[i] = kappa_s
+        scale = 2.0 * gamma[i] * kappa_s * shrink * shrink * volume[i]
+        force[i, 0] = scale * grad_c[i, 0]
+        force[i, 1] = scale * grad_c[i, 1]
+        force[i, 2] = scale * grad_c[i, 2]
+
+
+def flat_colour_profile(big_h: float, n: int = 2001) -> tuple[np.ndarray, np.ndarray]:
+    """The colour value c(d) = 1/2 + ∫_0^d W_1D(z) dz at depth d inside a sharp flat surface (Wendland C2),
+    as increasing arrays (c, d) for interpolation; W_1D(z) = 2π ∫_|z|^H W(r) r dr."""
+    r = np.linspace(0.0, big_h, 4001)
+    w = WENDLAND_NORM / big_h**3 * (1 - r / big_h) ** 4 * (1 + 4 * r / big_h)
+    tail = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] * r[1:] + w[:-1] * r[:-1]) * np.diff(r))])
+    w1d = 2 * np.pi * (tail[-1] - tail)  # W_1D at z = r
+    cdf = np.concatenate([[0.0], np.cumsum(0.5 * (w1d[1:] + w1d[:-1]) * np.diff(r))])
+    d = np.linspace(0.0, big_h, n)
+    return np.ascontiguousarray(0.5 + np.interp(d, r, cdf)), np.ascontiguousarray(d)
 
 
 # ---- physical constants and scales ----------------------------------------------------------------------------
@@ -202,13 +281,10 @@ class TissueModel:
         self.big_h = SUPPORT_SPACINGS * spacing
         self.eta = np.ascontiguousarray(eta, np.float64)
         self.gamma = np.ascontiguousarray(gamma, np.float64)
-        self.cohesion = COHESION_PER_TENSION * self.gamma / self.big_h
         # one numerical density for the continuum: every spheroid's Oh at least `ohnesorge`
         self.rho = float(np.min(self.eta**2) / (ohnesorge**2 * float(np.max(self.gamma)) * radius_min))
-        # the stiffer of: the Laplace pressure, and the cohesion's surface force layer (of order s/3 per unit
-        # volume over a support, a force dipole whose net is zero), each changing the density by the tolerance
-        self.bulk = max(2.0 * float(np.max(self.gamma)) / radius_min,
-                        float(np.max(self.cohesion)) / 3.0) / density_tolerance
+        # bulk modulus: the Laplace pressure of the smallest spheroid changes the density by the tolerance
+        self.bulk = 2.0 * float(np.max(self.gamma)) / radius_min / density_tolerance
         self.sound_speed = math.sqrt(self.bulk / self.rho)
         h = 0.5 * self.big_h
         self.dt_viscous = VISCOUS_COURANT * h * h * self.rho / float(np.max(self.eta))
@@ -217,6 +293,12 @@ class TissueModel:
         self.rel_rho = np.ones(self.n)
         self.drho = np.zeros(self.n)
         self.force = np.zeros((self.n, 3))
+        self.surface_force = np.zeros((self.n, 3))
+        self.grad_c = np.zeros((self.n, 3))
+        self.curvature = np.zeros(self.n)
+        self.colour = np.zeros(self.n)
+        self.depth_c, self.depth_d = flat_colour_profile(self.big_h)
+        self.colour_bulk = None
         self.virial = np.zeros(self.n)
         self._volume = np.zeros(self.n)
         self._pressure = np.zeros(self.n)
@@ -230,9 +312,20 @@ class TissueModel:
         x = self._local(x_all)
         v = self._local(v_all)
         self.pairs.update(x)
-        tissue_state(self.vol0, self.rel_rho, self.cohesion, self.bulk, self._volume, self._pressure)
-        tissue_forces(x, v, self.vol0, self._volume, self._pressure, self.eta, self.cohesion, self.pairs.start,
-                      self.pairs.index, self.big_h, self.force, self.drho, self.virial)
+        tissue_state(self.vol0, self.rel_rho, self.bulk, self._volume, self._pressure)
+        tissue_forces(x, v, self.rel_rho, self._volume, self._pressure, self.eta, self.pairs.start,
+                      self.pairs.index, self.big_h, self.force, self.drho, self.grad_c, self.colour, self.virial)
+        if self.colour_bulk is None:  # the sampled interior's colour value (the first call: the rest state)
+            tissue_forces(x, v, self.rel_rho, self._volume, self._pressure, self.eta, self.pairs.start,
+                          self.pairs.index, self.big_h, self.force, self.drho, self.grad_c, self.colour, self.virial)
+            inside = np.sqrt(np.sum(self.grad_c**2, axis=1)) * self.big_h < NORMAL_GRADIENT
+            self.colour_bulk = float(np.median(self.colour[inside])) if inside.any() else 1.0
+        surface_tension_forces(x, self._volume, self.gamma, self.grad_c, self.colour, self.colour_bulk, self.depth_c,
+                               self.depth_d,
+                               self.pairs.start, self.pairs.index, self.big_h, self.surface_force, self.curvature)
+        # the surface force is not pairwise: remove its (small) net so that momentum is conserved
+        net = self.surface_force.sum(axis=0)
+        self.force += self.surface_force - np.outer(self._volume / self._volume.sum(), net)
         return self.force
 
     def advance_density(self, dt):
@@ -244,7 +337,7 @@ class TissueModel:
         return self.vol0 / self.rel_rho
 
     def mechanical_pressure(self, x_all, v_all) -> np.ndarray:
-        """(n,) local virial pressure of the conservative forces at the given state (measurement only)."""
+        """(n,) local virial pressure of the pressure forces at the given state (measurement only)."""
         self.compute(x_all, v_all)
         return self.virial.copy()
 
@@ -335,5 +428,7 @@ def check_tissue_material(path: str, given: dict, resolved: dict) -> None:
             raise InputError(f"{path}.{key}: required and > 0 for model 'tissue' ({what})")
 
 
-__all__ = ["TissueTerm", "TissueModel", "tissue_state", "tissue_forces", "wendland", "wendland_grad", "cohesion_grad",
+__all__ = ["TissueTerm", "TissueModel", "tissue_state", "tissue_forces", "surface_tension_forces",
+           "flat_colour_profile", "wendland",
+           "wendland_grad",
            "derived_units", "reference_tissue", "tissue_materials", "check_tissue_material", "TISSUE_KEYS"]

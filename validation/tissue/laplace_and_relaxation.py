@@ -1,0 +1,115 @@
+"""Validation: the Laplace pressure 2γ/R of a resting tissue drop, and Lamb's decay of its l = 2 shape mode.
+
+1. Laplace: one spheroid at rest; the mechanical (virial) pressure of the particles within R/2 of the centre,
+   averaged over the second half of the run, against 2γ/R (R from the particle volumes).  Tolerance 5 %.
+2. Relaxation: the same spheroid stretched along x into a volume-preserving ellipsoid (1 + ε, 1/sqrt(1 + ε)),
+   ε = 0.15, after the Laplace run's equilibration; the deformation D = (a_x - a_perp)/(a_x + a_perp) of the
+   gyration tensor decays as exp(-t/τ_2), τ_2 = (2l²+4l+3)/((l-1)(2l+1)) η R/γ = 3.8 η R/γ for l = 2 (Lamb,
+   Hydrodynamics §355; Chandrasekhar 1959).  Fit over D from 0.8 to 0.2 of its start; tolerance 10 %.
+
+Usage: ``.venv/bin/python validation/tissue/laplace_and_relaxation.py [--particles 1000] [--settle 4]``;
+writes ``validation/tissue/laplace.csv``, ``relaxation.csv`` and ``laplace_relaxation.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+from spherofuse import Scenario, Simulation
+
+HERE = Path(__file__).parent
+LAMB_L2 = (2 * 4 + 4 * 2 + 3) / ((2 - 1) * (2 * 2 + 1))  # 3.8
+
+
+def drop(particles: int, duration: float, frames: int) -> Simulation:
+    return Simulation(Scenario.from_dict({
+        "name": "tissue_drop",
+        "materials": {"tissue": {"model": "tissue", "surface_tension": 5.0, "viscosity": 1e5}},
+        "spheroids": [{"centre": [0.0, 0.0, 0.0], "radius": 1.0, "particles": particles, "material": "tissue"}],
+        "units": {"length_um": 100.0},
+        "tissue": {"duration": duration},
+        "solver": {"frames": frames, "threads": 1},
+    }))
+
+
+def deformation(x: np.ndarray) -> float:
+    c = x - x.mean(axis=0)
+    g = c.T @ c / len(x)
+    ax = math.sqrt(g[0, 0])
+    ap = math.sqrt(0.5 * (g[1, 1] + g[2, 2]))
+    return (ax - ap) / (ax + ap)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--particles", type=int, default=1000)
+    ap.add_argument("--settle", type=float, default=4.0, help="equilibration time in τ")
+    ap.add_argument("--relax", type=float, default=5.0, help="relaxation run time in τ")
+    args = ap.parse_args()
+    frames = int(10 * args.settle)
+    sim = drop(args.particles, args.settle, frames)
+    model = sim.term("tissue").model
+    rows = []
+    for _ in range(frames):
+        sim.step(sim.state.steps_per_frame)
+        x = sim.x
+        r = np.linalg.norm(x - x.mean(axis=0), axis=1)
+        radius = (3.0 * model.volume.sum() / (4.0 * math.pi)) ** (1.0 / 3.0)
+        p = model.mechanical_pressure(sim.x, sim.v)
+        inner = r < 0.5 * radius
+        rows.append((sim.time, p[inner].mean() * radius / 2.0, model.volume.sum() / model.vol0.sum()))
+    lap = np.asarray(rows)
+    late = lap[:, 0] > 0.5 * args.settle
+    ratio = float(lap[late, 1].mean())
+    np.savetxt(HERE / "laplace.csv", lap, delimiter=",", header="t_tau,pressure_over_2gamma_R,volume_ratio",
+               comments="")
+    print(f"Laplace: p R / (2 γ) = {ratio:.4f} +- {lap[late, 1].std():.4f} (mean over t > {0.5 * args.settle:g} τ), "
+          f"volume ratio {lap[-1, 2]:.4f}")
+
+    # stretch the settled drop (volume preserving) and watch the l = 2 mode decay
+    eps = 0.15
+    c = sim.x.mean(axis=0)
+    stretch = np.array([1.0 + eps, 1.0 / math.sqrt(1.0 + eps), 1.0 / math.sqrt(1.0 + eps)])
+    sim.state.x[:] = c + (sim.x - c) * stretch
+    sim.state.v[:] = 0.0
+    per = max(1, int(round(0.05 / sim.state.dt)))
+    rel = [(0.0, deformation(sim.x))]
+    while rel[-1][0] < args.relax:
+        sim.step(per)
+        rel.append((rel[-1][0] + per * sim.state.dt, deformation(sim.x)))
+    rel = np.asarray(rel)
+    d0 = rel[0, 1]
+    window = (rel[:, 1] < 0.8 * d0) & (rel[:, 1] > 0.2 * d0)
+    slope = np.polyfit(rel[window, 0], np.log(rel[window, 1]), 1)[0]
+    radius = (3.0 * model.volume.sum() / (4.0 * math.pi)) ** (1.0 / 3.0)
+    tau2 = -1.0 / slope / radius
+    np.savetxt(HERE / "relaxation.csv", rel, delimiter=",", header="t_tau,deformation", comments="")
+    print(f"Relaxation: τ_2 = {tau2:.3f} η R / γ (Lamb 3.8; ratio {tau2 / LAMB_L2:.3f})")
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+    a.plot(lap[:, 0], lap[:, 1], label="simulation (virial pressure within R/2)")
+    a.axhline(1.0, color="k", ls="--", label="Laplace 2γ/R")
+    a.axhspan(0.95, 1.05, color="0.9")
+    a.set_xlabel("t / τ")
+    a.set_ylabel("p R / (2 γ)")
+    a.legend()
+    b.semilogy(rel[:, 0], rel[:, 1] / d0, label=f"simulation (τ_2 = {tau2:.2f} ηR/γ)")
+    b.semilogy(rel[:, 0], np.exp(-rel[:, 0] / (LAMB_L2 * radius)), "k--", label="Lamb: τ_2 = 3.8 ηR/γ")
+    b.set_xlabel("t / τ")
+    b.set_ylabel("D / D(0)")
+    b.legend()
+    fig.tight_layout()
+    fig.savefig(HERE / "laplace_relaxation.png", dpi=120)
+
+
+if __name__ == "__main__":
+    main()
