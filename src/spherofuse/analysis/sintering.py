@@ -89,7 +89,7 @@ def doublet_geometry(x: np.ndarray, label: np.ndarray, spacing: float) -> dict[s
     Returns
     -------
     dict with ``neck`` (radius of the particle cross-section at the mid-plane between the two centres of
-    mass, plus half a spacing), ``length`` (extent along the axis plus one spacing), ``gyration_radii`` (the
+    mass (particles within 0.75 spacing of it), plus half a spacing), ``length`` (extent along the axis plus one spacing), ``gyration_radii`` (the
     three radii sqrt(5 λ) of the gyration tensor's eigenvalues λ: a ball of radius R has three equal to R).
     """
     c0 = x[label == 0].mean(axis=0)
@@ -101,7 +101,7 @@ def doublet_geometry(x: np.ndarray, label: np.ndarray, spacing: float) -> dict[s
     rel = x - mid
     along = rel @ axis
     radial = np.linalg.norm(rel - np.outer(along, axis), axis=1)
-    slab = np.abs(along) < 0.5 * spacing
+    slab = np.abs(along) < 0.75 * spacing  # at least one particle layer on either side of the mid-plane
     neck = float(radial[slab].max()) + 0.5 * spacing if slab.any() else 0.0
     length = float(along.max() - along.min()) + spacing
     centred = x - x.mean(axis=0)

@@ -56,8 +56,8 @@ TISSUE_KEYS = {
                     "the step is chosen automatically (solver.dt and solver.steps_per_frame are not used).",
                     lo=0.0, lo_open=True),
     "ohnesorge": Key("float", 3.0, "1", "Numerical Ohnesorge number Oh = η / sqrt(ρ γ a0) that sets the rescaled "
-                     "inertia (real tissue: ~1e6); Reynolds number 1/Oh² (0.11 at 3). The step, and so the cost, scales as "
-                     "1/Oh² (docs/tissue.md: how much the inertia changes the results).", lo=1.0),
+                     "inertia (real tissue: ~1e6); Reynolds number 1/Oh² (0.11 at 3). The step, and so the cost, "
+                     "scales as 1/Oh² (docs/tissue.md: how much the inertia changes the results).", lo=1.0),
     "density_tolerance": Key("float", 0.01, "1", "Relative density change of the equation of state under the "
                              "Laplace pressure 2γ/a0 (sets the bulk modulus K = 2γ/(a0 x this)).", lo=1e-4, hi=0.1),
 }
@@ -173,7 +173,8 @@ def surface_tension_forces(x, volume, gamma, grad_c, colour, colour_bulk, depth_
     The outward normal is n_i = -∇c_i / |∇c_i|; the curvature κ_i = ∇_s·n is the surface divergence of the
     normals over the neighbours that have one (|∇c_j| H >= ``NORMAL_GRADIENT``): the SPH divergence with the
     separations projected on i's tangent plane, normalised by the same neighbours' tangential moment, so that a
-    truncated neighbourhood still gives the divergence of a linear field (the renormalisation of Morris 2000).  The factor 2: the particles sample only the inner half of the colour field's transition
+    truncated neighbourhood still gives the divergence of a linear field (the renormalisation of Morris 2000).
+    The factor 2: the particles sample only the inner half of the colour field's transition
     (∫ |∇c| dz over the inside of a sharp surface is c(inside) - c(surface) = 1/2).  A particle at depth d
     (from its colour c_i / ``colour_bulk`` through the flat profile ``depth_c`` -> ``depth_d``; ``colour_bulk`` is
     the colour inside the sampled tissue, 1 up to the lattice's discretisation) measures the curvature of its own
