@@ -88,9 +88,10 @@ def doublet_geometry(x: np.ndarray, label: np.ndarray, spacing: float) -> dict[s
 
     Returns
     -------
-    dict with ``neck`` (radius of the particle cross-section at the mid-plane between the two centres of
-    mass (particles within 0.75 spacing of it), plus half a spacing), ``length`` (extent along the axis plus one spacing), ``gyration_radii`` (the
-    three radii sqrt(5 λ) of the gyration tensor's eigenvalues λ: a ball of radius R has three equal to R).
+    dict with ``neck`` (radius of the particle cross-section at the mid-plane between the two centres of mass:
+    the particles within 0.75 spacing of it, plus half a spacing), ``length`` (extent along the axis plus one
+    spacing), ``gyration_radii`` (the three radii sqrt(5 λ) of the gyration tensor's eigenvalues λ: a ball of
+    radius R has three equal to R).
     """
     c0 = x[label == 0].mean(axis=0)
     c1 = x[label == 1].mean(axis=0)
