@@ -118,3 +118,18 @@ def test_run_folder_reports_time_in_hours(tmp_path):
     assert table["time"].iloc[-1] == pytest.approx(0.05)
     assert "tissue:" in (out / "run.log").read_text()
     assert math.isclose(Scenario.from_toml(out / "scenario.toml").units["time_h"], sc.units["time_h"])
+
+
+def test_stokes_scaling_doubling_the_radius_doubles_the_time():
+    """A doublet of radius 2 is the radius-1 doublet with lengths x 2 at times x 2 (every term scales)."""
+    runs = []
+    for radius in (1.0, 2.0):
+        d = tissue_dict(particles=80, radius=radius)
+        d["tissue"]["duration"] = 0.02
+        sim = Simulation(Scenario.from_dict(d))
+        assert sim.term("tissue").tau == pytest.approx(radius)
+        sim.step(sim.state.steps_per_frame * 2)
+        runs.append((sim.x / radius, sim.time / radius))
+    (x1, t1), (x2, t2) = runs
+    assert t2 == pytest.approx(t1)
+    assert np.allclose(x1, x2, atol=1e-9)
