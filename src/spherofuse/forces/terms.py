@@ -11,9 +11,10 @@ from .hydrogel import HydrogelTerm
 from .links import LinksTerm
 from .pairwise import CollisionsTerm, LennardJonesTerm
 from .pull import PullTerm
+from .tissue import TissueTerm
 
-BUILTIN_TERMS = (SolidTerm, FluidTerm, PullTerm, LennardJonesTerm, CollisionsTerm, ContactTerm, LinksTerm,
-                 HydrogelTerm)
+BUILTIN_TERMS = (SolidTerm, FluidTerm, TissueTerm, PullTerm, LennardJonesTerm, CollisionsTerm, ContactTerm,
+                 LinksTerm, HydrogelTerm)
 for _term in BUILTIN_TERMS:
     register_term(_term, builtin=True)
 

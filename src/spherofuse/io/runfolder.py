@@ -60,7 +60,8 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
     term_lines = sim.describe()  # first: a plug-in's describe() that fails does so before anything is written
     out = prepare_output_dir(out, force=force, purpose="run")
     solver = sc.solver
-    frames, per_frame = solver["frames"], solver["steps_per_frame"]
+    frames = solver["frames"]
+    per_frame = sim.state.steps_per_frame or solver["steps_per_frame"]  # a term may choose the step (tissue)
     units = sc.units
     commit = git_commit()
     (out / "scenario.toml").write_text(sc.to_toml(), encoding="utf-8")
