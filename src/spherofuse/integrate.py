@@ -101,6 +101,15 @@ def update_velocities(v, force, m, dt, keep):
 
 
 @njit(parallel=True, cache=True)
+def scale_group_velocities(v, first, last, keep):
+    """v <- keep v in place for the particles of the groups [first[g], last[g]) (the paper's absolute damping)."""
+    for g in range(first.shape[0]):
+        for i in prange(first[g], last[g]):
+            for c in range(3):
+                v[i, c] *= keep
+
+
+@njit(parallel=True, cache=True)
 def update_positions(x, v, dt):
     """x <- x + dt v in place."""
     for i in prange(x.shape[0]):

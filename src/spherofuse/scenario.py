@@ -13,6 +13,7 @@ import copy
 import dataclasses
 import hashlib
 import json
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ from typing import Any
 from . import registry
 from .errors import InputError
 from .schema import Key, markdown_table, resolve_table
+from .tissue_units import check_tissue_material, derived_units, reference_tissue
 
 MIN_PARTICLES = 20  # the MLS neighbourhoods need the 15 nearest neighbours (errata 8) and a full-rank moment matrix
 
@@ -367,8 +369,6 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
         _check_name(f"materials.{name!r}", name, "material")
         out["materials"][name] = resolve_table(f"materials.{name}", table, MATERIAL_KEYS)
         if out["materials"][name]["model"] == "tissue":
-            from .forces.tissue import check_tissue_material
-
             check_tissue_material(f"materials.{name}", table, out["materials"][name])
 
     sph = raw.get("spheroids")
@@ -447,8 +447,6 @@ def _has_tissue(raw: dict) -> bool:
 
 def _tissue_units(out: dict) -> dict:
     """[units] of a tissue run with time_h and stress_pa derived; given values must agree (a resolved file)."""
-    from .forces.tissue import derived_units, reference_tissue
-
     units = dict(out["units"])
     ref = reference_tissue(out)
     if ref is None:

@@ -31,7 +31,14 @@ from .errors import InputError, SimulationUnstable, SpherofuseError
 from .forces.base import Term
 from .forces.density import other_spheroid_colour, sph_density
 from .forces.pull import centres_of_mass
-from .integrate import all_finite, damp_relative_motion, kinetic_energy, update_positions, update_velocities
+from .integrate import (
+    all_finite,
+    damp_relative_motion,
+    kinetic_energy,
+    scale_group_velocities,
+    update_positions,
+    update_velocities,
+)
 from .io.runfolder import git_commit, run_simulation  # noqa: F401 (git_commit: kept importable from here)
 from .neighbors import VerletList, neighbour_list
 from .plugins import describe_exception
@@ -113,7 +120,10 @@ class Simulation:
 
     @property
     def frame_time(self) -> float:
-        """Simulated time between two output frames: steps_per_frame x dt (x the paper's 0.01 for "auto")."""
+        """Simulated time between two output frames: steps_per_frame x dt (x the paper's 0.01 for "auto"), or the
+        frame time a term set (the tissue model spreads its duration in τ over the frames)."""
+        if self.state.frame_time is not None:
+            return self.state.frame_time
         return self.scenario.solver["steps_per_frame"] * (DT_UNLIMITED if self.auto_dt else self.given_dt)
 
     def _set_dt(self) -> int:
@@ -257,6 +267,8 @@ class Simulation:
         dt = st.dt
         keep = (1.0 - self.scenario.medium["damping"]) ** (dt / DAMPING_STEP)
         relative = self.damping_mode == "relative"
+        all_damped = bool(np.all(st.damped))
+        damped_first, damped_last = st.group_first[st.damped], st.group_last[st.damped]
         guard = self._guard
         with self._threads():
             for _ in range(n):
@@ -268,9 +280,13 @@ class Simulation:
                 if relative:
                     update_velocities(st.v, f, st.m, dt, 1.0)
                     if keep < 1.0:
-                        damp_relative_motion(st.x, st.v, st.m, st.group_first, st.group_last, keep)
-                else:
+                        damp_relative_motion(st.x, st.v, st.m, damped_first, damped_last, keep)
+                elif all_damped:
                     update_velocities(st.v, f, st.m, dt, keep)
+                else:
+                    update_velocities(st.v, f, st.m, dt, 1.0)
+                    if keep < 1.0:
+                        scale_group_velocities(st.v, damped_first, damped_last, keep)
                 for t in self._correct:
                     guard(t, "correct_velocities", t.correct_velocities, st, dt)
                 if not all_finite(st.v):

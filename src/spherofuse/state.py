@@ -35,7 +35,10 @@ class State:
     fields : per-particle fields (N,): ``volume_ratio`` (det F), ``stress_norm``, ``plastic_strain``
     pairs : the cross-spheroid Verlet list shared by the terms with a cutoff (None when none needs it)
     dt : time step; time : simulated time; steps_done : steps taken
-    steps_per_frame : steps between output frames when a term chose the step itself (the tissue model), else None
+    damped : (S,) bool, whether the medium's velocity damping acts on each spheroid (a term whose dissipation is
+        its own, the tissue's viscosity, switches it off for its spheroids)
+    frame_time : simulated time between output frames when a term sets it (the tissue model: its duration over
+        ``solver.frames``), else None (``solver.steps_per_frame`` x dt)
     """
 
     x: np.ndarray
@@ -59,7 +62,12 @@ class State:
     force: Any = None
     time: float = 0.0
     steps_done: int = 0
-    steps_per_frame: int | None = None
+    frame_time: float | None = None
+    damped: Any = None
+
+    def __post_init__(self):
+        if self.damped is None:
+            self.damped = np.ones(len(self.group_first), dtype=bool)
 
     @property
     def n(self) -> int:

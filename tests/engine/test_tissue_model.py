@@ -4,10 +4,10 @@ import math
 
 import numpy as np
 import pytest
+from test_kernels import radial_integral
 
 from spherofuse.errors import InputError
 from spherofuse.forces import tissue as T
-from spherofuse.kernels import radial_integral
 from spherofuse.scenario import Scenario
 from spherofuse.simulation import Simulation
 
@@ -95,9 +95,10 @@ def test_short_run_keeps_volume_and_time_h_scales_with_viscosity(tmp_path):
     sc = Scenario.from_dict(tissue_dict(particles=120))
     sim = Simulation(sc)
     term = sim.term("tissue")
-    assert sim.state.dt <= term.model.dt_stable * (1 + 1e-12)
-    assert sim.state.steps_per_frame * sim.state.dt * 2 == pytest.approx(0.05 * 1.0)
-    sim.step(sim.state.steps_per_frame * 2)
+    assert sim.state.dt <= 0.5 * term.model.dt_stable * (1 + 1e-12)  # solver.dt = "auto": half the limit
+    assert sim.frame_time * 2 == pytest.approx(0.05 * 1.0)
+    sim.advance_frame()
+    sim.advance_frame()
     assert np.isfinite(sim.x).all()
     assert sim.volume_ratio(0) == pytest.approx(1.0, abs=0.01)
     # a neck forms: particles of the two spheroids within one spacing at the contact
@@ -128,7 +129,8 @@ def test_stokes_scaling_doubling_the_radius_doubles_the_time():
         d["tissue"]["duration"] = 0.02
         sim = Simulation(Scenario.from_dict(d))
         assert sim.term("tissue").tau == pytest.approx(radius)
-        sim.step(sim.state.steps_per_frame * 2)
+        sim.advance_frame()
+        sim.advance_frame()
         runs.append((sim.x / radius, sim.time / radius))
     (x1, t1), (x2, t2) = runs
     assert t2 == pytest.approx(t1)

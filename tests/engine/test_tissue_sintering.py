@@ -48,7 +48,7 @@ def test_short_tissue_doublet_grows_a_neck_keeping_its_volume():
     model = sim.term("tissue").model
     necks = []
     for _ in range(3):
-        sim.step(sim.state.steps_per_frame)
+        sim.advance_frame()
         necks.append(doublet_geometry(sim.x, sim.spheroid, sim.spacing)["neck"])
     assert necks[0] > 0.3 and necks[0] < necks[-1] < 1.0  # a neck that keeps growing
     assert model.volume.sum() / model.vol0.sum() == pytest.approx(1.0, abs=0.01)

@@ -53,7 +53,7 @@ def run_doublet(scenario: Scenario, progress=False) -> dict[str, np.ndarray]:
 
     record()
     for frame in range(scenario.solver["frames"]):
-        sim.step(st.steps_per_frame)
+        sim.advance_frame()
         record()
         if progress:
             print(f"  frame {frame + 1}: t/tau {rows[-1][0]:.3f} angle {rows[-1][4]:.1f} deg", flush=True)

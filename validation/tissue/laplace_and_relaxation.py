@@ -55,7 +55,7 @@ def main() -> None:
     model = sim.term("tissue").model
     rows = []
     for _ in range(frames):
-        sim.step(sim.state.steps_per_frame)
+        sim.advance_frame()
         x = sim.x
         r = np.linalg.norm(x - x.mean(axis=0), axis=1)
         radius = (3.0 * model.volume.sum() / (4.0 * math.pi)) ** (1.0 / 3.0)

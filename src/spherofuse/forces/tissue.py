@@ -31,9 +31,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..errors import InputError, SimulationUnstable
+from ..errors import SimulationUnstable
 from ..neighbors import VerletList
 from ..schema import Key
+from ..tissue_units import reference_tissue
 from .base import Term
 
 #: support radius of the tissue kernels in rest particle spacings (about 65 neighbours, a0/H ~ 3 at 2,000 particles)
@@ -44,11 +45,11 @@ WENDLAND_NORM = 21.0 / (2.0 * math.pi)
 NORMAL_GRADIENT = 0.1
 #: the largest |κ| H (the first contact of two spheroids is a cusp)
 MAX_CURVATURE_SUPPORTS = 3.0
-#: viscous and acoustic Courant numbers, with h = H/2 (Morris et al. 1997 give 0.125 for the viscous one; with
-#: this viscosity form and kernel 0.125 measured unstable at rest, 0.0625 stable)
-VISCOUS_COURANT = 0.0625
-ACOUSTIC_COURANT = 0.25
-SECONDS_PER_HOUR = 3600.0
+#: viscous and acoustic stability limits (Courant numbers, h = H/2): Morris et al. 1997 give 0.125 for the
+#: viscous one. The engine's solver.dt = "auto" takes DT_SAFETY = 0.5 of the smallest limit: a resting drop with
+#: this viscosity form and kernel went unstable at the full 0.125 and is stable at 0.0625
+VISCOUS_COURANT = 0.125
+ACOUSTIC_COURANT = 0.5
 
 TISSUE_KEYS = {
     "duration": Key("float", 10.0, "τ", "Tissue runs: simulated time in visco-capillary times τ = η a0 / γ of the "
@@ -246,31 +247,6 @@ def flat_colour_profile(big_h: float, n: int = 2001) -> tuple[np.ndarray, np.nda
     return np.ascontiguousarray(0.5 + np.interp(d, r, cdf)), np.ascontiguousarray(d)
 
 
-# ---- physical constants and scales ----------------------------------------------------------------------------
-def tissue_materials(scenario) -> list[str]:
-    """Names of the materials with ``model = "tissue"``."""
-    return [name for name, mat in scenario.materials.items() if mat["model"] == "tissue"]
-
-
-def reference_tissue(data: dict) -> tuple[dict, float] | None:
-    """The first tissue spheroid's material table and radius (simulation lengths) of a resolved scenario dict."""
-    for s in data["spheroids"]:
-        mat = data["materials"][s["material"]]
-        if mat["model"] == "tissue":
-            return mat, s["radius"]
-    return None
-
-
-def derived_units(length_um: float, surface_tension_mn_m: float, viscosity_pa_s: float) -> dict:
-    """The time and stress units of a tissue run: the simulation's γ and η of the reference material are 1.
-
-    time unit = η L / γ (L = one simulation length in metres), stress unit = γ / L.
-    """
-    length_m = length_um * 1e-6
-    gamma = surface_tension_mn_m * 1e-3
-    return {"time_h": viscosity_pa_s * length_m / gamma / SECONDS_PER_HOUR, "stress_pa": gamma / length_m}
-
-
 class TissueModel:
     """Arrays and per-step work of the tissue particles ``idx`` (one continuum over all their spheroids)."""
 
@@ -353,6 +329,8 @@ class TissueTerm(Term):
     title = "[tissue] (tissue runs only: duration and numerics of model = \"tissue\")"
     keys = TISSUE_KEYS
     order = 25
+    stable_dt_reason = ("viscous limit 0.125 (H/2)^2 rho_n / eta and acoustic limit 0.5 (H/2) / c of the tissue's "
+                        "rescaled inertia")
 
     @classmethod
     def setup(cls, scenario, state):
@@ -377,14 +355,15 @@ class TissueTerm(Term):
                                  opts["ohnesorge"], opts["density_tolerance"])
         self.tau = float(ref_radius)  # τ = η a0 / γ with γ = η = 1 for the reference material
         self.duration = opts["duration"] * self.tau
-        frames = scenario.solver["frames"]
-        per_frame = max(1, math.ceil(self.duration / frames / self.model.dt_stable))
-        state.dt = self.duration / (frames * per_frame)
-        state.steps_per_frame = per_frame
+        state.frame_time = self.duration / scenario.solver["frames"]
         # the engine's force is F_eng with a = F_eng / m, m = rest_density x V0; the tissue's inertia is ρ_n V0
         self.force_scale = state.rho0[idx] / self.model.rho
-        self.keep = 1.0 - scenario.medium["damping"]
+        # the tissue's dissipation is its viscosity: the medium's velocity damping leaves its spheroids alone
+        state.damped[np.unique(state.spheroid[idx])] = False
         state.fields["volume_ratio"][idx] = 1.0
+
+    def stable_dt(self, state):
+        return self.model.dt_stable
 
     def add_forces(self, state, force):
         model = self.model
@@ -395,11 +374,6 @@ class TissueTerm(Term):
         model = self.model
         model.advance_density(state.dt)
         state.fields["volume_ratio"][model.idx] = 1.0 / model.rel_rho
-
-    def correct_velocities(self, state, dt):
-        # the tissue's dissipation is its viscosity: undo the medium's per-step velocity damping on its particles
-        if self.keep != 1.0:
-            state.v[self.model.idx] /= self.keep
 
     def check(self, state, frame):
         ratio = self.model.rel_rho
@@ -421,15 +395,7 @@ def _spacing(points: np.ndarray) -> np.ndarray:
     return nearest_spacing(points)
 
 
-def check_tissue_material(path: str, given: dict, resolved: dict) -> None:
-    """Raise :class:`InputError` unless a tissue material gives its physical constants."""
-    for key, what in (("surface_tension", "mN/m; tissues 1-20, Foty et al. 1996"),
-                      ("viscosity", "Pa s; tissues 1e5-1e6, Forgacs et al. 1998")):
-        if key not in given or not resolved[key] > 0:
-            raise InputError(f"{path}.{key}: required and > 0 for model 'tissue' ({what})")
-
-
 __all__ = ["TissueTerm", "TissueModel", "tissue_state", "tissue_forces", "surface_tension_forces",
            "flat_colour_profile", "wendland",
            "wendland_grad",
-           "derived_units", "reference_tissue", "tissue_materials", "check_tissue_material", "TISSUE_KEYS"]
+           "TISSUE_KEYS"]

@@ -61,7 +61,7 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
     out = prepare_output_dir(out, force=force, purpose="run")
     solver = sc.solver
     frames = solver["frames"]
-    per_frame = sim.state.steps_per_frame or solver["steps_per_frame"]  # a term may choose the step (tissue)
+    per_frame = solver["steps_per_frame"]
     units = sc.units
     commit = git_commit()
     (out / "scenario.toml").write_text(sc.to_toml(), encoding="utf-8")
