@@ -76,6 +76,76 @@ def sample_sphere(radius: float, n: int, jitter: float = 0.0, rng: np.random.Gen
     return points, spacing
 
 
+def sample_pressed_half(a0: float, theta0: float, n: int) -> tuple[np.ndarray, float]:
+    """Exactly ``n`` points sampling one half of a doublet pressed to the sintering angle ``theta0`` (rad).
+
+    The half is a ball of radius a = a0 (4 / ((1 + cos θ0)² (2 - cos θ0)))^(1/3) (the volume of a ball of radius
+    ``a0``: :func:`spherofuse.analysis.sintering.cap_radius`) whose
+    centre lies at x = a cos θ0, cut by the plane x = 0 (the neck, radius a sin θ0): the doublet of two such
+    halves is the two-cap geometry the sintering angle is defined by. Sampled like
+    :func:`sample_sphere`: a cubic lattice whose first plane lies half a spacing from the cut
+    (the mirrored half's lies half a spacing beyond it, so the neck is interior tissue) and at least 0.8 spacing
+    from one surface layer of Fibonacci points half a spacing below the curved surface (the distance to the
+    layer's part beyond x = s/2, so that the neck disc is filled), with the spacing found
+    by bisection so that the layer has about one point per spacing squared and the total is ``n``.
+
+    Returns the (n, 3) points (x > 0) and the spacing.
+    """
+    c0 = math.cos(theta0)
+    a = a0 * (4.0 / ((1.0 + c0) ** 2 * (2.0 - c0))) ** (1.0 / 3.0)
+    c = a * c0
+
+    def lattice(s):
+        shell = a - 0.5 * s
+        rim = math.sqrt(max(shell * shell - (c - 0.5 * s) ** 2, 0.0))  # the surface layer's edge at x = s/2
+        m = int(math.ceil((c + shell) / s)) + 1
+        gx = 0.5 * s + np.arange(m) * s
+        k = int(math.floor(shell / s)) + 1
+        g = np.arange(-k, k + 1) * s
+        pts = np.stack(np.meshgrid(gx, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
+        rel = pts - np.array([c, 0.0, 0.0])
+        dist = np.sqrt(np.einsum("ij,ij->i", rel, rel))
+        radial = np.hypot(pts[:, 1], pts[:, 2])
+        # distance to the surface layer, the part of the sphere of radius `shell` beyond x = s/2: along the
+        # radius from the centre where that ray meets it, else to its edge circle (near the neck)
+        on_cap = c + (pts[:, 0] - c) * shell / np.maximum(dist, 1e-300) >= 0.5 * s
+        gap = np.where(on_cap, shell - dist, np.hypot(pts[:, 0] - 0.5 * s, radial - rim))
+        return pts[(dist <= shell) & (gap >= 0.8 * s)]
+
+    def cap_fraction(s):  # the part of the layer's sphere (radius a - s/2) beyond the plane x = s/2
+        shell = a - 0.5 * s
+        return min(1.0, max(0.0, 0.5 * (1.0 + (c - 0.5 * s) / shell)))
+
+    def excess(s):
+        shell = a - 0.5 * s
+        return len(lattice(s)) + 4.0 * math.pi * shell * shell * cap_fraction(s) / (s * s) - n
+
+    lo, hi = a * 1e-3, a
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if excess(mid) > 0:
+            lo = mid
+        else:
+            hi = mid
+    s = hi
+    interior = lattice(s)
+    n_surface = n - len(interior)
+    if n_surface < 0:
+        raise ValueError(f"sample_pressed_half: {n} particles are too few for the lattice")
+    shell = a - 0.5 * s
+    z_cut = (0.5 * s - c) / shell  # keep the Fibonacci points with z >= z_cut, then turn z into x
+    guess = int(round(n_surface / max(cap_fraction(s), 1e-9)))
+    for total in sorted(range(max(n_surface, guess - 400), guess + 400), key=lambda t: abs(t - guess)):
+        u = fibonacci_sphere(total)
+        kept = u[u[:, 2] >= z_cut]
+        if len(kept) == n_surface:
+            break
+    else:
+        raise ValueError(f"sample_pressed_half: no surface layer of exactly {n_surface} points")
+    surface = np.column_stack([kept[:, 2], kept[:, 0], kept[:, 1]]) * shell + np.array([c, 0.0, 0.0])
+    return np.vstack([interior, surface]), s
+
+
 def support_radii(points: np.ndarray, k: int = N_SUPPORT_NEIGHBOURS) -> np.ndarray:
     """Distance from each point to its ``k``-th nearest neighbour (errata 8)."""
     if len(points) <= k:

@@ -54,3 +54,60 @@ def test_short_tissue_doublet_grows_a_neck_keeping_its_volume():
     assert model.volume.sum() / model.vol0.sum() == pytest.approx(1.0, abs=0.01)
     # the physical time: 0.6 τ of a 118 µm spheroid with γ = 5 mN/m, η = 1e5 Pa·s is 0.6 x 0.6556 h
     assert sim.time * sc.units["time_h"] == pytest.approx(0.6 * 1e5 * 118e-6 / 5e-3 / 3600, rel=1e-9)
+
+
+def test_pokluda_from_a_pressed_angle_is_the_touching_curve_shifted_in_time():
+    t = np.linspace(0.0, 6.0, 601)
+    touching = pokluda_angle(t)
+    theta0 = math.radians(20.0)
+    t0 = float(np.interp(theta0, touching, t))  # the time the touching doublet takes to reach 20°
+    pressed = pokluda_angle(t, theta0=theta0)
+    assert pressed[0] == pytest.approx(theta0)
+    assert np.allclose(pressed[t < 5.0], np.interp(t[t < 5.0] + t0, t, touching), atol=2e-4)
+
+
+def test_frenkel_shifted_to_an_initial_neck():
+    assert frenkel_neck(np.array([0.0]), x0=0.3)[0] == pytest.approx(0.3)
+    # the shifted law is the point-contact law from t0 = (2/3) x0² τ on
+    assert frenkel_neck(np.array([0.5]), x0=0.3)[0] == pytest.approx(frenkel_neck(np.array([0.5 + 0.06]))[0])
+
+
+@pytest.mark.parametrize("n", [500, 2000])
+def test_pressed_half_has_the_count_the_volume_and_the_two_cap_shape(n):
+    from spherofuse.geometry import sample_pressed_half
+
+    theta0 = math.radians(20.0)
+    pts, s = sample_pressed_half(1.0, theta0, n)
+    a = cap_radius(theta0)
+    centre = np.array([a * math.cos(theta0), 0.0, 0.0])
+    assert len(pts) == n
+    assert pts[:, 0].min() == pytest.approx(0.5 * s, rel=1e-6)  # the first lattice plane half a spacing off the cut
+    dist = np.linalg.norm(pts - centre, axis=1)
+    assert dist.max() == pytest.approx(a - 0.5 * s, rel=1e-6)  # the surface layer half a spacing below the cap
+    # one lattice cell per particle: the half's volume (a ball of a0 = 1) over n is the spacing cubed within the
+    # surface layer's share (the same as sample_sphere's)
+    from spherofuse.geometry import sample_sphere
+
+    assert s == pytest.approx(sample_sphere(1.0, n)[1], rel=0.03)
+    # the neck: the mirrored doublet's particles nearest the cut plane reach out to the cap's radius there
+    first = pts[pts[:, 0] < s]
+    radial = np.linalg.norm(first[:, 1:], axis=1).max() + 0.5 * s
+    assert radial == pytest.approx(math.sqrt(a * a - (a * math.cos(theta0) - 0.5 * s) ** 2), abs=0.6 * s)
+
+
+def test_resting_drop_has_the_laplace_pressure():
+    """EOS pressure K (ρ/ρ_n - 1) within R/2 of the centre of a 500-particle drop at rest: 2γ/R within 5 %
+    (measured 1.034 at 500 particles, 1.035 at 1,000: validation/tissue/results.md)."""
+    sc = Scenario.from_dict({
+        "materials": {"tissue": {"model": "tissue", "surface_tension": 5.0, "viscosity": 1e5}},
+        "spheroids": [{"centre": [0.0, 0, 0], "radius": 1.0, "particles": 500, "material": "tissue"}],
+        "units": {"length_um": 100.0}, "tissue": {"duration": 0.6}, "solver": {"frames": 3, "threads": 1}})
+    sim = Simulation(sc)
+    model = sim.term("tissue").model
+    ratios = []
+    for _ in range(3):
+        sim.advance_frame()
+        radius = (3.0 * model.volume.sum() / (4.0 * math.pi)) ** (1.0 / 3.0)
+        inner = np.linalg.norm(sim.x - sim.x.mean(axis=0), axis=1) < 0.5 * radius
+        ratios.append(float(np.mean(model.bulk * (model.rel_rho[inner] - 1.0))) * radius / 2.0)
+    assert ratios[-1] == pytest.approx(1.0, abs=0.05)

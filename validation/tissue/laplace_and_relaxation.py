@@ -1,7 +1,10 @@
 """Validation: the Laplace pressure 2γ/R of a resting tissue drop, and Lamb's decay of its l = 2 shape mode.
 
-1. Laplace: one spheroid at rest; the mechanical (virial) pressure of the particles within R/2 of the centre,
-   averaged over the second half of the run, against 2γ/R (R from the particle volumes).  Tolerance 5 %.
+1. Laplace: one spheroid at rest; the pressure of the equation of state, K (ρ/ρ_n - 1), of the particles within
+   R/2 of the centre, averaged over the second half of the run, against 2γ/R (R from the particle volumes).
+   Tolerance 5 %.  Also recorded: the local virial pressure (1/(6 V_i)) Σ_j r_ij·F_ij of the pressure forces,
+   which reads the same field times the discrete kernel sum -(1/3) Σ_j V_j r_ij dW/dr (3/3 in the continuum;
+   1.08 on the 1,000-particle rest lattice), so it is not the measure of the field itself.
 2. Relaxation: the same spheroid stretched along x into a volume-preserving ellipsoid (1 + ε, 1/sqrt(1 + ε)),
    ε = 0.15, after the Laplace run's equilibration; the deformation D = (a_x - a_perp)/(a_x + a_perp) of the
    gyration tensor decays as exp(-t/τ_2), τ_2 = (2l²+4l+3)/((l-1)(2l+1)) η R/γ = 3.8 η R/γ for l = 2 (Lamb,
@@ -59,16 +62,18 @@ def main() -> None:
         x = sim.x
         r = np.linalg.norm(x - x.mean(axis=0), axis=1)
         radius = (3.0 * model.volume.sum() / (4.0 * math.pi)) ** (1.0 / 3.0)
-        p = model.mechanical_pressure(sim.x, sim.v)
+        virial = model.mechanical_pressure(sim.x, sim.v)
+        eos = model.bulk * (model.rel_rho - 1.0)
         inner = r < 0.5 * radius
-        rows.append((sim.time, p[inner].mean() * radius / 2.0, model.volume.sum() / model.vol0.sum()))
+        rows.append((sim.time, eos[inner].mean() * radius / 2.0, virial[inner].mean() * radius / 2.0,
+                     model.volume.sum() / model.vol0.sum()))
     lap = np.asarray(rows)
     late = lap[:, 0] > 0.5 * args.settle
     ratio = float(lap[late, 1].mean())
-    np.savetxt(HERE / "laplace.csv", lap, delimiter=",", header="t_tau,pressure_over_2gamma_R,volume_ratio",
-               comments="")
-    print(f"Laplace: p R / (2 γ) = {ratio:.4f} +- {lap[late, 1].std():.4f} (mean over t > {0.5 * args.settle:g} τ), "
-          f"volume ratio {lap[-1, 2]:.4f}")
+    np.savetxt(HERE / "laplace.csv", lap, delimiter=",",
+               header="t_tau,eos_pressure_over_2gamma_R,virial_pressure_over_2gamma_R,volume_ratio", comments="")
+    print(f"Laplace: p R / (2 γ) = {ratio:.4f} +- {lap[late, 1].std():.4f} (EOS pressure, mean over t > "
+          f"{0.5 * args.settle:g} τ; virial {lap[late, 2].mean():.4f}), volume ratio {lap[-1, 3]:.4f}")
 
     # stretch the settled drop (volume preserving) and watch the l = 2 mode decay
     eps = 0.15
@@ -89,6 +94,9 @@ def main() -> None:
     tau2 = -1.0 / slope / radius
     np.savetxt(HERE / "relaxation.csv", rel, delimiter=",", header="t_tau,deformation", comments="")
     print(f"Relaxation: τ_2 = {tau2:.3f} η R / γ (Lamb 3.8; ratio {tau2 / LAMB_L2:.3f})")
+    with open(HERE / f"laplace_relaxation_n{args.particles}.txt", "w") as fh:
+        fh.write(f"particles {args.particles}\nlaplace_eos {ratio:.4f}\nlaplace_virial {lap[late, 2].mean():.4f}\n"
+                 f"volume_ratio {lap[-1, 3]:.4f}\ntau2_over_lamb {tau2 / LAMB_L2:.4f}\n")
 
     import matplotlib
 
@@ -96,7 +104,8 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
-    a.plot(lap[:, 0], lap[:, 1], label="simulation (virial pressure within R/2)")
+    a.plot(lap[:, 0], lap[:, 1], label="simulation: EOS pressure within R/2")
+    a.plot(lap[:, 0], lap[:, 2], ":", label="virial pressure within R/2 (x kernel sum)")
     a.axhline(1.0, color="k", ls="--", label="Laplace 2γ/R")
     a.axhspan(0.95, 1.05, color="0.9")
     a.set_xlabel("t / τ")

@@ -38,30 +38,34 @@ def pokluda_rate(theta: float, tau: float = 1.0) -> float:
             / ((1.0 - c) * (1.0 + c) ** (1.0 / 3.0))) / tau
 
 
-def pokluda_angle(t: np.ndarray, tau: float = 1.0) -> np.ndarray:
-    """θ(t) (rad) of the modified Frenkel model from two touching spheres, by an adaptive Runge-Kutta solve.
+def pokluda_angle(t: np.ndarray, tau: float = 1.0, theta0: float = 0.0) -> np.ndarray:
+    """θ(t) (rad) of the modified Frenkel model, by an adaptive Runge-Kutta solve.
 
-    The start is singular (dθ/dt ~ 1 / (2 θ τ)); it begins on the small-angle solution θ² = t / τ at
-    t = 1e-8 τ.
+    From two touching spheres (``theta0`` = 0) the start is singular (dθ/dt ~ 1 / (2 θ τ)): the solve begins on the
+    small-angle solution θ² = t / τ at t = 1e-8 τ.  With ``theta0`` > 0 (rad) it starts from a doublet pressed to
+    that angle at t = 0 (the same ODE, the same volume-conserving caps).
     """
     from scipy.integrate import solve_ivp
 
     t = np.asarray(t, dtype=float)
-    t_start = 1e-8 * tau
+    t_start, y0 = (0.0, float(theta0)) if theta0 > 0 else (1e-8 * tau, math.sqrt(1e-8))
     out = np.zeros_like(t)
     later = t > t_start
-    out[~later] = np.sqrt(np.maximum(t[~later], 0.0) / tau)
+    out[~later] = np.sqrt(np.maximum(t[~later], 0.0) / tau) if theta0 <= 0 else theta0
     if later.any():
         sol = solve_ivp(lambda _t, y: [pokluda_rate(y[0], tau)], (t_start, float(t[later].max())),
-                        [math.sqrt(t_start / tau)], t_eval=np.sort(t[later]), rtol=1e-10, atol=1e-12,
-                        method="DOP853")
+                        [y0], t_eval=np.sort(t[later]), rtol=1e-10, atol=1e-12, method="DOP853")
         out[later] = np.interp(t[later], sol.t, sol.y[0])
     return out
 
 
-def frenkel_neck(t: np.ndarray, tau: float = 1.0) -> np.ndarray:
-    """Frenkel-Eshelby early-time neck radius x / a0 = sqrt(3 t / (2 τ))."""
-    return np.sqrt(1.5 * np.asarray(t, float) / tau)
+def frenkel_neck(t: np.ndarray, tau: float = 1.0, x0: float = 0.0) -> np.ndarray:
+    """Frenkel-Eshelby early-time neck radius x / a0 = sqrt(x0² + 3 t / (2 τ)).
+
+    ``x0`` (over a0) shifts the law to a doublet that starts from a neck x0: the time origin moves to
+    t0 = (2/3) x0² τ, the time the law takes from a point contact to x0.
+    """
+    return np.sqrt(x0 * x0 + 1.5 * np.asarray(t, float) / tau)
 
 
 def angle_from_neck(x_over_a0: np.ndarray | float) -> np.ndarray:

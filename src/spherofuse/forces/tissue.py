@@ -179,8 +179,11 @@ def surface_tension_forces(x, volume, gamma, grad_c, colour, colour_bulk, depth_
     (∫ |∇c| dz over the inside of a sharp surface is c(inside) - c(surface) = 1/2).  A particle at depth d
     (from its colour c_i / ``colour_bulk`` through the flat profile ``depth_c`` -> ``depth_d``; ``colour_bulk`` is
     the colour inside the sampled tissue, 1 up to the lattice's discretisation) measures the curvature of its own
-    level set; the force uses the surface's, κ_s = κ / (1 + κ d/2), on the surface's area element
-    (1 - κ_s d/2)², so that the pressure jump is γ κ_s to first order in d κ.
+    level set; the force uses the surface's, κ_s = κ / (1 + κ d/2).  No area factor: at rest the pressure jump
+    across the smeared surface is the line integral of the force density along the normal, ∇p = f, so
+    Δp = γ κ_s ∫|∇c| dn = γ κ_s whatever the depth; and particle by particle, a uniform pressure p exerts
+    -2 p V_i ∇c_i through the symmetric pressure force, which the force 2 γ κ_s V_i ∇c_i balances at p = γ κ_s.
+    (An area element (1 - κ_s d/2)² of the surface, tried before, lowered the Laplace pressure to 0.85 of 2γ/R.)
     """
     n = x.shape[0]
     h2 = big_h * big_h
@@ -227,9 +230,8 @@ def surface_tension_forces(x, volume, gamma, grad_c, colour, colour_bulk, depth_
         # curvature is κ_s = κ / (1 + κ d / 2), and its force acts on the area (1 - κ_s d / 2)² of the surface's
         d = np.interp(colour[i] / colour_bulk, depth_c, depth_d)
         kappa_s = kappa / (1.0 + 0.5 * kappa * d)
-        shrink = 1.0 - 0.5 * kappa_s * d
         curvature[i] = kappa_s
-        scale = 2.0 * gamma[i] * kappa_s * shrink * shrink * volume[i]
+        scale = 2.0 * gamma[i] * kappa_s * volume[i]
         force[i, 0] = scale * grad_c[i, 0]
         force[i, 1] = scale * grad_c[i, 1]
         force[i, 2] = scale * grad_c[i, 2]

@@ -1,0 +1,132 @@
+"""Compare recorded sintering-doublet runs (``sintering_<label>.csv`` beside this file): resolutions, numerical
+inertia, and the references integrated from the same initial angle.
+
+Angle definition (the same throughout): the sintering angle θ whose volume-conserving two-cap doublet has the
+measured neck radius, sin θ · a(θ) = x (``angle_from_neck``); the neck x is the particle cross-section radius at
+the mid-plane between the two halves' centres of mass (``doublet_geometry``).  References: Pokluda et al. 1997
+integrated from θ0 at t = 0, Frenkel's x² = x0² + (3/2) a0² t/τ with x0 = a(θ0) sin θ0 (the early law shifted to
+the same initial neck).
+
+Usage::
+
+    .venv/bin/python validation/tissue/sintering_compare.py --theta0 20 \\
+        --resolution n500_oh3_th20 n1000_oh3_th20 n2000_oh3_th20 \\
+        --inertia n500_oh3_th20 n500_oh2.12_th20 n500_oh4.24_th20
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+from spherofuse.analysis.sintering import angle_from_neck, cap_radius, frenkel_neck, pokluda_angle
+
+HERE = Path(__file__).parent
+
+
+def load(label: str) -> dict[str, np.ndarray]:
+    data = np.genfromtxt(HERE / f"sintering_{label}.csv", delimiter=",", names=True)
+    return {k: np.asarray(data[k]) for k in data.dtype.names}
+
+
+def max_difference(runs: dict[str, dict], key: str, t_min: float, relative: bool = False) -> tuple[float, float]:
+    """Largest difference of ``key`` between any two runs over their common times t >= ``t_min`` (interpolated
+    on the first run's frames); returns (difference, time)."""
+    labels = list(runs)
+    t_end = min(r["t_tau"][-1] for r in runs.values())
+    t = runs[labels[0]]["t_tau"]
+    t = t[(t >= t_min) & (t <= t_end + 1e-9)]
+    curves = np.array([np.interp(t, runs[k]["t_tau"], runs[k][key]) for k in labels])
+    spread = curves.max(axis=0) - curves.min(axis=0)
+    if relative:
+        spread = spread / curves.mean(axis=0)
+    k = int(np.argmax(spread))
+    return float(spread[k]), float(t[k])
+
+
+def plot_curves(runs: dict[str, dict], theta0_deg: float, path: Path, title: str = "") -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    theta0 = math.radians(theta0_deg)
+    t_end = max(r["t_tau"][-1] for r in runs.values())
+    t = np.linspace(0.0, t_end, 400)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
+    pok = pokluda_angle(t, theta0=theta0)
+    x0 = float(cap_radius(theta0) * math.sin(theta0))
+    early = t <= 1.0
+    a.plot(t, np.degrees(pok), "k-", lw=2, label=f"Pokluda et al. 1997 from {theta0_deg:g}°")
+    a.plot(t[early], np.degrees(angle_from_neck(frenkel_neck(t[early], x0=x0))), "k--",
+           label="Frenkel 1945, same initial neck")
+    for label, res in runs.items():
+        a.plot(res["t_tau"], res["angle_neck"], label=label)
+        b.plot(res["t_tau"], res["gyr2"], label=f"{label} largest")
+        b.plot(res["t_tau"], res["gyr0"], ":", color=b.lines[-1].get_color(), label=f"{label} smallest")
+    b.axhline(2 ** (1 / 3), color="k", ls="--", label="one sphere 2^(1/3) a0")
+    a.set_xlabel("t / τ")
+    a.set_ylabel("sintering angle θ from the neck (deg)")
+    b.set_xlabel("t / τ")
+    b.set_ylabel("gyration radii sqrt(5λ) / a0")
+    a.legend(fontsize=7)
+    b.legend(fontsize=6)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def summary(runs: dict[str, dict], theta0_deg: float, times=(0.25, 0.5, 1, 2, 3, 5, 10, 16)) -> str:
+    theta0 = math.radians(theta0_deg)
+    lines = ["| t/τ | " + " | ".join(runs) + " | Pokluda |", "|---" * (len(runs) + 2) + "|"]
+    for t in times:
+        if t > max(r["t_tau"][-1] for r in runs.values()) + 1e-9:
+            continue
+        cells = [f"{np.interp(t, r['t_tau'], r['angle_neck']):.1f}" if t <= r["t_tau"][-1] + 1e-9 else "-"
+                 for r in runs.values()]
+        pok = math.degrees(pokluda_angle(np.array([t]), theta0=theta0)[0])
+        lines.append(f"| {t:g} | " + " | ".join(cells) + f" | {pok:.1f} |")
+    for label, r in runs.items():
+        pok = np.degrees(pokluda_angle(r["t_tau"], theta0=theta0))
+        dev = r["angle_neck"] - pok
+        lines.append(f"- {label}: to {r['t_tau'][-1]:g} τ; angle − Pokluda from {dev.min():+.1f}° to "
+                     f"{dev.max():+.1f}°; "
+                     f"volume ratio {r['volume_ratio'].min():.4f}-{r['volume_ratio'].max():.4f}; final gyration "
+                     f"radii {r['gyr0'][-1]:.3f}, {r['gyr1'][-1]:.3f}, {r['gyr2'][-1]:.3f} a0 (sphere 1.260)")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--theta0", type=float, default=20.0)
+    ap.add_argument("--resolution", nargs="*", default=[])
+    ap.add_argument("--inertia", nargs="*", default=[], help="the reference run first, then the others")
+    ap.add_argument("--t-min", type=float, default=0.25, help="compare curves from this t/τ on")
+    args = ap.parse_args()
+    if args.resolution:
+        runs = {k: load(k) for k in args.resolution}
+        print(summary(runs, args.theta0))
+        d, t = max_difference(runs, "angle_neck", args.t_min)
+        print(f"resolution: largest angle spread {d:.2f}° at {t:g} τ (t >= {args.t_min:g} τ)")
+        plot_curves(runs, args.theta0, HERE / "sintering.png", "resolution")
+    if args.inertia:
+        runs = {k: load(k) for k in args.inertia}
+        print(summary(runs, args.theta0))
+        ref = args.inertia[0]
+        for k in args.inertia[1:]:
+            pair = {ref: runs[ref], k: runs[k]}
+            d, t = max_difference(pair, "angle_neck", args.t_min)
+            r, tr = max_difference(pair, "angle_neck", args.t_min, relative=True)
+            n, tn = max_difference(pair, "neck", args.t_min, relative=True)
+            print(f"inertia {k} vs {ref}: max |Δθ| {d:.2f}° at {t:g} τ, relative {100 * r:.2f} % at {tr:g} τ, "
+                  f"neck relative {100 * n:.2f} % at {tn:g} τ")
+        plot_curves(runs, args.theta0, HERE / "sintering_inertia.png", "numerical inertia")
+
+
+if __name__ == "__main__":
+    main()
