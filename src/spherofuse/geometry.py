@@ -76,7 +76,8 @@ def sample_sphere(radius: float, n: int, jitter: float = 0.0, rng: np.random.Gen
     return points, spacing
 
 
-def sample_pressed_half(a0: float, theta0: float, n: int) -> tuple[np.ndarray, float]:
+def sample_pressed_half(a0: float, theta0: float, n: int, jitter: float = 0.0,
+                        rng: np.random.Generator | None = None) -> tuple[np.ndarray, float]:
     """Exactly ``n`` points sampling one half of a doublet pressed to the sintering angle ``theta0`` (rad).
 
     The half is a ball of radius a = a0 (4 / ((1 + cos θ0)² (2 - cos θ0)))^(1/3) (the volume of a ball of radius
@@ -87,7 +88,9 @@ def sample_pressed_half(a0: float, theta0: float, n: int) -> tuple[np.ndarray, f
     (the mirrored half's lies half a spacing beyond it, so the neck is interior tissue) and at least 0.8 spacing
     from one surface layer of Fibonacci points half a spacing below the curved surface (the distance to the
     layer's part beyond x = s/2, so that the neck disc is filled), with the spacing found
-    by bisection so that the layer has about one point per spacing squared and the total is ``n``.
+    by bisection so that the layer has about one point per spacing squared and the total is ``n``.  ``jitter``:
+    a random displacement as a fraction of the spacing, as in :func:`sample_sphere` (x kept positive: mirrored
+    through the cut).
 
     Returns the (n, 3) points (x > 0) and the spacing.
     """
@@ -143,7 +146,12 @@ def sample_pressed_half(a0: float, theta0: float, n: int) -> tuple[np.ndarray, f
     else:
         raise ValueError(f"sample_pressed_half: no surface layer of exactly {n_surface} points")
     surface = np.column_stack([kept[:, 2], kept[:, 0], kept[:, 1]]) * shell + np.array([c, 0.0, 0.0])
-    return np.vstack([interior, surface]), s
+    points = np.vstack([interior, surface])
+    if jitter > 0:
+        rng = rng or np.random.default_rng(0)
+        points = points + rng.normal(scale=jitter * s, size=points.shape)
+        points[:, 0] = np.abs(points[:, 0])
+    return points, s
 
 
 def support_radii(points: np.ndarray, k: int = N_SUPPORT_NEIGHBOURS) -> np.ndarray:

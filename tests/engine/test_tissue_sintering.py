@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 from spherofuse.analysis.sintering import (
+    angle_from_gyration,
     angle_from_length,
     angle_from_neck,
+    axial_gyration,
     cap_radius,
     doublet_geometry,
     frenkel_neck,
@@ -36,6 +38,22 @@ def test_geometry_inverses():
     a = cap_radius(theta)
     assert np.allclose(angle_from_neck(a * np.sin(theta)), theta, atol=1e-4)
     assert np.allclose(angle_from_length(2 * a * (1 + np.cos(theta))), theta, atol=1e-4)
+
+
+def test_axial_gyration_of_the_two_cap_doublet():
+    assert axial_gyration(0.0) == pytest.approx(math.sqrt(6.0), rel=1e-4)  # two touching balls: a0² + a0²/5
+    assert axial_gyration(math.pi / 2) == pytest.approx(2 ** (1 / 3), rel=1e-4)  # one ball of 2^(1/3) a0
+    theta = np.radians([5.0, 20.0, 45.0, 80.0])
+    assert np.allclose(angle_from_gyration(axial_gyration(theta)), theta, atol=2e-3)
+    # a particle-sampled pressed half and its mirror: the particles' gyration reads the angle (measured within
+    # 1.4° for 20°, 30°, 60° at 500-4,000 particles per half)
+    from spherofuse.geometry import sample_pressed_half
+
+    for degrees in (20.0, 30.0, 60.0):
+        half, _ = sample_pressed_half(1.0, math.radians(degrees), 1000)
+        both = np.vstack([half, half * np.array([-1.0, 1.0, 1.0])])
+        g = math.sqrt(5.0 * np.linalg.eigvalsh(np.cov(both.T, bias=True)).max())
+        assert math.degrees(angle_from_gyration(g)) == pytest.approx(degrees, abs=1.5)
 
 
 def test_short_tissue_doublet_grows_a_neck_keeping_its_volume():

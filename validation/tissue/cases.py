@@ -15,14 +15,21 @@ from spherofuse import Scenario, Simulation
 from spherofuse.analysis.sintering import angle_from_length, angle_from_neck, doublet_geometry
 from spherofuse.geometry import sample_pressed_half
 
+#: the sampling's random displacement (fraction of the spacing) of the validation cases: an exact lattice under the
+#: tissue's positive pressure behaves as a solid with a yield threshold (a pressed 500-particle doublet's neck
+#: stalls for ~1 τ, then jumps; results.md), a disordered start flows from the first step
+JITTER = 0.15
+
 
 def tissue_material(surface_tension=5.0, viscosity=1e5, **extra) -> dict:
     return {"model": "tissue", "surface_tension": surface_tension, "viscosity": viscosity, **extra}
 
 
 def doublet_scenario(particles=500, radius=1.0, surface_tension=5.0, viscosity=1e5, length_um=118.0,
-                     duration=10.0, frames=40, ohnesorge=5.0, threads=1, seed=1, **material) -> Scenario:
-    """Two equal touching tissue spheroids on the x axis (one material), run ``duration`` τ."""
+                     duration=10.0, frames=40, ohnesorge=3.0, threads=1, seed=1, jitter=JITTER,
+                     **material) -> Scenario:
+    """Two equal touching tissue spheroids on the x axis (one material), run ``duration`` τ; ``jitter``: the
+    sampling's random displacement (fraction of the spacing)."""
     return Scenario.from_dict({
         "name": "sintering_doublet", "seed": seed,
         "materials": {"tissue": tissue_material(surface_tension, viscosity, **material)},
@@ -31,6 +38,7 @@ def doublet_scenario(particles=500, radius=1.0, surface_tension=5.0, viscosity=1
         "units": {"length_um": length_um},
         "tissue": {"duration": duration, "ohnesorge": ohnesorge},
         "solver": {"frames": frames, "threads": threads},
+        "sampling": {"jitter": jitter},
     })
 
 
@@ -42,21 +50,25 @@ def run_doublet(scenario: Scenario, progress=False, theta0_deg: float | None = N
     With ``theta0_deg`` the doublet starts pressed into contact at that sintering angle: the scenario's two
     touching balls of radius a0 (which set every particle's mass and rest volume: a ball of a0 over its count) are
     replaced, before the first step, by :func:`sample_pressed_half` and its mirror, the same count and volume; the
-    tissue's kernel support was set from the balls' spacing, the same within 6 % (checked here; median
-    nearest spacing: 500 particles 5.8 %, 1,000 3.3 %, 2,000 and 4,000 0.5 %)."""
+    tissue's kernel support was set from the (jittered) balls' spacing; the unjittered pressed and ball samplings'
+    median nearest spacings agree within 6 % (checked here: 500 particles 5.8 %, 1,000 3.3 %, 2,000 and 4,000
+    0.5 %)."""
     sim = Simulation(scenario)
     st = sim.state
     if theta0_deg is not None:
         a0 = scenario.spheroids[0]["radius"]
         n = scenario.spheroids[0]["particles"]
-        half, _ = sample_pressed_half(a0, math.radians(theta0_deg), n)
-        mirror = half * np.array([-1.0, 1.0, 1.0])
+        rng = np.random.default_rng(scenario.seed)
+        half, _ = sample_pressed_half(a0, math.radians(theta0_deg), n, scenario["sampling"]["jitter"], rng)
+        mirror, _ = sample_pressed_half(a0, math.radians(theta0_deg), n, scenario["sampling"]["jitter"], rng)
+        mirror = mirror * np.array([-1.0, 1.0, 1.0])
         pts = np.vstack([mirror, half])
-        from spherofuse.geometry import nearest_spacing
+        from spherofuse.geometry import nearest_spacing, sample_sphere
 
-        spacing = float(np.median(nearest_spacing(pts)))
-        if abs(spacing / st.spacing - 1.0) > 0.07:
-            raise ValueError(f"pressed doublet: spacing {spacing:.4g} differs from the balls' {st.spacing:.4g}")
+        spacing = float(np.median(nearest_spacing(sample_pressed_half(a0, math.radians(theta0_deg), n)[0])))
+        balls = float(np.median(nearest_spacing(sample_sphere(a0, n)[0])))  # unjittered, like the pressed one
+        if abs(spacing / balls - 1.0) > 0.07:
+            raise ValueError(f"pressed doublet: spacing {spacing:.4g} differs from the balls' {balls:.4g}")
         st.x[:] = pts
         st.x0[:] = pts
     term = sim.term("tissue")

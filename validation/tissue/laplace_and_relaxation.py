@@ -11,7 +11,8 @@
    Hydrodynamics §355; Chandrasekhar 1959).  Fit over D from 0.8 to 0.2 of its start; tolerance 10 %.
 
 Usage: ``.venv/bin/python validation/tissue/laplace_and_relaxation.py [--particles 1000] [--settle 4]``;
-writes ``validation/tissue/laplace.csv``, ``relaxation.csv`` and ``laplace_relaxation.png``.
+writes ``laplace_<tag>.csv``, ``relaxation_<tag>.csv``, ``laplace_relaxation_<tag>.png`` and a summary
+``laplace_relaxation_<tag>.txt`` beside this file (tag: particles and jitter).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from cases import JITTER
 
 from spherofuse import Scenario, Simulation
 
@@ -28,7 +30,8 @@ HERE = Path(__file__).parent
 LAMB_L2 = (2 * 4 + 4 * 2 + 3) / ((2 - 1) * (2 * 2 + 1))  # 3.8
 
 
-def drop(particles: int, duration: float, frames: int) -> Simulation:
+def drop(particles: int, duration: float, frames: int, jitter: float = JITTER) -> Simulation:
+    """One resting tissue drop of radius 1, sampled with ``jitter`` (cases.JITTER: a disordered start)."""
     return Simulation(Scenario.from_dict({
         "name": "tissue_drop",
         "materials": {"tissue": {"model": "tissue", "surface_tension": 5.0, "viscosity": 1e5}},
@@ -36,6 +39,7 @@ def drop(particles: int, duration: float, frames: int) -> Simulation:
         "units": {"length_um": 100.0},
         "tissue": {"duration": duration},
         "solver": {"frames": frames, "threads": 1},
+        "sampling": {"jitter": jitter},
     }))
 
 
@@ -52,9 +56,10 @@ def main() -> None:
     ap.add_argument("--particles", type=int, default=1000)
     ap.add_argument("--settle", type=float, default=4.0, help="equilibration time in τ")
     ap.add_argument("--relax", type=float, default=5.0, help="relaxation run time in τ")
+    ap.add_argument("--jitter", type=float, default=JITTER, help="sampling jitter (fraction of the spacing)")
     args = ap.parse_args()
     frames = int(10 * args.settle)
-    sim = drop(args.particles, args.settle, frames)
+    sim = drop(args.particles, args.settle, frames, args.jitter)
     model = sim.term("tissue").model
     rows = []
     for _ in range(frames):
@@ -70,7 +75,8 @@ def main() -> None:
     lap = np.asarray(rows)
     late = lap[:, 0] > 0.5 * args.settle
     ratio = float(lap[late, 1].mean())
-    np.savetxt(HERE / "laplace.csv", lap, delimiter=",",
+    tag = f"n{args.particles}_j{args.jitter:g}"
+    np.savetxt(HERE / f"laplace_{tag}.csv", lap, delimiter=",",
                header="t_tau,eos_pressure_over_2gamma_R,virial_pressure_over_2gamma_R,volume_ratio", comments="")
     print(f"Laplace: p R / (2 γ) = {ratio:.4f} +- {lap[late, 1].std():.4f} (EOS pressure, mean over t > "
           f"{0.5 * args.settle:g} τ; virial {lap[late, 2].mean():.4f}), volume ratio {lap[-1, 3]:.4f}")
@@ -92,10 +98,11 @@ def main() -> None:
     slope = np.polyfit(rel[window, 0], np.log(rel[window, 1]), 1)[0]
     radius = (3.0 * model.volume.sum() / (4.0 * math.pi)) ** (1.0 / 3.0)
     tau2 = -1.0 / slope / radius
-    np.savetxt(HERE / "relaxation.csv", rel, delimiter=",", header="t_tau,deformation", comments="")
+    np.savetxt(HERE / f"relaxation_{tag}.csv", rel, delimiter=",", header="t_tau,deformation", comments="")
     print(f"Relaxation: τ_2 = {tau2:.3f} η R / γ (Lamb 3.8; ratio {tau2 / LAMB_L2:.3f})")
-    with open(HERE / f"laplace_relaxation_n{args.particles}.txt", "w") as fh:
-        fh.write(f"particles {args.particles}\nlaplace_eos {ratio:.4f}\nlaplace_virial {lap[late, 2].mean():.4f}\n"
+    with open(HERE / f"laplace_relaxation_n{args.particles}_j{args.jitter:g}.txt", "w") as fh:
+        fh.write(f"particles {args.particles}\njitter {args.jitter:g}\n")
+        fh.write(f"laplace_eos {ratio:.4f}\nlaplace_virial {lap[late, 2].mean():.4f}\n"
                  f"volume_ratio {lap[-1, 3]:.4f}\ntau2_over_lamb {tau2 / LAMB_L2:.4f}\n")
 
     import matplotlib
@@ -117,7 +124,7 @@ def main() -> None:
     b.set_ylabel("D / D(0)")
     b.legend()
     fig.tight_layout()
-    fig.savefig(HERE / "laplace_relaxation.png", dpi=120)
+    fig.savefig(HERE / f"laplace_relaxation_{tag}.png", dpi=120)
 
 
 if __name__ == "__main__":

@@ -1,9 +1,15 @@
 """Compare recorded sintering-doublet runs (``sintering_<label>.csv`` beside this file): resolutions, numerical
 inertia, and the references integrated from the same initial angle.
 
-Angle definition (the same throughout): the sintering angle θ whose volume-conserving two-cap doublet has the
-measured neck radius, sin θ · a(θ) = x (``angle_from_neck``); the neck x is the particle cross-section radius at
-the mid-plane between the two halves' centres of mass (``doublet_geometry``).  References: Pokluda et al. 1997
+Angle definition (the same throughout, ``--angle gyration``, the default): the sintering angle θ whose
+volume-conserving two-cap doublet has the measured axial gyration radius sqrt(5 λ_max) of all particles
+(``angle_from_gyration``; the pressed samplings at rest read 19.6, 19.1, 19.2, 21.0° for 20° at 500, 1,000,
+2,000, 4,000 particles per half, 58-61° for 60°).  It uses
+every particle, so a few particles sticking out of a disordered surface do not move it; it measures the
+body's overall shape, which two caps describe (Pokluda's model assumes it).  ``--angle neck`` uses instead
+sin θ · a(θ) = x with the neck x the particle cross-section radius at the mid-plane (``angle_from_neck``): a
+maximum over a few particles, biased at a sharp neck (29.5° for the 20° pressed 500-particle doublet) and
+by single outliers.  References: Pokluda et al. 1997
 integrated from θ0 at t = 0, Frenkel's x² = x0² + (3/2) a0² t/τ with x0 = a(θ0) sin θ0 (the early law shifted to
 the same initial neck).
 
@@ -22,14 +28,25 @@ from pathlib import Path
 
 import numpy as np
 
-from spherofuse.analysis.sintering import angle_from_neck, cap_radius, frenkel_neck, pokluda_angle
+from spherofuse.analysis.sintering import (
+    angle_from_gyration,
+    angle_from_neck,
+    cap_radius,
+    frenkel_neck,
+    pokluda_angle,
+)
 
 HERE = Path(__file__).parent
 
 
+ANGLE = "angle_gyration"
+
+
 def load(label: str) -> dict[str, np.ndarray]:
     data = np.genfromtxt(HERE / f"sintering_{label}.csv", delimiter=",", names=True)
-    return {k: np.asarray(data[k]) for k in data.dtype.names}
+    out = {k: np.asarray(data[k]) for k in data.dtype.names}
+    out["angle_gyration"] = np.degrees(angle_from_gyration(out["gyr2"]))
+    return out
 
 
 def max_difference(runs: dict[str, dict], key: str, t_min: float, relative: bool = False) -> tuple[float, float]:
@@ -64,12 +81,13 @@ def plot_curves(runs: dict[str, dict], theta0_deg: float, path: Path, title: str
     a.plot(t[early], np.degrees(angle_from_neck(frenkel_neck(t[early], x0=x0))), "k--",
            label="Frenkel 1945, same initial neck")
     for label, res in runs.items():
-        a.plot(res["t_tau"], res["angle_neck"], label=label)
+        a.plot(res["t_tau"], res[ANGLE], label=label)
+        a.plot(res["t_tau"], res["angle_neck"], ":", color=a.lines[-1].get_color(), lw=0.8)
         b.plot(res["t_tau"], res["gyr2"], label=f"{label} largest")
         b.plot(res["t_tau"], res["gyr0"], ":", color=b.lines[-1].get_color(), label=f"{label} smallest")
     b.axhline(2 ** (1 / 3), color="k", ls="--", label="one sphere 2^(1/3) a0")
     a.set_xlabel("t / τ")
-    a.set_ylabel("sintering angle θ from the neck (deg)")
+    a.set_ylabel("sintering angle θ (deg): from the gyration (solid), the neck (dotted)")
     b.set_xlabel("t / τ")
     b.set_ylabel("gyration radii sqrt(5λ) / a0")
     a.legend(fontsize=7)
@@ -83,17 +101,18 @@ def plot_curves(runs: dict[str, dict], theta0_deg: float, path: Path, title: str
 
 def summary(runs: dict[str, dict], theta0_deg: float, times=(0.25, 0.5, 1, 2, 3, 5, 10, 16)) -> str:
     theta0 = math.radians(theta0_deg)
-    lines = ["| t/τ | " + " | ".join(runs) + " | Pokluda |", "|---" * (len(runs) + 2) + "|"]
+    lines = ["| t/τ | " + " | ".join(f"{k}: {ANGLE} (neck)" for k in runs) + " | Pokluda |",
+             "|---" * (len(runs) + 2) + "|"]
     for t in times:
         if t > max(r["t_tau"][-1] for r in runs.values()) + 1e-9:
             continue
-        cells = [f"{np.interp(t, r['t_tau'], r['angle_neck']):.1f}" if t <= r["t_tau"][-1] + 1e-9 else "-"
-                 for r in runs.values()]
+        cells = [f"{np.interp(t, r['t_tau'], r[ANGLE]):.1f} ({np.interp(t, r['t_tau'], r['angle_neck']):.1f})"
+                 if t <= r["t_tau"][-1] + 1e-9 else "-" for r in runs.values()]
         pok = math.degrees(pokluda_angle(np.array([t]), theta0=theta0)[0])
         lines.append(f"| {t:g} | " + " | ".join(cells) + f" | {pok:.1f} |")
     for label, r in runs.items():
         pok = np.degrees(pokluda_angle(r["t_tau"], theta0=theta0))
-        dev = r["angle_neck"] - pok
+        dev = r[ANGLE] - pok
         lines.append(f"- {label}: to {r['t_tau'][-1]:g} τ; angle − Pokluda from {dev.min():+.1f}° to "
                      f"{dev.max():+.1f}°; "
                      f"volume ratio {r['volume_ratio'].min():.4f}-{r['volume_ratio'].max():.4f}; final gyration "
@@ -107,11 +126,14 @@ def main() -> None:
     ap.add_argument("--resolution", nargs="*", default=[])
     ap.add_argument("--inertia", nargs="*", default=[], help="the reference run first, then the others")
     ap.add_argument("--t-min", type=float, default=0.25, help="compare curves from this t/τ on")
+    ap.add_argument("--angle", choices=["gyration", "neck"], default="gyration")
     args = ap.parse_args()
+    global ANGLE
+    ANGLE = f"angle_{args.angle}"
     if args.resolution:
         runs = {k: load(k) for k in args.resolution}
         print(summary(runs, args.theta0))
-        d, t = max_difference(runs, "angle_neck", args.t_min)
+        d, t = max_difference(runs, ANGLE, args.t_min)
         print(f"resolution: largest angle spread {d:.2f}° at {t:g} τ (t >= {args.t_min:g} τ)")
         plot_curves(runs, args.theta0, HERE / "sintering.png", "resolution")
     if args.inertia:
@@ -120,8 +142,8 @@ def main() -> None:
         ref = args.inertia[0]
         for k in args.inertia[1:]:
             pair = {ref: runs[ref], k: runs[k]}
-            d, t = max_difference(pair, "angle_neck", args.t_min)
-            r, tr = max_difference(pair, "angle_neck", args.t_min, relative=True)
+            d, t = max_difference(pair, ANGLE, args.t_min)
+            r, tr = max_difference(pair, ANGLE, args.t_min, relative=True)
             n, tn = max_difference(pair, "neck", args.t_min, relative=True)
             print(f"inertia {k} vs {ref}: max |Δθ| {d:.2f}° at {t:g} τ, relative {100 * r:.2f} % at {tr:g} τ, "
                   f"neck relative {100 * n:.2f} % at {tn:g} τ")

@@ -82,6 +82,32 @@ def angle_from_length(length_over_a0: np.ndarray | float) -> np.ndarray:
     return np.interp(-np.asarray(length_over_a0, float), -length, grid)
 
 
+def axial_gyration(theta: np.ndarray | float, a0: float = 1.0, n: int = 400) -> np.ndarray:
+    """Axial gyration radius sqrt(5 ∫x² dV / V) of the two-cap doublet at sintering angle ``theta`` (rad).
+
+    The caps have radius a(θ) and centres at ±a cos θ (cross-section r(x)² = a² - (|x| - a cos θ)²); the measure
+    is sqrt(6) a0 for two touching spheres and 2^(1/3) a0 for the final sphere (a ball of radius R gives R).
+    """
+    out = []
+    for th in np.atleast_1d(np.asarray(theta, float)):
+        a = float(cap_radius(th, a0))
+        c = a * math.cos(th)
+        x = np.linspace(0.0, c + a, n + 1)
+        area = np.maximum(a * a - (x - c) ** 2, 0.0)
+        volume = np.trapezoid(area, x)
+        out.append(math.sqrt(5.0 * np.trapezoid(area * x * x, x) / volume))
+    out = np.asarray(out)
+    return out if np.ndim(theta) else float(out[0])
+
+
+def angle_from_gyration(g_over_a0: np.ndarray | float) -> np.ndarray:
+    """Sintering angle θ (rad) whose two-cap doublet has the axial gyration radius ``g_over_a0``
+    (:func:`axial_gyration`; from sqrt(6) at 0 down to 2^(1/3) at 90°)."""
+    grid = np.linspace(0.0, 0.5 * math.pi, 721)
+    g = axial_gyration(grid)
+    return np.interp(-np.asarray(g_over_a0, float), -g, grid)
+
+
 def doublet_geometry(x: np.ndarray, label: np.ndarray, spacing: float) -> dict[str, float]:
     """Neck radius, end-to-end length and principal radii of a two-spheroid particle doublet.
 
@@ -115,4 +141,4 @@ def doublet_geometry(x: np.ndarray, label: np.ndarray, spacing: float) -> dict[s
 
 
 __all__ = ["cap_radius", "pokluda_rate", "pokluda_angle", "frenkel_neck", "angle_from_neck", "angle_from_length",
-           "doublet_geometry"]
+           "axial_gyration", "angle_from_gyration", "doublet_geometry"]

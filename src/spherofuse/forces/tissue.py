@@ -7,7 +7,7 @@ derivations and the validation.
 
 Numerics (weakly compressible SPH, all in simulation units; γ and η are scaled to 1 for the reference material):
 
-- Kernel: Wendland C2 with one support radius H = ``SUPPORT_SPACINGS`` x the rest particle spacing.
+- Kernel: Wendland C2 with one support radius H = ``SUPPORT_SPACINGS`` x the particle-volume spacing V^(1/3).
 - Density by the continuity equation, dρ_i/dt = ρ_i Σ_j V_j (v_i - v_j)·∇_i W_ij (V_j = m_j / ρ_j), so a free
   surface needs no correction; equation of state p_i = K (ρ_i/ρ_n - 1), K chosen so that the Laplace pressure
   changes the density by 1 %.
@@ -37,7 +37,8 @@ from ..schema import Key
 from ..tissue_units import reference_tissue
 from .base import Term
 
-#: support radius of the tissue kernels in rest particle spacings (about 65 neighbours, a0/H ~ 3 at 2,000 particles)
+#: support radius of the tissue kernels in particle-volume spacings V^(1/3) ((4/3) π 2.5³ = 65 particle volumes,
+#: a0/H ~ 3 at 2,000 particles)
 SUPPORT_SPACINGS = 2.5
 WENDLAND_NORM = 21.0 / (2.0 * math.pi)
 #: |∇c| H above which a particle has a normal and feels the surface force (a sharp flat surface: 1.5 at its
@@ -351,8 +352,9 @@ class TissueTerm(Term):
         eta = state.per_particle(scenario, lambda m: m["viscosity"] / eta_ref if m["model"] == "tissue"
                                  else 0.0)[idx]
         radii = np.asarray(state.spheroid_table["radius"])[np.unique(state.spheroid[idx])]
-        spacing = float(np.median(np.concatenate(
-            [_spacing(state.x0[state.spheroid == s]) for s in np.unique(state.spheroid[idx])])))
+        # the spacing of the particle volumes, V^(1/3) (median): H then holds (4/3) π 2.5³ = 65 particle volumes
+        # whatever the sampling's disorder (the median nearest distance of a jittered lattice is ~10 % shorter)
+        spacing = float(np.median(np.cbrt(state.vol[idx])))
         self.model = TissueModel(idx, state.x0, state.vol, spacing, gamma, eta, float(radii.min()),
                                  opts["ohnesorge"], opts["density_tolerance"])
         self.tau = float(ref_radius)  # τ = η a0 / γ with γ = η = 1 for the reference material
@@ -389,12 +391,6 @@ class TissueTerm(Term):
         return (f"tissue: {m.n} particles, support {m.big_h:.4g}, numerical density {m.rho:.4g}, bulk modulus "
                 f"{m.bulk:.4g}, step {m.dt_stable:.4g} (viscous {m.dt_viscous:.4g}, acoustic {m.dt_acoustic:.4g}), "
                 f"tau {self.tau:.4g}, duration {self.duration:.4g}")
-
-
-def _spacing(points: np.ndarray) -> np.ndarray:
-    from ..geometry import nearest_spacing
-
-    return nearest_spacing(points)
 
 
 __all__ = ["TissueTerm", "TissueModel", "tissue_state", "tissue_forces", "surface_tension_forces",
