@@ -135,3 +135,17 @@ def test_stokes_scaling_doubling_the_radius_doubles_the_time():
     (x1, t1), (x2, t2) = runs
     assert t2 == pytest.approx(t1)
     assert np.allclose(x1, x2, atol=1e-9)
+
+
+def test_surface_force_correction_removes_net_force_and_torque_only():
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(400, 3)) + np.array([3.0, -1.0, 0.5])
+    vol = rng.uniform(0.5, 1.5, 400)
+    f = rng.normal(size=(400, 3))
+    g = T.remove_net_force_and_torque(x, vol, f)
+    c = (vol[:, None] * x).sum(axis=0) / vol.sum()
+    assert np.abs(g.sum(axis=0)).max() < 1e-10
+    assert np.abs(np.cross(x - c, g).sum(axis=0)).max() < 1e-10
+    assert np.abs(np.cross(x, g).sum(axis=0)).max() < 1e-9  # no net force: the torque about any point is zero
+    # a force field without net force or torque is left as it is
+    assert np.allclose(T.remove_net_force_and_torque(x, vol, g), g, atol=1e-12)

@@ -69,6 +69,10 @@ def main() -> None:
 
     from sintering_compare import plot_curves
 
+    from spherofuse.analysis.sintering import angle_from_gyration
+
+    for res in results.values():
+        res["angle_gyration"] = np.degrees(angle_from_gyration(res["gyr2"]))
     plot_curves(results, args.theta0 or 0.0, HERE / "sintering.png")
 
 

@@ -1,15 +1,16 @@
 """Compare recorded sintering-doublet runs (``sintering_<label>.csv`` beside this file): resolutions, numerical
 inertia, and the references integrated from the same initial angle.
 
-Angle definition (the same throughout, ``--angle gyration``, the default): the sintering angle θ whose
-volume-conserving two-cap doublet has the measured axial gyration radius sqrt(5 λ_max) of all particles
-(``angle_from_gyration``; the pressed samplings at rest read 19.6, 19.1, 19.2, 21.0° for 20° at 500, 1,000,
-2,000, 4,000 particles per half, 58-61° for 60°).  It uses
-every particle, so a few particles sticking out of a disordered surface do not move it; it measures the
-body's overall shape, which two caps describe (Pokluda's model assumes it).  ``--angle neck`` uses instead
-sin θ · a(θ) = x with the neck x the particle cross-section radius at the mid-plane (``angle_from_neck``): a
-maximum over a few particles, biased at a sharp neck (29.5° for the 20° pressed 500-particle doublet) and
-by single outliers.  References: Pokluda et al. 1997
+Angle definition (the same throughout, ``--angle neck``, the default): Pokluda's own, the angle θ whose
+volume-conserving two-cap doublet has the measured neck radius, a(θ) sin θ = x (``angle_from_neck``), x the
+particle cross-section radius at the mid-plane between the two halves' centres of mass (``doublet_geometry``: the
+outermost particle within 0.75 spacing of the plane, plus half a spacing). A maximum over a few particles: it
+reads 27.5-29.5° for the 20° pressed doublet at rest (the cusp of the sharp neck within 0.75 spacing), and single
+particles sticking out of a disordered surface move it. The shape measure beside it (``--angle gyration``): the
+angle whose two-cap doublet has the measured axial gyration radius sqrt(5 λ_max) of all particles
+(``angle_from_gyration``; the pressed samplings at rest read 19.1-21.0° for 20°): it follows the shrinkage of
+the whole body, which in the simulations lags the neck (the neck fills in before the body shortens), so the two
+angles differ when the shape is not two caps. References: Pokluda et al. 1997
 integrated from θ0 at t = 0, Frenkel's x² = x0² + (3/2) a0² t/τ with x0 = a(θ0) sin θ0 (the early law shifted to
 the same initial neck).
 
@@ -39,7 +40,7 @@ from spherofuse.analysis.sintering import (
 HERE = Path(__file__).parent
 
 
-ANGLE = "angle_gyration"
+ANGLE = "angle_neck"
 
 
 def load(label: str) -> dict[str, np.ndarray]:
@@ -82,12 +83,14 @@ def plot_curves(runs: dict[str, dict], theta0_deg: float, path: Path, title: str
            label="Frenkel 1945, same initial neck")
     for label, res in runs.items():
         a.plot(res["t_tau"], res[ANGLE], label=label)
-        a.plot(res["t_tau"], res["angle_neck"], ":", color=a.lines[-1].get_color(), lw=0.8)
+        a.plot(res["t_tau"], res["angle_gyration" if ANGLE == "angle_neck" else "angle_neck"], ":",
+               color=a.lines[-1].get_color(), lw=0.8)
         b.plot(res["t_tau"], res["gyr2"], label=f"{label} largest")
         b.plot(res["t_tau"], res["gyr0"], ":", color=b.lines[-1].get_color(), label=f"{label} smallest")
     b.axhline(2 ** (1 / 3), color="k", ls="--", label="one sphere 2^(1/3) a0")
     a.set_xlabel("t / τ")
-    a.set_ylabel("sintering angle θ (deg): from the gyration (solid), the neck (dotted)")
+    other = "gyration" if ANGLE == "angle_neck" else "neck"
+    a.set_ylabel(f"θ (deg): from the {ANGLE[6:]} (solid), the {other} (dotted)")
     b.set_xlabel("t / τ")
     b.set_ylabel("gyration radii sqrt(5λ) / a0")
     a.legend(fontsize=7)
@@ -101,12 +104,13 @@ def plot_curves(runs: dict[str, dict], theta0_deg: float, path: Path, title: str
 
 def summary(runs: dict[str, dict], theta0_deg: float, times=(0.25, 0.5, 1, 2, 3, 5, 10, 16)) -> str:
     theta0 = math.radians(theta0_deg)
-    lines = ["| t/τ | " + " | ".join(f"{k}: {ANGLE} (neck)" for k in runs) + " | Pokluda |",
+    lines = ["| t/τ | " + " | ".join(f"{k}: θ {ANGLE[6:]} (other)" for k in runs) + " | Pokluda |",
              "|---" * (len(runs) + 2) + "|"]
     for t in times:
         if t > max(r["t_tau"][-1] for r in runs.values()) + 1e-9:
             continue
-        cells = [f"{np.interp(t, r['t_tau'], r[ANGLE]):.1f} ({np.interp(t, r['t_tau'], r['angle_neck']):.1f})"
+        other = "angle_gyration" if ANGLE == "angle_neck" else "angle_neck"
+        cells = [f"{np.interp(t, r['t_tau'], r[ANGLE]):.1f} ({np.interp(t, r['t_tau'], r[other]):.1f})"
                  if t <= r["t_tau"][-1] + 1e-9 else "-" for r in runs.values()]
         pok = math.degrees(pokluda_angle(np.array([t]), theta0=theta0)[0])
         lines.append(f"| {t:g} | " + " | ".join(cells) + f" | {pok:.1f} |")
@@ -126,7 +130,7 @@ def main() -> None:
     ap.add_argument("--resolution", nargs="*", default=[])
     ap.add_argument("--inertia", nargs="*", default=[], help="the reference run first, then the others")
     ap.add_argument("--t-min", type=float, default=0.25, help="compare curves from this t/τ on")
-    ap.add_argument("--angle", choices=["gyration", "neck"], default="gyration")
+    ap.add_argument("--angle", choices=["neck", "gyration"], default="neck")
     args = ap.parse_args()
     global ANGLE
     ANGLE = f"angle_{args.angle}"

@@ -17,7 +17,8 @@ Numerics (weakly compressible SPH, all in simulation units; γ and η are scaled
   F_i = Σ_j 2(d+2) η_ij V_i V_j (v_ij·r_ij) / (r_ij² + 0.01 H²) ∇_i W_ij,  η_ij = 2 η_i η_j / (η_i + η_j).
 - Surface tension as a continuum surface force (Brackbill, Kothe & Zemach 1992; Morris 2000) on a free
   surface: F_i = 2 γ κ_i V_i ∇c_i with the colour gradient ∇c_i = Σ_j V_j ∇_i W_ij and the curvature
-  κ_i = ∇·n (:func:`surface_tension_forces`); its net is removed so that momentum is conserved.
+  κ_i = ∇·n (:func:`surface_tension_forces`); its net force and net torque are removed
+  (:func:`remove_net_force_and_torque`) so that linear and angular momentum are conserved.
 - Creeping flow with rescaled inertia: the particles carry a numerical density ρ_n = η² / (Oh² γ a) for a
   numerical Ohnesorge number Oh (Reynolds number 1/Oh²); ``validation/tissue`` measures how much the sintering
   curve changes when the inertia is halved or doubled.  The step is the smaller of the viscous limit
@@ -238,6 +239,25 @@ def surface_tension_forces(x, volume, gamma, grad_c, colour, colour_bulk, depth_
         force[i, 2] = scale * grad_c[i, 2]
 
 
+def remove_net_force_and_torque(x: np.ndarray, volume: np.ndarray, force: np.ndarray) -> np.ndarray:
+    """``force`` less a uniform force and a rigid-rotation force field, both in proportion to the particle
+    volumes, that carry its net force and its net torque about the volume centroid: the continuum surface force
+    is not pairwise, so on a disordered surface its discrete sum has a small net force and torque, and the torque,
+    never removed, spun a jittered 500-particle doublet up into a tumbling, centrifugally stretched body within
+    2 τ. The correction is ΔF_i = -V_i (F_net / ΣV + (J⁻¹ T_net) × (x_i - c)), J = Σ V_i (|r_i|² 1 - r_i r_iᵀ):
+    its own net force is F_net (Σ V_i r_i = 0) and its net torque T_net.
+    """
+    total = volume.sum()
+    c = (volume[:, None] * x).sum(axis=0) / total
+    r = x - c
+    net = force.sum(axis=0)
+    torque = np.cross(r, force).sum(axis=0)
+    r2 = np.einsum("ij,ij->i", r, r)
+    inertia = np.eye(3) * np.sum(volume * r2) - (volume[:, None] * r).T @ r
+    omega = np.linalg.solve(inertia, torque)
+    return force - volume[:, None] * (net / total + np.cross(omega, r))
+
+
 def flat_colour_profile(big_h: float, n: int = 2001) -> tuple[np.ndarray, np.ndarray]:
     """The colour value c(d) = 1/2 + ∫_0^d W_1D(z) dz at depth d inside a sharp flat surface (Wendland C2),
     as increasing arrays (c, d) for interpolation; W_1D(z) = 2π ∫_|z|^H W(r) r dr."""
@@ -303,9 +323,7 @@ class TissueModel:
         surface_tension_forces(x, self._volume, self.gamma, self.grad_c, self.colour, self.colour_bulk, self.depth_c,
                                self.depth_d,
                                self.pairs.start, self.pairs.index, self.big_h, self.surface_force, self.curvature)
-        # the surface force is not pairwise: remove its (small) net so that momentum is conserved
-        net = self.surface_force.sum(axis=0)
-        self.force += self.surface_force - np.outer(self._volume / self._volume.sum(), net)
+        self.force += remove_net_force_and_torque(x, self._volume, self.surface_force)
         return self.force
 
     def advance_density(self, dt):
@@ -394,6 +412,7 @@ class TissueTerm(Term):
 
 
 __all__ = ["TissueTerm", "TissueModel", "tissue_state", "tissue_forces", "surface_tension_forces",
+           "remove_net_force_and_torque",
            "flat_colour_profile", "wendland",
            "wendland_grad",
            "TISSUE_KEYS"]
