@@ -114,8 +114,11 @@ def test_pressed_half_has_the_count_the_volume_and_the_two_cap_shape(n):
 
 
 def test_resting_drop_has_the_laplace_pressure():
-    """EOS pressure K (ρ/ρ_n - 1) within R/2 of the centre of a 500-particle drop at rest: 2γ/R within 5 %
-    (measured 1.034 at 500 particles, 1.035 at 1,000: validation/tissue/results.md)."""
+    """EOS pressure K (ρ/ρ_n - 1) within R/2 of the centre of a 500-particle lattice drop at rest: 2γ/R within 5 %.
+
+    A regression bound for this one configuration only: the same measure reads 1.078 for a 1,000-particle lattice
+    drop, 1.086 (1,000) and 0.81 (500) for jittered ones (validation/tissue/results.md): not within 5 % in
+    general."""
     sc = Scenario.from_dict({
         "materials": {"tissue": {"model": "tissue", "surface_tension": 5.0, "viscosity": 1e5}},
         "spheroids": [{"centre": [0.0, 0, 0], "radius": 1.0, "particles": 500, "material": "tissue"}],
