@@ -57,7 +57,11 @@ def main() -> None:
     ap.add_argument("--settle", type=float, default=4.0, help="equilibration time in τ")
     ap.add_argument("--relax", type=float, default=5.0, help="relaxation run time in τ")
     ap.add_argument("--jitter", type=float, default=JITTER, help="sampling jitter (fraction of the spacing)")
+    ap.add_argument("--replot", default=None, help="only redraw the figure of a recorded tag (e.g. n1000_j0.15)")
     args = ap.parse_args()
+    if args.replot:
+        replot(args.replot)
+        return
     frames = int(10 * args.settle)
     sim = drop(args.particles, args.settle, frames, args.jitter)
     model = sim.term("tissue").model
@@ -93,11 +97,8 @@ def main() -> None:
         sim.step(per)
         rel.append((rel[-1][0] + per * sim.state.dt, deformation(sim.x)))
     rel = np.asarray(rel)
-    d0 = rel[0, 1]
-    window = (rel[:, 1] < 0.8 * d0) & (rel[:, 1] > 0.2 * d0)
-    slope = np.polyfit(rel[window, 0], np.log(rel[window, 1]), 1)[0]
     radius = (3.0 * model.volume.sum() / (4.0 * math.pi)) ** (1.0 / 3.0)
-    tau2 = -1.0 / slope / radius
+    tau2 = fit_tau2(rel, radius)
     np.savetxt(HERE / f"relaxation_{tag}.csv", rel, delimiter=",", header="t_tau,deformation", comments="")
     print(f"Relaxation: τ_2 = {tau2:.3f} η R / γ (Lamb 3.8; ratio {tau2 / LAMB_L2:.3f})")
     with open(HERE / f"laplace_relaxation_n{args.particles}_j{args.jitter:g}.txt", "w") as fh:
@@ -105,6 +106,18 @@ def main() -> None:
         fh.write(f"laplace_eos {ratio:.4f}\nlaplace_virial {lap[late, 2].mean():.4f}\n"
                  f"volume_ratio {lap[-1, 3]:.4f}\ntau2_over_lamb {tau2 / LAMB_L2:.4f}\n")
 
+    plot(lap, rel, tau2, radius, HERE / f"laplace_relaxation_{tag}.png")
+
+
+def fit_tau2(rel: np.ndarray, radius: float) -> float:
+    """Decay time of D over ηR/γ: a straight line through log D between 0.8 and 0.2 of its start."""
+    d0 = rel[0, 1]
+    window = (rel[:, 1] < 0.8 * d0) & (rel[:, 1] > 0.2 * d0)
+    return -1.0 / np.polyfit(rel[window, 0], np.log(rel[window, 1]), 1)[0] / radius
+
+
+def plot(lap: np.ndarray, rel: np.ndarray, tau2: float, radius: float, path: Path) -> None:
+    d0 = rel[0, 1]
     import matplotlib
 
     matplotlib.use("Agg")
@@ -124,7 +137,18 @@ def main() -> None:
     b.set_ylabel("D / D(0)")
     b.legend()
     fig.tight_layout()
-    fig.savefig(HERE / f"laplace_relaxation_{tag}.png", dpi=120)
+    fig.savefig(path, dpi=120)
+
+
+
+
+def replot(tag: str) -> None:
+    """The figure again from the recorded ``laplace_<tag>.csv`` and ``relaxation_<tag>.csv`` (R from the
+    last recorded volume ratio, R = ratio^(1/3) for the unit ball)."""
+    lap = np.loadtxt(HERE / f"laplace_{tag}.csv", delimiter=",", skiprows=1)
+    rel = np.loadtxt(HERE / f"relaxation_{tag}.csv", delimiter=",", skiprows=1)
+    radius = float(lap[-1, 3]) ** (1.0 / 3.0)
+    plot(lap, rel, fit_tau2(rel, radius), radius, HERE / f"laplace_relaxation_{tag}.png")
 
 
 if __name__ == "__main__":
