@@ -132,3 +132,45 @@ def test_resting_drop_has_the_laplace_pressure():
         inner = np.linalg.norm(sim.x - sim.x.mean(axis=0), axis=1) < 0.5 * radius
         ratios.append(float(np.mean(model.bulk * (model.rel_rho[inner] - 1.0))) * radius / 2.0)
     assert ratios[-1] == pytest.approx(1.0, abs=0.05)
+
+
+def _pressed_doublet_angles(ohnesorge: float, particles: int = 500, duration: float = 1.0, frames: int = 4):
+    """Neck angle (deg) per frame of two tissue halves pressed to 20° (jitter 0.15, as validation/tissue)."""
+    from spherofuse.geometry import sample_pressed_half
+
+    sc = Scenario.from_dict({
+        "seed": 1,
+        "materials": {"tissue": {"model": "tissue", "surface_tension": 5.0, "viscosity": 1e5}},
+        "spheroids": [{"centre": [-1.0, 0, 0], "radius": 1.0, "particles": particles, "material": "tissue"},
+                      {"centre": [1.0, 0, 0], "radius": 1.0, "particles": particles, "material": "tissue"}],
+        "units": {"length_um": 118.0}, "sampling": {"jitter": 0.15},
+        "tissue": {"duration": duration, "ohnesorge": ohnesorge}, "solver": {"frames": frames, "threads": 1}})
+    sim = Simulation(sc)
+    rng = np.random.default_rng(1)
+    theta0 = math.radians(20.0)
+    right, _ = sample_pressed_half(1.0, theta0, particles, 0.15, rng)
+    left, _ = sample_pressed_half(1.0, theta0, particles, 0.15, rng)
+    sim.state.x[:] = np.vstack([left * np.array([-1.0, 1.0, 1.0]), right])
+    sim.state.x0[:] = sim.state.x
+    angles = []
+    for _ in range(frames):
+        sim.advance_frame()
+        neck = doublet_geometry(sim.x, sim.spheroid, sim.spacing)["neck"]
+        angles.append(math.degrees(float(angle_from_neck(neck))))
+    model = sim.term("tissue").model
+    return np.array(angles), model.volume.sum() / model.vol0.sum()
+
+
+def test_pressed_doublet_follows_pokluda_and_not_its_numerical_inertia():
+    """2 x 500 particles pressed to 20°, 0.25-1 τ: the neck angle within 8° of Pokluda et al. 1997 integrated
+    from 20° (measured -2.5° ... +3.0°, plus the neck measure's bias at a sharp neck), the volume within 1 %, and
+    the numerical inertia doubled (Oh 2.12) or halved (Oh 4.24) changing the curve by < 2 % (measured < 1 %:
+    validation/tissue/results.md)."""
+    base, volume = _pressed_doublet_angles(3.0)
+    pokluda = np.degrees(pokluda_angle(np.array([0.25, 0.5, 0.75, 1.0]), theta0=math.radians(20.0)))
+    assert np.abs(base - pokluda).max() < 8.0
+    assert base[-1] > base[0] + 10.0  # the neck grows
+    assert volume == pytest.approx(1.0, abs=0.01)
+    for oh in (2.12, 4.24):
+        other, _ = _pressed_doublet_angles(oh)
+        assert np.abs(other / base - 1.0).max() < 0.02
