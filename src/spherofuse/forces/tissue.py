@@ -185,7 +185,8 @@ def surface_tension_forces(x, volume, gamma, grad_c, colour, colour_bulk, depth_
     across the smeared surface is the line integral of the force density along the normal, ∇p = f, so
     Δp = γ κ_s ∫|∇c| dn = γ κ_s whatever the depth; and particle by particle, a uniform pressure p exerts
     -2 p V_i ∇c_i through the symmetric pressure force, which the force 2 γ κ_s V_i ∇c_i balances at p = γ κ_s.
-    (An area element (1 - κ_s d/2)² of the surface, tried before, lowered the Laplace pressure to 0.85 of 2γ/R.)
+    (An area element (1 - κ_s d/2)² of the surface, tried before, lowered the Laplace pressure to 0.85 of 2γ/R
+    in the EOS pressure at 1,000 particles.)
     """
     n = x.shape[0]
     h2 = big_h * big_h
@@ -229,7 +230,7 @@ def surface_tension_forces(x, volume, gamma, grad_c, colour, colour_bulk, depth_
         # surface divergence: Σ w (n_j - n_i)·t_ij ≈ -(∇_s·n / 2) Σ w |t_ij|² for a linear n (isotropic in the plane)
         kappa = min(max(-2.0 * num / den, -kmax), kmax)
         # the particle lies a depth d below the surface (from its colour value, flat profile): the surface's
-        # curvature is κ_s = κ / (1 + κ d / 2), and its force acts on the area (1 - κ_s d / 2)² of the surface's
+        # curvature is κ_s = κ / (1 + κ d / 2), the curvature that sets the pressure jump γ κ_s
         d = np.interp(colour[i] / colour_bulk, depth_c, depth_d)
         kappa_s = kappa / (1.0 + 0.5 * kappa * d)
         curvature[i] = kappa_s
@@ -245,7 +246,8 @@ def remove_net_force_and_torque(x: np.ndarray, volume: np.ndarray, force: np.nda
     is not pairwise, so on a disordered surface its discrete sum has a small net force and torque, and the torque,
     never removed, spun a jittered 500-particle doublet up into a tumbling, centrifugally stretched body within
     2 τ. The correction is ΔF_i = -V_i (F_net / ΣV + (J⁻¹ T_net) × (x_i - c)), J = Σ V_i (|r_i|² 1 - r_i r_iᵀ):
-    its own net force is F_net (Σ V_i r_i = 0) and its net torque T_net.
+    its own net force is F_net (Σ V_i r_i = 0) and its net torque T_net.  One correction over all tissue
+    particles: for spheroids not yet touching it conserves the total momenta, not each body's.
     """
     total = volume.sum()
     c = (volume[:, None] * x).sum(axis=0) / total
