@@ -162,10 +162,12 @@ def _pressed_doublet_angles(ohnesorge: float, particles: int = 500, duration: fl
 
 
 def test_pressed_doublet_follows_pokluda_and_not_its_numerical_inertia():
-    """2 x 500 particles pressed to 20°, 0.25-1 τ: the neck angle within 8° of Pokluda et al. 1997 integrated
-    from 20° (measured -2.5° ... +3.0°, plus the neck measure's bias at a sharp neck), the volume within 1 %, and
-    the numerical inertia doubled (Oh 2.12) or halved (Oh 4.24) changing the curve by < 2 % (measured < 1 %:
-    validation/tissue/results.md)."""
+    """2 x 500 particles pressed to 20°, 0.25-1 τ, jitter seed 1: the numerical inertia doubled (Oh 2.12) or
+    halved (Oh 4.24) changes the neck curve by < 2 % (measured 0.86 / 0.43 %); the volume within 1 %.
+
+    The angle against Pokluda et al. 1997 integrated from 20° (within 8°, measured -2.5° ... +3.0°) is a
+    regression bound for this seed only: seeds 2 and 3 lie 8-15° below Pokluda at 1 τ
+    (validation/tissue/results.md)."""
     base, volume = _pressed_doublet_angles(3.0)
     pokluda = np.degrees(pokluda_angle(np.array([0.25, 0.5, 0.75, 1.0]), theta0=math.radians(20.0)))
     assert np.abs(base - pokluda).max() < 8.0
