@@ -300,6 +300,12 @@ class Scenario:
             for part in parts[:-1]:
                 node = node[part]
             node[parts[-1]] = value
+        if _has_tissue(raw) and isinstance(raw.get("units"), dict):
+            # a tissue run's time_h and stress_pa are derived from length_um, γ and η: re-derive them from the
+            # new values (a resolved scenario holds the old ones), unless an override gives one to be checked
+            for key in ("time_h", "stress_pa"):
+                if f"units.{key}" not in overrides:
+                    raw["units"].pop(key, None)
         if "layout" in raw:  # a layout regenerates its spheroids, unless a spheroid itself is overridden
             if any(p.startswith("spheroids.") for p in overrides):
                 del raw["layout"]

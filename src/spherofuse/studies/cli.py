@@ -6,6 +6,10 @@ import sys
 
 from ..commands import add_plugin_option
 
+#: the measured columns a tissue calibration can fit (spherofuse.studies.calibrate.tissue.METRICS)
+TISSUE_METRICS = ("fusion_angle_deg", "sin2_theta", "contact_length_um", "doublet_length_um", "doublet_width_um",
+                  "aspect_ratio")
+
 
 def _exec_options(p, what: str) -> None:
     p.add_argument("--out", required=True, help=f"{what} folder (rerun into it to resume; --force starts afresh)")
@@ -50,10 +54,26 @@ def register(sub) -> None:
     p = sub.add_parser("calibrate", help="fit parameters to measurements or a target shape (Optuna on Dask)",
                        description="Search the [[parameters]] of TARGET.toml for values whose runs reproduce its "
                                    "[[targets]]; write calibration.json, best_scenario.toml, trials.csv and "
-                                   "fit.png to --out.")
-    p.add_argument("target", metavar="TARGET.toml")
+                                   "fit.png to --out. Or, with --run and --measured instead of TARGET.toml, fit "
+                                   "a tissue's visco-capillary velocity γ/η to a measured doublet time series "
+                                   "(CSV with time_h and e.g. fusion_angle_deg, as `spherofuse measure` writes) "
+                                   "by rescaling the time of one tissue doublet run (docs/tissue-workflow.md).")
+    p.add_argument("target", metavar="TARGET.toml", nargs="?", default=None)
     _exec_options(p, "calibration")
     p.add_argument("--trials", type=int, default=None, metavar="N", help="override [calibration] trials")
+    g = p.add_argument_group("tissue γ/η from a measured doublet (instead of TARGET.toml)")
+    g.add_argument("--run", metavar="RUN_DIR", default=None,
+                   help="run folder of a tissue doublet (e.g. of examples/sintering_doublet.toml)")
+    g.add_argument("--measured", metavar="CSV", default=None,
+                   help="measured series: time_h and one of " + ", ".join(TISSUE_METRICS) + " [, sd, status]")
+    g.add_argument("--metric", default=None, choices=TISSUE_METRICS,
+                   help="the measured column to fit (default: the first of the list the CSV has)")
+    g.add_argument("--radius-um", type=float, default=None, metavar="UM",
+                   help="radius of the measured spheroids in µm (default: the run's)")
+    g.add_argument("--surface-tension", type=float, default=None, metavar="MN_M",
+                   help="known surface tension (mN/m): the fit then gives the viscosity")
+    g.add_argument("--viscosity", type=float, default=None, metavar="PA_S",
+                   help="known viscosity (Pa s): the fit then gives the surface tension")
     p.set_defaults(func=cmd_calibrate)
 
 
@@ -113,8 +133,29 @@ def cmd_sensitivity(args) -> int:
 
 
 def cmd_calibrate(args) -> int:
+    from ..errors import InputError
     from .calibrate import run_calibration
 
+    tissue = args.run is not None or args.measured is not None
+    if tissue:
+        if args.target is not None:
+            raise InputError("TARGET.toml: give either TARGET.toml or --run and --measured, not both")
+        if args.run is None or args.measured is None:
+            raise InputError(f"{'--run' if args.run is None else '--measured'}: required with "
+                             f"{'--measured' if args.run is None else '--run'}")
+        from .calibrate.tissue import calibrate_tissue
+
+        _load_plugins(args)
+        calibrate_tissue(args.run, args.measured, args.out, metric=args.metric, radius_um=args.radius_um,
+                         surface_tension=args.surface_tension, viscosity=args.viscosity, force=args.force,
+                         quiet=args.quiet)
+        return 0
+    if args.target is None:
+        raise InputError("TARGET.toml: required (or --run RUN_DIR and --measured CSV for a tissue's γ/η)")
+    for flag, value in (("--metric", args.metric), ("--radius-um", args.radius_um),
+                        ("--surface-tension", args.surface_tension), ("--viscosity", args.viscosity)):
+        if value is not None:
+            raise InputError(f"{flag}: only with --run and --measured")
     _load_plugins(args)
     _flagged(lambda: run_calibration(args.target, args.out, trials=args.trials, scheduler=args.scheduler,
                                      workers=args.workers, in_process=args.in_process, force=args.force,
