@@ -1,6 +1,7 @@
 """Every example scenario validates and runs; the doublet is the default; the solid table rows keep their class."""
 
 import csv
+import re
 from pathlib import Path
 
 import numpy as np
@@ -81,3 +82,30 @@ def test_solid_table_rows_show_their_fusion_class(path):
     assert m["fusion_class"] == MEASURED_OTHERWISE.get(path.stem, named), m["sin2_theta"]
     diameter = sc.spheroids[0]["radius"] + sc.spheroids[1]["radius"]
     assert contact_length(sim.x, sim.spheroid, 0, 1, sim.spacing, sim.m) / diameter > 0.25  # they touch
+
+
+TISSUE_EXAMPLES = {"sintering_doublet": None, "tissue_ring": "ring", "tissue_line": "line",
+                   "tissue_hexagonal_sheet": "hexagonal"}
+
+
+@pytest.mark.parametrize("stem", sorted(TISSUE_EXAMPLES))
+def test_tissue_examples_are_touching_tissue_in_hours(stem):
+    """Issue 12 item 4: one material `tissue` given by its surface_tension and viscosity lines, [units]
+    length_um (hours derived), run to at least 10 τ, the spheroids touching (a tissue fuses by itself alone)."""
+    path = EXAMPLES / f"{stem}.toml"
+    text = path.read_text(encoding="utf-8")
+    assert re.search(r"^surface_tension = ", text, re.M) and re.search(r"^viscosity = ", text, re.M)
+    sc = Scenario.from_toml(path)
+    assert {s["material"] for s in sc.spheroids} == {"tissue"} and sc.materials["tissue"]["model"] == "tissue"
+    assert sc.units["length_um"] > 0 and sc.units["time_h"] > 0
+    assert sc.data["tissue"]["duration"] >= 10.0
+    kind = TISSUE_EXAMPLES[stem]
+    if kind is None:
+        a, b = sc.spheroids
+        assert a["radius"] == b["radius"]
+        gap = np.linalg.norm(np.subtract(a["centre"], b["centre"])) - a["radius"] - b["radius"]
+    else:
+        assert sc.data["layout"]["kind"] == kind
+        gap = sc.data["layout"]["gap"]
+    assert gap == pytest.approx(0.0, abs=1e-12)
+    assert len(sc.spheroids) >= {None: 2, "ring": 6, "line": 4, "hexagonal": 19}[kind]

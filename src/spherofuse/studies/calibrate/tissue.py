@@ -81,6 +81,9 @@ def read_measured(path, metric: str | None) -> tuple[str, np.ndarray, np.ndarray
         keep &= np.isfinite(sd) & (sd > 0)
     if keep.sum() < 2:
         raise InputError(f"measured: {path} has fewer than 2 usable rows of time_h and {metric}")
+    if len(np.unique(t[keep])) < keep.sum():
+        raise InputError(f"measured: {path} has several rows at one time_h (several doublets?); keep one "
+                         "doublet's series")
     order = np.argsort(t[keep])
     return metric, t[keep][order], y[keep][order], (sd[keep][order] if sd is not None else None)
 
