@@ -16,7 +16,7 @@ import pytest
 from spherofuse.cli import main
 from spherofuse.scenario import Scenario
 from spherofuse.simulation import Simulation
-from spherofuse.studies.calibrate.tissue import calibrate_tissue, fit_rescaling
+from spherofuse.studies.calibrate.tissue import fit_rescaling
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "sintering_doublet.toml"
 TINY = {"spheroids.0.particles": 120, "spheroids.1.particles": 120, "tissue.duration": 3.0, "solver.frames": 12}
@@ -123,3 +123,10 @@ def test_calibrate_bad_input_is_one_line(tissue_run, tmp_path, capsys):
     assert "measured:" in capsys.readouterr().err and not out.exists()
     assert main(["calibrate", "--measured", str(csv), "--out", str(out)]) == 2
     assert "--run" in capsys.readouterr().err and not out.exists()
+    two = tmp_path / "two.csv"
+    two.write_text("time_h,fusion_angle_deg,series\n0.5,10,a\n0.5,12,b\n1.0,20,a\n", encoding="utf-8")
+    assert main(["calibrate", "--run", str(tissue_run), "--measured", str(two), "--out", str(out)]) == 2
+    assert "several rows at one time_h" in capsys.readouterr().err and not out.exists()
+    assert main(["calibrate", "--run", str(tissue_run), "--measured", str(csv), "--out", str(out),
+                 "--surface-tension", "5", "--viscosity", "1e5"]) == 2
+    assert "at most one" in capsys.readouterr().err and not out.exists()
