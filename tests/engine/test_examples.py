@@ -91,15 +91,16 @@ TISSUE_EXAMPLES = {"sintering_doublet": None, "tissue_ring": "ring", "tissue_lin
 @pytest.mark.parametrize("stem", sorted(TISSUE_EXAMPLES))
 def test_tissue_examples_are_touching_tissue_in_hours(stem):
     """Issue 12 item 4: one material `tissue` given by its surface_tension and viscosity lines, [units]
-    length_um (hours derived), the doublet run to at least 10 τ, the spheroids touching (a tissue fuses by itself alone)."""
+    length_um (hours derived), the doublet run to at least 10 τ, the spheroids touching (a tissue fuses by
+    itself alone)."""
     path = EXAMPLES / f"{stem}.toml"
     text = path.read_text(encoding="utf-8")
     assert re.search(r"^surface_tension = ", text, re.M) and re.search(r"^viscosity = ", text, re.M)
     sc = Scenario.from_toml(path)
     assert {s["material"] for s in sc.spheroids} == {"tissue"} and sc.materials["tissue"]["model"] == "tissue"
     assert sc.units["length_um"] > 0 and sc.units["time_h"] > 0
-    assert sc.data["tissue"]["duration"] >= (10.0 if kind is None else 5.0)  # the doublet: >= 10 τ (issue)
     kind = TISSUE_EXAMPLES[stem]
+    assert sc.data["tissue"]["duration"] >= (10.0 if kind is None else 5.0)  # the doublet: >= 10 τ (issue)
     if kind is None:
         a, b = sc.spheroids
         assert a["radius"] == b["radius"]
