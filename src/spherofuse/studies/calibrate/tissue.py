@@ -188,10 +188,12 @@ def calibrate_tissue(run_dir, measured, out, *, metric: str | None = None, radiu
     from ...io.files import atomic_path, prepare_output_dir
 
     if surface_tension is not None and viscosity is not None:
-        raise InputError("surface_tension, viscosity: give at most one (the kinetics fix only their ratio)")
+        raise InputError("surface_tension, viscosity (--surface-tension, --viscosity): give at most one (the "
+                         "kinetics fix only their ratio)")
     for name, value in (("radius_um", radius_um), ("surface_tension", surface_tension), ("viscosity", viscosity)):
         if value is not None and not (math.isfinite(value) and value > 0):
-            raise InputError(f"{name}: must be a finite number > 0 (got {value})")
+            flag = "--" + name.replace("_", "-")
+            raise InputError(f"{name} ({flag}): must be a finite number > 0 (got {value})")
     metric, t, y, sd = read_measured(measured, metric)
     t_run, y_run, kind, gamma_run, eta_run, a_run, sc, column = run_curve(run_dir, metric, silhouette)
     a = radius_um if radius_um is not None else a_run
