@@ -130,3 +130,17 @@ def test_calibrate_bad_input_is_one_line(tissue_run, tmp_path, capsys):
     assert main(["calibrate", "--run", str(tissue_run), "--measured", str(csv), "--out", str(out),
                  "--surface-tension", "5", "--viscosity", "1e5"]) == 2
     assert "at most one" in capsys.readouterr().err and not out.exists()
+
+
+def test_overrides_of_a_resolved_tissue_scenario_rederive_its_hours(tissue_run):
+    """A run folder's scenario.toml stores time_h and stress_pa; new γ, η or length_um re-derive them."""
+    from spherofuse.errors import InputError
+
+    sc = Scenario.from_toml(tissue_run / "scenario.toml")
+    assert sc.with_overrides({"materials.tissue.viscosity": 2e5}).units["time_h"] == pytest.approx(
+        2 * sc.units["time_h"], rel=1e-12)
+    bigger = sc.with_overrides({"units.length_um": 236.0, "materials.tissue.surface_tension": 10.0})
+    assert bigger.units["time_h"] == pytest.approx(sc.units["time_h"], rel=1e-12)
+    assert bigger.units["stress_pa"] == pytest.approx(sc.units["stress_pa"], rel=1e-12)
+    with pytest.raises(InputError, match="units.time_h: derived"):  # a value given with the overrides is checked
+        sc.with_overrides({"materials.tissue.viscosity": 2e5, "units.time_h": sc.units["time_h"]})
