@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from ..errors import InputError
 from .micrograph import IMAGE_SUFFIXES, collect_images, read_micrograph  # noqa: F401  (re-exported)
@@ -420,10 +421,10 @@ def render_silhouette(points_2d: np.ndarray, radius: float, pixel: float, margin
 
     Coverage is ``clip(0.5 - d / pixel, 0, 1)`` with ``d`` the signed distance to the union of discs
     (distance to the nearest centre minus ``radius``), so the 0.5 level is the exact outline.  Rows follow
-    the second coordinate, columns the first.
+    the second coordinate, columns the first.  Each disc is rasterised over the pixels within
+    ``radius + pixel`` of its centre (farther ones have zero coverage), keeping the nearest centre per pixel.
     """
-    from scipy.spatial import cKDTree
-
+    points_2d = np.ascontiguousarray(points_2d, dtype=np.float64)
     lo = points_2d.min(axis=0) - radius - margin_px * pixel
     hi = points_2d.max(axis=0) + radius + margin_px * pixel
     nx = int(np.ceil((hi[0] - lo[0]) / pixel)) + 1
@@ -432,14 +433,37 @@ def render_silhouette(points_2d: np.ndarray, radius: float, pixel: float, margin
         raise InputError(f"silhouette: {nx}x{ny} pixels is too many; choose a coarser silhouette pixel")
     xs = lo[0] + pixel * np.arange(nx)
     ys = lo[1] + pixel * np.arange(ny)
-    X, Y = np.meshgrid(xs, ys)
-    tree = cKDTree(points_2d)
-    dist, _ = tree.query(np.column_stack([X.ravel(), Y.ravel()]), k=1,
-                         distance_upper_bound=radius + pixel)
+    d2 = np.full((ny, nx), np.inf)
+    _nearest_centre_sq(points_2d, xs, ys, float(radius + pixel), d2)
+    dist = np.sqrt(d2)
     d = dist - radius
     cov = np.clip(0.5 - d / pixel, 0.0, 1.0)
     cov[~np.isfinite(dist)] = 0.0
-    return cov.reshape(ny, nx)
+    return cov
+
+
+@njit(cache=True, nogil=True)
+def _nearest_centre_sq(points, xs, ys, reach, d2):
+    """Squared distance from each pixel (ys[i], xs[j]) to its nearest point within ``reach``, into ``d2``."""
+    nx, ny = xs.shape[0], ys.shape[0]
+    x0, y0 = xs[0], ys[0]
+    step_x = xs[1] - x0 if nx > 1 else 1.0
+    step_y = ys[1] - y0 if ny > 1 else 1.0
+    r2 = reach * reach
+    for k in range(points.shape[0]):
+        px, py = points[k, 0], points[k, 1]
+        # index ranges with a pixel to spare (the grid is lo + pixel * i, rounding aside); the test decides
+        j0 = max(0, int(np.floor((px - reach - x0) / step_x)) - 1)
+        j1 = min(nx - 1, int(np.ceil((px + reach - x0) / step_x)) + 1)
+        i0 = max(0, int(np.floor((py - reach - y0) / step_y)) - 1)
+        i1 = min(ny - 1, int(np.ceil((py + reach - y0) / step_y)) + 1)
+        for i in range(i0, i1 + 1):
+            dy = ys[i] - py
+            for j in range(j0, j1 + 1):
+                dx = xs[j] - px
+                q = dx * dx + dy * dy
+                if q <= r2 and q < d2[i, j]:
+                    d2[i, j] = q
 
 
 # ---------------------------------------------------------------------------------------------- overlay

@@ -113,9 +113,22 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
     ``px, py`` are pixel coordinates, ``pz`` depths of the vertices; ``faces`` (T, 3).  Lighting is two-sided
     (a normal facing away is flipped), so open or inward-oriented meshes still look solid.  With ``alpha`` < 1
     the triangle colour is blended over what is there (single-layer transparency: write a separate buffer).
+
+    Opaque triangles (``alpha`` >= 1) are drawn nearest first, so a hidden pixel fails the depth test before
+    it is shaded (the image is the same as in any order, up to which of two exactly equal depths wins); each
+    row visits only the span between the triangle's edges, not its whole bounding box.
     """
     h, w = depth.shape
-    for t in range(faces.shape[0]):
+    nt = faces.shape[0]
+    if alpha >= 1.0:
+        near = np.empty(nt)
+        for t in range(nt):
+            near[t] = min(pz[faces[t, 0]], pz[faces[t, 1]], pz[faces[t, 2]])
+        order = np.argsort(near)
+    else:  # blending depends on the order: keep the caller's
+        order = np.arange(nt)
+    for k in range(nt):
+        t = order[k]
         a = faces[t, 0]
         b = faces[t, 1]
         c = faces[t, 2]
@@ -127,10 +140,35 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
         x1 = min(w - 1, int(math.ceil(max(ax, bx, cx))))
         y0 = max(0, int(math.floor(min(ay, by, cy))))
         y1 = min(h - 1, int(math.ceil(max(ay, by, cy))))
+        if x0 > x1 or y0 > y1:
+            continue
         inv = 1.0 / area
+        # along a row, w0 and w1 are linear in x: w = e0 + ex * x (w2 = 1 - w0 - w1 too)
+        ex0 = (by - cy) * inv
+        ex1 = (cy - ay) * inv
+        ex2 = -ex0 - ex1
         for i in range(y0, y1 + 1):
             yy = i + 0.5
-            for j in range(x0, x1 + 1):
+            e00 = (bx * (cy - yy) - (by - yy) * cx) * inv
+            e01 = (cx * (ay - yy) - (cy - yy) * ax) * inv
+            e02 = 1.0 - e00 - e01
+            # the x interval where all three are >= 0, widened by a pixel against rounding (the exact
+            # test below decides each pixel, as over the whole bounding box)
+            lo = x0 - 0.5
+            hi = x1 + 0.5
+            empty = False
+            for e0, ex in ((e00, ex0), (e01, ex1), (e02, ex2)):
+                if ex > 0.0:
+                    lo = max(lo, -e0 / ex)
+                elif ex < 0.0:
+                    hi = min(hi, -e0 / ex)
+                elif e0 < -1e-9:
+                    empty = True
+            if empty or not (lo <= hi + 2.0):
+                continue
+            j0 = max(x0, int(math.floor(lo - 0.5)) - 1)
+            j1 = min(x1, int(math.ceil(hi - 0.5)) + 1)
+            for j in range(j0, j1 + 1):
                 xx = j + 0.5
                 w0 = ((bx - xx) * (cy - yy) - (by - yy) * (cx - xx)) * inv
                 w1 = ((cx - xx) * (ay - yy) - (cy - yy) * (ax - xx)) * inv
@@ -189,8 +227,19 @@ def composite_front(colour, depth, top_colour, top_depth, alpha, bg):
 def outline(colour, depth, jump, strength):
     """Darken pixels where the depth jumps by more than ``jump`` to a neighbour (silhouettes, creases)."""
     h, w = depth.shape
-    for i in range(h):
-        for j in range(w):
+    outline_region(colour, depth, jump, strength, 0, h, 0, w)
+
+
+@njit(cache=True, nogil=True)
+def outline_region(colour, depth, jump, strength, i0, i1, j0, j1):
+    """:func:`outline` over rows ``i0:i1`` and columns ``j0:j1`` only.
+
+    Only geometry pixels (finite depth) are darkened, so a region holding all of them gives the same image
+    as the whole buffer.
+    """
+    h, w = depth.shape
+    for i in range(max(i0, 0), min(i1, h)):
+        for j in range(max(j0, 0), min(j1, w)):
             d = depth[i, j]
             m = 0.0
             for di, dj in ((0, 1), (1, 0), (0, -1), (-1, 0)):
@@ -221,17 +270,28 @@ def downsample(colour, depth, bg, factor, out):
 
     Samples whose depth is +inf (no geometry) take the background colour of their row, ``bg`` (H*f, 3).
     """
+    downsample_region(colour, depth, bg, factor, out, 0, out.shape[0], 0, out.shape[1])
+
+
+@njit(cache=True, nogil=True)
+def downsample_region(colour, depth, bg, factor, out, i0, i1, j0, j1):
+    """:func:`downsample` of output rows ``i0:i1`` and columns ``j0:j1`` only (the rest of ``out`` is kept).
+
+    Each output pixel depends on its own ``factor`` x ``factor`` block alone, so filling the rest of ``out``
+    from a downsampled empty frame (:func:`background_image`) gives the same image as the whole buffer.
+    """
     h, w = out.shape[0], out.shape[1]
+    i0, i1, j0, j1 = max(i0, 0), min(i1, h), max(j0, 0), min(j1, w)
     inv = 255.0 / (factor * factor)
     acc = np.empty(w * 3, np.float32)
-    for i in range(h):
+    for i in range(i0, i1):
         acc[:] = 0.0
         for a in range(factor):
             ii = i * factor + a
             row = colour[ii]
             drow = depth[ii]
             b0, b1, b2 = bg[ii, 0], bg[ii, 1], bg[ii, 2]
-            for j in range(w):
+            for j in range(j0, j1):
                 for b in range(factor):
                     jj = j * factor + b
                     if drow[jj] == np.inf:
@@ -242,7 +302,7 @@ def downsample(colour, depth, bg, factor, out):
                         acc[3 * j] += row[jj, 0]
                         acc[3 * j + 1] += row[jj, 1]
                         acc[3 * j + 2] += row[jj, 2]
-        for j in range(w):
+        for j in range(j0, j1):
             for c in range(3):
                 v = acc[3 * j + c] * inv
                 if v < 0.0:
@@ -250,6 +310,16 @@ def downsample(colour, depth, bg, factor, out):
                 elif v > 255.0:
                     v = 255.0
                 out[i, j, c] = np.uint8(v + 0.5)
+
+
+def background_image(bg, factor, width) -> np.ndarray:
+    """The downsampled image of an empty frame: (H, W, 3) uint8 of the per-row colours ``bg`` (H*f, 3)."""
+    hf = bg.shape[0]
+    colour = np.zeros((hf, width * factor, 3), np.float32)
+    depth = np.full((hf, width * factor), np.inf, np.float32)
+    out = np.empty((hf // factor, width, 3), np.uint8)
+    downsample(colour, depth, bg, factor, out)
+    return out
 
 
 @njit(cache=True, nogil=True)

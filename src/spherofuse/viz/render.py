@@ -142,6 +142,8 @@ class FrameRenderer:
         self.sh = raster.shading()
         top, bottom = BACKGROUNDS[opts.background]
         self.bg = raster.background(h * f, top, bottom)
+        # an empty frame downsampled once: each frame then filters only the block holding geometry
+        self.bg_image = raster.background_image(self.bg, f, w)
         self._tls = threading.local()  # per-thread frame buffers: frames render in parallel
         self._fonts = (_font(max(12, h // 30)), _font(max(10, h // 42)))
 
@@ -223,7 +225,7 @@ class FrameRenderer:
             b = self._tls.buffers = types.SimpleNamespace(
                 colour=np.empty((h * f, w * f, 3), np.float32),
                 depth=np.empty((h * f, w * f), np.float32),
-                out=np.empty((h, w, 3), np.uint8),
+                dirty=(0, h * f, 0, w * f),  # rows, columns whose depth may be finite (all, at first)
             )
             if self.show == "both":
                 b.colour2 = np.empty_like(b.colour)
@@ -237,18 +239,23 @@ class FrameRenderer:
         s = self.scale * f
         W, H = self.W * f, self.H * f
         b = self._buffers()
-        raster.clear(b.colour, b.depth, self.bg)
+        # only the block drawn into last time can hold finite depths: clear that, not the whole buffer
+        i0, i1, j0, j1 = b.dirty
+        b.depth[i0:i1, j0:j1] = np.inf
+        extent = _Extent(H, W)
         x = self.run.positions(frame)
         rgb = np.ascontiguousarray(self.particle_colours(frame), dtype=np.float64)
         if self.show in ("particles", "both"):
             c = cam.to_camera(x)
             order = np.argsort(-c[:, 2])  # near first: fewer overwritten pixels
             c = c[order]
+            sx, sy = W / 2 + c[:, 0] * s, H / 2 - c[:, 1] * s
+            extent.add(sx, sy, self.radius * s)
             raster.splat_spheres(
                 b.colour,
                 b.depth,
-                W / 2 + c[:, 0] * s,
-                H / 2 - c[:, 1] * s,
+                sx,
+                sy,
                 -c[:, 2],
                 np.full(len(c), self.radius * s),
                 np.full(len(c), self.radius),
@@ -260,9 +267,11 @@ class FrameRenderer:
             if len(faces):
                 c = cam.to_camera(v)
                 nc = np.ascontiguousarray(cam.rotate_normals(n))
+                sx, sy = W / 2 + c[:, 0] * s, H / 2 - c[:, 1] * s
+                extent.add(sx, sy, 0.0)
                 args = (
-                    W / 2 + c[:, 0] * s,
-                    H / 2 - c[:, 1] * s,
+                    sx,
+                    sy,
                     np.ascontiguousarray(-c[:, 2]),
                     nc,
                     vc,
@@ -282,9 +291,12 @@ class FrameRenderer:
                         float(self.opts.surface_alpha),
                         self.bg,
                     )
-        raster.outline(b.colour, b.depth, np.float32(0.6 * self.radius), np.float32(0.35))
-        raster.downsample(b.colour, b.depth, self.bg, f, b.out)
-        img = b.out.copy()
+        i0, i1, j0, j1 = b.dirty = extent.box()
+        raster.outline_region(
+            b.colour, b.depth, np.float32(0.6 * self.radius), np.float32(0.35), i0, i1, j0, j1
+        )
+        img = self.bg_image.copy()
+        raster.downsample_region(b.colour, b.depth, self.bg, f, img, i0 // f, -(-i1 // f), j0 // f, -(-j1 // f))
         if self.opts.overlay:
             img = self._annotate(img, k, frame)
         return img
@@ -344,6 +356,34 @@ class FrameRenderer:
             name = {"velocity": "|velocity|"}.get(self.field, self.field)
             d.text((x0, y0 - small.size * 1.4), name, fill=ink, font=small)
         return np.asarray(im)
+
+
+class _Extent:
+    """The block of an (H, W) supersampled buffer that a frame's geometry can touch (rows, columns)."""
+
+    def __init__(self, height: int, width: int):
+        self.h, self.w = height, width
+        self.lo = [math.inf, math.inf]  # x, y
+        self.hi = [-math.inf, -math.inf]
+
+    def add(self, sx: np.ndarray, sy: np.ndarray, pad: float) -> None:
+        """Add points at pixel coordinates (sx, sy) with a margin of ``pad`` pixels (a disc's radius)."""
+        ok = np.isfinite(sx) & np.isfinite(sy)
+        if not ok.any():
+            return
+        sx, sy = sx[ok], sy[ok]
+        self.lo = [min(self.lo[0], float(sx.min()) - pad), min(self.lo[1], float(sy.min()) - pad)]
+        self.hi = [max(self.hi[0], float(sx.max()) + pad), max(self.hi[1], float(sy.max()) + pad)]
+
+    def box(self) -> tuple[int, int, int, int]:
+        """Rows i0:i1 and columns j0:j1 (clipped, with a pixel to spare: the kernels round outward)."""
+        if not self.lo[0] <= self.hi[0]:
+            return 0, 0, 0, 0
+        j0 = max(0, int(math.floor(max(self.lo[0], -1.0))) - 2)
+        j1 = min(self.w, int(math.ceil(min(self.hi[0], self.w + 1.0))) + 3)
+        i0 = max(0, int(math.floor(max(self.lo[1], -1.0))) - 2)
+        i1 = min(self.h, int(math.ceil(min(self.hi[1], self.h + 1.0))) + 3)
+        return i0, max(i0, i1), j0, max(j0, j1)
 
 
 def _ranges(values) -> str:
