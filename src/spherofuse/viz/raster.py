@@ -143,6 +143,15 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
         if x0 > x1 or y0 > y1:
             continue
         inv = 1.0 / area
+        # the vertices' attributes as locals: loaded once per triangle, not per pixel (the colour stores
+        # would otherwise force reloads)
+        za, zb, zc = pz[a], pz[b], pz[c]
+        nax, nay, naz = nrm[a, 0], nrm[a, 1], nrm[a, 2]
+        nbx, nby, nbz = nrm[b, 0], nrm[b, 1], nrm[b, 2]
+        ncx, ncy, ncz = nrm[c, 0], nrm[c, 1], nrm[c, 2]
+        ra, ga, ba = vrgb[a, 0], vrgb[a, 1], vrgb[a, 2]
+        rb, gb, bb_ = vrgb[b, 0], vrgb[b, 1], vrgb[b, 2]
+        rc, gc, bc = vrgb[c, 0], vrgb[c, 1], vrgb[c, 2]
         # along a row, w0 and w1 are linear in x: w = e0 + ex * x (w2 = 1 - w0 - w1 too)
         ex0 = (by - cy) * inv
         ex1 = (cy - ay) * inv
@@ -168,6 +177,8 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
                 continue
             j0 = max(x0, int(math.floor(lo - 0.5)) - 1)
             j1 = min(x1, int(math.ceil(hi - 0.5)) + 1)
+            drow = depth[i]
+            crow = colour[i]
             for j in range(j0, j1 + 1):
                 xx = j + 0.5
                 w0 = ((bx - xx) * (cy - yy) - (by - yy) * (cx - xx)) * inv
@@ -175,13 +186,13 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
                 w2 = 1.0 - w0 - w1
                 if w0 < 0.0 or w1 < 0.0 or w2 < 0.0:
                     continue
-                d = w0 * pz[a] + w1 * pz[b] + w2 * pz[c]
-                if d >= depth[i, j]:
+                d = w0 * za + w1 * zb + w2 * zc
+                if d >= drow[j]:
                     continue
-                depth[i, j] = d
-                nx = w0 * nrm[a, 0] + w1 * nrm[b, 0] + w2 * nrm[c, 0]
-                ny = w0 * nrm[a, 1] + w1 * nrm[b, 1] + w2 * nrm[c, 1]
-                nz = w0 * nrm[a, 2] + w1 * nrm[b, 2] + w2 * nrm[c, 2]
+                drow[j] = d
+                nx = w0 * nax + w1 * nbx + w2 * ncx
+                ny = w0 * nay + w1 * nby + w2 * ncy
+                nz = w0 * naz + w1 * nbz + w2 * ncz
                 ln = math.sqrt(nx * nx + ny * ny + nz * nz)
                 if ln > 0.0:
                     nx /= ln
@@ -189,18 +200,18 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
                     nz /= ln
                 if nz < 0.0:
                     nx, ny, nz = -nx, -ny, -nz
-                r = w0 * vrgb[a, 0] + w1 * vrgb[b, 0] + w2 * vrgb[c, 0]
-                g = w0 * vrgb[a, 1] + w1 * vrgb[b, 1] + w2 * vrgb[c, 1]
-                bb = w0 * vrgb[a, 2] + w1 * vrgb[b, 2] + w2 * vrgb[c, 2]
+                r = w0 * ra + w1 * rb + w2 * rc
+                g = w0 * ga + w1 * gb + w2 * gc
+                bb = w0 * ba + w1 * bb_ + w2 * bc
                 sr, sg, sb = _shade(nx, ny, nz, r, g, bb, sh)
                 if alpha >= 1.0:
-                    colour[i, j, 0] = sr
-                    colour[i, j, 1] = sg
-                    colour[i, j, 2] = sb
+                    crow[j, 0] = sr
+                    crow[j, 1] = sg
+                    crow[j, 2] = sb
                 else:
-                    colour[i, j, 0] = alpha * sr + (1 - alpha) * colour[i, j, 0]
-                    colour[i, j, 1] = alpha * sg + (1 - alpha) * colour[i, j, 1]
-                    colour[i, j, 2] = alpha * sb + (1 - alpha) * colour[i, j, 2]
+                    crow[j, 0] = alpha * sr + (1 - alpha) * crow[j, 0]
+                    crow[j, 1] = alpha * sg + (1 - alpha) * crow[j, 1]
+                    crow[j, 2] = alpha * sb + (1 - alpha) * crow[j, 2]
 
 
 @njit(cache=True, nogil=True)
