@@ -148,7 +148,18 @@ def find_meshes(run_dir: Path) -> dict[int, MeshSet]:
 
 
 def load_mesh(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Read a PLY (or any trimesh-readable) mesh: vertices (V, 3), faces (T, 3) int, vertex normals (V, 3)."""
+    """Read a PLY (or any trimesh-readable) mesh: vertices (V, 3), faces (T, 3) int, vertex normals (V, 3).
+
+    The binary triangle PLY that ``spherofuse mesh`` writes is read straight into numpy (a frame of a video
+    reads one per frame); other files go through trimesh.  Vertex normals are trimesh's either way: face
+    normals weighted by the corner angles (Thürrner & Wüthrich 1998), unit length.
+    """
+    fast = _read_triangle_ply(path)
+    if fast is not None:
+        v, f = fast
+        if len(f) == 0:
+            return v, f, np.zeros_like(v)
+        return v, f, _vertex_normals(v, f)
     import trimesh
 
     try:
@@ -161,6 +172,82 @@ def load_mesh(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return v, f.reshape(0, 3), np.zeros_like(v)
     n = np.asarray(mesh.vertex_normals, dtype=np.float64)
     return v, f, n
+
+
+_PLY_BODY = [
+    "property float x",
+    "property float y",
+    "property float z",
+    None,  # element face N
+    "property list uchar int vertex_indices",
+    "end_header",
+]
+
+
+def _read_triangle_ply(path: Path) -> tuple[np.ndarray, np.ndarray] | None:
+    """Vertices and faces of a binary little-endian PLY laid out as ``surface.writers.write_ply`` writes it.
+
+    None when the file is laid out otherwise (another writer's PLY, ASCII, extra properties, polygons that are
+    not triangles, a short file): the caller reads it with trimesh then.
+    """
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError:
+        return None
+    end = data.find(b"end_header\n")
+    if not data.startswith(b"ply\nformat binary_little_endian 1.0\n") or end < 0:
+        return None
+    lines = [ln for ln in data[:end + len("end_header")].decode("ascii", "replace").split("\n")
+             if not ln.startswith("comment")]
+    try:
+        if not lines[2].startswith("element vertex ") or len(lines) != 3 + len(_PLY_BODY):
+            return None
+        nv = int(lines[2].split()[2])
+        if not lines[6].startswith("element face "):
+            return None
+        nf = int(lines[6].split()[2])
+    except (IndexError, ValueError):
+        return None
+    if any(want is not None and got != want for got, want in zip(lines[3:], _PLY_BODY, strict=True)):
+        return None
+    body = data[end + len("end_header\n"):]
+    if nv < 0 or nf < 0 or len(body) != 12 * nv + 13 * nf:
+        return None
+    v = np.frombuffer(body, dtype="<f4", count=3 * nv).reshape(nv, 3).astype(np.float64)
+    rec = np.frombuffer(body, dtype=[("n", "u1"), ("idx", "<i4", (3,))], count=nf, offset=12 * nv)
+    if nf and (np.any(rec["n"] != 3) or rec["idx"].min() < 0 or rec["idx"].max() >= nv):
+        return None
+    return v, rec["idx"].astype(np.int64)
+
+
+def _vertex_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Unit vertex normals as trimesh computes them: unit face normals weighted by each corner's angle."""
+    tri = v[f]
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    fn = np.cross(e1, e2)
+    length = np.sqrt((fn * fn).sum(axis=1))
+    ok = length > 0  # trimesh leaves degenerate faces out
+    fn = fn[ok] / length[ok, None]
+    tri, fk = tri[ok], f[ok]
+    # corner angles from unit edge vectors (trimesh.triangles.angles)
+    u = [tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], tri[:, 2] - tri[:, 1]]
+    u = [e / np.maximum(np.sqrt((e * e).sum(axis=1)), 1e-300)[:, None] for e in u]
+    a0 = np.arccos(np.clip((u[0] * u[1]).sum(axis=1), -1, 1))
+    a1 = np.arccos(np.clip((-u[0] * u[2]).sum(axis=1), -1, 1))
+    ang = np.column_stack([a0, a1, np.pi - a0 - a1])
+    ang[(ang < 1e-8).any(axis=1)] = 0.0  # a degenerate corner: trimesh zeroes the face's weights
+    if not ang.all():  # thin faces: weight equally where a vertex would get no weight at all
+        weight = np.bincount(fk.ravel(), weights=ang.ravel(), minlength=len(v))
+        ang = np.where(weight[fk] > 0.0, ang, 1.0)
+    out = np.zeros_like(v)
+    for k in range(3):
+        for c in range(3):
+            out[:, c] += np.bincount(fk[:, k], weights=ang[:, k] * fn[:, c], minlength=len(v))
+    norm = np.sqrt((out * out).sum(axis=1))
+    good = norm > 0
+    out[good] /= norm[good, None]
+    return out
 
 
 class RunData:
