@@ -131,11 +131,11 @@ def _fit_surface(values: np.ndarray, mask: np.ndarray, degree: int, max_samples:
         rr, cc = rr[pick], cc[pick]
     A = _poly_design(rr.astype(float), cc.astype(float), values.shape, degree)
     z = values[rr, cc]
-    coef, *_ = np.linalg.lstsq(A, z, rcond=None)
+    coef = _least_squares(A, z)
     resid = z - A @ coef          # one robust pass: drop outliers (debris) and refit
     keep = np.abs(resid) <= 3.0 * (1.4826 * np.median(np.abs(resid - np.median(resid))) + 1e-12)
     if keep.sum() > A.shape[1] * 3:
-        coef, *_ = np.linalg.lstsq(A[keep], z[keep], rcond=None)
+        coef = _least_squares(A[keep], z[keep])
     # evaluate by broadcasting (no full-image design matrix: large images stay cheap)
     h, w = values.shape
     y = (np.arange(h, dtype=float) / max(h - 1, 1) * 2 - 1)[:, None]
@@ -149,6 +149,39 @@ def _fit_surface(values: np.ndarray, mask: np.ndarray, degree: int, max_samples:
     for c, t in zip(coef, terms, strict=True):
         out = out + c * t
     return out
+
+
+def _least_squares(A: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Least-squares coefficients of ``A @ c ~ z`` for a tall, well-conditioned design (a few columns).
+
+    The normal equations are ~10x cheaper than an SVD for 20,000 x 6 and agree with it to rounding while
+    the design is well conditioned (polynomials of coordinates scaled to [-1, 1]); otherwise the SVD
+    (``numpy.linalg.lstsq``) decides.
+    """
+    AtA = A.T @ A
+    if np.linalg.cond(AtA) < 1e8:
+        return np.linalg.solve(AtA, A.T @ z)
+    return np.linalg.lstsq(A, z, rcond=None)[0]
+
+
+def _dilate_cross(mask: np.ndarray, k: int) -> np.ndarray:
+    """``scipy.ndimage.binary_dilation(mask, iterations=k)`` (4-neighbour cross): pixels within taxicab
+    distance ``k`` of the mask, from one distance transform instead of ``k`` passes (the same pixels)."""
+    from scipy import ndimage as ndi
+
+    if not mask.any():
+        return np.zeros(mask.shape, bool)
+    return ndi.distance_transform_cdt(~mask, metric="taxicab") <= k
+
+
+def _erode_cross(mask: np.ndarray, k: int) -> np.ndarray:
+    """``scipy.ndimage.binary_erosion(mask, iterations=k)`` (cross, outside the image counts as empty): pixels
+    farther than taxicab distance ``k`` from every unmasked pixel (the same pixels, one pass)."""
+    from scipy import ndimage as ndi
+
+    if not mask.any():
+        return np.zeros(mask.shape, bool)
+    return ndi.distance_transform_cdt(np.pad(mask, 1), metric="taxicab")[1:-1, 1:-1] > k
 
 
 def _otsu(values: np.ndarray) -> float:
@@ -303,7 +336,7 @@ def _trace(g: np.ndarray, gs: np.ndarray, sigma: float, polarity: str, opts: Seg
         gs, g = -gs, -g
     mask = gs > _otsu(gs)
     if opts.flatten:
-        away = ~ndi.binary_dilation(mask, iterations=max(5, int(round(2 * sigma))))
+        away = ~_dilate_cross(mask, max(5, int(round(2 * sigma))))
         if away.sum() > 0.05 * away.size:
             B = _fit_surface(gs, away, degree=2)
         else:
@@ -329,7 +362,7 @@ def _trace(g: np.ndarray, gs: np.ndarray, sigma: float, polarity: str, opts: Seg
     band_in = max(3, int(round(1.5 * sigma)))
     band_width = max(6, int(round(3 * sigma)))
     outer = ndi.binary_erosion(obj, structure=morphology.disk(band_in))
-    inner = outer & ~ndi.binary_erosion(outer, iterations=band_width)
+    inner = outer & ~_erode_cross(outer, band_width)
     if inner.sum() < 10:
         inner = obj
     F = _fit_surface(d, inner, degree=1)
@@ -343,7 +376,7 @@ def _trace(g: np.ndarray, gs: np.ndarray, sigma: float, polarity: str, opts: Seg
     if not np.all(F[obj] > 0):
         F = np.maximum(F, 0.5 * contrast)
     norm = d / np.where(F > 1e-12, F, 1e-12)
-    region = ndi.binary_dilation(obj, iterations=max(4, int(round(2 * sigma))))
+    region = _dilate_cross(obj, max(4, int(round(2 * sigma))))
     field = np.where(region, norm, 0.0)
     field = np.pad(field, 1, constant_values=0.0)
     contours = [c - 1.0 for c in measure.find_contours(field, 0.5)]
