@@ -238,19 +238,8 @@ def composite_front(colour, depth, top_colour, top_depth, alpha, bg):
 def outline(colour, depth, jump, strength):
     """Darken pixels where the depth jumps by more than ``jump`` to a neighbour (silhouettes, creases)."""
     h, w = depth.shape
-    outline_region(colour, depth, jump, strength, 0, h, 0, w)
-
-
-@njit(cache=True, nogil=True)
-def outline_region(colour, depth, jump, strength, i0, i1, j0, j1):
-    """:func:`outline` over rows ``i0:i1`` and columns ``j0:j1`` only.
-
-    Only geometry pixels (finite depth) are darkened, so a region holding all of them gives the same image
-    as the whole buffer.
-    """
-    h, w = depth.shape
-    for i in range(max(i0, 0), min(i1, h)):
-        for j in range(max(j0, 0), min(j1, w)):
+    for i in range(h):
+        for j in range(w):
             d = depth[i, j]
             m = 0.0
             for di, dj in ((0, 1), (1, 0), (0, -1), (-1, 0)):
@@ -309,6 +298,65 @@ def downsample_region(colour, depth, bg, factor, out, i0, i1, j0, j1):
                         acc[3 * j] += b0
                         acc[3 * j + 1] += b1
                         acc[3 * j + 2] += b2
+                    else:
+                        acc[3 * j] += row[jj, 0]
+                        acc[3 * j + 1] += row[jj, 1]
+                        acc[3 * j + 2] += row[jj, 2]
+        for j in range(j0, j1):
+            for c in range(3):
+                v = acc[3 * j + c] * inv
+                if v < 0.0:
+                    v = 0.0
+                elif v > 255.0:
+                    v = 255.0
+                out[i, j, c] = np.uint8(v + 0.5)
+
+
+@njit(cache=True, nogil=True)
+def outline_downsample(colour, depth, bg, factor, out, jump, strength, i0, i1, j0, j1):
+    """:func:`outline` then :func:`downsample_region` in one pass, without writing the darkened samples back.
+
+    The same image as the two in turn (the darkened colour is rounded to float32 as :func:`outline` stores
+    it) for output rows ``i0:i1`` and columns ``j0:j1``; the rest of ``out`` is kept.
+    """
+    h, w = out.shape[0], out.shape[1]
+    hs, ws = depth.shape
+    i0, i1, j0, j1 = max(i0, 0), min(i1, h), max(j0, 0), min(j1, w)
+    inv = 255.0 / (factor * factor)
+    k = 1.0 - strength
+    acc = np.empty(w * 3, np.float32)
+    for i in range(i0, i1):
+        acc[:] = 0.0
+        for a in range(factor):
+            ii = i * factor + a
+            row = colour[ii]
+            drow = depth[ii]
+            b0, b1, b2 = bg[ii, 0], bg[ii, 1], bg[ii, 2]
+            for j in range(j0, j1):
+                for b in range(factor):
+                    jj = j * factor + b
+                    d = drow[jj]
+                    if d == np.inf:
+                        acc[3 * j] += b0
+                        acc[3 * j + 1] += b1
+                        acc[3 * j + 2] += b2
+                        continue
+                    # outline: a neighbour that is background or farther by more than `jump`
+                    edge = False
+                    if not math.isinf(d):
+                        for di, dj in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+                            pi = ii + di
+                            pj = jj + dj
+                            if pi < 0 or pj < 0 or pi >= hs or pj >= ws:
+                                continue
+                            e = depth[pi, pj]
+                            if math.isinf(e) or e - d > jump:
+                                edge = True
+                                break
+                    if edge:
+                        acc[3 * j] += np.float32(row[jj, 0] * k)
+                        acc[3 * j + 1] += np.float32(row[jj, 1] * k)
+                        acc[3 * j + 2] += np.float32(row[jj, 2] * k)
                     else:
                         acc[3 * j] += row[jj, 0]
                         acc[3 * j + 1] += row[jj, 1]

@@ -292,11 +292,20 @@ class FrameRenderer:
                         self.bg,
                     )
         i0, i1, j0, j1 = b.dirty = extent.box()
-        raster.outline_region(
-            b.colour, b.depth, np.float32(0.6 * self.radius), np.float32(0.35), i0, i1, j0, j1
+        img = self.bg_image.copy()  # outside the geometry's block: the empty frame, filtered once
+        raster.outline_downsample(
+            b.colour,
+            b.depth,
+            self.bg,
+            f,
+            img,
+            np.float32(0.6 * self.radius),
+            np.float32(0.35),
+            i0 // f,
+            -(-i1 // f),
+            j0 // f,
+            -(-j1 // f),
         )
-        img = self.bg_image.copy()
-        raster.downsample_region(b.colour, b.depth, self.bg, f, img, i0 // f, -(-i1 // f), j0 // f, -(-j1 // f))
         if self.opts.overlay:
             img = self._annotate(img, k, frame)
         return img
