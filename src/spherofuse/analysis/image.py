@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from ..errors import InputError
 from .micrograph import IMAGE_SUFFIXES, collect_images, read_micrograph  # noqa: F401  (re-exported)
@@ -130,11 +131,11 @@ def _fit_surface(values: np.ndarray, mask: np.ndarray, degree: int, max_samples:
         rr, cc = rr[pick], cc[pick]
     A = _poly_design(rr.astype(float), cc.astype(float), values.shape, degree)
     z = values[rr, cc]
-    coef, *_ = np.linalg.lstsq(A, z, rcond=None)
+    coef = _least_squares(A, z)
     resid = z - A @ coef          # one robust pass: drop outliers (debris) and refit
     keep = np.abs(resid) <= 3.0 * (1.4826 * np.median(np.abs(resid - np.median(resid))) + 1e-12)
     if keep.sum() > A.shape[1] * 3:
-        coef, *_ = np.linalg.lstsq(A[keep], z[keep], rcond=None)
+        coef = _least_squares(A[keep], z[keep])
     # evaluate by broadcasting (no full-image design matrix: large images stay cheap)
     h, w = values.shape
     y = (np.arange(h, dtype=float) / max(h - 1, 1) * 2 - 1)[:, None]
@@ -148,6 +149,39 @@ def _fit_surface(values: np.ndarray, mask: np.ndarray, degree: int, max_samples:
     for c, t in zip(coef, terms, strict=True):
         out = out + c * t
     return out
+
+
+def _least_squares(A: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Least-squares coefficients of ``A @ c ~ z`` for a tall, well-conditioned design (a few columns).
+
+    The normal equations are ~10x cheaper than an SVD for 20,000 x 6 and agree with it to rounding while
+    the design is well conditioned (polynomials of coordinates scaled to [-1, 1]); otherwise the SVD
+    (``numpy.linalg.lstsq``) decides.
+    """
+    AtA = A.T @ A
+    if np.linalg.cond(AtA) < 1e8:
+        return np.linalg.solve(AtA, A.T @ z)
+    return np.linalg.lstsq(A, z, rcond=None)[0]
+
+
+def _dilate_cross(mask: np.ndarray, k: int) -> np.ndarray:
+    """``scipy.ndimage.binary_dilation(mask, iterations=k)`` (4-neighbour cross): pixels within taxicab
+    distance ``k`` of the mask, from one distance transform instead of ``k`` passes (the same pixels)."""
+    from scipy import ndimage as ndi
+
+    if not mask.any():
+        return np.zeros(mask.shape, bool)
+    return ndi.distance_transform_cdt(~mask, metric="taxicab") <= k
+
+
+def _erode_cross(mask: np.ndarray, k: int) -> np.ndarray:
+    """``scipy.ndimage.binary_erosion(mask, iterations=k)`` (cross, outside the image counts as empty): pixels
+    farther than taxicab distance ``k`` from every unmasked pixel (the same pixels, one pass)."""
+    from scipy import ndimage as ndi
+
+    if not mask.any():
+        return np.zeros(mask.shape, bool)
+    return ndi.distance_transform_cdt(np.pad(mask, 1), metric="taxicab")[1:-1, 1:-1] > k
 
 
 def _otsu(values: np.ndarray) -> float:
@@ -302,7 +336,7 @@ def _trace(g: np.ndarray, gs: np.ndarray, sigma: float, polarity: str, opts: Seg
         gs, g = -gs, -g
     mask = gs > _otsu(gs)
     if opts.flatten:
-        away = ~ndi.binary_dilation(mask, iterations=max(5, int(round(2 * sigma))))
+        away = ~_dilate_cross(mask, max(5, int(round(2 * sigma))))
         if away.sum() > 0.05 * away.size:
             B = _fit_surface(gs, away, degree=2)
         else:
@@ -328,7 +362,7 @@ def _trace(g: np.ndarray, gs: np.ndarray, sigma: float, polarity: str, opts: Seg
     band_in = max(3, int(round(1.5 * sigma)))
     band_width = max(6, int(round(3 * sigma)))
     outer = ndi.binary_erosion(obj, structure=morphology.disk(band_in))
-    inner = outer & ~ndi.binary_erosion(outer, iterations=band_width)
+    inner = outer & ~_erode_cross(outer, band_width)
     if inner.sum() < 10:
         inner = obj
     F = _fit_surface(d, inner, degree=1)
@@ -342,7 +376,7 @@ def _trace(g: np.ndarray, gs: np.ndarray, sigma: float, polarity: str, opts: Seg
     if not np.all(F[obj] > 0):
         F = np.maximum(F, 0.5 * contrast)
     norm = d / np.where(F > 1e-12, F, 1e-12)
-    region = ndi.binary_dilation(obj, iterations=max(4, int(round(2 * sigma))))
+    region = _dilate_cross(obj, max(4, int(round(2 * sigma))))
     field = np.where(region, norm, 0.0)
     field = np.pad(field, 1, constant_values=0.0)
     contours = [c - 1.0 for c in measure.find_contours(field, 0.5)]
@@ -420,10 +454,10 @@ def render_silhouette(points_2d: np.ndarray, radius: float, pixel: float, margin
 
     Coverage is ``clip(0.5 - d / pixel, 0, 1)`` with ``d`` the signed distance to the union of discs
     (distance to the nearest centre minus ``radius``), so the 0.5 level is the exact outline.  Rows follow
-    the second coordinate, columns the first.
+    the second coordinate, columns the first.  Each disc is rasterised over the pixels within
+    ``radius + pixel`` of its centre (farther ones have zero coverage), keeping the nearest centre per pixel.
     """
-    from scipy.spatial import cKDTree
-
+    points_2d = np.ascontiguousarray(points_2d, dtype=np.float64)
     lo = points_2d.min(axis=0) - radius - margin_px * pixel
     hi = points_2d.max(axis=0) + radius + margin_px * pixel
     nx = int(np.ceil((hi[0] - lo[0]) / pixel)) + 1
@@ -432,14 +466,37 @@ def render_silhouette(points_2d: np.ndarray, radius: float, pixel: float, margin
         raise InputError(f"silhouette: {nx}x{ny} pixels is too many; choose a coarser silhouette pixel")
     xs = lo[0] + pixel * np.arange(nx)
     ys = lo[1] + pixel * np.arange(ny)
-    X, Y = np.meshgrid(xs, ys)
-    tree = cKDTree(points_2d)
-    dist, _ = tree.query(np.column_stack([X.ravel(), Y.ravel()]), k=1,
-                         distance_upper_bound=radius + pixel)
+    d2 = np.full((ny, nx), np.inf)
+    _nearest_centre_sq(points_2d, xs, ys, float(radius + pixel), d2)
+    dist = np.sqrt(d2)
     d = dist - radius
     cov = np.clip(0.5 - d / pixel, 0.0, 1.0)
     cov[~np.isfinite(dist)] = 0.0
-    return cov.reshape(ny, nx)
+    return cov
+
+
+@njit(cache=True, nogil=True)
+def _nearest_centre_sq(points, xs, ys, reach, d2):
+    """Squared distance from each pixel (ys[i], xs[j]) to its nearest point within ``reach``, into ``d2``."""
+    nx, ny = xs.shape[0], ys.shape[0]
+    x0, y0 = xs[0], ys[0]
+    step_x = xs[1] - x0 if nx > 1 else 1.0
+    step_y = ys[1] - y0 if ny > 1 else 1.0
+    r2 = reach * reach
+    for k in range(points.shape[0]):
+        px, py = points[k, 0], points[k, 1]
+        # index ranges with a pixel to spare (the grid is lo + pixel * i, rounding aside); the test decides
+        j0 = max(0, int(np.floor((px - reach - x0) / step_x)) - 1)
+        j1 = min(nx - 1, int(np.ceil((px + reach - x0) / step_x)) + 1)
+        i0 = max(0, int(np.floor((py - reach - y0) / step_y)) - 1)
+        i1 = min(ny - 1, int(np.ceil((py + reach - y0) / step_y)) + 1)
+        for i in range(i0, i1 + 1):
+            dy = ys[i] - py
+            for j in range(j0, j1 + 1):
+                dx = xs[j] - px
+                q = dx * dx + dy * dy
+                if q <= r2 and q < d2[i, j]:
+                    d2[i, j] = q
 
 
 # ---------------------------------------------------------------------------------------------- overlay

@@ -113,9 +113,22 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
     ``px, py`` are pixel coordinates, ``pz`` depths of the vertices; ``faces`` (T, 3).  Lighting is two-sided
     (a normal facing away is flipped), so open or inward-oriented meshes still look solid.  With ``alpha`` < 1
     the triangle colour is blended over what is there (single-layer transparency: write a separate buffer).
+
+    Opaque triangles (``alpha`` >= 1) are drawn nearest first, so a hidden pixel fails the depth test before
+    it is shaded (the image is the same as in any order, up to which of two exactly equal depths wins); each
+    row visits only the span between the triangle's edges, not its whole bounding box.
     """
     h, w = depth.shape
-    for t in range(faces.shape[0]):
+    nt = faces.shape[0]
+    if alpha >= 1.0:
+        near = np.empty(nt)
+        for t in range(nt):
+            near[t] = min(pz[faces[t, 0]], pz[faces[t, 1]], pz[faces[t, 2]])
+        order = np.argsort(near)
+    else:  # blending depends on the order: keep the caller's
+        order = np.arange(nt)
+    for k in range(nt):
+        t = order[k]
         a = faces[t, 0]
         b = faces[t, 1]
         c = faces[t, 2]
@@ -127,23 +140,59 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
         x1 = min(w - 1, int(math.ceil(max(ax, bx, cx))))
         y0 = max(0, int(math.floor(min(ay, by, cy))))
         y1 = min(h - 1, int(math.ceil(max(ay, by, cy))))
+        if x0 > x1 or y0 > y1:
+            continue
         inv = 1.0 / area
+        # the vertices' attributes as locals: loaded once per triangle, not per pixel (the colour stores
+        # would otherwise force reloads)
+        za, zb, zc = pz[a], pz[b], pz[c]
+        nax, nay, naz = nrm[a, 0], nrm[a, 1], nrm[a, 2]
+        nbx, nby, nbz = nrm[b, 0], nrm[b, 1], nrm[b, 2]
+        ncx, ncy, ncz = nrm[c, 0], nrm[c, 1], nrm[c, 2]
+        ra, ga, ba = vrgb[a, 0], vrgb[a, 1], vrgb[a, 2]
+        rb, gb, bb_ = vrgb[b, 0], vrgb[b, 1], vrgb[b, 2]
+        rc, gc, bc = vrgb[c, 0], vrgb[c, 1], vrgb[c, 2]
+        # along a row, w0 and w1 are linear in x: w = e0 + ex * x (w2 = 1 - w0 - w1 too)
+        ex0 = (by - cy) * inv
+        ex1 = (cy - ay) * inv
+        ex2 = -ex0 - ex1
         for i in range(y0, y1 + 1):
             yy = i + 0.5
-            for j in range(x0, x1 + 1):
+            e00 = (bx * (cy - yy) - (by - yy) * cx) * inv
+            e01 = (cx * (ay - yy) - (cy - yy) * ax) * inv
+            e02 = 1.0 - e00 - e01
+            # the x interval where all three are >= 0, widened by a pixel against rounding (the exact
+            # test below decides each pixel, as over the whole bounding box)
+            lo = x0 - 0.5
+            hi = x1 + 0.5
+            empty = False
+            for e0, ex in ((e00, ex0), (e01, ex1), (e02, ex2)):
+                if ex > 0.0:
+                    lo = max(lo, -e0 / ex)
+                elif ex < 0.0:
+                    hi = min(hi, -e0 / ex)
+                elif e0 < -1e-9:
+                    empty = True
+            if empty or not (lo <= hi + 2.0):
+                continue
+            j0 = max(x0, int(math.floor(lo - 0.5)) - 1)
+            j1 = min(x1, int(math.ceil(hi - 0.5)) + 1)
+            drow = depth[i]
+            crow = colour[i]
+            for j in range(j0, j1 + 1):
                 xx = j + 0.5
                 w0 = ((bx - xx) * (cy - yy) - (by - yy) * (cx - xx)) * inv
                 w1 = ((cx - xx) * (ay - yy) - (cy - yy) * (ax - xx)) * inv
                 w2 = 1.0 - w0 - w1
                 if w0 < 0.0 or w1 < 0.0 or w2 < 0.0:
                     continue
-                d = w0 * pz[a] + w1 * pz[b] + w2 * pz[c]
-                if d >= depth[i, j]:
+                d = w0 * za + w1 * zb + w2 * zc
+                if d >= drow[j]:
                     continue
-                depth[i, j] = d
-                nx = w0 * nrm[a, 0] + w1 * nrm[b, 0] + w2 * nrm[c, 0]
-                ny = w0 * nrm[a, 1] + w1 * nrm[b, 1] + w2 * nrm[c, 1]
-                nz = w0 * nrm[a, 2] + w1 * nrm[b, 2] + w2 * nrm[c, 2]
+                drow[j] = d
+                nx = w0 * nax + w1 * nbx + w2 * ncx
+                ny = w0 * nay + w1 * nby + w2 * ncy
+                nz = w0 * naz + w1 * nbz + w2 * ncz
                 ln = math.sqrt(nx * nx + ny * ny + nz * nz)
                 if ln > 0.0:
                     nx /= ln
@@ -151,18 +200,18 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
                     nz /= ln
                 if nz < 0.0:
                     nx, ny, nz = -nx, -ny, -nz
-                r = w0 * vrgb[a, 0] + w1 * vrgb[b, 0] + w2 * vrgb[c, 0]
-                g = w0 * vrgb[a, 1] + w1 * vrgb[b, 1] + w2 * vrgb[c, 1]
-                bb = w0 * vrgb[a, 2] + w1 * vrgb[b, 2] + w2 * vrgb[c, 2]
+                r = w0 * ra + w1 * rb + w2 * rc
+                g = w0 * ga + w1 * gb + w2 * gc
+                bb = w0 * ba + w1 * bb_ + w2 * bc
                 sr, sg, sb = _shade(nx, ny, nz, r, g, bb, sh)
                 if alpha >= 1.0:
-                    colour[i, j, 0] = sr
-                    colour[i, j, 1] = sg
-                    colour[i, j, 2] = sb
+                    crow[j, 0] = sr
+                    crow[j, 1] = sg
+                    crow[j, 2] = sb
                 else:
-                    colour[i, j, 0] = alpha * sr + (1 - alpha) * colour[i, j, 0]
-                    colour[i, j, 1] = alpha * sg + (1 - alpha) * colour[i, j, 1]
-                    colour[i, j, 2] = alpha * sb + (1 - alpha) * colour[i, j, 2]
+                    crow[j, 0] = alpha * sr + (1 - alpha) * crow[j, 0]
+                    crow[j, 1] = alpha * sg + (1 - alpha) * crow[j, 1]
+                    crow[j, 2] = alpha * sb + (1 - alpha) * crow[j, 2]
 
 
 @njit(cache=True, nogil=True)
@@ -221,17 +270,28 @@ def downsample(colour, depth, bg, factor, out):
 
     Samples whose depth is +inf (no geometry) take the background colour of their row, ``bg`` (H*f, 3).
     """
+    downsample_region(colour, depth, bg, factor, out, 0, out.shape[0], 0, out.shape[1])
+
+
+@njit(cache=True, nogil=True)
+def downsample_region(colour, depth, bg, factor, out, i0, i1, j0, j1):
+    """:func:`downsample` of output rows ``i0:i1`` and columns ``j0:j1`` only (the rest of ``out`` is kept).
+
+    Each output pixel depends on its own ``factor`` x ``factor`` block alone, so filling the rest of ``out``
+    from a downsampled empty frame (:func:`background_image`) gives the same image as the whole buffer.
+    """
     h, w = out.shape[0], out.shape[1]
+    i0, i1, j0, j1 = max(i0, 0), min(i1, h), max(j0, 0), min(j1, w)
     inv = 255.0 / (factor * factor)
     acc = np.empty(w * 3, np.float32)
-    for i in range(h):
+    for i in range(i0, i1):
         acc[:] = 0.0
         for a in range(factor):
             ii = i * factor + a
             row = colour[ii]
             drow = depth[ii]
             b0, b1, b2 = bg[ii, 0], bg[ii, 1], bg[ii, 2]
-            for j in range(w):
+            for j in range(j0, j1):
                 for b in range(factor):
                     jj = j * factor + b
                     if drow[jj] == np.inf:
@@ -242,7 +302,7 @@ def downsample(colour, depth, bg, factor, out):
                         acc[3 * j] += row[jj, 0]
                         acc[3 * j + 1] += row[jj, 1]
                         acc[3 * j + 2] += row[jj, 2]
-        for j in range(w):
+        for j in range(j0, j1):
             for c in range(3):
                 v = acc[3 * j + c] * inv
                 if v < 0.0:
@@ -250,6 +310,75 @@ def downsample(colour, depth, bg, factor, out):
                 elif v > 255.0:
                     v = 255.0
                 out[i, j, c] = np.uint8(v + 0.5)
+
+
+@njit(cache=True, nogil=True)
+def outline_downsample(colour, depth, bg, factor, out, jump, strength, i0, i1, j0, j1):
+    """:func:`outline` then :func:`downsample_region` in one pass, without writing the darkened samples back.
+
+    The same image as the two in turn (the darkened colour is rounded to float32 as :func:`outline` stores
+    it) for output rows ``i0:i1`` and columns ``j0:j1``; the rest of ``out`` is kept.
+    """
+    h, w = out.shape[0], out.shape[1]
+    hs, ws = depth.shape
+    i0, i1, j0, j1 = max(i0, 0), min(i1, h), max(j0, 0), min(j1, w)
+    inv = 255.0 / (factor * factor)
+    k = 1.0 - strength
+    acc = np.empty(w * 3, np.float32)
+    for i in range(i0, i1):
+        acc[:] = 0.0
+        for a in range(factor):
+            ii = i * factor + a
+            row = colour[ii]
+            drow = depth[ii]
+            b0, b1, b2 = bg[ii, 0], bg[ii, 1], bg[ii, 2]
+            for j in range(j0, j1):
+                for b in range(factor):
+                    jj = j * factor + b
+                    d = drow[jj]
+                    if d == np.inf:
+                        acc[3 * j] += b0
+                        acc[3 * j + 1] += b1
+                        acc[3 * j + 2] += b2
+                        continue
+                    # outline: a neighbour that is background or farther by more than `jump`
+                    edge = False
+                    if not math.isinf(d):
+                        for di, dj in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+                            pi = ii + di
+                            pj = jj + dj
+                            if pi < 0 or pj < 0 or pi >= hs or pj >= ws:
+                                continue
+                            e = depth[pi, pj]
+                            if math.isinf(e) or e - d > jump:
+                                edge = True
+                                break
+                    if edge:
+                        acc[3 * j] += np.float32(row[jj, 0] * k)
+                        acc[3 * j + 1] += np.float32(row[jj, 1] * k)
+                        acc[3 * j + 2] += np.float32(row[jj, 2] * k)
+                    else:
+                        acc[3 * j] += row[jj, 0]
+                        acc[3 * j + 1] += row[jj, 1]
+                        acc[3 * j + 2] += row[jj, 2]
+        for j in range(j0, j1):
+            for c in range(3):
+                v = acc[3 * j + c] * inv
+                if v < 0.0:
+                    v = 0.0
+                elif v > 255.0:
+                    v = 255.0
+                out[i, j, c] = np.uint8(v + 0.5)
+
+
+def background_image(bg, factor, width) -> np.ndarray:
+    """The downsampled image of an empty frame: (H, W, 3) uint8 of the per-row colours ``bg`` (H*f, 3)."""
+    hf = bg.shape[0]
+    colour = np.zeros((hf, width * factor, 3), np.float32)
+    depth = np.full((hf, width * factor), np.inf, np.float32)
+    out = np.empty((hf // factor, width, 3), np.uint8)
+    downsample(colour, depth, bg, factor, out)
+    return out
 
 
 @njit(cache=True, nogil=True)
