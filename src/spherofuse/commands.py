@@ -137,6 +137,14 @@ def cmd_demo(args) -> int:
     return _run(Scenario.default(), args)
 
 
+def _frames_text(sc) -> str:
+    """How the scenario's frames are stepped, for ``check``: a tissue run spreads them over its duration."""
+    if any(m["model"] == "tissue" for m in sc.materials.values()):
+        return (f"{sc.solver['frames']} frames over {sc.data['tissue']['duration']:g} τ (tissue: the step is "
+                "chosen automatically, half the stable step)")
+    return f"{sc.solver['frames']} frames of {sc.solver['steps_per_frame']} steps"
+
+
 def cmd_check(args) -> int:
     from .scenario import Scenario
 
@@ -150,5 +158,5 @@ def cmd_check(args) -> int:
         sys.stdout.write(sc.to_toml())
         n = sum(s["particles"] for s in sc.spheroids)
         sys.stderr.write(f"{args.scenario}: valid; {len(sc.spheroids)} spheroids, {n} particles, "
-                         f"{sc.solver['frames']} frames of {sc.solver['steps_per_frame']} steps\n")
+                         f"{_frames_text(sc)}\n")
     return 0

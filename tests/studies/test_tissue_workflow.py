@@ -107,12 +107,26 @@ def test_calibrate_recovers_gamma_over_eta(tissue_run, tmp_path):
         low, high = (rep["interval_68"][s]["gamma_over_eta_m_per_s"] for s in ("low", "high"))
         assert low <= best["gamma_over_eta_m_per_s"] <= high
         assert rep["chi2"] < 4 * len(t)
+        assert not any("poor fit" in w for w in rep["warnings"]), metric
         sc = Scenario.from_toml(out / "best_scenario.toml")
         assert sc.materials["tissue"]["viscosity"] == pytest.approx(4e5, rel=0.03)
         assert sc.units["length_um"] == pytest.approx(150.0)
         assert (out / "fit.png").is_file()
     assert math.isclose(Scenario.from_toml(other / "scenario.toml").units["time_h"],
                         4e5 * 150e-6 / 12e-3 / 3600, rel_tol=1e-9)
+
+
+def test_calibrate_warns_when_the_curve_cannot_follow_the_data(tissue_run, tmp_path, capsys):
+    """Errors given, yet no time factor fits (a curve the run's shape cannot take): a warning, even with -q."""
+    df = pd.read_csv(tissue_run / "morphology.csv")
+    t = np.linspace(0.2, 0.9, 6) * df["time_h"].iloc[-1]
+    csv = tmp_path / "zigzag.csv"  # an angle that jumps up and down by 40° between neighbouring times
+    pd.DataFrame({"time_h": t, "fusion_angle_deg": [10, 50, 10, 50, 10, 50], "sd": 1.0}).to_csv(csv, index=False)
+    out = tmp_path / "cal"
+    assert main(["calibrate", "--run", str(tissue_run), "--measured", str(csv), "--out", str(out), "-q"]) == 0
+    rep = json.loads((out / "calibration.json").read_text(encoding="utf-8"))
+    assert any(w.startswith("poor fit") for w in rep["warnings"])
+    assert "warning: poor fit" in capsys.readouterr().err
 
 
 def test_calibrate_bad_input_is_one_line(tissue_run, tmp_path, capsys):

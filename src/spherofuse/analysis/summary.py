@@ -79,7 +79,9 @@ def describe(row: dict, unit: str = "length units") -> str:
         vol += f" ({source})"
     if n == 2 and "fusion_class" in row:
         parts = []
-        if "com_distance_0_1" in row:
+        if "com_distance_0_1_um" in row and np.isfinite(_number(row["com_distance_0_1_um"])):
+            parts.append(f"centre distance {_number(row['com_distance_0_1_um']):.4g} µm")
+        elif "com_distance_0_1" in row:
             parts.append(f"centre distance {_number(row['com_distance_0_1']):.4g} {unit}")
         parts.append(f"contact {_length(row, 'contact_length', unit)}")
         angle = _number(row.get("fusion_angle_deg"))
@@ -107,4 +109,7 @@ def describe(row: dict, unit: str = "length units") -> str:
 def run_summary(run_dir: str | os.PathLike) -> str:
     """``"final state (frame F, time T): centre distance D, contact C, fusion class K, volume V (source)"``."""
     row = final_row(run_dir)
-    return f"final state (frame {int(row['frame'])}, time {_number(row['time']):.4g}): {describe(row)}"
+    when = f"time {_number(row['time']):.4g}"
+    if "time_h" in row and np.isfinite(_number(row["time_h"])):  # a run in physical units: say the hours too
+        when += f" = {_number(row['time_h']):.4g} h"
+    return f"final state (frame {int(row['frame'])}, {when}): {describe(row)}"

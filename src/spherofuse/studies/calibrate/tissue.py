@@ -42,6 +42,10 @@ M_PER_UM = 1e-6
 S_PER_H = 3600.0
 
 
+#: χ² per degree of freedom above which calibrate warns that the fit is poor (with the errors given, a
+#: model that follows the data gives about 1; 4 is a two-sigma-per-point misfit on average)
+CHI2_PER_DOF_WARN = 4.0
+
 def read_measured(path, metric: str | None) -> tuple[str, np.ndarray, np.ndarray, np.ndarray | None]:
     """The measured series of a CSV with ``time_h`` and a metric column (e.g. ``spherofuse measure`` output).
 
@@ -237,9 +241,18 @@ def calibrate_tissue(run_dir, measured, out, *, metric: str | None = None, radiu
         "interval_68": {"low": constants(k_lo * a / a_run), "high": constants(k_hi * a / a_run)},
         "residuals": [{"time_h": float(ti), "measured": float(yi), "simulated": float(pi)}
                       for ti, yi, pi in zip(t, y, pred, strict=True)],
-        "warnings": (["the best factor is at the run's end: run the doublet longer (its last frame limits "
-                      "the fit)"] if at_edge else []),
+        "warnings": [],
     }
+    if at_edge:
+        report["warnings"].append("the best factor is at the run's end: run the doublet longer (its last frame "
+                                  "limits the fit); the interval does not hold")
+    dof = max(len(t) - 1, 1)
+    if sd_given and chi2 / dof > CHI2_PER_DOF_WARN:
+        # with given errors, chi2/dof >> 1 means the model's curve cannot follow the data: the interval is
+        # then a statement about a wrong model, not about the constants
+        report["warnings"].append(f"poor fit: χ² = {chi2:.3g} over {dof} degrees of freedom (> {CHI2_PER_DOF_WARN:g} "
+                                  "per degree): the run's curve does not follow the data, so the 68 % interval is "
+                                  "too narrow; look at fit.png (another metric, e.g. doublet_length_um, may fit)")
     # the calibrated tissue as a scenario: keep γ (or the given one), set η = γ / v
     g_new = surface_tension if surface_tension is not None else (
         viscosity * v * 1e3 if viscosity is not None else gamma_run)
@@ -260,8 +273,11 @@ def calibrate_tissue(run_dir, measured, out, *, metric: str | None = None, radiu
                          f"{report['interval_68']['high']['gamma_over_eta_um_per_h']:.4g}), τ = "
                          f"{best['tau_h']:.4g} h, χ² = {chi2:.3g} over {len(t)} points; wrote {out}/"
                          "calibration.json, best_scenario.toml, fit.png\n")
-        for w in report["warnings"]:
-            sys.stderr.write(f"warning: {w}\n")
+        for key, name in (("viscosity_pa_s", "η"), ("surface_tension_mn_m", "γ")):
+            if key in best:
+                sys.stderr.write(f"{name} = {best[key]:.4g} {'Pa·s' if key.startswith('visc') else 'mN/m'}\n")
+    for w in report["warnings"]:  # said even with -q: a result not to be trusted as it stands
+        sys.stderr.write(f"warning: {w}\n")
     return report
 
 
