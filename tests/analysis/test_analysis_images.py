@@ -145,3 +145,28 @@ def test_object_split_at_half_level_keeps_both_parts():
     m = measure_image(img, 1.0, SILHOUETTE_OPTIONS).measures
     assert m.length == pytest.approx(166.0, abs=0.5) and m.width == pytest.approx(80.0, abs=0.5)
     assert m.contact == 0.0 and m.fusion_class == "none"
+
+
+def _discs(centres, radius=60.0, shape=(240, 480), seed=0):
+    """Noisy bright discs of ``radius`` px at the (x, y) ``centres`` (grey levels 0.1 and 0.9)."""
+    Y, X = np.mgrid[0:shape[0], 0:shape[1]].astype(float)
+    inside = np.zeros(shape, bool)
+    for cx, cy in centres:
+        inside |= np.hypot(X - cx, Y - cy) < radius
+    return np.clip(0.1 + 0.8 * inside + np.random.default_rng(seed).normal(0, 0.02, shape), 0, 1)
+
+
+def test_fused_doublet_beside_a_third_body_keeps_its_own_neck():
+    # a fused doublet (radius 60 px, centres 100 px apart: neck 2 sqrt(60² - 50²) = 66.3 px, length 220 px) and a
+    # third disc 10 px from it: the third body must not join the doublet (its waist would be the gap, contact 0)
+    img = _discs([(120, 120), (220, 120), (350, 120)])
+    res = measure_image(img, 0.5)
+    m = res.measures
+    assert m.has_waist and res.diagnostics["n_objects"] == 1 and res.diagnostics["other_bodies"] == 1
+    assert m.length == pytest.approx(110.0, rel=0.02)
+    assert m.contact == pytest.approx(0.5 * 2 * np.sqrt(60.0**2 - 50.0**2), rel=0.05)
+    assert m.sin2_theta == pytest.approx((np.sqrt(60.0**2 - 50.0**2) / 60.0) ** 2, rel=0.1)
+    # two round spheroids not yet in contact still form one doublet with contact 0
+    pair = measure_image(_discs([(150, 120), (280, 120)]), 0.5)
+    assert pair.diagnostics["n_objects"] == 2 and pair.measures.contact == 0.0
+    assert pair.measures.length == pytest.approx(0.5 * 250, rel=0.02)

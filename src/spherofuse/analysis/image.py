@@ -351,14 +351,16 @@ def _trace(g: np.ndarray, gs: np.ndarray, sigma: float, polarity: str, opts: Seg
         raise NoDoublet("no doublet found: no closed outline")
     # keep the outer boundaries of each chosen object (positive signed area in x = column, y = row; holes
     # are negative); an object may split into parts at the half level (a neck thinner than the blur)
-    out = []
-    for lab in chosen:
+    out, owner = [], []      # owner: which chosen object (0: the largest) each outline belongs to
+    for k, lab in enumerate(chosen):
         mine = [c for c in contours if _contour_label(c, labels) == lab and _signed_area(c) > 0]
         if mine:
             biggest = max(_signed_area(c) for c in mine)
-            out.extend(c for c in mine if _signed_area(c) >= 0.01 * biggest)
+            kept = [c for c in mine if _signed_area(c) >= 0.01 * biggest]
+            out.extend(kept)
+            owner.extend([k] * len(kept))
     if not out:
-        out = [max(contours, key=_polygon_area)]
+        out, owner = [max(contours, key=_polygon_area)], [0]
     # edge blur: for an erf edge of unit step and SD sigma the steepest slope is 1 / (sigma sqrt(2 pi))
     from scipy.ndimage import map_coordinates
     gy, gx = np.gradient(norm)
@@ -367,7 +369,19 @@ def _trace(g: np.ndarray, gs: np.ndarray, sigma: float, polarity: str, opts: Seg
     gmed = float(np.median(grad)) if grad.size else 0.0
     blur = 1.0 / (np.sqrt(2 * np.pi) * gmed) if gmed > 0 else 0.0
     return out, {"polarity": polarity, "noise_sd": noise, "contrast": contrast, "n_objects": len(chosen),
+                 "outline_owner": owner,
                  "edge_blur_px": blur, "smooth_px": sigma, "mask": obj, "background": B}
+
+
+def _object_mask(contours: list[np.ndarray], mask: np.ndarray) -> np.ndarray:
+    """Pixels of ``mask`` inside any of the (row, col) ``contours``."""
+    from skimage.draw import polygon
+
+    inside = np.zeros(mask.shape, bool)
+    for c in contours:
+        rr, cc = polygon(c[:, 0], c[:, 1], shape=mask.shape)
+        inside[rr, cc] = True
+    return inside
 
 
 def _noise_sd(g: np.ndarray, region: np.ndarray) -> float:
@@ -407,9 +421,25 @@ def measure_image(img: np.ndarray, pixel_size: float = 1.0, opts: SegmentOptions
     """
     opts = opts or SegmentOptions()
     contours, diag = segment(img, opts)
-    polys_xy = [c[:, ::-1].copy() for c in contours]
-    m = measure_outline(polys_xy, pixel_size, thresholds=thresholds, neck_tolerance=opts.neck_tolerance,
-                        edge_blur_px=diag["edge_blur_px"] if opts.deblur_neck else None)
+
+    def outline_measures(cs):
+        return measure_outline([c[:, ::-1].copy() for c in cs], pixel_size, thresholds=thresholds,
+                               neck_tolerance=opts.neck_tolerance,
+                               edge_blur_px=diag["edge_blur_px"] if opts.deblur_neck else None)
+
+    owner = diag.get("outline_owner", [0] * len(contours))
+    if diag.get("n_objects", 1) > 1:
+        # a second object joined the largest as the other spheroid of a doublet not yet in contact; but when
+        # the largest has a neck of its own it is already a fused doublet, and the second is a third body:
+        # measured together the pair's waist is the gap between them (contact 0), not the doublet's neck
+        own = [c for c, k in zip(contours, owner, strict=True) if k == 0]
+        alone = outline_measures(own) if own else None
+        if alone is not None and alone.has_waist:
+            diag.update(n_objects=1, other_bodies=1, outline_owner=[0] * len(own),
+                        mask=diag["mask"] & _object_mask(own, diag["mask"]))
+            return ImageResult(measures=alone, contours=own, pixel_size=pixel_size, image=img,
+                               diagnostics=diag)
+    m = outline_measures(contours)
     return ImageResult(measures=m, contours=contours, pixel_size=pixel_size, image=img, diagnostics=diag)
 
 
