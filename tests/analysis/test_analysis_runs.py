@@ -153,9 +153,30 @@ def test_plot_single_spheroid_skips_the_panels_without_data(tmp_path, make_run, 
     err = capsys.readouterr().err.strip().splitlines()
     # (no metrics.csv in this folder: no fused-body columns either)
     assert [ln for ln in err if ln.startswith("skipped")] == [
-        "skipped sin2_theta, dimensions, body: no data for this run"]
+        "skipped sin2_theta, dimensions: no data for this run", "skipped body: metrics.csv not found"]
     assert not [ln for ln in err if "Warning" in ln], err
     assert sorted(p.name for p in out.glob("*.png")) == ["mean_density.png", "volume_area.png"]
+
+
+@pytest.mark.parametrize("body, overlap, says", [
+    (["abc", "abc"], ["", ""], "skipped body: metrics.csv column 'body_volume_ratio' holds 2 value(s) that are "
+                               "not numbers (first 'abc'): left out; metrics.csv column 'overlap_fraction' is empty"),
+    ([1.0, 0.97], [0.0, "x"], "body: metrics.csv column 'overlap_fraction' holds 1 value(s) that "
+                              "are not numbers (first 'x'): left out"),
+])
+def test_plot_says_which_metrics_column_is_not_numeric(tmp_path, make_run, capsys, body, overlap, says):
+    # a metrics.csv column that is not numbers: no traceback, every plot written, and the file and column named
+    # even with -q (a warning, not progress)
+    frames = [sy.doublet_lattice(1.0, 10.0, 0.25)] * 2
+    run = make_run(tmp_path / "run", frames)
+    pd.DataFrame({"frame": [0, 1], "time": [0.0, 1.0], "body_volume_ratio": body,
+                  "overlap_fraction": overlap}).to_csv(run / "metrics.csv", index=False)
+    out = tmp_path / "plots"
+    assert main(["plot", str(run), "--out", str(out), "-q"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["warning: " + says]
+    assert (out / "body.png").exists() == (not says.startswith("skipped"))
+    assert (out / "volume_area.png").exists()
 
 
 def test_add_engine_metrics_maps_the_body_columns_by_frame(tmp_path):

@@ -424,13 +424,24 @@ def cmd_plot(args) -> int:
         df = analyze_run(run_dir, progress=not args.quiet)
     if len(df) == 0:
         raise InputError(f"RUN_DIR: {csv} holds no frames")
-    df = add_engine_metrics(df, run_dir / "metrics.csv")   # the fused body's volume and overlap, by frame
+    notes: list[tuple[str, bool]] = []      # why the fused body's columns from metrics.csv are missing or incomplete
+    df = add_engine_metrics(df, run_dir / "metrics.csv", notes)   # the fused body's volume and overlap, by frame
     out = prepare_output_dir(args.out or run_dir / "plots", args.force, inputs=[run_dir], purpose="plot")
     skipped: list[str] = []
     files = time_series(df, out, title=run_dir.name, formats=("png", "svg") if args.svg else ("png",),
                         skipped=skipped)
+    # why the fused-body plot is missing or drawn with gaps: a defect of metrics.csv (unreadable, values that
+    # are not numbers) is a warning, said even with -q; a run without those metrics is said as progress is
+    body_why = "; ".join(text for text, _ in notes)
+    defects = [text for text, defect in notes if defect]
+    if defects:
+        what = "skipped body" if "body" in skipped else "body"
+        sys.stderr.write(f"warning: {what}: {'; '.join(defects)}\n")
     if not args.quiet:
-        if skipped:
-            sys.stderr.write(f"skipped {', '.join(skipped)}: no data for this run\n")
+        rest = [s for s in skipped if s != "body" or not body_why]
+        if rest:
+            sys.stderr.write(f"skipped {', '.join(rest)}: no data for this run\n")
+        if "body" in skipped and body_why and not defects:
+            sys.stderr.write(f"skipped body: {body_why}\n")
         sys.stderr.write(f"wrote {len(files)} files to {out}/\n")
     return 0

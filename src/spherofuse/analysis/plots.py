@@ -153,26 +153,64 @@ def time_series(df, out: str | os.PathLike, title: str = "", formats=("png", "sv
 BODY_COLUMNS = ("body_volume_ratio", "overlap_fraction")
 
 
-def add_engine_metrics(df, metrics_csv):
+def add_engine_metrics(df, metrics_csv, notes: list | None = None):
     """``df`` (a morphology table) with the fused-body columns of ``metrics_csv`` added by frame.
 
-    A missing or unreadable metrics file, or one without the columns (a run of an older engine), adds nothing.
+    A missing or unreadable metrics file, or one without the columns (a run of an older engine), adds nothing;
+    values that are not numbers are left out (NaN).  Why a column is missing or incomplete is appended to
+    ``notes`` when given, as ``(text, defect)``: one line naming the file and the column, and whether it is a
+    defect of the file (unreadable, empty, values that are not numbers) rather than a run that has no such
+    metrics (no file, or an older engine's without the columns).
     """
     import pandas as pd
 
+    def note(text: str, defect: bool = True) -> None:
+        if notes is not None:
+            notes.append((f"{path.name} {text}", defect))
+
     path = Path(metrics_csv)
-    if "frame" not in df.columns or not path.is_file():
+    if "frame" not in df.columns:
+        return df
+    if not path.exists():
+        note("not found", defect=False)
+        return df
+    if not path.is_file():
+        note("is not a regular file")
         return df
     try:
         m = pd.read_csv(path)
-    except (ValueError, OSError, pd.errors.ParserError):
+    except pd.errors.EmptyDataError:
+        note("is empty")
+        return df
+    except (ValueError, OSError, UnicodeDecodeError, pd.errors.ParserError) as exc:
+        note(f"is not a readable CSV ({str(exc).splitlines()[0][:100] if str(exc).strip() else type(exc).__name__})")
         return df
     if "frame" not in m.columns:
+        note("lacks the column 'frame'")
         return df
+    if len(m) == 0:
+        note("holds no rows")
+        return df
+    frames = pd.to_numeric(m["frame"], errors="coerce")
     df = df.copy()
     for col in BODY_COLUMNS:
-        if col in m.columns and col not in df.columns:
-            df[col] = df["frame"].map(dict(zip(m["frame"], m[col], strict=True)))
+        if col in df.columns:
+            continue
+        if col not in m.columns:
+            note(f"lacks the column '{col}'", defect=False)
+            continue
+        values = pd.to_numeric(m[col], errors="coerce")
+        bad = values.isna() & m[col].notna()
+        if bad.any():
+            note(f"column '{col}' holds {int(bad.sum())} value(s) that are not numbers (first "
+                 f"{str(m[col][bad].iloc[0])!r}): left out")
+        elif values.isna().all():
+            note(f"column '{col}' is empty")
+        ok = frames.notna()
+        df[col] = df["frame"].map(dict(zip(frames[ok], values[ok], strict=True)))
+        missing = int(df[col].isna().sum())
+        if 0 < missing < len(df) and values.notna().any() and not bad.any():
+            note(f"column '{col}' has no value for {missing} of {len(df)} frame(s)")
     return df
 
 
