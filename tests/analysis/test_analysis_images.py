@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import analysis_synth as sy
 import numpy as np
 import pandas as pd
@@ -170,3 +172,30 @@ def test_fused_doublet_beside_a_third_body_keeps_its_own_neck():
     pair = measure_image(_discs([(150, 120), (280, 120)]), 0.5)
     assert pair.diagnostics["n_objects"] == 2 and pair.measures.contact == 0.0
     assert pair.measures.length == pytest.approx(0.5 * 250, rel=0.02)
+
+
+def test_series_frames_in_natural_order(tmp_path):
+    # f2 before f10 (numbers as numbers), for a folder and for files given in another order
+    import imageio.v3 as iio
+
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for k in (0, 1, 2, 10):
+        iio.imwrite(folder / f"f{k}.png", (255 * _discs([(150, 120), (250 + 3 * k, 120)])).astype(np.uint8))
+    for inputs, name in (([str(folder)], "a"), ([str(folder / f"f{k}.png") for k in (10, 2, 1, 0)], "b")):
+        out = tmp_path / name
+        assert main(["measure", *inputs, "--series", "--pixel-size", "1", "--interval", "0.5", "--no-overlays",
+                     "--out", str(out), "-q"]) == 0
+        df = pd.read_csv(out / "measurements.csv")
+        assert [Path(f).name for f in df["file"]] == ["f0.png", "f1.png", "f2.png", "f10.png"]
+        assert df["time_h"].tolist() == [0.0, 0.5, 1.0, 1.5]
+
+
+def test_a_file_given_twice_is_measured_once(tmp_path):
+    import imageio.v3 as iio
+
+    iio.imwrite(tmp_path / "a.png", (255 * _discs([(150, 120), (250, 120)])).astype(np.uint8))
+    out = tmp_path / "out"
+    assert main(["measure", str(tmp_path / "a.png"), str(tmp_path), str(tmp_path / "." / "a.png"),
+                 "--pixel-size", "1", "--no-overlays", "--out", str(out), "-q"]) == 0
+    assert len(pd.read_csv(out / "measurements.csv")) == 1

@@ -64,7 +64,7 @@ def register(sub) -> None:
                    help="what the pages of a plain multi-page TIFF are (default channels; OME and ImageJ "
                         "files say it themselves)")
     p.add_argument("--series", action="store_true",
-                   help="the image files (sorted by name) are the frames of one time-lapse")
+                   help="the image files (sorted by name, f2 before f10) are the frames of one time-lapse")
     p.add_argument("--interval", type=float, default=None, metavar="H",
                    help="hours between frames of a time-lapse (default: from the file's metadata)")
     p.add_argument("--polarity", default="auto", choices=("auto", "dark", "bright"),
@@ -223,6 +223,20 @@ def _channel_check(m, composite, pixel: float, opts, thresholds, name) -> str:
     return ""
 
 
+def _check_series_frames(headers, own_scale: bool) -> None:
+    """Refuse a time-lapse whose frames differ in image size or (``own_scale``: from each file) pixel size."""
+    first = headers[0]
+    for mg in headers[1:]:
+        if (mg.size("Y"), mg.size("X")) != (first.size("Y"), first.size("X")):
+            raise InputError(f"--series: frames differ in size: {first.path.name} {first.size('X')}x"
+                             f"{first.size('Y')} pixels, {mg.path.name} {mg.size('X')}x{mg.size('Y')}; the "
+                             "frames of one time-lapse are taken alike")
+        if own_scale and abs(mg.pixel_size / first.pixel_size - 1.0) > 0.01:
+            raise InputError(f"--series: frames differ in pixel size: {first.path.name} {first.pixel_size:.4g} "
+                             f"µm, {mg.path.name} {mg.pixel_size:.4g} µm; the frames of one time-lapse are taken "
+                             "alike (give --pixel-size if the files' metadata are wrong)")
+
+
 def cmd_measure(args) -> int:
     import numpy as np
     import pandas as pd
@@ -230,7 +244,14 @@ def cmd_measure(args) -> int:
 
     from ..io.files import atomic_path, prepare_output_dir
     from .image import NoDoublet, SegmentOptions, draw_overlay, measure_image
-    from .micrograph import collect_images, open_micrograph, parse_channel, read_micrograph, select_channel
+    from .micrograph import (
+        collect_images,
+        natural_key,
+        open_micrograph,
+        parse_channel,
+        read_micrograph,
+        select_channel,
+    )
     from .profile import parse_thresholds
 
     _check_measure_options(args)
@@ -245,6 +266,8 @@ def cmd_measure(args) -> int:
     files = collect_images(args.images)
     if not files:
         raise InputError(f"IMAGES: no .tif/.tiff/.png/.jpg/.jpeg files in {' '.join(args.images)}")
+    if args.series:      # the frames of a time-lapse in the natural order of their names (f2 before f10)
+        files = sorted(files, key=natural_key)
     # every file's header, channel, planes and scale, before any work
     headers = []
     for f in files:
@@ -277,6 +300,8 @@ def cmd_measure(args) -> int:
     if args.series and any(mg.size("T") > 1 for mg in headers):
         raise InputError("--series: the files are frames of one time-lapse, but some hold several frames "
                          "themselves; measure such a stack on its own")
+    if args.series:
+        _check_series_frames(headers, args.pixel_size is None)
     opts = SegmentOptions(polarity=args.polarity, smooth=args.smooth, min_area=args.min_area,
                           min_contrast=args.min_contrast, deblur_neck=not args.no_deblur,
                           auto_scale=not args.fixed_smooth)

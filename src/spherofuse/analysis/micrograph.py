@@ -455,14 +455,39 @@ def _read_pixels(mg: Micrograph) -> np.ndarray:
     return arr
 
 
+def natural_key(path: Path) -> list:
+    """Sort key of a file name with its runs of digits read as numbers: ``f2`` before ``f10``."""
+    return [(0, int(part), "") if part.isdigit() else (1, 0, part.lower())
+            for part in re.split(r"(\d+)", path.name) if part]
+
+
 def collect_images(inputs: list[str]) -> list[Path]:
-    """Expand files and folders (non-recursive; .tif .tiff .png .jpg .jpeg) into a sorted file list."""
+    """Expand files and folders (non-recursive; .tif .tiff .png .jpg .jpeg) into a file list.
+
+    A folder's files come in natural order of their names (``f2`` before ``f10``); files given keep their
+    order.  A file named twice (directly, through a folder, or by another path to it) is listed once.
+    """
     files: list[Path] = []
+    seen: set = set()
     for item in inputs:
         p = Path(item)
         if p.is_dir():
-            found = sorted(q for q in p.iterdir() if q.is_file() and q.suffix.lower() in IMAGE_SUFFIXES)
-            files.extend(found)
+            found = sorted((q for q in p.iterdir() if q.is_file() and q.suffix.lower() in IMAGE_SUFFIXES),
+                           key=natural_key)
         else:
-            files.append(p)
+            found = [p]
+        for q in found:
+            key = _identity(q)
+            if key not in seen:
+                seen.add(key)
+                files.append(q)
     return files
+
+
+def _identity(path: Path):
+    """What makes two paths the same file: device and inode when it exists, else the resolved path."""
+    try:
+        st = path.stat()
+        return (st.st_dev, st.st_ino)
+    except OSError:
+        return str(path.resolve())
