@@ -291,9 +291,8 @@ def cmd_measure(args) -> int:
             # to measure
             names = [mg.path.name + (f" ({mg.scale_note})" if mg.scale_note else "") for mg in lacking]
             more = f" and {len(lacking) - 3} more" if len(lacking) > 3 else ""
-            what = "state no pixel size" if not any(mg.scale_note for mg in lacking) else "give no pixel size"
-            raise InputError(f"--pixel-size: needed (µm per pixel): {', '.join(names[:3])}{more} {what} "
-                             "in their metadata")
+            raise InputError(f"--pixel-size: needed (µm per pixel): no pixel size in the metadata of "
+                             f"{', '.join(names[:3])}{more}")
         # several files, some with their scale: those are measured, the others listed as skipped
         skipped = lacking
         headers = [mg for mg in headers if mg.pixel_size is not None]

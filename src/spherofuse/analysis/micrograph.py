@@ -19,7 +19,8 @@ Scale (µm per pixel), in this order:
 2. ImageJ's ``unit`` with the resolution tag (``imagej``).  An OME size or ImageJ unit that is not a length
    in a known unit (ImageJ's ``pixel``, say) gives no scale (``--pixel-size`` is then needed, and the error
    says why): the resolution tag is not read on its own then, since it counts pixels per that unit;
-3. the TIFF resolution tag with its unit (centimetre or inch; ``tiff-resolution``).  A resolution in inch
+3. the TIFF resolution tag with its unit (centimetre or inch; ``tiff-resolution``; unit NONE, like an empty
+   ImageJ unit, states no length and gives no scale).  A resolution in inch
    coarser than 1000 pixels per inch (more than 25.4 µm per pixel) is a screen or print density, not a
    microscope's scale; when its value read as pixels per µm gives 0.05-50 µm per pixel it is taken so
    (``tiff-resolution-per-um``: software such as MATLAB writes pixels per µm and leaves the unit tag at its
@@ -230,6 +231,9 @@ def _open_tiff(path: Path, pages: str) -> Micrograph:
     if mg.pixel_size is None and not mg.scale_note and "XResolution" in tags:
         value = _ratio(tags["XResolution"])
         unit = {1: "none", 2: "inch", 3: "cm"}.get(int(tags.get("ResolutionUnit", 2)), "none")
+        if unit == "none":     # TIFF's unit NONE: pixels per no stated length, an aspect ratio, not a scale
+            mg.scale_note = "its TIFF resolution unit is NONE, which states no length"
+            return mg
         size, src = _scale_from_resolution(value, unit)
         if size is not None:
             mg.pixel_size, mg.pixel_size_source = size, src
@@ -266,6 +270,8 @@ def _scale_from_resolution(pixels_per_unit: float, unit: str) -> tuple[float | N
         size = 25400.0 / pixels_per_unit
         if 1e-3 <= size <= 25.4:
             return size, "tiff-resolution"
+    if unit != "inch":
+        return None, "none"
     per_um = 1.0 / pixels_per_unit
     if pixels_per_unit != 1.0 and 0.05 <= per_um <= 50.0:
         return per_um, "tiff-resolution-per-um"
@@ -296,8 +302,12 @@ def _ome_metadata(mg: Micrograph, xml: str) -> None:
         mg.pixel_size, mg.pixel_size_source = size, "ome"
         _check_square(mg.path, size, _length_um(pixels.get("PhysicalSizeY"), pixels.get("PhysicalSizeYUnit")))
     elif pixels.get("PhysicalSizeX") is not None:
-        mg.scale_note = (f"its OME PhysicalSizeX {pixels.get('PhysicalSizeX')!r} "
-                         f"{pixels.get('PhysicalSizeXUnit', 'µm')!r} is not a length in a known unit")
+        value, unit = pixels.get("PhysicalSizeX"), pixels.get("PhysicalSizeXUnit", "µm")
+        if _length_um(1.0, unit) is None:
+            mg.scale_note = (f"its OME PhysicalSizeXUnit {unit!r} is not one of the length units "
+                             f"{', '.join(_LENGTH_UNITS_UM)}")
+        else:
+            mg.scale_note = f"its OME PhysicalSizeX {value!r} {unit} is not a positive length"
     mg.channel_names = [c.get("Name") or "" for c in pixels if c.tag.endswith("Channel")]
     dt = pixels.get("TimeIncrement")
     unit = pixels.get("TimeIncrementUnit", "s")
@@ -320,15 +330,19 @@ def _imagej_metadata(mg: Micrograph, ij: dict, tags: dict, scale: bool = True) -
     if isinstance(labels, (list, tuple)) and mg.size("C") > 1 and len(labels) >= mg.size("C"):
         mg.channel_names = [str(s) for s in labels[:mg.size("C")]]
     unit = str(ij.get("unit", "")).strip()
-    if scale and unit and "XResolution" in tags:
+    if scale and "unit" in ij and "XResolution" in tags:
         ppu = _ratio(tags["XResolution"])
-        size = _length_um(1.0 / ppu, unit) if ppu > 0 else None
-        if size is not None:
+        if not unit:      # ImageJ writes the unit it calibrated in; an empty one says no length
+            mg.scale_note = "its ImageJ unit is empty, which states no length"
+        elif _length_um(1.0, unit) is None:
+            mg.scale_note = f"its ImageJ unit {unit!r} is not one of the length units {', '.join(_LENGTH_UNITS_UM)}"
+        elif not (np.isfinite(ppu) and ppu > 0):
+            mg.scale_note = f"its resolution tag is {ppu:g} pixels per {unit}"
+        else:
+            size = _length_um(1.0 / ppu, unit)
             mg.pixel_size, mg.pixel_size_source = size, "imagej"
             ppu_y = _ratio(tags.get("YResolution", 0.0))
             _check_square(mg.path, size, _length_um(1.0 / ppu_y, unit) if ppu_y > 0 else None)
-        else:
-            mg.scale_note = f"its ImageJ unit {unit!r} is not a length unit ({', '.join(_LENGTH_UNITS_UM)})"
     fi = ij.get("finterval")
     try:
         fi = float(fi) if fi is not None else None
