@@ -17,9 +17,11 @@ __version__ = "0.1.0"
 # Numba's OpenMP threading layer makes idle worker threads spin (the OpenMP default, OMP_WAIT_POLICY=ACTIVE);
 # on a machine shared with other jobs the spinning threads take the cores the working ones need, and two
 # threads measured 2-10x slower than one.  PASSIVE makes them sleep (benchmarks/bench_threads.py).  It must be
-# in the environment before the OpenMP runtime loads (at Numba's first parallel launch); a value the user set
-# is kept.
-_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+# in the environment before the OpenMP runtime loads (at Numba's first parallel launch).  A valid value the
+# user set (ACTIVE or PASSIVE, any case) is kept; an empty or other value counts as unset: libgomp would print
+# "Invalid value for environment variable OMP_WAIT_POLICY" (even under -q) and spin.
+if _os.environ.get("OMP_WAIT_POLICY", "").strip().upper() not in ("ACTIVE", "PASSIVE"):
+    _os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
 
 _LAZY = {
     "Scenario": "spherofuse.scenario",

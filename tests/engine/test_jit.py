@@ -56,3 +56,7 @@ def test_package_import_sets_a_passive_openmp_wait_policy_unless_the_user_set_on
     out = subprocess.run([sys.executable, "-c", code], env={**env, "OMP_WAIT_POLICY": "ACTIVE"},
                          capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "ACTIVE"
+    for unset in ("", "  ", "garbage"):     # empty or invalid: counts as unset (libgomp would warn and spin)
+        out = subprocess.run([sys.executable, "-c", code], env={**env, "OMP_WAIT_POLICY": unset},
+                             capture_output=True, text=True, check=True)
+        assert out.stdout.strip() == "PASSIVE", repr(unset)

@@ -376,7 +376,11 @@ def select_channel(mg: Micrograph, channel: int | str | None) -> int | None:
         if channel.lower() not in names:
             have = ", ".join(mg.channel_names) if mg.channel_names else "none (the file names no channels)"
             raise _fail(mg.path, f"no channel named {channel!r}; named channels: {have}")
-        return names.index(channel.lower())
+        same = [k for k, s in enumerate(names) if s == channel.lower()]
+        if len(same) > 1:        # which one is meant is not ours to guess
+            raise _fail(mg.path, f"channel name {channel!r} is ambiguous: channels {', '.join(map(str, same))} "
+                                 "bear it; give the channel by its index")
+        return same[0]
     if "S" in mg.axes and mg.size("S") in (3, 4) and mg.size("C") == 1:
         n = 3
     elif "C" in mg.axes:
