@@ -118,7 +118,7 @@ def test_time_lapse_hyperstack(tmp_path):
     df, out = _measure_cli(tmp_path, [path], "--channel", "red")
     assert df["frame"].tolist() == [0, 1, 2] and np.allclose(df["time_h"], [0.0, 0.5, 1.0])
     assert set(df["time_source"]) == {"imagej"} and set(df["pixel_size_source"]) == {"imagej"}
-    assert set(df["series"]) == {"fusion.tif"} and len(list((out / "overlays").iterdir())) == 3
+    assert set(df["series"]) == {"fusion.tif"} and len(list((out / "overlays").glob("*.png"))) == 3
     for row, d in zip(df.itertuples(), ds, strict=True):
         _check(row.doublet_length_um, row.doublet_width_um, row.contact_length_um, d["truth"], rd.PIXEL_UM, "t")
     assert df["sin2_theta"].is_monotonic_increasing

@@ -29,6 +29,31 @@ def test_prepared_folder_records_what_was_written_and_force_keeps_foreign_files(
     assert {"trajectory.h5", "metrics.csv", "run.log", "scenario.toml"} <= set(marker_of(out)["entries"])
 
 
+def test_measure_force_keeps_a_users_files_in_overlays(verb, tmp_path):
+    import numpy as np
+    import tifffile
+
+    yy, xx = np.mgrid[0:120, 0:180].astype(float)
+    disc = (np.hypot(xx - 65, yy - 60) < 32) | (np.hypot(xx - 115, yy - 60) < 32)
+    img = tmp_path / "d.tif"
+    tifffile.imwrite(img, np.where(disc, 200, 20).astype(np.uint8))
+    out = tmp_path / "m"
+    code, _, err = verb(["measure", img, "--pixel-size", "1", "--out", out, "-q"])
+    assert code == 0, err
+    assert marker_of(out / "overlays")["entries"] == ["d_overlay.png"]
+    (out / "overlays" / "user_notes.png").write_bytes(b"mine")
+    (out / "overlays" / "keep").mkdir()
+    (out / "overlays" / "keep" / "k.txt").write_text("mine")
+    line = verb.refused(["measure", img, "--pixel-size", "1", "--out", out, "--force", "-q"], watch=[out])
+    assert "overlays/user_notes.png" in line and "overlays/keep/" in line, line
+    (out / "overlays" / "user_notes.png").unlink()
+    (out / "overlays" / "keep" / "k.txt").unlink()
+    (out / "overlays" / "keep").rmdir()
+    code, _, err = verb(["measure", img, "--pixel-size", "1", "--out", out, "--force", "-q"])
+    assert code == 0, err
+    assert sorted(p.name for p in (out / "overlays").glob("*.png")) == ["d_overlay.png"]
+
+
 def test_run_folder_keeps_a_users_file_in_its_render_folder(verb, tmp_path):
     scen = tmp_path / "s.toml"
     scen.write_text(TINY_SCENARIO)

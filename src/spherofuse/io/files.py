@@ -222,8 +222,11 @@ def _foreign_entries(folder: Path, data: dict | None) -> list[str]:
         name = entry.rstrip("/")
         if name in listed and not (folder / name).is_symlink():
             sub = marker_of(folder / name) if entry.endswith("/") else None
-            if sub is None or not _foreign_entries(folder / name, sub):
+            inner = _foreign_entries(folder / name, sub) if sub is not None else []
+            if not inner:
                 continue
+            foreign.extend(f"{name}/{e}" for e in inner)      # named where they are: overlays/notes.png
+            continue
         elif entry.endswith("/") and not (folder / name).is_symlink():
             sub = marker_of(folder / name)
             if sub is not None and not _foreign_entries(folder / name, sub):
@@ -371,7 +374,8 @@ def writable_folder(path: str | os.PathLike, what: str = "out") -> Path:
 def atomic_path(final: str | os.PathLike, *, record: bool = True) -> Iterator[Path]:
     """Yield a temporary path beside ``final``; rename it to ``final`` only if the block succeeds.
 
-    With ``record``, a file written into a folder spherofuse made is added to that folder's marker.
+    With ``record``, a file written into a folder spherofuse made is added to that folder's marker, and a
+    missing parent folder made inside such a folder gets its own marker.
 
     Examples
     --------
@@ -379,6 +383,11 @@ def atomic_path(final: str | os.PathLike, *, record: bool = True) -> Iterator[Pa
     ...     df.to_csv(tmp)
     """
     final = Path(final)
+    if record and not final.parent.exists() and marker_of(final.parent.parent) is not None:
+        # a sub-folder of a folder spherofuse made (a measure's overlays/): marked too, so that its entries are
+        # listed and ``force`` removes only those, never a file the user put beside them
+        final.parent.mkdir(parents=True, exist_ok=True)
+        write_marker(final.parent)
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = final.with_name(f".{final.name}.partial")
     try:
