@@ -14,7 +14,8 @@ Segmentation (bright field or fluorescence, 8/16-bit, grey or colour), at the sc
    (uneven illumination), a second Otsu threshold on ``image - B``;
 4. holes filled (a dark core), objects smaller than ``min_area`` removed; the largest object is the doublet
    (a second object at least ``pair_ratio`` as large and closer than its own diameter joins it: two
-   spheroids not yet in contact);
+   spheroids not yet in contact; but when the largest has a neck of its own, :func:`measure_image` keeps it
+   alone: a fused doublet, the second object a third body);
 5. the object's own level ``F(x, y)`` (a plane fitted to a band just inside its edge: a dark core or dim
    centre is not the level the edge falls from) and the edge at half-way between background and object,
    ``(image - B) / (F - B) = 0.5``, traced with sub-pixel marching squares.  For a blurred step edge this is
