@@ -151,8 +151,10 @@ def test_ome_planes_channels_and_series_folder(tmp_path):
     # a folder of PNG frames is one time-lapse with --series; time from --interval (hours)
     folder = tmp_path / "frames"
     folder.mkdir()
-    for k, f in enumerate((0.8, 0.6)):
-        iio.imwrite(folder / f"t{k}.png", rd.doublet(3, 3, f)["rgb"])
+    frames = [rd.doublet(3, 3, f)["rgb"] for f in (0.8, 0.6)]
+    width = max(im.shape[1] for im in frames)         # the frames of one time-lapse are alike in size
+    for k, im in enumerate(frames):
+        iio.imwrite(folder / f"t{k}.png", np.pad(im, ((0, 0), (0, width - im.shape[1]), (0, 0)), mode="edge"))
     out = tmp_path / "series"
     assert main(["measure", str(folder), "--series", "--interval", "0.25", "--pixel-size", "1.243",
                  "--no-overlays", "--out", str(out), "-q"]) == 0
