@@ -118,7 +118,7 @@ def test_time_lapse_hyperstack(tmp_path):
     df, out = _measure_cli(tmp_path, [path], "--channel", "red")
     assert df["frame"].tolist() == [0, 1, 2] and np.allclose(df["time_h"], [0.0, 0.5, 1.0])
     assert set(df["time_source"]) == {"imagej"} and set(df["pixel_size_source"]) == {"imagej"}
-    assert set(df["series"]) == {"fusion.tif"} and len(list((out / "overlays").iterdir())) == 3
+    assert set(df["series"]) == {"fusion.tif"} and len(list((out / "overlays").glob("*.png"))) == 3
     for row, d in zip(df.itertuples(), ds, strict=True):
         _check(row.doublet_length_um, row.doublet_width_um, row.contact_length_um, d["truth"], rd.PIXEL_UM, "t")
     assert df["sin2_theta"].is_monotonic_increasing
@@ -151,8 +151,10 @@ def test_ome_planes_channels_and_series_folder(tmp_path):
     # a folder of PNG frames is one time-lapse with --series; time from --interval (hours)
     folder = tmp_path / "frames"
     folder.mkdir()
-    for k, f in enumerate((0.8, 0.6)):
-        iio.imwrite(folder / f"t{k}.png", rd.doublet(3, 3, f)["rgb"])
+    frames = [rd.doublet(3, 3, f)["rgb"] for f in (0.8, 0.6)]
+    width = max(im.shape[1] for im in frames)         # the frames of one time-lapse are alike in size
+    for k, im in enumerate(frames):
+        iio.imwrite(folder / f"t{k}.png", np.pad(im, ((0, 0), (0, width - im.shape[1]), (0, 0)), mode="edge"))
     out = tmp_path / "series"
     assert main(["measure", str(folder), "--series", "--interval", "0.25", "--pixel-size", "1.243",
                  "--no-overlays", "--out", str(out), "-q"]) == 0
