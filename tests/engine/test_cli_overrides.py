@@ -5,30 +5,14 @@ from __future__ import annotations
 import tomllib
 
 import pytest
+from tiny_scenarios import TINY_DOUBLET
 
 from spherofuse.cli import main
 from spherofuse.errors import InputError
 from spherofuse.overrides import apply_overrides, parse_value
 from spherofuse.scenario import Scenario
 
-TINY = """
-name = "tiny"
-[solver]
-frames = 3
-steps_per_frame = 2
-[materials.cells]
-youngs_modulus = 1.0
-[[spheroids]]
-centre = [-1.05, 0, 0]
-radius = 1.0
-particles = 30
-material = "cells"
-[[spheroids]]
-centre = [1.05, 0, 0]
-radius = 1.0
-particles = 30
-material = "cells"
-"""
+TINY = TINY_DOUBLET
 
 SETS = ["--set", "spheroids.*.particles=40", "--set", "materials.cells.youngs_modulus=2",
         "--set", "solver.frames=2"]

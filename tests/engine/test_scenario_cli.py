@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tiny_scenarios import TINY_DOUBLET
 
 from spherofuse import __version__
 from spherofuse.cli import main
@@ -13,24 +14,7 @@ from spherofuse.errors import InputError
 from spherofuse.io.trajectory import load_trajectory
 from spherofuse.scenario import Scenario, reference_markdown
 
-GOOD = """
-name = "tiny"
-[solver]
-frames = 3
-steps_per_frame = 2
-[materials.cells]
-youngs_modulus = 1.0
-[[spheroids]]
-centre = [-1.05, 0, 0]
-radius = 1.0
-particles = 30
-material = "cells"
-[[spheroids]]
-centre = [1.05, 0, 0]
-radius = 1.0
-particles = 30
-material = "cells"
-"""
+GOOD = TINY_DOUBLET
 
 BAD = [
     ("bogus = 1\n", "bogus: unknown key"),
