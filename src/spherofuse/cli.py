@@ -5,8 +5,8 @@ Each verb lives in its own module exposing ``register(subparsers)``, which adds 
 imports inside their functions so that ``spherofuse --help`` stays fast.
 
 Exit statuses: 0 success, 2 bad input or usage (one line on stderr, no traceback), 1 failure during the work
-(also one line: an unwritable or full disk names the path and the system's reason), 130 interrupted (Ctrl-C
-or SIGTERM).
+(also one line: an unwritable or full disk names the path and the system's reason), 130 interrupted by Ctrl-C,
+143 by SIGTERM (128 + the signal, as shells report it).
 
 Library code names the argument or scenario key at fault (``max_mesh_mb: -1 ...``, ``pass force=True``);
 :func:`flag_message` turns those names into this verb's flags (``--max-mesh-mb: -1 ...``, ``pass --force``).
@@ -148,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         sys.stderr.write(f"spherofuse {args.verb}: interrupted\n")
-        return 130
+        return interrupt.exit_status()
     finally:
         from .io.files import record_prepared
 

@@ -20,6 +20,11 @@ def requested() -> bool:
     return bool(_requested)
 
 
+def exit_status() -> int:
+    """The shell's status for the stop: 128 + the signal (130 for Ctrl-C or none recorded, 143 for SIGTERM)."""
+    return 128 + (_requested[-1] if _requested else 2)
+
+
 def clear() -> None:
     _requested.clear()
 

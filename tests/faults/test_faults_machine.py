@@ -144,7 +144,7 @@ def test_signal_stops_the_run_like_ctrl_c(tmp_path, sig):
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 130 and "Traceback" not in err and err.strip().endswith("interrupted"), err[-2000:]
+    assert proc.returncode == 128 + sig and "Traceback" not in err and err.strip().endswith("interrupted"), err[-2000:]
     log = (out / "run.log").read_text()
     assert "INTERRUPTED at frame" in log, log
     with TrajectoryReader(out) as r:
