@@ -80,6 +80,8 @@ class Simulation:
             self.threads = 1 if st.n < PARALLEL_MIN_PARTICLES else numba.config.NUMBA_NUM_THREADS
         else:
             self.threads = min(wanted, numba.config.NUMBA_NUM_THREADS)
+        #: the thread count asked for and not available (NUMBA_NUM_THREADS caps it), said in run.log
+        self.threads_capped = wanted if wanted > self.threads else None
         self.terms = []
         with self._threads():  # set-up kernels on the run's threads (one: their serial builds, spherofuse.jit)
             for cls in registry.stage_order():

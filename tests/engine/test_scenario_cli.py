@@ -201,3 +201,17 @@ def test_resolved_scenario_with_awkward_names_parses_back_and_reproduces(tmp_pat
     second = run_scenario(back, tmp_path / "b")
     ta, tb = load_trajectory(first), load_trajectory(second)
     assert np.array_equal(ta.positions, tb.positions) and np.array_equal(ta.velocities, tb.velocities)
+
+
+def test_threads_above_the_available_are_capped_and_said(tmp_path, capsys):
+    """solver.threads beyond NUMBA_NUM_THREADS runs on what is there and says so (stderr and run.log)."""
+    import numba
+
+    good = tmp_path / "good.toml"
+    good.write_text(GOOD)
+    out = tmp_path / "run"
+    asked = numba.config.NUMBA_NUM_THREADS + 3
+    code, _, err = run_cli(["run", str(good), "--out", str(out), "--set", f"solver.threads={asked}"], capsys)
+    assert code == 0, err
+    assert f"solver.threads {asked} asked, {numba.config.NUMBA_NUM_THREADS} used" in err
+    assert f"({asked} asked; NUMBA_NUM_THREADS" in (out / "run.log").read_text()

@@ -75,7 +75,9 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
         (f"frames {frames} x {per_frame} steps" if sim.state.frame_time is None else
          f"frames {frames} of time {sim.state.frame_time:.5g} each (set by the model)")
         + f", dt {solver['dt']} ({sim.state.dt:.5g} at the start; stable step {sim.stable_dt()[0]:.5g}"
-        + ("; auto takes half of it" if solver["dt"] == "auto" else "") + f"), threads {sim.threads}",
+        + ("; auto takes half of it" if solver["dt"] == "auto" else "") + f"), threads {sim.threads}"
+        + (f" ({sim.threads_capped} asked; NUMBA_NUM_THREADS = {numba.config.NUMBA_NUM_THREADS} allows no more)"
+           if sim.threads_capped else ""),
         *term_lines,  # rest spacing, models, one line per active term
     ]
     attrs = {
@@ -100,6 +102,9 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
     failure = None
     stop = _RunStop()
     frame_bytes = sim.n * (6 + len(field_names)) * np.dtype(solver["precision"]).itemsize
+    if sim.threads_capped and progress:
+        sys.stderr.write(f"note: solver.threads {sim.threads_capped} asked, {sim.threads} used "
+                         f"(NUMBA_NUM_THREADS = {numba.config.NUMBA_NUM_THREADS} allows no more)\n")
     bar = tqdm(total=frames, desc=f"run {sc['name']}", unit="frame", disable=not progress, file=sys.stderr,
                dynamic_ncols=True)
     try:
