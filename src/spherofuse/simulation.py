@@ -29,7 +29,7 @@ import numpy as np
 from . import registry
 from .errors import InputError, SimulationUnstable, SpherofuseError
 from .forces.base import Term
-from .forces.density import other_spheroid_colour, sph_density
+from .forces.density import beyond_contact_planes, other_spheroid_colour, sph_density
 from .forces.pull import centres_of_mass
 from .integrate import (
     all_finite,
@@ -319,12 +319,21 @@ class Simulation:
     def overlap(self) -> tuple[float, float]:
         """Engine-level estimates of the fused body: (volume ratio, fraction of particles inside another spheroid).
 
-        A particle is inside another spheroid when the other spheroids' particles fill more than half of its
-        kernel: c_i = sum_{j not in S(i)} v_j W(|x_ij|, h_i) > 1/2 (c is about 1 deep inside a spheroid, 1/2 on
-        its surface, so particles of two spheroids that only touch are not counted).  The region where the
-        particles of two spheroids overlap is covered twice, so the body's volume is the particles' MLS volume
-        minus half that of the particles inside another spheroid, over the rest volume:
-        (sum_i v_i J_i - 1/2 sum_{i inside} v_i J_i) / sum_i v_i.
+        A particle is inside another spheroid when
+
+        * the other spheroids' particles fill more than half of its kernel: c_i = sum_{j not in S(i)} v_j
+          W(|x_ij|, h_i) > 1/2 (c is about 1 deep inside a spheroid, 1/2 on its surface, so particles of two
+          spheroids that only touch are not counted), or
+        * it lies more than half a rest spacing on the other side of the contact plane of its spheroid and a
+          spheroid whose particles are in its kernel (:func:`~spherofuse.forces.density.beyond_contact_planes`):
+          particle sets mixed one by one, which the kernel fill does not see (each particle keeps particles of
+          its own spheroid around it, so its kernel is never half filled by the other; docs/studies.md, the
+          46-run study).
+
+        The region where the particles of two spheroids overlap is covered twice, so the body's volume is the
+        particles' MLS volume minus half that of the particles whose kernel is half filled by another spheroid,
+        over the rest volume: (sum_i v_i J_i - 1/2 sum_{c_i > 1/2} v_i J_i) / sum_i v_i (mixed particles keep
+        their own volume: their spheroids' MLS volumes stay near the rest volume).
         """
         st = self.state
         if st.n_spheroids < 2:
@@ -332,10 +341,12 @@ class Simulation:
         with self._threads():
             start, index = neighbour_list(st.x, float(st.h.max()))
             colour = other_spheroid_colour(st.x, st.vol, st.h, st.spheroid, start, index)
-        inside = colour > 0.5
+        covered = colour > 0.5
+        mixed = beyond_contact_planes(st.x, st.m, st.h, st.spheroid, st.n_spheroids, start, index,
+                                      0.5 * st.spacing)
         vj = st.vol * self.det_f
-        body = (float(vj.sum()) - 0.5 * float(vj[inside].sum())) / float(st.vol.sum())
-        return body, float(np.mean(inside))
+        body = (float(vj.sum()) - 0.5 * float(vj[covered].sum())) / float(st.vol.sum())
+        return body, float(np.mean(covered | mixed))
 
     def volume_ratio(self, s: int) -> float:
         """Deformed over rest volume of spheroid ``s``: sum_i v_i det F_i / sum_i v_i (MLS volume)."""

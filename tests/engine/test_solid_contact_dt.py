@@ -12,9 +12,10 @@ from spherofuse.cli import main
 from spherofuse.errors import InputError, SimulationUnstable
 from spherofuse.forces.base import Term
 from spherofuse.forces.contact import contact_forces, other_colour
+from spherofuse.forces.density import beyond_contact_planes
 from spherofuse.forces.elastic import NEO_HOOKEAN, ST_VENANT_KIRCHHOFF
 from spherofuse.forces.hydrogel import implicit_drag
-from spherofuse.geometry import sample_sphere
+from spherofuse.geometry import sample_pressed_half, sample_sphere
 from spherofuse.integrate import damp_relative_motion
 from spherofuse.neighbors import neighbour_list
 from spherofuse.scenario import Scenario
@@ -171,6 +172,44 @@ def test_overlap_measures_see_interpenetration_and_not_contact():
     assert sim.overlap()[1] == 0.0
     m = sim.metrics()
     assert {"body_volume_ratio", "overlap_fraction", "dt"} <= set(m)
+
+
+def mixed_marks(sim):
+    """The particles :func:`beyond_contact_planes` marks in the simulation's current state."""
+    st = sim.state
+    start, index = neighbour_list(st.x, float(st.h.max()))
+    return beyond_contact_planes(st.x, st.m, st.h, st.spheroid, st.n_spheroids, start, index, 0.5 * st.spacing)
+
+
+@pytest.mark.parametrize("theta_deg", [10.0, 50.0, 85.0])
+@pytest.mark.parametrize("jitter", [0.0, 0.3])
+def test_mixing_measure_marks_nothing_at_a_clean_pressed_contact(theta_deg, jitter):
+    # two halves of a doublet pressed to the sintering angle theta (one lattice across the neck at the
+    # smallest clean spacing): the largest clean contact there is; its particle sets are split by the neck plane
+    sim = Simulation(small_doublet(**{"spheroids.0.particles": 100, "spheroids.1.particles": 100}))
+    half, _ = sample_pressed_half(1.0, math.radians(theta_deg), 100, jitter=jitter, rng=np.random.default_rng(2))
+    sim.x[:100] = half * [-1.0, 1.0, 1.0]
+    sim.x[100:] = half
+    assert not mixed_marks(sim).any()
+    if jitter == 0.0:  # and no particle's kernel is half filled by the other half: overlap_fraction 0
+        assert sim.overlap()[1] == 0.0
+
+
+def test_mixing_measure_sees_mixed_particle_sets_and_one_spheroid_inside_the_other():
+    sim = Simulation(small_doublet(**{"spheroids.0.particles": 200, "spheroids.1.particles": 200}))
+    ball, _ = sample_sphere(2.0 ** (1.0 / 3.0), 400)  # the volume of both spheroids
+    order = np.random.default_rng(3).permutation(400)
+    sim.x[:] = ball[order]  # one ball, its particles dealt at random to the two spheroids: mixed one by one
+    # with coinciding sets every plane leaves about half of each on the wrong side, less the particles within
+    # the tolerance band of half a spacing on either side of it (about 2 of the 8 layers across the ball)
+    marked = np.mean(mixed_marks(sim))
+    assert 0.3 < marked < 0.5
+    assert sim.overlap()[1] >= marked
+    n0 = 200
+    sim.x[:] = sim.state.x0  # back to the rest doublet
+    assert sim.overlap()[1] == 0.0
+    sim.x[n0:] = 0.6 * (sim.x[:n0] - sim.x[:n0].mean(0)) + sim.x[:n0].mean(0)  # the second inside the first
+    assert np.mean(mixed_marks(sim)) > 0.3 and sim.overlap()[1] > 0.3
 
 
 def test_contact_keeps_the_default_doublet_one_body_without_overlap():

@@ -48,3 +48,69 @@ def other_spheroid_colour(x, vol, h, group, start, index):
             acc += vol[j] * poly6(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), hi)
         c[i] = acc
     return c
+
+
+def beyond_contact_planes(x, m, h, group, n_groups, start, index, tolerance):
+    """Particles that lie on another spheroid's side of their contact plane with it (mixed particle sets).
+
+    Two spheroids that touch without passing into each other are separated by their contact surface, which
+    for two convex bodies pressed together is close to a plane normal to the line of their centres.  For each
+    pair (A, B) with particles in each other's kernels this takes the plane normal to n = (c_B - c_A)/|c_B - c_A|
+    (c the centres of mass) at the offset t that puts the fewest particles more than ``tolerance`` on the wrong
+    side, and marks the particles i of A with (x_i - c_A).n > t + tolerance and of B with < t - tolerance that
+    have a particle of the other spheroid within their support h_i.  Particles of a clean contact are never
+    marked, however large it is (its particle sets are separated by a plane); particle sets that
+    interleave one by one or in fingers, or one spheroid inside another, are marked in large part (about
+    half of them when the centres coincide).  The kernel-fill test of the overlap measure
+    (:func:`other_spheroid_colour` > 1/2) does not see particles mixed one by one: each keeps its own
+    spheroid's particles on one side, so its kernel is never half filled by the other.
+
+    Parameters
+    ----------
+    x, m, h, group : positions, masses, support radii and spheroid index of each particle
+    n_groups : the number of spheroids
+    start, index : CSR neighbour list holding every pair closer than max(h)
+    tolerance : distance beyond the plane that counts (half the rest spacing: a lattice tilted against the
+        plane or a slightly curved contact is not counted)
+
+    Returns
+    -------
+    (N,) bool: the marked particles.
+    """
+    n = x.shape[0]
+    marked = np.zeros(n, np.bool_)
+    if n_groups < 2 or n == 0:
+        return marked
+    rows = np.repeat(np.arange(n), np.diff(start))
+    cols = np.asarray(index)
+    gi, gj = group[rows], group[cols]
+    cross = (gi != gj) & (np.linalg.norm(x[rows] - x[cols], axis=1) < h[rows])
+    rows, cols, gi, gj = rows[cross], cols[cross], gi[cross], gj[cross]
+    if rows.size == 0:
+        return marked
+    # near[i, partner]: particle i has a particle of spheroid `partner` in its kernel (as a set of codes)
+    near = np.unique(rows.astype(np.int64) * n_groups + gj)
+    pairs = np.unique(np.minimum(gi, gj).astype(np.int64) * n_groups + np.maximum(gi, gj))
+    mass = np.bincount(group, m, n_groups)
+    centre = np.stack([np.bincount(group, m * x[:, k], n_groups) for k in range(3)], axis=1) / mass[:, None]
+    for code in pairs:
+        a, b = divmod(int(code), n_groups)
+        normal = centre[b] - centre[a]
+        length = float(np.linalg.norm(normal))
+        # coinciding centres: every plane cuts the two sets alike, any normal will do
+        normal = normal / length if length > 1e-12 else np.array([1.0, 0.0, 0.0])
+        ia, ib = np.flatnonzero(group == a), np.flatnonzero(group == b)
+        sa, sb = (x[ia] - centre[a]) @ normal, (x[ib] - centre[a]) @ normal
+        sorted_a, sorted_b = np.sort(sa), np.sort(sb)
+        # wrong(u) = #{A beyond u} + #{B before u - 2 tol}, u = t + tol: A's count drops at each s_A, B's only
+        # grows with u, so the least lies at some u = s_A (or u = -inf: every A particle counted).  The
+        # same floats u and u - 2 tol are used to mark, so the marks are exactly the least count.
+        u = np.append(sorted_a, -np.inf)
+        u_b = u - 2.0 * tolerance
+        wrong = sa.size - np.searchsorted(sorted_a, u, side="right") + np.searchsorted(sorted_b, u_b, side="left")
+        best = int(np.argmin(wrong))
+        near_a = np.isin(ia.astype(np.int64) * n_groups + b, near)
+        near_b = np.isin(ib.astype(np.int64) * n_groups + a, near)
+        marked[ia[(sa > u[best]) & near_a]] = True
+        marked[ib[(sb < u_b[best]) & near_b]] = True
+    return marked
