@@ -1,10 +1,12 @@
 """Lennard-Jones (eq. 9, errata 1), elastic collisions (eq. 12, errata 2) and the centre-of-mass pull."""
 
+import math
+
 import numpy as np
 import pytest
 
 from spherofuse.forces.pairwise import elastic_collisions, lennard_jones_forces, lj_force, lj_potential
-from spherofuse.forces.pull import pull_forces
+from spherofuse.forces.pull import merged_distance, pull_forces
 from spherofuse.neighbors import neighbour_list
 
 
@@ -107,3 +109,40 @@ def test_pull_range_limits_partners_and_keeps_momentum():
     full = np.zeros_like(x)
     pull_forces(x, m, group, 3, 0.2, 0.5, full)
     assert np.abs(full[group == 2]).max() > 0
+
+
+def test_merged_distance_is_that_of_the_two_parts_of_one_ball():
+    v = 4.0 / 3.0 * math.pi
+    assert merged_distance(v, v) == pytest.approx(0.75 * 2.0 ** (1.0 / 3.0), rel=1e-12)  # two hemispheres
+    # unequal: cut a ball of volume 9 v by a plane into parts 8 v and v; their centroids by quadrature
+    r = 9.0 ** (1.0 / 3.0)
+    z = np.linspace(-r, r, 200001)
+    area = math.pi * (r * r - z * z)
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (area[1:] + area[:-1]) * np.diff(z))])
+    k = int(np.searchsorted(cum, 8.0 * v))
+    lower, upper = slice(0, k + 1), slice(k, None)
+    centroid = [np.trapezoid(z[s] * area[s], z[s]) / np.trapezoid(area[s], z[s]) for s in (lower, upper)]
+    assert merged_distance(8.0 * v, v) == pytest.approx(centroid[1] - centroid[0], rel=1e-4)
+    assert merged_distance(v, 8.0 * v) == pytest.approx(merged_distance(8.0 * v, v), rel=1e-12)
+
+
+def test_pull_fades_out_at_the_merged_distance_and_keeps_momentum():
+    rng = np.random.default_rng(4)
+    blob = rng.normal(size=(30, 3)) * 0.3
+    group = np.repeat([0, 1], 30).astype(np.int64)
+    m = np.tile(rng.uniform(0.5, 1.5, 30), 2)  # the same masses: the centres lie exactly d apart
+    merged = np.array([[0.0, 1.0], [1.0, 0.0]])
+
+    def pull(d, fade):
+        x = np.vstack([blob, blob + [d, 0.0, 0.0]])
+        f = np.zeros_like(x)
+        pull_forces(x, m, group, 2, 0.2, 0.5, f, merged=merged if fade else None)
+        return f
+
+    for d in (0.5, 0.99):  # centres within d_m: no pull at all
+        assert np.all(pull(d, True) == 0.0)
+    for d in (1.26, 2.0):  # from (1 + MERGE_BAND) d_m on: the full pull, bit for bit
+        np.testing.assert_array_equal(pull(d, True), pull(d, False))
+    f, full = pull(1.12, True), pull(1.12, False)
+    np.testing.assert_allclose(f.sum(0), 0.0, atol=1e-14 * 60 * np.abs(f).max())
+    assert 0.0 < np.abs(f).max() < np.abs(full).max()

@@ -33,7 +33,7 @@ def energies(sim) -> dict:
     scratch = np.zeros_like(st.x)
     pull = sim.term("pull")
     e_pull = pull_forces(st.x, st.m, st.spheroid, st.n_spheroids, pull.strength, pull.softening, scratch,
-                         st.group_first, st.group_last, pull.range)
+                         st.group_first, st.group_last, pull.range, pull.merged)
     sim.compute_forces()  # contact energy and neighbour lists at this state
     lj = sim.term("lennard_jones")
     e_lj = lennard_jones_forces(st.x, st.pairs.start, st.pairs.index, lj.epsilon, lj.sigma, lj.cutoff,
