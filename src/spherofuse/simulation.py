@@ -342,7 +342,7 @@ class Simulation:
             start, index = neighbour_list(st.x, float(st.h.max()))
             colour = other_spheroid_colour(st.x, st.vol, st.h, st.spheroid, start, index)
         covered = colour > 0.5
-        mixed = beyond_contact_planes(st.x, st.m, st.h, st.spheroid, st.n_spheroids, start, index,
+        mixed = beyond_contact_planes(st.x, st.m, st.h, st.spheroid, st.group_first, st.group_last, start, index,
                                       0.5 * st.spacing)
         vj = st.vol * self.det_f
         body = (float(vj.sum()) - 0.5 * float(vj[covered].sum())) / float(st.vol.sum())

@@ -178,7 +178,8 @@ def mixed_marks(sim):
     """The particles :func:`beyond_contact_planes` marks in the simulation's current state."""
     st = sim.state
     start, index = neighbour_list(st.x, float(st.h.max()))
-    return beyond_contact_planes(st.x, st.m, st.h, st.spheroid, st.n_spheroids, start, index, 0.5 * st.spacing)
+    return beyond_contact_planes(st.x, st.m, st.h, st.spheroid, st.group_first, st.group_last, start, index,
+                                 0.5 * st.spacing)
 
 
 @pytest.mark.parametrize("theta_deg", [10.0, 50.0, 85.0])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import prange
+from numba import njit, prange
 
 from ..jit import parallel_kernel
 from ..kernels import poly6
@@ -50,16 +50,47 @@ def other_spheroid_colour(x, vol, h, group, start, index):
     return c
 
 
-def beyond_contact_planes(x, m, h, group, n_groups, start, index, tolerance):
+@njit(cache=True, inline="always")
+def _in_kernel(x, h, i, j):
+    d0 = x[j, 0] - x[i, 0]
+    d1 = x[j, 1] - x[i, 1]
+    d2 = x[j, 2] - x[i, 2]
+    return d0 * d0 + d1 * d1 + d2 * d2 < h[i] * h[i]
+
+
+@njit(cache=True)
+def _kernel_contacts(x, h, group, start, index):
+    """(i, spheroid of j) for every j of another spheroid within h_i of i (two passes: count, then fill)."""
+    n = x.shape[0]
+    count = 0
+    for i in range(n):
+        for p in range(start[i], start[i + 1]):
+            j = index[p]
+            if group[j] != group[i] and _in_kernel(x, h, i, j):
+                count += 1
+    rows = np.empty(count, np.int64)
+    other = np.empty(count, np.int64)
+    k = 0
+    for i in range(n):
+        for p in range(start[i], start[i + 1]):
+            j = index[p]
+            if group[j] != group[i] and _in_kernel(x, h, i, j):
+                rows[k] = i
+                other[k] = group[j]
+                k += 1
+    return rows, other
+
+
+def beyond_contact_planes(x, m, h, group, first, last, start, index, tolerance):
     """Particles that lie on another spheroid's side of their contact plane with it (mixed particle sets).
 
     Two spheroids that touch without passing into each other are separated by their contact surface, which
     for two convex bodies pressed together is close to a plane normal to the line of their centres.  For each
     pair (A, B) with particles in each other's kernels this takes the plane normal to n = (c_B - c_A)/|c_B - c_A|
-    (c the centres of mass) at the offset t that puts the fewest particles more than ``tolerance`` on the wrong
-    side, and marks the particles i of A with (x_i - c_A).n > t + tolerance and of B with < t - tolerance that
-    have a particle of the other spheroid within their support h_i.  Particles of a clean contact are never
-    marked, however large it is (its particle sets are separated by a plane); particle sets that
+    (c the centres of mass) at the offset that puts the fewest particles more than ``tolerance`` on the wrong
+    side, and marks the particles i of A with (x_i - c_A).n beyond it by more than ``tolerance`` (of B: before
+    it) that have a particle of the other spheroid within their support h_i.  Particles of a clean contact are
+    never marked, however large it is (its particle sets are separated by a plane); particle sets that
     interleave one by one or in fingers, or one spheroid inside another, are marked in large part (about
     half of them when the centres coincide).  The kernel-fill test of the overlap measure
     (:func:`other_spheroid_colour` > 1/2) does not see particles mixed one by one: each keeps its own
@@ -68,7 +99,7 @@ def beyond_contact_planes(x, m, h, group, n_groups, start, index, tolerance):
     Parameters
     ----------
     x, m, h, group : positions, masses, support radii and spheroid index of each particle
-    n_groups : the number of spheroids
+    first, last : each spheroid's contiguous particle range
     start, index : CSR neighbour list holding every pair closer than max(h)
     tolerance : distance beyond the plane that counts (half the rest spacing: a lattice tilted against the
         plane or a slightly curved contact is not counted)
@@ -78,29 +109,29 @@ def beyond_contact_planes(x, m, h, group, n_groups, start, index, tolerance):
     (N,) bool: the marked particles.
     """
     n = x.shape[0]
+    n_groups = len(first)
     marked = np.zeros(n, np.bool_)
     if n_groups < 2 or n == 0:
         return marked
-    rows = np.repeat(np.arange(n), np.diff(start))
-    cols = np.asarray(index)
-    gi, gj = group[rows], group[cols]
-    cross = (gi != gj) & (np.linalg.norm(x[rows] - x[cols], axis=1) < h[rows])
-    rows, cols, gi, gj = rows[cross], cols[cross], gi[cross], gj[cross]
+    rows, gj = _kernel_contacts(x, h, group, start, index)
     if rows.size == 0:
         return marked
-    # near[i, partner]: particle i has a particle of spheroid `partner` in its kernel (as a set of codes)
-    near = np.unique(rows.astype(np.int64) * n_groups + gj)
-    pairs = np.unique(np.minimum(gi, gj).astype(np.int64) * n_groups + np.maximum(gi, gj))
+    gi = group[rows]
+    # the kernel contacts grouped by spheroid pair: one sort, then a segment per touching pair
+    code = np.minimum(gi, gj).astype(np.int64) * n_groups + np.maximum(gi, gj)
+    order = np.argsort(code, kind="stable")
+    pairs, seg = np.unique(code[order], return_index=True)
+    seg = np.append(seg, order.size)
     mass = np.bincount(group, m, n_groups)
     centre = np.stack([np.bincount(group, m * x[:, k], n_groups) for k in range(3)], axis=1) / mass[:, None]
-    for code in pairs:
-        a, b = divmod(int(code), n_groups)
+    for p, pair in enumerate(pairs):
+        a, b = divmod(int(pair), n_groups)
         normal = centre[b] - centre[a]
         length = float(np.linalg.norm(normal))
         # coinciding centres: every plane cuts the two sets alike, any normal will do
         normal = normal / length if length > 1e-12 else np.array([1.0, 0.0, 0.0])
-        ia, ib = np.flatnonzero(group == a), np.flatnonzero(group == b)
-        sa, sb = (x[ia] - centre[a]) @ normal, (x[ib] - centre[a]) @ normal
+        sa = (x[first[a]:last[a]] - centre[a]) @ normal
+        sb = (x[first[b]:last[b]] - centre[a]) @ normal
         sorted_a, sorted_b = np.sort(sa), np.sort(sb)
         # wrong(u) = #{A beyond u} + #{B before u - 2 tol}, u = t + tol: A's count drops at each s_A, B's only
         # grows with u, so the least lies at some u = s_A (or u = -inf: every A particle counted).  The
@@ -109,8 +140,9 @@ def beyond_contact_planes(x, m, h, group, n_groups, start, index, tolerance):
         u_b = u - 2.0 * tolerance
         wrong = sa.size - np.searchsorted(sorted_a, u, side="right") + np.searchsorted(sorted_b, u_b, side="left")
         best = int(np.argmin(wrong))
-        near_a = np.isin(ia.astype(np.int64) * n_groups + b, near)
-        near_b = np.isin(ib.astype(np.int64) * n_groups + a, near)
-        marked[ia[(sa > u[best]) & near_a]] = True
-        marked[ib[(sb < u_b[best]) & near_b]] = True
+        near = np.unique(rows[order[seg[p]:seg[p + 1]]])  # particles of A or B with the other in their kernel
+        in_a = group[near] == a
+        near_a, near_b = near[in_a], near[~in_a]
+        marked[near_a[sa[near_a - first[a]] > u[best]]] = True
+        marked[near_b[sb[near_b - first[b]] < u_b[best]]] = True
     return marked
