@@ -199,3 +199,19 @@ def test_a_file_given_twice_is_measured_once(tmp_path):
     assert main(["measure", str(tmp_path / "a.png"), str(tmp_path), str(tmp_path / "." / "a.png"),
                  "--pixel-size", "1", "--no-overlays", "--out", str(out), "-q"]) == 0
     assert len(pd.read_csv(out / "measurements.csv")) == 1
+
+
+def test_island_in_a_dark_core_is_not_part_of_the_outline():
+    from spherofuse.analysis.image import SILHOUETTE_OPTIONS, segment
+
+    # a bright disc (radius 60 px) with a dark core (radius 30 px) holding a bright island (radius 12 px): the
+    # island's outline is positive like the body's, but lies inside it; counted, it would add pi 12² (4 %) to
+    # the area and read as a ragged outline
+    Y, X = np.mgrid[0:160, 0:160].astype(float)
+    r = np.hypot(X - 80.0, Y - 80.0)
+    img = np.clip(60.5 - r, 0, 1) - np.clip(30.5 - r, 0, 1) + np.clip(12.5 - r, 0, 1)
+    contours, _ = segment(img, SILHOUETTE_OPTIONS)
+    assert len(contours) == 1
+    m = measure_image(img, 1.0, SILHOUETTE_OPTIONS).measures
+    assert m.projected_area == pytest.approx(np.pi * 60.0 ** 2, rel=0.005)
+    assert not m.has_waist

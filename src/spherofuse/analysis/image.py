@@ -392,6 +392,11 @@ def _trace(g: np.ndarray, gs: np.ndarray, sigma: float, polarity: str, opts: Seg
         if mine:
             biggest = max(_signed_area(c) for c in mine)
             kept = [c for c in mine if _signed_area(c) >= 0.01 * biggest]
+            # an island inside a hole (a bright patch within a dark core) is traced as a positive outline
+            # too, but it is inside the body, not a part of its boundary: it would add its own area to the
+            # outline's moments and, shrunk by the arc-length smoothing of the body's scale, read as a
+            # ragged outline (outline_roughness) and double the smoothing
+            kept = [c for c in kept if not any(_inside(c, o) for o in kept if o is not c)]
             out.extend(kept)
             owner.extend([k] * len(kept))
     if not out:
@@ -431,6 +436,14 @@ def _signed_area(c: np.ndarray) -> float:
     """Signed area of a (row, col) contour in x = column, y = row: positive around objects, negative holes."""
     y, x = c[:, 0], c[:, 1]
     return float((np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2.0)
+
+
+def _inside(c: np.ndarray, other: np.ndarray) -> bool:
+    """Whether the closed (row, col) contour ``c`` lies inside ``other`` (contours of one level never cross,
+    so one vertex decides; ``other`` must be the larger)."""
+    from skimage.measure import points_in_poly
+
+    return _polygon_area(other) > _polygon_area(c) and bool(points_in_poly(c[:1], other)[0])
 
 
 def _polygon_area(c: np.ndarray) -> float:
