@@ -63,7 +63,7 @@ def test_single_spheroids_one_round_body(tmp_path):
 # the neck of some barely touching doublets (centre distance 0.98 and 0.95 diameters) is not yet measured
 # within 10 % (the body-scale smoothing fills the cusp; validation/morphology/real_images.md): expected to
 # fail, strictly, so that a fix shows
-_BARELY = pytest.mark.xfail(strict=True, reason="neck of barely touching doublets: up to 54 % (real_images.md)")
+_BARELY = pytest.mark.xfail(strict=True, reason="neck of barely touching doublets: up to 25 % (real_images.md)")
 # (left, right, centre distance / diameter, source): barely touching (0.98) to well fused (0.6)
 DOUBLETS = [(2, 2, 0.98, "png"), (3, 3, 0.95, "tif"),
             pytest.param(2, 2, 0.98, "tif", marks=_BARELY), pytest.param(3, 3, 0.95, "png", marks=_BARELY),
