@@ -56,11 +56,9 @@ def test_example_runs_a_few_steps(path, tmp_path):
     assert (out / "trajectory.h5").is_file() and (out / "scenario.toml").is_file()
 
 
-#: rows whose measured class differs from their name at 100 particles per spheroid (examples/README.md says why):
-#: 19(a) ends on the medium/complete boundary (sin^2 theta 0.73; within the measure's +-0.1 at this spacing, and
-#: complete, 0.79, at 400 particles), 19(b) is medium at both resolutions (0.69 and 0.67: its neck stops there
-#: under the row's pull and hydrogel, the physics, not the measure).
-MEASURED_OTHERWISE = {"table4_fig19a_complete": "medium", "table4_fig19b_complete": "medium"}
+#: rows whose measured class differs from their name at 100 particles per spheroid, with the reason in
+#: examples/README.md (none today: 19(a) and 19(b) were medium until their adhesion was set, see their files)
+MEASURED_OTHERWISE: dict[str, str] = {}
 
 SOLID_ROWS = [f for f in FILES if f.stem.startswith("table")
               and all(m["model"] == "solid" for m in Scenario.from_toml(f).materials.values())]
