@@ -3,6 +3,7 @@
 Usage::
 
     .venv/bin/python validation/breathing/validate_breathing.py [--counts 100 400 1600] [--law neo_hookean]
+        [--poisson 0.45] [--volume-constant 1.4]
 
 One spheroid of the default material (radius 1, E = 1, nu = 0.45, k_v = 1.4, rest density 1) made elastic
 (plastic flow off: elastic_limit large), no damping, no other term, given the radial velocity of the
@@ -55,11 +56,13 @@ def analytic_omega(youngs, poisson, kv, rho, radius) -> float:
     return 0.5 * (lo + hi) * math.sqrt(m / rho) / radius
 
 
-def breathe(count: int, law: str, periods: float, omega: float, c_long: float):
+def breathe(count: int, law: str, periods: float, omega: float, c_long: float, **material):
+    """Run one sphere of ``count`` particles; ``material``: keys of the default material to override
+    (``poisson_ratio``, ``volume_constant``: ``omega`` and ``c_long`` must be those of the overridden material)."""
     raw = Scenario.default().data
     raw = {**raw, "spheroids": [{**raw["spheroids"][0], "centre": [0.0, 0.0, 0.0], "particles": count}]}
     raw["materials"] = {"cells": {**raw["materials"]["cells"], "law": law, "elastic_limit": 1e6,
-                                  "plastic_limit": 0.0}}
+                                  "plastic_limit": 0.0, **material}}
     raw["medium"] = {**raw["medium"], "damping": 0.0}
     raw["solver"] = {**raw["solver"], "steps_per_frame": 1}
     sim = Simulation(Scenario.from_dict(raw))
@@ -94,11 +97,15 @@ def main(argv=None) -> int:
     ap.add_argument("--counts", type=int, nargs="+", default=[100, 400, 1600])
     ap.add_argument("--law", default="neo_hookean", choices=("neo_hookean", "st_venant_kirchhoff"))
     ap.add_argument("--periods", type=float, default=6.0)
+    ap.add_argument("--poisson", type=float, default=None, help="Poisson ratio (default: the default material's)")
+    ap.add_argument("--volume-constant", type=float, default=None, help="k_v (default: the default material's)")
     ap.add_argument("--out", default=str(HERE))
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    mat = Scenario.default().materials["cells"]
+    overrides = {k: v for k, v in (("poisson_ratio", args.poisson), ("volume_constant", args.volume_constant))
+                 if v is not None}
+    mat = {**Scenario.default().materials["cells"], **overrides}
     omega = analytic_omega(mat["youngs_modulus"], mat["poisson_ratio"], mat["volume_constant"],
                            mat["rest_density"], 1.0)
     lam, mu = lame(mat["youngs_modulus"], mat["poisson_ratio"])
@@ -106,7 +113,7 @@ def main(argv=None) -> int:
     print(f"analytic omega {omega:.5g} (period {2 * math.pi / omega:.5g})")
     curves = {}
     for c in args.counts:
-        t, r, w, steps, dt = breathe(c, args.law, args.periods, omega, c_long)
+        t, r, w, steps, dt = breathe(c, args.law, args.periods, omega, c_long, **overrides)
         curves[c] = (t, r)
         print(f"{c:5d} particles: omega {w:.5g}, error {100 * (w / omega - 1):+.2f} % ({steps} steps, dt {dt:.4g})")
     with (out / "breathing.csv").open("w", newline="") as fh:
