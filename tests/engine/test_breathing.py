@@ -41,8 +41,8 @@ def test_analytic_reference_is_the_traction_free_radial_mode():
 @pytest.mark.parametrize("count", [
     400,
     pytest.param(1600, marks=pytest.mark.xfail(
-        strict=True, reason="measured +10.8 %: the MLS solid's breathing frequency depends on the particle "
-                            "arrangement, not on the reference or the fit (validation/breathing/results.md)")),
+        strict=True, reason="measured +10.8 %: volumetric locking of the MLS solid's one-sided surface layer "
+                            "(the error grows with the incompressibility; validation/breathing/results.md)")),
 ])
 def test_breathing_frequency_within_10_percent(count):
     vb = _module()
