@@ -174,6 +174,20 @@ def test_fused_doublet_beside_a_third_body_keeps_its_own_neck():
     assert pair.measures.length == pytest.approx(0.5 * 250, rel=0.02)
 
 
+def test_two_sampled_spheres_apart_are_two_spheroids_not_a_doublet_and_a_third_body():
+    # the silhouettes of two sampled spheres 0.1 apart (the demo's frame 0): each outline is bumpy (a shallow
+    # "waist"), which must not make the first a fused doublet and the second a third body (read: complete)
+    from spherofuse.analysis.morphology import AnalyzeOptions, silhouette_measures
+    from spherofuse.geometry import sample_sphere
+
+    rng = np.random.default_rng(1)
+    pts = np.vstack([sample_sphere(1.0, 100, 0.0, rng)[0] + [c, 0.0, 0.0] for c in (-1.05, 1.05)])
+    opts = AnalyzeOptions()
+    m = silhouette_measures(pts, 0.16, opts.view, opts.silhouette_pixels, opts.thresholds)  # analyze's settings
+    assert m["contact"] == 0.0 and m["fusion_class"] == "none"
+    assert m["length"] == pytest.approx(np.ptp(pts[:, 0]) + 2 * 0.16, rel=0.01)
+
+
 def test_series_frames_in_natural_order(tmp_path):
     # f2 before f10 (numbers as numbers), for a folder and for files given in another order
     import imageio.v3 as iio

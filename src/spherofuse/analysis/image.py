@@ -479,10 +479,12 @@ def measure_image(img: np.ndarray, pixel_size: float = 1.0, opts: SegmentOptions
     if diag.get("n_objects", 1) > 1:
         # a second object joined the largest as the other spheroid of a doublet not yet in contact; but when
         # the largest has a neck of its own it is already a fused doublet, and the second is a third body:
-        # measured together the pair's waist is the gap between them (contact 0), not the doublet's neck
+        # measured together the pair's waist is the gap between them (contact 0), not the doublet's neck.
+        # A shallow "neck" (the complete class: contact > 0.87 of the width) is not told apart from the bumps
+        # of one round body's outline (a sampled sphere's silhouette), so it does not make a doublet of it
         own = [c for c, k in zip(contours, owner, strict=True) if k == 0]
         alone = outline_measures(own) if own else None
-        if alone is not None and alone.has_waist:
+        if alone is not None and alone.has_waist and alone.fusion_class != "complete":
             diag.update(n_objects=1, other_bodies=1, outline_owner=[0] * len(own),
                         mask=diag["mask"] & _object_mask(own, diag["mask"]))
             return ImageResult(measures=alone, contours=own, pixel_size=pixel_size, image=img,
