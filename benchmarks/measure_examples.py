@@ -5,9 +5,10 @@ them by name to include them): ``spherofuse run`` into a temporary folder, then 
 (``spherofuse.analysis.summary.final_row``, the 3D measures ``analyze`` writes) and the run's ``metrics.csv``.
 Prints one markdown row per example, as examples/README.md's table has them (the definitions are there):
 
-- two spheroids: fusion class and sin²θ of the 3D neck (``measure_pair``, as ``analyze``), final contact length
-  (``layouts.contact_length``) over the initial diameter, centre distance over the initial diameter;
-- more: the initially neighbouring pairs in contact, their mean contact, and the connected bodies;
+- two spheroids: fusion class, sin²θ and contact length of the 3D neck (``measure_pair``, as ``analyze``), the
+  contact over the initial diameter, centre distance over the initial diameter;
+- more: the initially neighbouring pairs in contact (``layouts.contact_length``), their mean contact, and the
+  connected bodies;
 - all: the engine's fused-body volume ratio (last frame, and the lowest over the run), the share of particles
   inside another spheroid (largest over the run), the spheroids' own volume ratios, steps and wall time.
 
@@ -98,8 +99,8 @@ def final_state(run: Path, radii: np.ndarray) -> str:
         volume += f"; spheroid volume ratio {m['own']}"
     if n == 2:
         diameter = float(radii.sum())
-        contact = contact_length(x, group, 0, 1, spacing, mass)
         pair = measure_pair(x, group, 0.5 * spacing, spacing=spacing)
+        contact = float(pair["contact"])  # the 3D neck, as analyze writes it (the contact of sin²θ)
         centre = float(np.linalg.norm(x[group == 0].mean(0) - x[group == 1].mean(0)))
         return (f"**{pair['fusion_class']}** fusion (sin²θ {float(pair['sin2_theta']):.2f}): final contact length "
                 f"{contact:.2f} = {contact / diameter:.2f} of the initial diameter; centre distance "
