@@ -133,13 +133,21 @@ def time_series(df, out: str | os.PathLike, title: str = "", formats=("png", "sv
     if "body_volume_ratio" in df.columns and np.isfinite(df["body_volume_ratio"].astype(float)).any():
         ax1.plot(t, df["body_volume_ratio"].astype(float), color="C0", label="body volume / start")
         drawn = True
-    ax1.set_ylabel("fused body volume / start", color="C0")
+    ax1.set_ylabel("fused body volume / start (engine, particle kernels)", color="C0")
     ax2 = ax1.twinx()
     if "overlap_fraction" in df.columns and np.isfinite(df["overlap_fraction"].astype(float)).any():
         ax2.plot(t, 100.0 * df["overlap_fraction"].astype(float), color="C3", label="inside another spheroid")
         drawn = True
+    if "overlap_fraction" in df.columns:
+        # a share from 0 (matplotlib's margin would show negative percent); at least 0-2 %, the issue's bound,
+        # so a zero line reads as zero and not as a curve on an empty scale
+        top = np.nanmax(100.0 * df["overlap_fraction"].astype(float).to_numpy(), initial=0.0)
+        ax2.set_ylim(0.0, max(2.0, 1.1 * top))
     ax2.set_ylabel("particles inside another spheroid (%)", color="C3")
     ax1.set_xlabel(tlabel)
+    handles = ax1.get_lines() + ax2.get_lines()  # one legend for both axes (an overlap of 0 lies on the axis)
+    if handles:
+        ax1.legend(handles, [h.get_label() for h in handles], loc="best", fontsize=8)
     ax1.set_title((title + ": " if title else "") + "fused body: volume and overlap")
     if drawn:
         written += _save(fig, out, "body", formats)
