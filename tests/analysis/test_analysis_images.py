@@ -229,3 +229,39 @@ def test_island_in_a_dark_core_is_not_part_of_the_outline():
     m = measure_image(img, 1.0, SILHOUETTE_OPTIONS).measures
     assert m.projected_area == pytest.approx(np.pi * 60.0 ** 2, rel=0.005)
     assert not m.has_waist
+
+
+def _measured_row(tmp_path, name, *extra):
+    out = tmp_path / f"out_{name}"
+    assert main(["measure", str(tmp_path / name), "--no-overlays", "--out", str(out), "-q", *extra]) == 0
+    return pd.read_csv(out / "measurements.csv").iloc[0]
+
+
+def test_float_counts_cmyk_and_implausible_scales(tmp_path, capsys):
+    """Float pixels outside [0, 1] are rescaled by their own range (not clipped to a uniform image), a CMYK
+    JPEG is read as RGB, and a pixel size beyond 1 pm..1 m per pixel is refused (flag) or ignored (metadata)."""
+    import tifffile
+    from PIL import Image
+
+    grey = _discs([(150, 120), (250, 120)])
+    Image.fromarray((255 * grey).astype(np.uint8)).save(tmp_path / "ref.png")
+    tifffile.imwrite(tmp_path / "counts.tif", (4095 * grey).astype(np.float32))      # raw counts as floats
+    tifffile.imwrite(tmp_path / "offset.tif", (grey + 5.0).astype(np.float32))       # an offset float image
+    Image.fromarray((255 * grey).astype(np.uint8)).convert("RGB").convert("CMYK").save(tmp_path / "cmyk.jpg")
+    ref = _measured_row(tmp_path, "ref.png", "--pixel-size", "1")
+    assert ref["status"] == "ok"
+    for name, tol in (("counts.tif", 1e-3), ("offset.tif", 1e-3), ("cmyk.jpg", 0.01)):
+        row = _measured_row(tmp_path, name, "--pixel-size", "1")
+        assert row["status"] == "ok", (name, row["status"])
+        assert row["doublet_length_um"] == pytest.approx(ref["doublet_length_um"], rel=tol), name
+    for bad in ("1e300", "1e-300"):
+        out = tmp_path / f"bad{bad}"
+        assert main(["measure", str(tmp_path / "ref.png"), "--pixel-size", bad, "--out", str(out), "-q"]) == 2
+        assert not out.exists()
+        assert "--pixel-size" in capsys.readouterr().err
+    tifffile.imwrite(tmp_path / "huge.ome.tif", (255 * grey).astype(np.uint8), ome=True,
+                     metadata={"axes": "YX", "PhysicalSizeX": 1e300, "PhysicalSizeY": 1e300,
+                               "PhysicalSizeXUnit": "µm", "PhysicalSizeYUnit": "µm"})
+    assert main(["measure", str(tmp_path / "huge.ome.tif"), "--out", str(tmp_path / "h"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert "--pixel-size: needed" in err and "outside" in err

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InputError
-from .micrograph import PAGES, PROJECTIONS
+from .micrograph import PAGES, PIXEL_SIZE_RANGE_UM, PROJECTIONS, plausible_pixel_size
 
 #: Largest silhouette raster side (pixels): a 8192² grid is 64 M cells, far above what a doublet needs.
 MAX_SILHOUETTE_PIXELS = 8192
@@ -179,6 +179,9 @@ def _finite(value, flag: str, allowed: str, low: float, strict: bool) -> None:
 def _check_measure_options(args) -> None:
     """Every option of ``measure``, before any file is opened (one line naming the flag)."""
     _finite(args.pixel_size, "--pixel-size", "a positive number of µm per pixel", 0.0, True)
+    if args.pixel_size is not None and not plausible_pixel_size(args.pixel_size):
+        lo, hi = PIXEL_SIZE_RANGE_UM
+        raise InputError(f"--pixel-size: {args.pixel_size:g}; allowed {lo:g} to {hi:g} µm per pixel")
     _finite(args.smooth, "--smooth", "0 or more pixels", 0.0, False)
     _finite(args.min_contrast, "--min-contrast", "0 or more noise SDs", 0.0, False)
     _finite(args.interval, "--interval", "a positive number of hours", 0.0, True)

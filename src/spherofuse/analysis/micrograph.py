@@ -123,6 +123,17 @@ def _check_file(path: Path) -> None:
         raise _fail(path, f"unknown suffix {path.suffix!r}; allowed {', '.join(IMAGE_SUFFIXES)}")
 
 
+#: µm per pixel a scale may have (1 pm to 1 m): beyond it a pixel size is a unit or metadata error, and areas and
+#: volumes (pixel size cubed) would overflow or underflow
+PIXEL_SIZE_RANGE_UM = (1e-6, 1e6)
+
+
+def plausible_pixel_size(size: float) -> bool:
+    """Whether ``size`` µm per pixel lies in :data:`PIXEL_SIZE_RANGE_UM` (and is finite)."""
+    lo, hi = PIXEL_SIZE_RANGE_UM
+    return bool(np.isfinite(size) and lo <= size <= hi)
+
+
 def open_micrograph(path: str | os.PathLike, pages: str = "channels") -> Micrograph:
     """Read a file's header: axes, shape, type, scale and frame interval (no pixels are decoded).
 
@@ -148,6 +159,11 @@ def open_micrograph(path: str | os.PathLike, pages: str = "channels") -> Microgr
         raise _fail(path, f"{mg.size('Y')}x{mg.size('X')} pixels is too small for an image of a doublet")
     if np.dtype(mg.dtype).kind not in "uifb":
         raise _fail(path, f"pixel type {mg.dtype} is not a grey level")
+    if mg.pixel_size is not None and not plausible_pixel_size(mg.pixel_size):
+        lo, hi = PIXEL_SIZE_RANGE_UM
+        mg.scale_note = (f"its {mg.pixel_size_source} pixel size {mg.pixel_size:g} µm is outside {lo:g} to {hi:g} µm "
+                         "per pixel")
+        mg.pixel_size, mg.pixel_size_source = None, "none"
     return mg
 
 
@@ -163,7 +179,7 @@ def _open_pil(path: Path) -> Micrograph:
     except Exception as exc:  # any decoder failure is a bad file
         raise _fail(path, f"could not be read ({_first_line(exc, path)})") from None
     bands = {"1": 1, "L": 1, "P": 3, "I": 1, "I;16": 1, "I;16B": 1, "F": 1, "LA": 2, "RGB": 3, "RGBA": 4,
-             "RGBX": 4, "CMYK": 4, "YCbCr": 3, "PA": 4}.get(mode)
+             "RGBX": 4, "CMYK": 3, "YCbCr": 3, "PA": 4}.get(mode)   # CMYK is decoded to RGB (_read_pixels)
     if bands is None:
         raise _fail(path, f"colour mode {mode} is not supported")
     dtype = np.dtype(np.uint16) if mode.startswith("I;16") else (np.dtype(np.float32) if mode == "F" else
@@ -419,6 +435,12 @@ def read_micrograph(path: str | os.PathLike, channel: int | str | None = None, p
     if arr.dtype == bool:
         arr = arr.astype(np.uint8) * 255
     scale = float(np.iinfo(arr.dtype).max) if arr.dtype.kind in "ui" else 1.0
+    if arr.dtype.kind == "f" and np.all(np.isfinite(arr)):
+        lo, hi = float(arr.min()), float(arr.max())
+        if (lo < 0.0 or hi > 1.0) and hi > lo:
+            # float pixels in another range (raw counts, an offset): the file's own min..max is the grey
+            # range (one range for all frames, so a time-lapse keeps its brightness), not a clip to [0, 1]
+            arr = (arr.astype(np.float64) - lo) / (hi - lo)
     # order the axes T, Z, C, S, Y, X (absent ones length 1)
     order = "TZCSYX"
     for a in order:
@@ -458,7 +480,12 @@ def _read_pixels(mg: Micrograph) -> np.ndarray:
                 arr = tif.series[0].asarray()
         else:
             import imageio.v3 as iio
-            arr = iio.imread(mg.path, index=None) if "T" in mg.axes else iio.imread(mg.path)
+            from PIL import Image
+
+            with Image.open(mg.path) as im:
+                # CMYK (print) JPEGs decode to 4 bands that are no RGBA: converted to RGB by Pillow
+                kw = {"mode": "RGB"} if im.mode in ("CMYK", "YCbCr") else {}
+            arr = iio.imread(mg.path, index=None, **kw) if "T" in mg.axes else iio.imread(mg.path, **kw)
     except Exception as exc:  # any decoder failure is a bad file
         raise _fail(mg.path, f"could not be read ({_first_line(exc, mg.path)})") from None
     arr = np.asarray(arr)
