@@ -93,6 +93,28 @@ def test_calibration_bad_input(tmp_path, synthetic_target, capsys):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.parametrize("parameter, lo, hi, message", [
+    ("interactions.contact.stiffness", 1.0, 20.0, "allowed: a finite number in (0, 10]"),
+    ("interactions.pull.stop_at_merged", 0.0, 1.0, "allowed: a boolean"),                     # no range at all
+    ("solver.threads", -4.0, 2.0, "solver.threads: got -4"),
+])
+def test_calibration_ranges_checked_against_the_scenario_before_any_trial(tmp_path, synthetic_target, capsys,
+                                                                          parameter, lo, hi, message):
+    """A range the scenario does not allow is refused up front (exit 2, nothing written), as sweep does,
+    instead of trials failing one by one (hostile review)."""
+    values, final = synthetic_target
+    p = target_file(tmp_path, values, final)
+    p.write_text(p.read_text().replace('parameter = "interactions.pull.strength"\n    min = 0.01\n    max = 0.1',
+                                       f'parameter = "{parameter}"\n    min = {lo}\n    max = {hi}')
+                 .replace('parameter = "interactions.pull.strength"\nmin = 0.01\nmax = 0.1',
+                          f'parameter = "{parameter}"\nmin = {lo}\nmax = {hi}'))
+    assert parameter in p.read_text()
+    assert main(["calibrate", str(p), "--out", str(tmp_path / "o"), "--in-process"]) == 2
+    err = capsys.readouterr().err
+    assert "parameters.0" in err and message in err, err
+    assert not (tmp_path / "o").exists()
+
+
 def test_sensitivity_ranks_pull_above_stiffness(tmp_path):
     p = tmp_path / "sens.toml"
     p.write_text(textwrap.dedent("""

@@ -357,6 +357,19 @@ def parse_axis(table: Any, i: int, base: Scenario, continuous_ok: bool = True, w
     return axis
 
 
+def check_axis_values(axis: Axis, base: Scenario, where: str) -> None:
+    """Refuse an axis whose values the scenario does not allow, before any run (a calibration samples them
+    later, trial by trial): every level of a discrete axis; the ends and the middle of a continuous range
+    (a boolean or choice key cannot take a range, and a bounded key's limits lie outside it or at an end)."""
+    values = axis.levels if axis.discrete else [axis.from_unit(u) for u in (0.0, 0.5, 1.0)]
+    for value in values:
+        try:
+            base.with_overrides(axis.overrides(value))
+        except InputError as exc:
+            span = "" if axis.discrete else f" (range {axis.lo:g} to {axis.hi:g})"
+            raise InputError(f"{where}{span}: {exc}") from None
+
+
 def parse_times(value: Any, where: str) -> list[float]:
     if not isinstance(value, list):
         raise InputError(f"{where}: expected a list of times")

@@ -11,7 +11,16 @@ from typing import Any
 from ...errors import InputError
 from ...schema import Key
 from ..keys import MAX_SEED, MAX_TRIALS, check_table
-from ..spec import TIME_COLUMNS, Axis, load_base, load_toml, parse_analyze, parse_axis, reject_morphology_args
+from ..spec import (
+    TIME_COLUMNS,
+    Axis,
+    check_axis_values,
+    load_base,
+    load_toml,
+    parse_analyze,
+    parse_axis,
+    reject_morphology_args,
+)
 from ..table import fmt_time, run_tables, series_value
 
 SAMPLERS = ("tpe", "random", "qmc", "cmaes")
@@ -154,6 +163,7 @@ def load_calibration(path, trials: int | None = None) -> Calibration:
         a = parse_axis(t, i, base, continuous_ok=True, where=f"parameters.{i}")
         if a.discrete and "values" not in t:
             raise InputError(f"parameters.{i}: give min and max (a continuous range) or values (choices)")
+        check_axis_values(a, base, f"parameters.{i}")
         params.append(a)
     tl = raw.get("targets", [])
     if not isinstance(tl, list) or not tl:
