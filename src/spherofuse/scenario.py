@@ -89,6 +89,12 @@ MATERIAL_KEYS = {
                          "plastic flow starts (algorithm 2, line 27).", lo=0.0),
     "plastic_limit": Key("float", 0.1, "1", "Plastic limit gamma2: largest norm of the plastic strain "
                          "(algorithm 2, line 29; table 1: 0-0.9).", lo=0.0),
+    "hourglass": Key("float", 2.0, "1", "Solid model only: hourglass-control coefficient beta, the stiffness of "
+                     "the penalty on the non-affine part of each pair's stretch (the residual of the MLS fit along the "
+                     "current pair direction; Ganzenmüller 2015) in units of the P-wave modulus lambda + k_v + 2 mu. "
+                     "0 switches it off (the MLS solid of the paper); 2 brings the breathing and torsional "
+                     "frequencies of a free sphere within 3 % from 300 to 5,000 particles (docs/solid-model.md).",
+                     lo=0.0),
     "creep_time": Key("float", 0.0, "time", "Time constant of plastic flow; 0 applies the full return of "
                       "algorithm 2 line 28 every step, tau > 0 the fraction 1 - exp(-dt/tau).", lo=0.0),
     "rest_density": Key("float", 1.0, "mass/length^3", "Rest density rho0; particle masses sum to rho0 x "

@@ -21,6 +21,27 @@ larger (alpha = 1 is the full return of algorithm 2 line 28; alpha < 1 a creep).
 
 The forces are the exact negative gradient of a discrete energy, so they sum to zero (momentum conserved)
 and vanish under rigid motions.
+
+Hourglass (non-affine) control (material key ``hourglass`` = beta; Ganzenmüller 2015, "An hourglass control
+algorithm for Lagrangian Smooth Particle Hydrodynamics", CMAME 286, 87-106).  F_i is the weighted least-squares
+affine fit of the current pair vectors x'_ij = x_j - x_i to the rest ones, so motions that are not locally affine
+(the zero-energy "hourglass" modes, and the near-isochoric motion of the surface layer that its one-sided fit
+cannot represent: validation/breathing) cost nothing in U_i above.  The residual of the fit along each current pair
+direction is penalised:
+
+    s_ij = (x'_ij - F_i x_ij) . x'_ij / |x'_ij|          (non-affine stretch of pair ij)
+    U_hg = sum_i beta M_i v_i sum_j w_ij s_ij^2 / (2 sum_j w_ij |x_ij|^2),   M_i = lambda_i + k_v,i + 2 mu_i
+
+(M the P-wave modulus of the linearised law, so beta is dimensionless; w_ij the poly6 weights of the fit).  As in
+Ganzenmüller's scheme the force is taken with F_i held fixed and along the current pair direction:
+
+    f_j = -c_ij s_ij x'_ij / |x'_ij|,   f_i = -f_j,     c_ij = beta M_i v_i w_ij / sum_k w_ik |x_ik|^2
+
+(the derivative of U_hg through F_i and through the direction x'_ij/|x'_ij| is dropped; the latter is of second
+order in the residual).  Each pair's two forces are equal, opposite and along x'_ij, so momentum and angular momentum
+are conserved exactly; s_ij = 0 for every affine motion (F_i is then exact), so affine and rigid motions feel no
+hourglass force.  Holding F_i fixed makes the linearised stiffness slightly non-symmetric (the forces are not the
+exact gradient of U_hg); U_hg is reported by :func:`stored_energy` as the term's energy.
 """
 
 from __future__ import annotations
@@ -371,6 +392,133 @@ def mls_forces(dsum, rev_start, rev_owner, d_rev, pv, force):
         force[k, 2] += f2
 
 
+@parallel_kernel
+def _hourglass_coefficients(x0, h, start, index, beta, modulus, coef):
+    """coef[p] = beta_i M_i w_ij / sum_k w_ik |x_ik|^2 for every rest pair p = (i, j) (v_i is applied per step)."""
+    n = x0.shape[0]
+    for i in prange(n):
+        hi = h[i]
+        total = 0.0
+        for p in range(start[i], start[i + 1]):
+            j = index[p]
+            r0 = x0[j, 0] - x0[i, 0]
+            r1 = x0[j, 1] - x0[i, 1]
+            r2 = x0[j, 2] - x0[i, 2]
+            rr = r0 * r0 + r1 * r1 + r2 * r2
+            w = poly6(math.sqrt(rr), hi)
+            coef[p] = w
+            total += w * rr
+        scale = beta[i] * modulus[i] / total if total > 0.0 else 0.0
+        for p in range(start[i], start[i + 1]):
+            coef[p] *= scale
+
+
+def hourglass_coefficients(x0: np.ndarray, h: np.ndarray, start: np.ndarray, index: np.ndarray, beta: np.ndarray,
+                           modulus: np.ndarray) -> np.ndarray:
+    """The constant part of the hourglass stiffness of every rest pair (module docstring), computed once at set-up.
+
+    Parameters
+    ----------
+    x0, h : (N, 3), (N,) rest positions and support radii (the MLS weights w_ij = W_poly6(|x_ij|, h_i))
+    start, index : CSR rest neighbourhoods
+    beta, modulus : (N,) the material's ``hourglass`` coefficient and P-wave modulus lambda + k_v + 2 mu
+
+    Returns
+    -------
+    coef : (M,) ndarray, beta_i M_i w_ij / sum_k w_ik |x_ik|^2 (the pair stiffness c_ij of the module docstring
+    divided by the volume v_i)
+    """
+    coef = np.zeros(len(index))
+    _hourglass_coefficients(np.ascontiguousarray(x0, np.float64), np.ascontiguousarray(h, np.float64), start,
+                            index, np.ascontiguousarray(beta, np.float64), np.ascontiguousarray(modulus, np.float64),
+                            coef)
+    return coef
+
+
+@parallel_kernel
+def hourglass_pairs(x, x0, start, index, d, coef, vol, tension, energy):
+    """Per owner i: F_i, then for each rest pair p = (i, j) the scalar tension[p] = c_ij s_ij / |x'_ij| (N.B. the
+    force on j is -tension[p] x'_ij) and energy[i] = sum_j c_ij s_ij^2 / 2 (module docstring; c_ij = coef[p] v_i).
+
+    The residual is formed from displacements, x'_ij - F_i x_ij = (u_j - u_i) - (F_i - I) x_ij, so that it is
+    round-off small (not of the order of |x_ij| eps) for affine motion.
+    """
+    n = x.shape[0]
+    for i in prange(n):
+        ui0 = x[i, 0] - x0[i, 0]
+        ui1 = x[i, 1] - x0[i, 1]
+        ui2 = x[i, 2] - x0[i, 2]
+        g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
+        for p in range(start[i], start[i + 1]):
+            j = index[p]
+            u0 = x[j, 0] - x0[j, 0] - ui0
+            u1 = x[j, 1] - x0[j, 1] - ui1
+            u2 = x[j, 2] - x0[j, 2] - ui2
+            d0, d1, d2 = d[p, 0], d[p, 1], d[p, 2]
+            g00 += u0 * d0
+            g01 += u0 * d1
+            g02 += u0 * d2
+            g10 += u1 * d0
+            g11 += u1 * d1
+            g12 += u1 * d2
+            g20 += u2 * d0
+            g21 += u2 * d1
+            g22 += u2 * d2
+        vi = vol[i]
+        e = 0.0
+        for p in range(start[i], start[i + 1]):
+            j = index[p]
+            r0 = x0[j, 0] - x0[i, 0]
+            r1 = x0[j, 1] - x0[i, 1]
+            r2 = x0[j, 2] - x0[i, 2]
+            # non-affine residual (u_j - u_i) - G_i x_ij, G_i = F_i - I
+            e0 = x[j, 0] - x0[j, 0] - ui0 - (g00 * r0 + g01 * r1 + g02 * r2)
+            e1 = x[j, 1] - x0[j, 1] - ui1 - (g10 * r0 + g11 * r1 + g12 * r2)
+            e2 = x[j, 2] - x0[j, 2] - ui2 - (g20 * r0 + g21 * r1 + g22 * r2)
+            c0 = x[j, 0] - x[i, 0]
+            c1 = x[j, 1] - x[i, 1]
+            c2 = x[j, 2] - x[i, 2]
+            length = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+            if length > 0.0:
+                c = coef[p] * vi
+                s = (e0 * c0 + e1 * c1 + e2 * c2) / length  # non-affine stretch s_ij along the current pair
+                tension[p] = c * s / length
+                e += 0.5 * c * s * s
+            else:
+                tension[p] = 0.0
+        energy[i] = e
+
+
+@parallel_kernel
+def hourglass_forces(x, start, index, rev_start, rev_pair, rev_owner, tension, force):
+    """Gather the hourglass pair forces (adds): f_k = sum_{j in N(k)} t_kj x'_kj - sum_{i: k in N(i)} t_ik x'_ik.
+
+    ``tension`` is from :func:`hourglass_pairs` (pair order); ``rev_*`` from :func:`reverse_neighbourhoods`.
+    Each particle writes only its own row, so no atomics; the two halves of a pair use x_j - x_k and
+    x_k - x_o, exact negatives of each other, so every pair's forces cancel exactly.
+    """
+    n = force.shape[0]
+    for k in prange(n):
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        for p in range(start[k], start[k + 1]):  # k as the owner: +t x'_kj
+            j = index[p]
+            t = tension[p]
+            f0 += t * (x[j, 0] - x[k, 0])
+            f1 += t * (x[j, 1] - x[k, 1])
+            f2 += t * (x[j, 2] - x[k, 2])
+        for q in range(rev_start[k], rev_start[k + 1]):  # k as a neighbour of o: -t x'_ok
+            o = rev_owner[q]
+            t = tension[rev_pair[q]]
+            f0 -= t * (x[k, 0] - x[o, 0])
+            f1 -= t * (x[k, 1] - x[o, 1])
+            f2 -= t * (x[k, 2] - x[o, 2])
+        force[k, 0] += f0
+        force[k, 1] += f1
+        force[k, 2] += f2
+
+
 class SolidTerm(Term):
     """The MLS elastic-plastic solid (paper §2.1) over fixed rest neighbourhoods, on the particles of every
     material with ``model = "solid"``; its parameters are the material's keys (``[materials.NAME]``)."""
@@ -418,8 +566,17 @@ class SolidTerm(Term):
             s = int(state.spheroid[bad[0]])
             raise InputError(f"spheroids.{s}.particles: {len(bad)} particles have degenerate MLS "
                              "neighbourhoods; use more particles (or less sampling jitter)")
-        self.rev_start, rev_pair, self.rev_owner = reverse_neighbourhoods(self.nb_start, self.nb_index, n)
-        self.mls_dsum, self.mls_d_rev = force_weights(self.nb_start, self.mls_d, rev_pair)
+        self.rev_start, self.rev_pair, self.rev_owner = reverse_neighbourhoods(self.nb_start, self.nb_index, n)
+        self.mls_dsum, self.mls_d_rev = force_weights(self.nb_start, self.mls_d, self.rev_pair)
+        # hourglass control (module docstring): beta = 0 on every particle leaves the solid as it was
+        self.hourglass = state.per_particle(scenario, lambda mat: mat["hourglass"])
+        self.hourglass[fluid] = 0.0
+        self.hg_on = bool(np.any(self.hourglass > 0.0))
+        if self.hg_on:
+            self.hg_coef = hourglass_coefficients(state.x0, state.h, self.nb_start, self.nb_index, self.hourglass,
+                                                  self.lam + self.kv + 2.0 * self.mu)
+            self.hg_tension = np.zeros(len(self.nb_index))
+            self.hg_energy = np.zeros(n)
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
         self._dt = state.dt
@@ -449,6 +606,15 @@ class SolidTerm(Term):
     def add_forces(self, state, force):
         self.stress(state)
         mls_forces(self.mls_dsum, self.rev_start, self.rev_owner, self.mls_d_rev, self.pv, force)
+        if self.hg_on:
+            self.hourglass_forces(state, force)
+
+    def hourglass_forces(self, state, force):
+        """Add the hourglass-control forces at ``state.x`` to ``force`` (sets ``hg_energy``, per owner)."""
+        hourglass_pairs(state.x, state.x0, self.nb_start, self.nb_index, self.mls_d, self.hg_coef, state.vol,
+                        self.hg_tension, self.hg_energy)
+        hourglass_forces(state.x, self.nb_start, self.nb_index, self.rev_start, self.rev_pair, self.rev_owner,
+                         self.hg_tension, force)
 
     def check(self, state, frame):
         det = state.fields["volume_ratio"][~self.fluid]
@@ -458,8 +624,9 @@ class SolidTerm(Term):
 
     def describe(self):
         laws = sorted({name for name, code in LAWS.items() if np.any(self.law[~self.fluid] == code)})
+        betas = sorted({float(b) for b in self.hourglass[~self.fluid]})
         return (f"solid: {int(np.sum(~self.fluid))} particles, {len(self.nb_index)} rest pairs, "
-                f"law {', '.join(laws)}")
+                f"law {', '.join(laws)}, hourglass {', '.join(f'{b:g}' for b in betas)}")
 
 
 def creep_fraction(creep_time: float, dt: float) -> float:
@@ -469,6 +636,7 @@ def creep_fraction(creep_time: float, dt: float) -> float:
 
 __all__ = ["LAWS", "NEO_HOOKEAN", "ST_VENANT_KIRCHHOFF", "SOLID_COURANT",
            "lame", "mls_weights", "reverse_neighbourhoods", "force_weights", "mls_stress", "mls_forces",
+           "hourglass_coefficients", "hourglass_pairs", "hourglass_forces",
            "stored_energy", "SolidTerm",
            "creep_fraction"]
 
@@ -476,7 +644,8 @@ __all__ = ["LAWS", "NEO_HOOKEAN", "ST_VENANT_KIRCHHOFF", "SOLID_COURANT",
 def stored_energy(solid: SolidTerm, state) -> float:
     """Elastic energy sum_i v_i Psi(F_i) of the solid particles at ``state`` without plastic strain (validation
     of energy conservation; the laws' energies: St Venant-Kirchhoff mu E:E + lambda/2 tr(E)^2 + k_v/2 (J - 1)^2,
-    neo-Hookean mu/2 (tr C - 3) - mu ln J + (lambda + k_v)/2 (ln J)^2)."""
+    neo-Hookean mu/2 (tr C - 3) - mu ln J + (lambda + k_v)/2 (ln J)^2), plus the hourglass energy U_hg (module
+    docstring) where the control is on."""
     n = state.n
     counts = np.diff(solid.nb_start)
     owner = np.repeat(np.arange(n), counts)
@@ -495,4 +664,8 @@ def stored_energy(solid: SolidTerm, state) -> float:
     nh = (0.5 * solid.mu * (np.trace(c, axis1=1, axis2=2) - 3.0) - solid.mu * log_j
           + 0.5 * (solid.lam + solid.kv) * log_j**2)
     psi = np.where(solid.law == NEO_HOOKEAN, nh, svk)
-    return float(np.sum((state.vol * psi)[~solid.fluid]))
+    elastic = float(np.sum((state.vol * psi)[~solid.fluid]))
+    if not solid.hg_on:
+        return elastic
+    solid.hourglass_forces(state, np.zeros_like(state.x))  # fills hg_energy at state.x (the force is discarded)
+    return elastic + float(np.sum(solid.hg_energy[~solid.fluid]))
