@@ -32,16 +32,20 @@ direction is penalised:
     s_ij = (x'_ij - F_i x_ij) . x'_ij / |x'_ij|          (non-affine stretch of pair ij)
     U_hg = sum_i beta M_i v_i sum_j w_ij s_ij^2 / (2 sum_j w_ij |x_ij|^2),   M_i = lambda_i + k_v,i + 2 mu_i
 
-(M the P-wave modulus of the linearised law, so beta is dimensionless; w_ij the poly6 weights of the fit).  As in
-Ganzenmüller's scheme the force is taken with F_i held fixed and along the current pair direction:
+(M the P-wave modulus of the linearised law, so beta is dimensionless; w_ij the poly6 weights of the fit).  The
+forces are its exact negative gradient, with r_ij = x'_ij - F_i x_ij, L = |x'_ij|, c_ij = beta M_i v_i w_ij /
+sum_k w_ik |x_ik|^2 and d s_ij / d F_i = -x'_ij x_ij^T / L:
 
-    f_j = -c_ij s_ij x'_ij / |x'_ij|,   f_i = -f_j,     c_ij = beta M_i v_i w_ij / sum_k w_ik |x_ik|^2
+    f_j = -g_ij,  f_i = +g_ij,  g_ij = c_ij s_ij (x'_ij (1 - s_ij / L) / L + r_ij / L)    (F_i held fixed)
+    v_i P_i += -sum_j c_ij s_ij x'_ij x_ij^T / L                                         (through F_i)
 
-(the derivative of U_hg through F_i and through the direction x'_ij/|x'_ij| is dropped; the latter is of second
-order in the residual).  Each pair's two forces are equal, opposite and along x'_ij, so momentum and angular momentum
-are conserved exactly; s_ij = 0 for every affine motion (F_i is then exact), so affine and rigid motions feel no
-hourglass force.  Holding F_i fixed makes the linearised stiffness slightly non-symmetric (the forces are not the
-exact gradient of U_hg); U_hg is reported by :func:`stored_energy` as the term's energy.
+the second gathered with the stress by :func:`mls_forces`.  Ganzenmüller keeps only the pair force along x'_ij with
+F_i held fixed; that is not the gradient of any energy (its linearised stiffness is not symmetric) and measured
+worse here: breathing +10.3 % / +2.2 % at 400 / 1,600 particles against +2.7 / +2.4 % with the exact gradient
+(validation/breathing/results.md).  The exact gradient conserves energy with the symplectic integrator, and
+momentum and angular momentum (U_hg is translation invariant and objective: s_ij is unchanged by a rotation of the
+current configuration); s_ij = 0 for every affine motion (F_i is then exact), so affine and rigid motions feel no
+hourglass force.  :func:`stored_energy` includes U_hg.
 """
 
 from __future__ import annotations
@@ -65,6 +69,11 @@ LAWS = {"st_venant_kirchhoff": ST_VENANT_KIRCHHOFF, "neo_hookean": NEO_HOOKEAN}
 #: Courant number of the solid's elastic wave on the rest spacing (measured stability limit over it: see
 #: validation/breathing; the step is refused above this, "auto" takes DT_SAFETY of the smallest limit)
 SOLID_COURANT = 0.5
+#: the hourglass control raises the solid's highest linearised frequency: omega_max^2 grows by this factor x beta
+#: (validation/breathing/highest_frequency.py, free spheres of the default material, beta = 2: x 1.25 at 400
+#: particles, x 1.22 at 1,600); the wave speed of the step limit carries sqrt(1 + HOURGLASS_WAVE beta) so the limit
+#: keeps its margin
+HOURGLASS_WAVE = 0.125
 
 
 def lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
@@ -436,12 +445,13 @@ def hourglass_coefficients(x0: np.ndarray, h: np.ndarray, start: np.ndarray, ind
 
 
 @parallel_kernel
-def hourglass_pairs(x, x0, start, index, d, coef, vol, tension, energy):
-    """Per owner i: F_i, then for each rest pair p = (i, j) the scalar tension[p] = c_ij s_ij / |x'_ij| (N.B. the
-    force on j is -tension[p] x'_ij) and energy[i] = sum_j c_ij s_ij^2 / 2 (module docstring; c_ij = coef[p] v_i).
+def hourglass_pairs(x, x0, start, index, d, coef, vol, pv, grad, energy):
+    """Per owner i: F_i, then for each rest pair p = (i, j) the gradient grad[p] = dU_hg / dx'_ij at fixed F_i
+    (the force on j is -grad[p], on i +grad[p]); adds dU_hg,i / dF_i to ``pv[i]`` (N, 9) and writes
+    energy[i] = sum_j c_ij s_ij^2 / 2 (module docstring; c_ij = coef[p] v_i).
 
-    The residual is formed from displacements, x'_ij - F_i x_ij = (u_j - u_i) - (F_i - I) x_ij, so that it is
-    round-off small (not of the order of |x_ij| eps) for affine motion.
+    The residual is formed from displacements, r_ij = (u_j - u_i) - (F_i - I) x_ij, so that it is round-off small
+    (not of the order of |x_ij| eps) for affine motion.
     """
     n = x.shape[0]
     for i in prange(n):
@@ -466,12 +476,13 @@ def hourglass_pairs(x, x0, start, index, d, coef, vol, tension, energy):
             g22 += u2 * d2
         vi = vol[i]
         e = 0.0
+        q00 = q01 = q02 = q10 = q11 = q12 = q20 = q21 = q22 = 0.0  # dU_hg,i / dF_i
         for p in range(start[i], start[i + 1]):
             j = index[p]
             r0 = x0[j, 0] - x0[i, 0]
             r1 = x0[j, 1] - x0[i, 1]
             r2 = x0[j, 2] - x0[i, 2]
-            # non-affine residual (u_j - u_i) - G_i x_ij, G_i = F_i - I
+            # non-affine residual r_ij = (u_j - u_i) - G_i x_ij, G_i = F_i - I
             e0 = x[j, 0] - x0[j, 0] - ui0 - (g00 * r0 + g01 * r1 + g02 * r2)
             e1 = x[j, 1] - x0[j, 1] - ui1 - (g10 * r0 + g11 * r1 + g12 * r2)
             e2 = x[j, 2] - x0[j, 2] - ui2 - (g20 * r0 + g21 * r1 + g22 * r2)
@@ -480,40 +491,63 @@ def hourglass_pairs(x, x0, start, index, d, coef, vol, tension, energy):
             c2 = x[j, 2] - x[i, 2]
             length = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
             if length > 0.0:
+                inv = 1.0 / length
                 c = coef[p] * vi
-                s = (e0 * c0 + e1 * c1 + e2 * c2) / length  # non-affine stretch s_ij along the current pair
-                tension[p] = c * s / length
+                s = (e0 * c0 + e1 * c1 + e2 * c2) * inv  # non-affine stretch s_ij along the current pair
+                cs = c * s * inv
+                a = cs * (1.0 - s * inv)  # dU/dx' = c s (x' (1 - s/L)/L + r/L)
+                grad[p, 0] = a * c0 + cs * e0
+                grad[p, 1] = a * c1 + cs * e1
+                grad[p, 2] = a * c2 + cs * e2
+                # dU/dF = c s ds/dF = -c s x' x^T / L
+                q00 -= cs * c0 * r0
+                q01 -= cs * c0 * r1
+                q02 -= cs * c0 * r2
+                q10 -= cs * c1 * r0
+                q11 -= cs * c1 * r1
+                q12 -= cs * c1 * r2
+                q20 -= cs * c2 * r0
+                q21 -= cs * c2 * r1
+                q22 -= cs * c2 * r2
                 e += 0.5 * c * s * s
             else:
-                tension[p] = 0.0
+                grad[p, 0] = 0.0
+                grad[p, 1] = 0.0
+                grad[p, 2] = 0.0
+        out = pv[i]
+        out[0] += q00
+        out[1] += q01
+        out[2] += q02
+        out[3] += q10
+        out[4] += q11
+        out[5] += q12
+        out[6] += q20
+        out[7] += q21
+        out[8] += q22
         energy[i] = e
 
 
 @parallel_kernel
-def hourglass_forces(x, start, index, rev_start, rev_pair, rev_owner, tension, force):
-    """Gather the hourglass pair forces (adds): f_k = sum_{j in N(k)} t_kj x'_kj - sum_{i: k in N(i)} t_ik x'_ik.
+def hourglass_forces(start, rev_start, rev_pair, grad, force):
+    """Gather the hourglass pair forces at fixed F (adds): f_k = sum_{j in N(k)} g_kj - sum_{i: k in N(i)} g_ik.
 
-    ``tension`` is from :func:`hourglass_pairs` (pair order); ``rev_*`` from :func:`reverse_neighbourhoods`.
-    Each particle writes only its own row, so no atomics; the two halves of a pair use x_j - x_k and
-    x_k - x_o, exact negatives of each other, so every pair's forces cancel exactly.
+    ``grad`` is from :func:`hourglass_pairs` (pair order); ``rev_*`` from :func:`reverse_neighbourhoods`.  Each
+    particle writes only its own row, so no atomics.
     """
     n = force.shape[0]
     for k in prange(n):
         f0 = 0.0
         f1 = 0.0
         f2 = 0.0
-        for p in range(start[k], start[k + 1]):  # k as the owner: +t x'_kj
-            j = index[p]
-            t = tension[p]
-            f0 += t * (x[j, 0] - x[k, 0])
-            f1 += t * (x[j, 1] - x[k, 1])
-            f2 += t * (x[j, 2] - x[k, 2])
-        for q in range(rev_start[k], rev_start[k + 1]):  # k as a neighbour of o: -t x'_ok
-            o = rev_owner[q]
-            t = tension[rev_pair[q]]
-            f0 -= t * (x[k, 0] - x[o, 0])
-            f1 -= t * (x[k, 1] - x[o, 1])
-            f2 -= t * (x[k, 2] - x[o, 2])
+        for p in range(start[k], start[k + 1]):  # k as the owner i: +g
+            f0 += grad[p, 0]
+            f1 += grad[p, 1]
+            f2 += grad[p, 2]
+        for q in range(rev_start[k], rev_start[k + 1]):  # k as a neighbour j: -g
+            p = rev_pair[q]
+            f0 -= grad[p, 0]
+            f1 -= grad[p, 1]
+            f2 -= grad[p, 2]
         force[k, 0] += f0
         force[k, 1] += f1
         force[k, 2] += f2
@@ -525,7 +559,8 @@ class SolidTerm(Term):
 
     name = "solid"
     order = 10
-    stable_dt_reason = "elastic wave Courant limit 0.5 spacing / sqrt((lambda + 2 mu + k_v) / rho0)"
+    stable_dt_reason = ("elastic wave Courant limit 0.5 spacing / sqrt((lambda + 2 mu + k_v) (1 + 0.125 hourglass) "
+                        "/ rho0)")
 
     @classmethod
     def setup(cls, scenario, state):
@@ -546,8 +581,11 @@ class SolidTerm(Term):
         self.creep_time = state.per_particle(scenario, lambda mat: mat["creep_time"])
         self.law = state.per_particle(scenario, lambda mat: LAWS[mat.get("law", "st_venant_kirchhoff")]).astype(
             np.int64)
-        # P-wave modulus of the linearised law (the volume term adds k_v to lambda) and the wave speed
-        self.wave_speed = np.sqrt((self.lam + 2.0 * self.mu + self.kv) / state.rho0)
+        self.hg_beta = state.per_particle(scenario, lambda mat: mat["hourglass"])
+        # P-wave modulus of the linearised law (the volume term adds k_v to lambda) and the wave speed, raised by
+        # the hourglass control's stiffness (HOURGLASS_WAVE)
+        self.wave_speed = np.sqrt((self.lam + 2.0 * self.mu + self.kv) * (1.0 + HOURGLASS_WAVE * self.hg_beta)
+                                  / state.rho0)
         self._alpha_dt = None
         solid = np.flatnonzero(~fluid)
         n = state.n
@@ -569,13 +607,12 @@ class SolidTerm(Term):
         self.rev_start, self.rev_pair, self.rev_owner = reverse_neighbourhoods(self.nb_start, self.nb_index, n)
         self.mls_dsum, self.mls_d_rev = force_weights(self.nb_start, self.mls_d, self.rev_pair)
         # hourglass control (module docstring): beta = 0 on every particle leaves the solid as it was
-        self.hourglass = state.per_particle(scenario, lambda mat: mat["hourglass"])
-        self.hourglass[fluid] = 0.0
-        self.hg_on = bool(np.any(self.hourglass > 0.0))
+        self.hg_beta[fluid] = 0.0
+        self.hg_on = bool(np.any(self.hg_beta > 0.0))
         if self.hg_on:
-            self.hg_coef = hourglass_coefficients(state.x0, state.h, self.nb_start, self.nb_index, self.hourglass,
+            self.hg_coef = hourglass_coefficients(state.x0, state.h, self.nb_start, self.nb_index, self.hg_beta,
                                                   self.lam + self.kv + 2.0 * self.mu)
-            self.hg_tension = np.zeros(len(self.nb_index))
+            self.hg_grad = np.zeros((len(self.nb_index), 3))
             self.hg_energy = np.zeros(n)
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
@@ -600,21 +637,22 @@ class SolidTerm(Term):
                    f["stress_norm"], f["plastic_strain"], self.law)
 
     def stable_dt(self, state):
-        """Courant limit of the elastic wave: SOLID_COURANT x rest spacing / sqrt((lambda + 2 mu + k_v) / rho0)."""
+        """Courant limit of the elastic wave: SOLID_COURANT x rest spacing / sqrt((lambda + 2 mu + k_v)
+        (1 + HOURGLASS_WAVE beta) / rho0)."""
         return SOLID_COURANT * state.spacing / float(self.wave_speed[~self.fluid].max())
 
     def add_forces(self, state, force):
         self.stress(state)
+        if self.hg_on:  # adds dU_hg/dF to pv (gathered below) and the fixed-F pair forces
+            self.hourglass(state, self.pv, force)
         mls_forces(self.mls_dsum, self.rev_start, self.rev_owner, self.mls_d_rev, self.pv, force)
-        if self.hg_on:
-            self.hourglass_forces(state, force)
 
-    def hourglass_forces(self, state, force):
-        """Add the hourglass-control forces at ``state.x`` to ``force`` (sets ``hg_energy``, per owner)."""
-        hourglass_pairs(state.x, state.x0, self.nb_start, self.nb_index, self.mls_d, self.hg_coef, state.vol,
-                        self.hg_tension, self.hg_energy)
-        hourglass_forces(state.x, self.nb_start, self.nb_index, self.rev_start, self.rev_pair, self.rev_owner,
-                         self.hg_tension, force)
+    def hourglass(self, state, pv, force):
+        """Hourglass control at ``state.x``: add dU_hg,i/dF_i to ``pv`` (N, 9), the pair forces at fixed F to
+        ``force`` (N, 3), and set ``hg_energy`` (per owner; module docstring)."""
+        hourglass_pairs(state.x, state.x0, self.nb_start, self.nb_index, self.mls_d, self.hg_coef, state.vol, pv,
+                        self.hg_grad, self.hg_energy)
+        hourglass_forces(self.nb_start, self.rev_start, self.rev_pair, self.hg_grad, force)
 
     def check(self, state, frame):
         det = state.fields["volume_ratio"][~self.fluid]
@@ -624,7 +662,7 @@ class SolidTerm(Term):
 
     def describe(self):
         laws = sorted({name for name, code in LAWS.items() if np.any(self.law[~self.fluid] == code)})
-        betas = sorted({float(b) for b in self.hourglass[~self.fluid]})
+        betas = sorted({float(b) for b in self.hg_beta[~self.fluid]})
         return (f"solid: {int(np.sum(~self.fluid))} particles, {len(self.nb_index)} rest pairs, "
                 f"law {', '.join(laws)}, hourglass {', '.join(f'{b:g}' for b in betas)}")
 
@@ -634,7 +672,7 @@ def creep_fraction(creep_time: float, dt: float) -> float:
     return 1.0 if creep_time == 0 else -math.expm1(-dt / creep_time)
 
 
-__all__ = ["LAWS", "NEO_HOOKEAN", "ST_VENANT_KIRCHHOFF", "SOLID_COURANT",
+__all__ = ["LAWS", "NEO_HOOKEAN", "ST_VENANT_KIRCHHOFF", "SOLID_COURANT", "HOURGLASS_WAVE",
            "lame", "mls_weights", "reverse_neighbourhoods", "force_weights", "mls_stress", "mls_forces",
            "hourglass_coefficients", "hourglass_pairs", "hourglass_forces",
            "stored_energy", "SolidTerm",
@@ -667,5 +705,5 @@ def stored_energy(solid: SolidTerm, state) -> float:
     elastic = float(np.sum((state.vol * psi)[~solid.fluid]))
     if not solid.hg_on:
         return elastic
-    solid.hourglass_forces(state, np.zeros_like(state.x))  # fills hg_energy at state.x (the force is discarded)
+    solid.hourglass(state, np.zeros((n, 9)), np.zeros_like(state.x))  # fills hg_energy at state.x
     return elastic + float(np.sum(solid.hg_energy[~solid.fluid]))
