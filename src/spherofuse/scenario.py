@@ -93,7 +93,7 @@ MATERIAL_KEYS = {
                      "the penalty on the non-affine part of each pair's stretch (the residual of the MLS fit along the "
                      "current pair direction; Ganzenmüller 2015) in units of the P-wave modulus lambda + k_v + 2 mu. "
                      "0 switches it off (the MLS solid of the paper); 2 brings the breathing and torsional "
-                     "frequencies of a free sphere within 3 % from 300 to 5,000 particles (docs/solid-model.md).",
+                     "frequencies of a free sphere within 3.5 % from 300 to 5,000 particles (docs/solid-model.md).",
                      lo=0.0),
     "creep_time": Key("float", 0.0, "time", "Time constant of plastic flow; 0 applies the full return of "
                       "algorithm 2 line 28 every step, tau > 0 the fraction 1 - exp(-dt/tau).", lo=0.0),

@@ -7,6 +7,9 @@ import pytest
 from spherofuse.forces.elastic import (
     ST_VENANT_KIRCHHOFF,
     force_weights,
+    hourglass_coefficients,
+    hourglass_forces,
+    hourglass_pairs,
     lame,
     mls_forces,
     mls_stress,
@@ -30,7 +33,7 @@ class MLSBody:
     """A body of particles with MLS rest neighbourhoods, for kernel-level tests."""
 
     def __init__(self, x0, youngs=1.0, poisson=0.3, kv=0.0, gamma1=0.0, gamma2=0.0, scale=1.2, rho=1.0, vol=None,
-                 law=ST_VENANT_KIRCHHOFF):
+                 law=ST_VENANT_KIRCHHOFF, hourglass=2.0):
         self.x0 = np.ascontiguousarray(x0, dtype=np.float64)
         n = len(x0)
         self.n = n
@@ -42,6 +45,7 @@ class MLSBody:
         rev_start, rev_pair, rev_owner = reverse_neighbourhoods(self.start, self.index, n)
         dsum, d_rev = force_weights(self.start, self.d, rev_pair)
         self.rev = (dsum, rev_start, rev_owner, d_rev)
+        self.rev_start, self.rev_pair = rev_start, rev_pair
         lam, mu = lame(youngs, poisson)
         self.lam = np.full(n, lam)
         self.mu = np.full(n, mu)
@@ -52,6 +56,12 @@ class MLSBody:
         self.law = np.full(n, law, np.int64)
         self.vol = np.full(n, 1.0) if vol is None else np.asarray(vol, float)
         self.m = rho * self.vol
+        # hourglass control (the engine's default beta = 2; 0 = the plain MLS solid)
+        self.beta = np.full(n, float(hourglass))
+        self.hg_coef = hourglass_coefficients(self.x0, self.h, self.start, self.index, self.beta,
+                                              self.lam + self.kv + 2.0 * self.mu)
+        self.hg_grad = np.zeros((len(self.index), 3))
+        self.hg_energy = np.zeros(n)
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
         self.det_f = np.zeros(n)
@@ -68,7 +78,25 @@ class MLSBody:
                    self.g2, self.alpha, self.plastic, self.pv, self.det_f, self.sn, self.pn,
                    self.law)
         f = np.zeros_like(x)
+        if self.beta.any():  # as SolidTerm.add_forces: dU_hg/dF into pv, then the fixed-F pair forces
+            self.hourglass(x, self.pv, f)
         mls_forces(*self.rev, self.pv, f)
+        return f
+
+    def hourglass(self, x, pv, f):
+        """The hourglass kernels alone: add dU_hg/dF to ``pv`` and the fixed-F pair forces to ``f``."""
+        hourglass_pairs(x, self.x0, self.start, self.index, self.d, self.hg_coef, self.vol, pv, self.hg_grad,
+                        self.hg_energy)
+        hourglass_forces(self.start, self.rev_start, self.rev_pair, self.hg_grad, f)
+
+    def hourglass_only(self, x):
+        """The hourglass forces alone at ``x`` (N, 3), gathered like the engine's (fills ``hg_energy``)."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        with single_thread():
+            pv = np.zeros((self.n, 9))
+            f = np.zeros_like(x)
+            self.hourglass(x, pv, f)
+            mls_forces(*self.rev, pv, f)
         return f
 
     def gradients(self, x):

@@ -2,7 +2,7 @@
 
 The set-up and the fit are those of ``validation/breathing/validate_breathing.py`` (imported from there so
 that the test and the validation cannot drift apart); ``validation/breathing/results.md`` has the measured
-figures and why 1,600 particles misses.
+figures, why 1,600 particles missed without the hourglass control, and the control's effect.
 """
 
 import importlib.util
@@ -38,13 +38,10 @@ def test_analytic_reference_is_the_traction_free_radial_mode():
     assert 0.0 < x < math.pi                                     # the fundamental (first) root
 
 
-@pytest.mark.parametrize("count", [
-    400,
-    pytest.param(1600, marks=pytest.mark.xfail(
-        strict=True, reason="measured +10.8 %: the MLS solid's breathing frequency depends on the particle "
-                            "arrangement, not on the reference or the fit (validation/breathing/results.md)")),
-])
+@pytest.mark.parametrize("count", [400, 1600])
 def test_breathing_frequency_within_10_percent(count):
+    """Measured with the default hourglass control (beta = 2): +2.70 % at 400, +2.35 % at 1,600 particles (without
+    it +6.6 % and +10.8 %: validation/breathing/results.md)."""
     vb = _module()
     mat = Scenario.default().materials["cells"]
     omega = vb.analytic_omega(mat["youngs_modulus"], mat["poisson_ratio"], mat["volume_constant"],

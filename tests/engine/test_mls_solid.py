@@ -40,13 +40,30 @@ def test_internal_forces_sum_to_zero(ball):
     np.testing.assert_allclose(torque, 0.0, atol=1e-11 * len(f) * scale)
 
 
+def _hourglass_energy(body, x):
+    """U_hg = sum_i beta M_i v_i sum_j w_ij s_ij^2 / (2 sum_j w_ij |x_ij|^2) (forces.elastic docstring), in numpy.
+
+    s_ij = (x'_ij - F_i x_ij) . x'_ij / |x'_ij|; the weights without the poly6 normalisation, which cancels in
+    the ratio (one h_i per owner).
+    """
+    owner = np.repeat(np.arange(body.n), np.diff(body.start))
+    rest = body.x0[body.index] - body.x0[owner]
+    w = np.clip(1.0 - np.sum(rest**2, 1) / body.h[owner] ** 2, 0.0, None) ** 3
+    total = np.bincount(owner, w * np.sum(rest**2, 1), body.n)
+    cur = x[body.index] - x[owner]
+    resid = cur - np.einsum("pab,pb->pa", body.gradients(x)[owner], rest)
+    s = np.sum(resid * cur, 1) / np.linalg.norm(cur, axis=1)
+    modulus = body.lam + body.kv + 2.0 * body.mu
+    return float(np.sum((body.beta * modulus * body.vol)[owner] * w * s**2 / (2.0 * total[owner])))
+
+
 def _energy(body, x):
-    """Discrete energy sum_i v_i [mu E:E + lambda/2 tr E^2 + k_v/2 (det F - 1)^2] (no plasticity)."""
+    """Discrete energy sum_i v_i [mu E:E + lambda/2 tr E^2 + k_v/2 (det F - 1)^2] + U_hg (no plasticity)."""
     g = body.gradients(x)
     e = 0.5 * (np.einsum("nki,nkj->nij", g, g) - np.eye(3))
     tr = np.trace(e, axis1=1, axis2=2)
     psi = body.mu * np.einsum("nij,nij->n", e, e) + 0.5 * body.lam * tr**2 + 0.5 * body.kv * (np.linalg.det(g) - 1) ** 2
-    return float(np.sum(body.vol * psi))
+    return float(np.sum(body.vol * psi)) + _hourglass_energy(body, x)
 
 
 def test_force_is_negative_energy_gradient(ball):
@@ -64,6 +81,42 @@ def test_force_is_negative_energy_gradient(ball):
             assert f[i, c] == pytest.approx(numeric, rel=1e-5, abs=1e-9)
 
 
+def test_hourglass_force_vanishes_for_affine_motion(ball):
+    # F_i is the exact fit of an affine field (test above), so every residual s_ij is round-off: no force, no energy
+    rng = np.random.default_rng(4)
+    a = rng.normal(scale=0.2, size=(3, 3))
+    x = ball.x0 + ball.x0 @ a.T + rng.normal(size=3)
+    # scale of a non-affine force and energy of the same amplitude: round-off is 1e-12 of the force
+    scale = np.abs(ball.hourglass_only(ball.x0 + rng.normal(scale=0.2, size=ball.x0.shape))).max()
+    energy_scale = ball.hg_energy.sum()
+    f = ball.hourglass_only(x)
+    assert np.abs(f).max() < 1e-12 * scale
+    assert ball.hg_energy.sum() < 1e-24 * energy_scale  # quadratic in the round-off residual
+
+
+def test_hourglass_conserves_momentum_and_angular_momentum(ball):
+    rng = np.random.default_rng(5)
+    x = ball.x0 + rng.normal(scale=0.05, size=ball.x0.shape)
+    f = ball.hourglass_only(x)
+    scale = np.abs(f).max()
+    assert scale > 1e-3 and ball.hg_energy.sum() > 0.0  # a non-affine displacement is resisted
+    np.testing.assert_allclose(f.sum(axis=0), 0.0, atol=1e-12 * len(f) * scale)
+    # U_hg is objective (s_ij does not change under a rotation of x), so its exact gradient exerts no torque
+    np.testing.assert_allclose(np.cross(x, f).sum(axis=0), 0.0, atol=1e-11 * len(f) * scale)
+    r = random_rotation(rng)
+    np.testing.assert_allclose(ball.hourglass_only(x @ r.T), f @ r.T, atol=1e-12 * scale)
+
+
+def test_hourglass_off_is_the_plain_solid(ball):
+    plain = MLSBody(ball.x0, youngs=2.0, poisson=0.4, kv=1.0, vol=ball.vol, hourglass=0.0)
+    x = ball.x0 + np.random.default_rng(6).normal(scale=0.05, size=ball.x0.shape)
+    f_plain = plain.forces(x)
+    f_hg = ball.forces(x)
+    # beta = 0 skips the kernels; beta > 0 adds exactly the hourglass forces to the plain solid's
+    np.testing.assert_allclose(f_hg - f_plain, ball.hourglass_only(x), atol=1e-12 * np.abs(f_plain).max())
+    assert np.abs(f_hg - f_plain).max() > 1e-3 * np.abs(f_plain).max()
+
+
 def _block(nx=13, ny=6, nz=6):
     g = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"), -1).reshape(-1, 3)
     return g.astype(float)
@@ -77,7 +130,8 @@ def test_youngs_modulus_and_poisson_ratio_from_stretch(youngs, poisson):
     for full neighbourhoods, checked in the affine state), the strains are read off the gauge section like an
     extensometer.  stress / axial strain must be E and -lateral / axial strain nu.  Tolerances: 3 % on E and
     0.012 on nu: a 6 x 6 section leaves the gauge columns two spacings from the free faces, whose one-sided
-    neighbourhoods perturb the field by O(h / width) (measured: 1.8 % on E, 0.008 on nu).
+    neighbourhoods perturb the field by O(h / width) (measured without hourglass control: up to 2.2 % on E and
+    0.007 on nu; with the default beta = 2: up to 0.4 % and 0.002).
     """
     x0 = _block()
     nx = int(x0[:, 0].max()) + 1
@@ -116,12 +170,14 @@ def _traction_across_cut(body, right, owners):
     """Force that the particles left of a cut exert on those right of it, from the MLS energy terms.
 
     Element i (energy U_i) acts on the right set with -v_i P_i sum_{j in N(i), right} d_ij if i is left, and
-    with +v_i P_i sum_{j in N(i), left} d_ij if i is right (the exact split of f = -dU/dx across the cut).
+    with +v_i P_i sum_{j in N(i), left} d_ij if i is right (the exact split of f = -dU/dx across the cut); the
+    hourglass pair forces g_ij of the crossing pairs likewise.
     """
     counts = np.diff(body.start)
     owner = np.repeat(np.arange(body.n), counts)
     pv = body.pv.reshape(-1, 3, 3)
-    contrib = np.einsum("pab,pb->pa", pv[owner], body.d)
+    # v_i P_i d_ij (pv holds dU_hg/dF too) plus the hourglass pair force at fixed F (on j: -g_ij, on i: +g_ij)
+    contrib = np.einsum("pab,pb->pa", pv[owner], body.d) + body.hg_grad
     left_to_right = (~right[owner]) & right[body.index] & owners[owner]
     right_to_left = right[owner] & (~right[body.index]) & owners[owner]
     return -contrib[left_to_right].sum(0) + contrib[right_to_left].sum(0)

@@ -1,0 +1,94 @@
+"""Hourglass control of the MLS solid in the engine (forces.elastic docstring; issue 11): the step limit carries its
+stiffness, an undamped run stays bounded and conserves the energy that includes U_hg, and beta = 0 is the old solid.
+
+Kernel-level exactness (affine motion, momentum, torque, the energy gradient) is in test_mls_solid.py.
+"""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from spherofuse import Scenario, Simulation
+from spherofuse.forces.elastic import HOURGLASS_WAVE, stored_energy
+from spherofuse.integrate import kinetic_energy
+
+SCRIPT = Path(__file__).resolve().parents[2] / "validation" / "breathing" / "highest_frequency.py"
+
+
+def _validation():
+    spec = importlib.util.spec_from_file_location("highest_frequency", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _sphere(count, beta, **solver):
+    raw = Scenario.default().data
+    raw = {**raw, "spheroids": [{**raw["spheroids"][0], "centre": [0.0, 0.0, 0.0], "particles": count}]}
+    raw["materials"] = {"cells": {**raw["materials"]["cells"], "elastic_limit": 1e6, "plastic_limit": 0.0,
+                                  "hourglass": beta}}
+    raw["medium"] = {**raw["medium"], "damping": 0.0}
+    raw["solver"] = {**raw["solver"], **solver}
+    return Simulation(Scenario.from_dict(raw))
+
+
+def test_step_limit_keeps_its_margin_with_the_hourglass_stiffness():
+    """omega_max x stable_dt of the solid (leapfrog needs < 2) is no worse with beta = 2 than without.
+
+    Measured at 400 particles: omega_max 18.83 -> 21.04 (squared x 1.249, HOURGLASS_WAVE x beta = 0.25), and
+    omega_max x stable_dt 0.844 both ways; 5 % allows for the eigensolver's tolerance (1e-4) and the fit of
+    HOURGLASS_WAVE across resolutions (x 1.220 at 1,600).
+    """
+    vb = _validation()
+    margins = {}
+    for beta in (0.0, 2.0):
+        sim = vb.sphere(400, beta)
+        margins[beta] = vb.highest_frequency(sim) * sim.term("solid").stable_dt(sim.state)
+    assert margins[2.0] < 1.05 * margins[0.0] < 1.0
+    off, on = _sphere(400, 0.0), _sphere(400, 2.0)
+    ratio = off.term("solid").stable_dt(off.state) / on.term("solid").stable_dt(on.state)
+    assert ratio == pytest.approx(np.sqrt(1.0 + 2.0 * HOURGLASS_WAVE), rel=1e-12)
+
+
+@pytest.mark.parametrize("beta", [0.0, 2.0])
+def test_undamped_run_stays_bounded_and_conserves_energy(beta):
+    """2,000 undamped steps at the auto dt from a random (non-affine) velocity field: kinetic + stored energy
+    (with U_hg) stays within 5 % of its start (measured at 200 particles: 2.1 % with beta = 0, 1.6 % with
+    beta = 2, the kinetic energy being sampled on the half-step velocities); an unstable step would grow
+    exponentially over 2,000 steps."""
+    sim = _sphere(200, beta)
+    st, solid = sim.state, sim.term("solid")
+    rng = np.random.default_rng(0)
+    st.v[:] = rng.normal(scale=0.02, size=st.v.shape)
+    st.v -= st.v.mean(0)
+    e0 = kinetic_energy(st.v, st.m) + stored_energy(solid, st)
+    energies, hourglass = [], []
+    for _ in range(20):
+        sim.step(100)
+        energies.append(kinetic_energy(st.v, st.m) + stored_energy(solid, st))
+        hourglass.append(float(solid.hg_energy.sum()) if solid.hg_on else 0.0)
+    assert sim.steps_done == 2000
+    drift = np.abs(np.array(energies) / e0 - 1.0).max()
+    assert drift < 0.05, drift
+    if beta > 0:  # the random field is non-affine: the control holds a real share of the energy
+        assert max(hourglass) > 0.01 * e0
+    else:
+        assert not solid.hg_on
+
+
+def test_hourglass_off_is_the_plain_solid_in_the_engine():
+    """beta = 0: the solid term skips the control (no arrays, the old step limit and forces)."""
+    off, on = _sphere(200, 0.0), _sphere(200, 2.0)
+    solid_off, solid_on = off.term("solid"), on.term("solid")
+    assert not solid_off.hg_on and solid_on.hg_on
+    assert "hourglass 0" in solid_off.describe() and "hourglass 2" in solid_on.describe()
+    x = off.state.x0 + np.random.default_rng(1).normal(scale=0.02, size=off.state.x0.shape)
+    forces = []
+    for sim in (off, on):
+        sim.state.x[:] = x
+        f = np.zeros_like(x)
+        sim.term("solid").add_forces(sim.state, f)
+        forces.append(f)
+    assert np.abs(forces[1] - forces[0]).max() > 0.01 * np.abs(forces[0]).max()
