@@ -12,7 +12,7 @@ from spherofuse.cli import main
 from spherofuse.errors import InputError, SimulationUnstable
 from spherofuse.forces.base import Term
 from spherofuse.forces.contact import contact_forces, other_colour
-from spherofuse.forces.elastic import NEO_HOOKEAN, ST_VENANT_KIRCHHOFF
+from spherofuse.forces.elastic import HOURGLASS_WAVE, NEO_HOOKEAN, ST_VENANT_KIRCHHOFF
 from spherofuse.forces.hydrogel import implicit_drag
 from spherofuse.geometry import sample_sphere
 from spherofuse.integrate import damp_relative_motion
@@ -39,7 +39,10 @@ def test_auto_dt_is_below_the_smallest_limit_and_divides_the_frame():
     limits = {t.name: t.stable_dt(sim.state) for t in sim.terms}
     assert limit == min(limits.values()) and term.name in limits
     solid = sim.term("solid")
-    c = math.sqrt((solid.lam[0] + 2 * solid.mu[0] + solid.kv[0]) / sim.state.rho0[0])
+    # the P-wave speed, raised by the hourglass control's stiffness (forces.elastic.HOURGLASS_WAVE)
+    c = math.sqrt((solid.lam[0] + 2 * solid.mu[0] + solid.kv[0]) * (1 + HOURGLASS_WAVE * solid.hg_beta[0])
+                  / sim.state.rho0[0])
+    assert solid.hg_beta[0] == 2.0
     assert limits["solid"] == pytest.approx(0.5 * sim.spacing / c)
     sim.advance_frame()
     assert sim.state.dt <= DT_SAFETY * limit * (1 + 1e-12)
