@@ -489,17 +489,17 @@ def hourglass_pairs(x, x0, start, index, d, coef, vol, pv, grad, energy):
             c0 = x[j, 0] - x[i, 0]
             c1 = x[j, 1] - x[i, 1]
             c2 = x[j, 2] - x[i, 2]
-            length = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
-            if length > 0.0:
-                inv = 1.0 / length
+            length2 = c0 * c0 + c1 * c1 + c2 * c2
+            if length2 > 0.0:
+                # everything in s_ij / L = (r . x') / L^2: no square root on this (latency-bound) path
                 c = coef[p] * vi
-                s = (e0 * c0 + e1 * c1 + e2 * c2) * inv  # non-affine stretch s_ij along the current pair
-                cs = c * s * inv
-                a = cs * (1.0 - s * inv)  # dU/dx' = c s (x' (1 - s/L)/L + r/L)
+                t = (e0 * c0 + e1 * c1 + e2 * c2) / length2  # s_ij / L
+                cs = c * t
+                a = cs * (1.0 - t)  # dU/dx' = c s (x' (1 - s/L)/L + r/L) = a x' + cs r
                 grad[p, 0] = a * c0 + cs * e0
                 grad[p, 1] = a * c1 + cs * e1
                 grad[p, 2] = a * c2 + cs * e2
-                # dU/dF = c s ds/dF = -c s x' x^T / L
+                # dU/dF = c s ds/dF = -c s x' x^T / L = -cs x' x^T
                 q00 -= cs * c0 * r0
                 q01 -= cs * c0 * r1
                 q02 -= cs * c0 * r2
@@ -509,7 +509,7 @@ def hourglass_pairs(x, x0, start, index, d, coef, vol, pv, grad, energy):
                 q20 -= cs * c2 * r0
                 q21 -= cs * c2 * r1
                 q22 -= cs * c2 * r2
-                e += 0.5 * c * s * s
+                e += 0.5 * cs * t * length2  # c s^2 / 2
             else:
                 grad[p, 0] = 0.0
                 grad[p, 1] = 0.0
