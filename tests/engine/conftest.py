@@ -64,6 +64,7 @@ class MLSBody:
         self.hg_energy = np.zeros(n)
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
+        self.grad_u = np.zeros((n, 9))
         self.det_f = np.zeros(n)
         self.sn = np.zeros(n)
         self.pn = np.zeros(n)
@@ -76,7 +77,7 @@ class MLSBody:
     def _forces(self, x):
         mls_stress(x, self.x0, self.start, self.index, self.d, self.vol, self.lam, self.mu, self.kv, self.g1,
                    self.g2, self.alpha, self.plastic, self.pv, self.det_f, self.sn, self.pn,
-                   self.law)
+                   self.law, self.grad_u)
         f = np.zeros_like(x)
         if self.beta.any():  # as SolidTerm.add_forces: dU_hg/dF into pv, then the fixed-F pair forces
             self.hourglass(x, self.pv, f)
@@ -85,7 +86,7 @@ class MLSBody:
 
     def hourglass(self, x, pv, f):
         """The hourglass kernels alone: add dU_hg/dF to ``pv`` and the fixed-F pair forces to ``f``."""
-        hourglass_pairs(x, self.x0, self.start, self.index, self.d, self.hg_coef, self.vol, pv, self.hg_grad,
+        hourglass_pairs(x, self.x0, self.start, self.index, self.grad_u, self.hg_coef, self.vol, pv, self.hg_grad,
                         self.hg_energy)
         hourglass_forces(self.start, self.rev_start, self.rev_pair, self.hg_grad, f)
 
@@ -94,6 +95,11 @@ class MLSBody:
         x = np.ascontiguousarray(x, dtype=np.float64)
         with single_thread():
             pv = np.zeros((self.n, 9))
+            # the stress pass for its F - I only (scratch plastic strain and outputs: the body is left as it was)
+            mls_stress(x, self.x0, self.start, self.index, self.d, self.vol, self.lam, self.mu, self.kv, self.g1,
+                       self.g2, self.alpha, self.plastic.copy(), pv, np.zeros(self.n), np.zeros(self.n),
+                       np.zeros(self.n), self.law, self.grad_u)
+            pv[:] = 0.0
             f = np.zeros_like(x)
             self.hourglass(x, pv, f)
             mls_forces(*self.rev, pv, f)

@@ -167,11 +167,12 @@ def reverse_neighbourhoods(start: np.ndarray, index: np.ndarray, n: int):
 
 @parallel_kernel
 def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, plastic, pv, det_f,
-               stress_norm, plastic_norm, law):
+               stress_norm, plastic_norm, law, grad_u):
     """Per particle: F, plastic update (in place on ``plastic`` (N, 9)), and v_i P_i into ``pv`` (N, 9).
 
     ``law[i]`` picks the stress: :data:`ST_VENANT_KIRCHHOFF` (the paper's) or :data:`NEO_HOOKEAN`.
-    Also writes det F, the Frobenius norm of the Cauchy stress P F^T / det F, and |E_p|.
+    Also writes det F, the Frobenius norm of the Cauchy stress P F^T / det F, |E_p| and the displacement
+    gradient G = F - I (row-major) into ``grad_u`` (N, 9) for :func:`hourglass_pairs`.
     """
     n = x.shape[0]
     for i in prange(n):
@@ -194,6 +195,16 @@ def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, 
             g20 += u2 * d0
             g21 += u2 * d1
             g22 += u2 * d2
+        gu = grad_u[i]
+        gu[0] = g00
+        gu[1] = g01
+        gu[2] = g02
+        gu[3] = g10
+        gu[4] = g11
+        gu[5] = g12
+        gu[6] = g20
+        gu[7] = g21
+        gu[8] = g22
         f00, f01, f02 = 1.0 + g00, g01, g02
         f10, f11, f12 = g10, 1.0 + g11, g12
         f20, f21, f22 = g20, g21, 1.0 + g22
@@ -445,10 +456,11 @@ def hourglass_coefficients(x0: np.ndarray, h: np.ndarray, start: np.ndarray, ind
 
 
 @parallel_kernel
-def hourglass_pairs(x, x0, start, index, d, coef, vol, pv, grad, energy):
-    """Per owner i: F_i, then for each rest pair p = (i, j) the gradient grad[p] = dU_hg / dx'_ij at fixed F_i
-    (the force on j is -grad[p], on i +grad[p]); adds dU_hg,i / dF_i to ``pv[i]`` (N, 9) and writes
-    energy[i] = sum_j c_ij s_ij^2 / 2 (module docstring; c_ij = coef[p] v_i).
+def hourglass_pairs(x, x0, start, index, grad_u, coef, vol, pv, grad, energy):
+    """Per owner i, with G_i = F_i - I from :func:`mls_stress` (``grad_u`` (N, 9), row-major): for each rest
+    pair p = (i, j) the gradient grad[p] = dU_hg / dx'_ij at fixed F_i (the force on j is -grad[p], on i
+    +grad[p]); adds dU_hg,i / dF_i to ``pv[i]`` (N, 9) and writes energy[i] = sum_j c_ij s_ij^2 / 2 (module
+    docstring; c_ij = coef[p] v_i).
 
     The residual is formed from displacements, r_ij = (u_j - u_i) - (F_i - I) x_ij, so that it is round-off small
     (not of the order of |x_ij| eps) for affine motion.
@@ -458,22 +470,10 @@ def hourglass_pairs(x, x0, start, index, d, coef, vol, pv, grad, energy):
         ui0 = x[i, 0] - x0[i, 0]
         ui1 = x[i, 1] - x0[i, 1]
         ui2 = x[i, 2] - x0[i, 2]
-        g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
-        for p in range(start[i], start[i + 1]):
-            j = index[p]
-            u0 = x[j, 0] - x0[j, 0] - ui0
-            u1 = x[j, 1] - x0[j, 1] - ui1
-            u2 = x[j, 2] - x0[j, 2] - ui2
-            d0, d1, d2 = d[p, 0], d[p, 1], d[p, 2]
-            g00 += u0 * d0
-            g01 += u0 * d1
-            g02 += u0 * d2
-            g10 += u1 * d0
-            g11 += u1 * d1
-            g12 += u1 * d2
-            g20 += u2 * d0
-            g21 += u2 * d1
-            g22 += u2 * d2
+        gu = grad_u[i]
+        g00, g01, g02 = gu[0], gu[1], gu[2]
+        g10, g11, g12 = gu[3], gu[4], gu[5]
+        g20, g21, g22 = gu[6], gu[7], gu[8]
         vi = vol[i]
         e = 0.0
         q00 = q01 = q02 = q10 = q11 = q12 = q20 = q21 = q22 = 0.0  # dU_hg,i / dF_i
@@ -616,6 +616,7 @@ class SolidTerm(Term):
             self.hg_energy = np.zeros(n)
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
+        self.grad_u = np.zeros((n, 9))  # F - I of the last stress pass (read by the hourglass control)
         self._dt = state.dt
         self.stress(state)  # fields of the initial frame
 
@@ -634,7 +635,7 @@ class SolidTerm(Term):
         self._dt = state.dt
         mls_stress(state.x, state.x0, self.nb_start, self.nb_index, self.mls_d, state.vol, self.lam, self.mu,
                    self.kv, self.gamma1, self.gamma2, self.alpha, self.plastic, self.pv, f["volume_ratio"],
-                   f["stress_norm"], f["plastic_strain"], self.law)
+                   f["stress_norm"], f["plastic_strain"], self.law, self.grad_u)
 
     def stable_dt(self, state):
         """Courant limit of the elastic wave: SOLID_COURANT x rest spacing / sqrt((lambda + 2 mu + k_v)
@@ -647,10 +648,15 @@ class SolidTerm(Term):
             self.hourglass(state, self.pv, force)
         mls_forces(self.mls_dsum, self.rev_start, self.rev_owner, self.mls_d_rev, self.pv, force)
 
-    def hourglass(self, state, pv, force):
+    def hourglass(self, state, pv, force, grad_u=None):
         """Hourglass control at ``state.x``: add dU_hg,i/dF_i to ``pv`` (N, 9), the pair forces at fixed F to
-        ``force`` (N, 3), and set ``hg_energy`` (per owner; module docstring)."""
-        hourglass_pairs(state.x, state.x0, self.nb_start, self.nb_index, self.mls_d, self.hg_coef, state.vol, pv,
+        ``force`` (N, 3), and set ``hg_energy`` (per owner; module docstring).
+
+        ``grad_u`` (N, 9): F - I at ``state.x``; by default that of the last :meth:`stress`, which must then have
+        been called at the same positions (as :meth:`add_forces` does).
+        """
+        grad_u = self.grad_u if grad_u is None else grad_u
+        hourglass_pairs(state.x, state.x0, self.nb_start, self.nb_index, grad_u, self.hg_coef, state.vol, pv,
                         self.hg_grad, self.hg_energy)
         hourglass_forces(self.nb_start, self.rev_start, self.rev_pair, self.hg_grad, force)
 
@@ -705,5 +711,7 @@ def stored_energy(solid: SolidTerm, state) -> float:
     elastic = float(np.sum((state.vol * psi)[~solid.fluid]))
     if not solid.hg_on:
         return elastic
-    solid.hourglass(state, np.zeros((n, 9)), np.zeros_like(state.x))  # fills hg_energy at state.x
+    # fills hg_energy at state.x, with this F (the last stress pass may be at other positions)
+    grad_u = np.ascontiguousarray((f - np.eye(3)).reshape(n, 9))
+    solid.hourglass(state, np.zeros((n, 9)), np.zeros_like(state.x), grad_u)
     return elastic + float(np.sum(solid.hg_energy[~solid.fluid]))
