@@ -42,7 +42,7 @@ sum_k w_ik |x_ik|^2 and d s_ij / d F_i = -x'_ij x_ij^T / L:
 the second gathered with the stress by :func:`mls_forces`.  Ganzenmüller keeps only the pair force along x'_ij with
 F_i held fixed; that is not the gradient of any energy (its linearised stiffness is not symmetric) and measured
 worse here: breathing +10.3 % / +2.2 % at 400 / 1,600 particles against +2.7 / +2.4 % with the exact gradient
-(validation/breathing/results.md).  The exact gradient conserves energy with the symplectic integrator, and
+(validation/breathing/results.md).  The exact gradient keeps the energy bounded under the symplectic integrator, and
 momentum and angular momentum (U_hg is translation invariant and objective: s_ij is unchanged by a rotation of the
 current configuration); s_ij = 0 for every affine motion (F_i is then exact), so affine and rigid motions feel no
 hourglass force.  :func:`stored_energy` includes U_hg.
