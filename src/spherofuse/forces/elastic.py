@@ -21,6 +21,31 @@ larger (alpha = 1 is the full return of algorithm 2 line 28; alpha < 1 a creep).
 
 The forces are the exact negative gradient of a discrete energy, so they sum to zero (momentum conserved)
 and vanish under rigid motions.
+
+Hourglass (non-affine) control (material key ``hourglass`` = beta; Ganzenmüller 2015, "An hourglass control
+algorithm for Lagrangian Smooth Particle Hydrodynamics", CMAME 286, 87-106).  F_i is the weighted least-squares
+affine fit of the current pair vectors x'_ij = x_j - x_i to the rest ones, so motions that are not locally affine
+(the zero-energy "hourglass" modes, and the near-isochoric motion of the surface layer that its one-sided fit
+cannot represent: validation/breathing) cost nothing in U_i above.  The residual of the fit along each current pair
+direction is penalised:
+
+    s_ij = (x'_ij - F_i x_ij) . x'_ij / |x'_ij|          (non-affine stretch of pair ij)
+    U_hg = sum_i beta M_i v_i sum_j w_ij s_ij^2 / (2 sum_j w_ij |x_ij|^2),   M_i = lambda_i + k_v,i + 2 mu_i
+
+(M the P-wave modulus of the linearised law, so beta is dimensionless; w_ij the poly6 weights of the fit).  The
+forces are its exact negative gradient, with r_ij = x'_ij - F_i x_ij, L = |x'_ij|, c_ij = beta M_i v_i w_ij /
+sum_k w_ik |x_ik|^2 and d s_ij / d F_i = -x'_ij x_ij^T / L:
+
+    f_j = -g_ij,  f_i = +g_ij,  g_ij = c_ij s_ij (x'_ij (1 - s_ij / L) / L + r_ij / L)    (F_i held fixed)
+    v_i P_i += -sum_j c_ij s_ij x'_ij x_ij^T / L                                         (through F_i)
+
+the second gathered with the stress by :func:`mls_forces`.  Ganzenmüller keeps only the pair force along x'_ij with
+F_i held fixed; that is not the gradient of any energy (its linearised stiffness is not symmetric) and measured
+worse here: breathing +10.3 % / +2.2 % at 400 / 1,600 particles against +2.7 / +2.4 % with the exact gradient
+(validation/breathing/results.md).  The exact gradient keeps the energy bounded under the symplectic integrator, and
+momentum and angular momentum (U_hg is translation invariant and objective: s_ij is unchanged by a rotation of the
+current configuration); s_ij = 0 for every affine motion (F_i is then exact), so affine and rigid motions feel no
+hourglass force.  :func:`stored_energy` includes U_hg.
 """
 
 from __future__ import annotations
@@ -44,6 +69,11 @@ LAWS = {"st_venant_kirchhoff": ST_VENANT_KIRCHHOFF, "neo_hookean": NEO_HOOKEAN}
 #: Courant number of the solid's elastic wave on the rest spacing (measured stability limit over it: see
 #: validation/breathing; the step is refused above this, "auto" takes DT_SAFETY of the smallest limit)
 SOLID_COURANT = 0.5
+#: the hourglass control raises the solid's highest linearised frequency: omega_max^2 grows by this factor x beta
+#: (validation/breathing/highest_frequency.py, free spheres of the default material, beta = 2: x 1.25 at 400
+#: particles, x 1.22 at 1,600); the wave speed of the step limit carries sqrt(1 + HOURGLASS_WAVE beta) so the limit
+#: keeps its margin
+HOURGLASS_WAVE = 0.125
 
 
 def lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
@@ -137,11 +167,12 @@ def reverse_neighbourhoods(start: np.ndarray, index: np.ndarray, n: int):
 
 @parallel_kernel
 def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, plastic, pv, det_f,
-               stress_norm, plastic_norm, law):
+               stress_norm, plastic_norm, law, grad_u):
     """Per particle: F, plastic update (in place on ``plastic`` (N, 9)), and v_i P_i into ``pv`` (N, 9).
 
     ``law[i]`` picks the stress: :data:`ST_VENANT_KIRCHHOFF` (the paper's) or :data:`NEO_HOOKEAN`.
-    Also writes det F, the Frobenius norm of the Cauchy stress P F^T / det F, and |E_p|.
+    Also writes det F, the Frobenius norm of the Cauchy stress P F^T / det F, |E_p| and the displacement
+    gradient G = F - I (row-major) into ``grad_u`` (N, 9) for :func:`hourglass_pairs`.
     """
     n = x.shape[0]
     for i in prange(n):
@@ -164,6 +195,16 @@ def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, 
             g20 += u2 * d0
             g21 += u2 * d1
             g22 += u2 * d2
+        gu = grad_u[i]
+        gu[0] = g00
+        gu[1] = g01
+        gu[2] = g02
+        gu[3] = g10
+        gu[4] = g11
+        gu[5] = g12
+        gu[6] = g20
+        gu[7] = g21
+        gu[8] = g22
         f00, f01, f02 = 1.0 + g00, g01, g02
         f10, f11, f12 = g10, 1.0 + g11, g12
         f20, f21, f22 = g20, g21, 1.0 + g22
@@ -371,13 +412,155 @@ def mls_forces(dsum, rev_start, rev_owner, d_rev, pv, force):
         force[k, 2] += f2
 
 
+@parallel_kernel
+def _hourglass_coefficients(x0, h, start, index, beta, modulus, coef):
+    """coef[p] = beta_i M_i w_ij / sum_k w_ik |x_ik|^2 for every rest pair p = (i, j) (v_i is applied per step)."""
+    n = x0.shape[0]
+    for i in prange(n):
+        hi = h[i]
+        total = 0.0
+        for p in range(start[i], start[i + 1]):
+            j = index[p]
+            r0 = x0[j, 0] - x0[i, 0]
+            r1 = x0[j, 1] - x0[i, 1]
+            r2 = x0[j, 2] - x0[i, 2]
+            rr = r0 * r0 + r1 * r1 + r2 * r2
+            w = poly6(math.sqrt(rr), hi)
+            coef[p] = w
+            total += w * rr
+        scale = beta[i] * modulus[i] / total if total > 0.0 else 0.0
+        for p in range(start[i], start[i + 1]):
+            coef[p] *= scale
+
+
+def hourglass_coefficients(x0: np.ndarray, h: np.ndarray, start: np.ndarray, index: np.ndarray, beta: np.ndarray,
+                           modulus: np.ndarray) -> np.ndarray:
+    """The constant part of the hourglass stiffness of every rest pair (module docstring), computed once at set-up.
+
+    Parameters
+    ----------
+    x0, h : (N, 3), (N,) rest positions and support radii (the MLS weights w_ij = W_poly6(|x_ij|, h_i))
+    start, index : CSR rest neighbourhoods
+    beta, modulus : (N,) the material's ``hourglass`` coefficient and P-wave modulus lambda + k_v + 2 mu
+
+    Returns
+    -------
+    coef : (M,) ndarray, beta_i M_i w_ij / sum_k w_ik |x_ik|^2 (the pair stiffness c_ij of the module docstring
+    divided by the volume v_i)
+    """
+    coef = np.zeros(len(index))
+    _hourglass_coefficients(np.ascontiguousarray(x0, np.float64), np.ascontiguousarray(h, np.float64), start,
+                            index, np.ascontiguousarray(beta, np.float64), np.ascontiguousarray(modulus, np.float64),
+                            coef)
+    return coef
+
+
+@parallel_kernel
+def hourglass_pairs(x, x0, start, index, grad_u, coef, vol, pv, grad, energy):
+    """Per owner i, with G_i = F_i - I from :func:`mls_stress` (``grad_u`` (N, 9), row-major): for each rest
+    pair p = (i, j) the gradient grad[p] = dU_hg / dx'_ij at fixed F_i (the force on j is -grad[p], on i
+    +grad[p]); adds dU_hg,i / dF_i to ``pv[i]`` (N, 9) and writes energy[i] = sum_j c_ij s_ij^2 / 2 (module
+    docstring; c_ij = coef[p] v_i).
+
+    The residual is formed from displacements, r_ij = (u_j - u_i) - (F_i - I) x_ij, so that it is round-off small
+    (not of the order of |x_ij| eps) for affine motion.
+    """
+    n = x.shape[0]
+    for i in prange(n):
+        ui0 = x[i, 0] - x0[i, 0]
+        ui1 = x[i, 1] - x0[i, 1]
+        ui2 = x[i, 2] - x0[i, 2]
+        gu = grad_u[i]
+        g00, g01, g02 = gu[0], gu[1], gu[2]
+        g10, g11, g12 = gu[3], gu[4], gu[5]
+        g20, g21, g22 = gu[6], gu[7], gu[8]
+        vi = vol[i]
+        e = 0.0
+        q00 = q01 = q02 = q10 = q11 = q12 = q20 = q21 = q22 = 0.0  # dU_hg,i / dF_i
+        for p in range(start[i], start[i + 1]):
+            j = index[p]
+            r0 = x0[j, 0] - x0[i, 0]
+            r1 = x0[j, 1] - x0[i, 1]
+            r2 = x0[j, 2] - x0[i, 2]
+            # non-affine residual r_ij = (u_j - u_i) - G_i x_ij, G_i = F_i - I
+            e0 = x[j, 0] - x0[j, 0] - ui0 - (g00 * r0 + g01 * r1 + g02 * r2)
+            e1 = x[j, 1] - x0[j, 1] - ui1 - (g10 * r0 + g11 * r1 + g12 * r2)
+            e2 = x[j, 2] - x0[j, 2] - ui2 - (g20 * r0 + g21 * r1 + g22 * r2)
+            c0 = x[j, 0] - x[i, 0]
+            c1 = x[j, 1] - x[i, 1]
+            c2 = x[j, 2] - x[i, 2]
+            length2 = c0 * c0 + c1 * c1 + c2 * c2
+            if length2 > 0.0:
+                # everything in s_ij / L = (r . x') / L^2: no square root on this (latency-bound) path
+                c = coef[p] * vi
+                t = (e0 * c0 + e1 * c1 + e2 * c2) / length2  # s_ij / L
+                cs = c * t
+                a = cs * (1.0 - t)  # dU/dx' = c s (x' (1 - s/L)/L + r/L) = a x' + cs r
+                grad[p, 0] = a * c0 + cs * e0
+                grad[p, 1] = a * c1 + cs * e1
+                grad[p, 2] = a * c2 + cs * e2
+                # dU/dF = c s ds/dF = -c s x' x^T / L = -cs x' x^T
+                q00 -= cs * c0 * r0
+                q01 -= cs * c0 * r1
+                q02 -= cs * c0 * r2
+                q10 -= cs * c1 * r0
+                q11 -= cs * c1 * r1
+                q12 -= cs * c1 * r2
+                q20 -= cs * c2 * r0
+                q21 -= cs * c2 * r1
+                q22 -= cs * c2 * r2
+                e += 0.5 * cs * t * length2  # c s^2 / 2
+            else:
+                grad[p, 0] = 0.0
+                grad[p, 1] = 0.0
+                grad[p, 2] = 0.0
+        out = pv[i]
+        out[0] += q00
+        out[1] += q01
+        out[2] += q02
+        out[3] += q10
+        out[4] += q11
+        out[5] += q12
+        out[6] += q20
+        out[7] += q21
+        out[8] += q22
+        energy[i] = e
+
+
+@parallel_kernel
+def hourglass_forces(start, rev_start, rev_pair, grad, force):
+    """Gather the hourglass pair forces at fixed F (adds): f_k = sum_{j in N(k)} g_kj - sum_{i: k in N(i)} g_ik.
+
+    ``grad`` is from :func:`hourglass_pairs` (pair order); ``rev_*`` from :func:`reverse_neighbourhoods`.  Each
+    particle writes only its own row, so no atomics.
+    """
+    n = force.shape[0]
+    for k in prange(n):
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        for p in range(start[k], start[k + 1]):  # k as the owner i: +g
+            f0 += grad[p, 0]
+            f1 += grad[p, 1]
+            f2 += grad[p, 2]
+        for q in range(rev_start[k], rev_start[k + 1]):  # k as a neighbour j: -g
+            p = rev_pair[q]
+            f0 -= grad[p, 0]
+            f1 -= grad[p, 1]
+            f2 -= grad[p, 2]
+        force[k, 0] += f0
+        force[k, 1] += f1
+        force[k, 2] += f2
+
+
 class SolidTerm(Term):
     """The MLS elastic-plastic solid (paper §2.1) over fixed rest neighbourhoods, on the particles of every
     material with ``model = "solid"``; its parameters are the material's keys (``[materials.NAME]``)."""
 
     name = "solid"
     order = 10
-    stable_dt_reason = "elastic wave Courant limit 0.5 spacing / sqrt((lambda + 2 mu + k_v) / rho0)"
+    stable_dt_reason = ("elastic wave Courant limit 0.5 spacing / sqrt((lambda + 2 mu + k_v) (1 + 0.125 hourglass) "
+                        "/ rho0)")
 
     @classmethod
     def setup(cls, scenario, state):
@@ -398,8 +581,11 @@ class SolidTerm(Term):
         self.creep_time = state.per_particle(scenario, lambda mat: mat["creep_time"])
         self.law = state.per_particle(scenario, lambda mat: LAWS[mat.get("law", "st_venant_kirchhoff")]).astype(
             np.int64)
-        # P-wave modulus of the linearised law (the volume term adds k_v to lambda) and the wave speed
-        self.wave_speed = np.sqrt((self.lam + 2.0 * self.mu + self.kv) / state.rho0)
+        self.hg_beta = state.per_particle(scenario, lambda mat: mat["hourglass"])
+        # P-wave modulus of the linearised law (the volume term adds k_v to lambda) and the wave speed, raised by
+        # the hourglass control's stiffness (HOURGLASS_WAVE)
+        self.wave_speed = np.sqrt((self.lam + 2.0 * self.mu + self.kv) * (1.0 + HOURGLASS_WAVE * self.hg_beta)
+                                  / state.rho0)
         self._alpha_dt = None
         solid = np.flatnonzero(~fluid)
         n = state.n
@@ -418,10 +604,19 @@ class SolidTerm(Term):
             s = int(state.spheroid[bad[0]])
             raise InputError(f"spheroids.{s}.particles: {len(bad)} particles have degenerate MLS "
                              "neighbourhoods; use more particles (or less sampling jitter)")
-        self.rev_start, rev_pair, self.rev_owner = reverse_neighbourhoods(self.nb_start, self.nb_index, n)
-        self.mls_dsum, self.mls_d_rev = force_weights(self.nb_start, self.mls_d, rev_pair)
+        self.rev_start, self.rev_pair, self.rev_owner = reverse_neighbourhoods(self.nb_start, self.nb_index, n)
+        self.mls_dsum, self.mls_d_rev = force_weights(self.nb_start, self.mls_d, self.rev_pair)
+        # hourglass control (module docstring): beta = 0 on every particle leaves the solid as it was
+        self.hg_beta[fluid] = 0.0
+        self.hg_on = bool(np.any(self.hg_beta > 0.0))
+        if self.hg_on:
+            self.hg_coef = hourglass_coefficients(state.x0, state.h, self.nb_start, self.nb_index, self.hg_beta,
+                                                  self.lam + self.kv + 2.0 * self.mu)
+            self.hg_grad = np.zeros((len(self.nb_index), 3))
+            self.hg_energy = np.zeros(n)
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
+        self.grad_u = np.zeros((n, 9))  # F - I of the last stress pass (read by the hourglass control)
         self._dt = state.dt
         self.stress(state)  # fields of the initial frame
 
@@ -440,15 +635,30 @@ class SolidTerm(Term):
         self._dt = state.dt
         mls_stress(state.x, state.x0, self.nb_start, self.nb_index, self.mls_d, state.vol, self.lam, self.mu,
                    self.kv, self.gamma1, self.gamma2, self.alpha, self.plastic, self.pv, f["volume_ratio"],
-                   f["stress_norm"], f["plastic_strain"], self.law)
+                   f["stress_norm"], f["plastic_strain"], self.law, self.grad_u)
 
     def stable_dt(self, state):
-        """Courant limit of the elastic wave: SOLID_COURANT x rest spacing / sqrt((lambda + 2 mu + k_v) / rho0)."""
+        """Courant limit of the elastic wave: SOLID_COURANT x rest spacing / sqrt((lambda + 2 mu + k_v)
+        (1 + HOURGLASS_WAVE beta) / rho0)."""
         return SOLID_COURANT * state.spacing / float(self.wave_speed[~self.fluid].max())
 
     def add_forces(self, state, force):
         self.stress(state)
+        if self.hg_on:  # adds dU_hg/dF to pv (gathered below) and the fixed-F pair forces
+            self.hourglass(state, self.pv, force)
         mls_forces(self.mls_dsum, self.rev_start, self.rev_owner, self.mls_d_rev, self.pv, force)
+
+    def hourglass(self, state, pv, force, grad_u=None):
+        """Hourglass control at ``state.x``: add dU_hg,i/dF_i to ``pv`` (N, 9), the pair forces at fixed F to
+        ``force`` (N, 3), and set ``hg_energy`` (per owner; module docstring).
+
+        ``grad_u`` (N, 9): F - I at ``state.x``; by default that of the last :meth:`stress`, which must then have
+        been called at the same positions (as :meth:`add_forces` does).
+        """
+        grad_u = self.grad_u if grad_u is None else grad_u
+        hourglass_pairs(state.x, state.x0, self.nb_start, self.nb_index, grad_u, self.hg_coef, state.vol, pv,
+                        self.hg_grad, self.hg_energy)
+        hourglass_forces(self.nb_start, self.rev_start, self.rev_pair, self.hg_grad, force)
 
     def check(self, state, frame):
         det = state.fields["volume_ratio"][~self.fluid]
@@ -458,8 +668,9 @@ class SolidTerm(Term):
 
     def describe(self):
         laws = sorted({name for name, code in LAWS.items() if np.any(self.law[~self.fluid] == code)})
+        betas = sorted({float(b) for b in self.hg_beta[~self.fluid]})
         return (f"solid: {int(np.sum(~self.fluid))} particles, {len(self.nb_index)} rest pairs, "
-                f"law {', '.join(laws)}")
+                f"law {', '.join(laws)}, hourglass {', '.join(f'{b:g}' for b in betas)}")
 
 
 def creep_fraction(creep_time: float, dt: float) -> float:
@@ -467,8 +678,9 @@ def creep_fraction(creep_time: float, dt: float) -> float:
     return 1.0 if creep_time == 0 else -math.expm1(-dt / creep_time)
 
 
-__all__ = ["LAWS", "NEO_HOOKEAN", "ST_VENANT_KIRCHHOFF", "SOLID_COURANT",
+__all__ = ["LAWS", "NEO_HOOKEAN", "ST_VENANT_KIRCHHOFF", "SOLID_COURANT", "HOURGLASS_WAVE",
            "lame", "mls_weights", "reverse_neighbourhoods", "force_weights", "mls_stress", "mls_forces",
+           "hourglass_coefficients", "hourglass_pairs", "hourglass_forces",
            "stored_energy", "SolidTerm",
            "creep_fraction"]
 
@@ -476,7 +688,8 @@ __all__ = ["LAWS", "NEO_HOOKEAN", "ST_VENANT_KIRCHHOFF", "SOLID_COURANT",
 def stored_energy(solid: SolidTerm, state) -> float:
     """Elastic energy sum_i v_i Psi(F_i) of the solid particles at ``state`` without plastic strain (validation
     of energy conservation; the laws' energies: St Venant-Kirchhoff mu E:E + lambda/2 tr(E)^2 + k_v/2 (J - 1)^2,
-    neo-Hookean mu/2 (tr C - 3) - mu ln J + (lambda + k_v)/2 (ln J)^2)."""
+    neo-Hookean mu/2 (tr C - 3) - mu ln J + (lambda + k_v)/2 (ln J)^2), plus the hourglass energy U_hg (module
+    docstring) where the control is on."""
     n = state.n
     counts = np.diff(solid.nb_start)
     owner = np.repeat(np.arange(n), counts)
@@ -495,4 +708,10 @@ def stored_energy(solid: SolidTerm, state) -> float:
     nh = (0.5 * solid.mu * (np.trace(c, axis1=1, axis2=2) - 3.0) - solid.mu * log_j
           + 0.5 * (solid.lam + solid.kv) * log_j**2)
     psi = np.where(solid.law == NEO_HOOKEAN, nh, svk)
-    return float(np.sum((state.vol * psi)[~solid.fluid]))
+    elastic = float(np.sum((state.vol * psi)[~solid.fluid]))
+    if not solid.hg_on:
+        return elastic
+    # fills hg_energy at state.x, with this F (the last stress pass may be at other positions)
+    grad_u = np.ascontiguousarray((f - np.eye(3)).reshape(n, 9))
+    solid.hourglass(state, np.zeros((n, 9)), np.zeros_like(state.x), grad_u)
+    return elastic + float(np.sum(solid.hg_energy[~solid.fluid]))
