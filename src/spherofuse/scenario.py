@@ -37,7 +37,9 @@ SOLVER_KEYS = {
               "contact, Lennard-Jones, links, fluid) that divides the frame time steps_per_frame x 0.01 into "
               "whole steps, re-evaluated every frame. A dt above the stable step is refused.", lo=0.0, lo_open=True),
     "frames": Key("int", 500, "", "Number of output frames written after the initial one.", lo=1),
-    "steps_per_frame": Key("int", 10, "", "Integration steps between two output frames.", lo=1),
+    "steps_per_frame": Key("int", 10, "", "Integration steps between two output frames at a given dt; with "
+                           "dt = auto it sets the frame time, steps_per_frame x 0.01 (the paper's step), and the "
+                           "steps per frame follow the stable step.", lo=1),
     "neighbor_skin": Key("float", 0.25, "1", "Verlet skin of the inter-spheroid pair list, as a fraction of the "
                          "interaction cutoff; the list is rebuilt when a particle has moved half of it.",
                          lo=0.0, lo_open=True, hi=2.0),
