@@ -72,7 +72,8 @@ class Key:
         """Check ``value`` against this key; return it normalised or raise :class:`InputError` naming ``path``."""
 
         def bad(why=""):
-            got = repr(value)
+            # TOML dates and times as written in the file, not as Python reprs (datetime.date(2024, 1, 1))
+            got = value.isoformat() if hasattr(value, "isoformat") else repr(value)
             if len(got) > 40:
                 got = got[:37] + "..."
             raise InputError(f"{path}: {why or 'got ' + got}; allowed: {self.allowed()}")

@@ -128,7 +128,7 @@ def test_measure_bad_input_one_line(tmp_path, capsys):
     bad.write_bytes(b"nothing")
     assert main(["measure", str(bad), "--pixel-size", "1", "--out", str(tmp_path / "o"), "-q"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "x.png" in err[0]
+    assert len(err) == 1 and "x.png" in err[0] and "cannot identify the file as an image" in err[0]
     assert main(["measure", str(bad), "--pixel-size", "-1", "--out", str(tmp_path / "o2")]) == 2
     assert "--pixel-size" in capsys.readouterr().err
     assert main(["measure", str(tmp_path / "missing.png"), "--pixel-size", "1", "--out", str(tmp_path / "o3")]) == 2

@@ -24,6 +24,7 @@ BAD = [
     ("[solver]\ndt = nan\n", "NaN and infinity are not allowed"),
     ("[solver]\nframes = 2.5\n", "solver.frames: got 2.5; allowed: an integer >= 1"),
     ("[solver]\nframes = \"many\"\n", "solver.frames"),
+    ("[solver]\nframes = 2024-01-01\n", "solver.frames: got 2024-01-01; allowed"),      # as written, no repr
     ("[materials.cells]\npoisson_ratio = 0.5\n",
      "materials.cells.poisson_ratio: got 0.5; allowed: a finite number in (-1, 0.5)"),
     ("[materials.cells]\npoisson_ratio = -1.2\n", "materials.cells.poisson_ratio"),

@@ -105,6 +105,8 @@ def _first_line(exc: Exception, path: Path) -> str:
     """The decoder's reason, on one line, with the file named by its name only (it is in the message)."""
     msg = str(exc).splitlines()[0] if str(exc).strip() else type(exc).__name__
     msg = msg.replace(f"'{path}'", "the file").replace(str(path), "the file")
+    # Pillow says "cannot identify image file '<path>'": not "... image file the file"
+    msg = msg.replace("image file the file", "the file as an image")
     return msg[:120]
 
 
