@@ -77,33 +77,20 @@ RUNAWAY = 1e9
 BULK_QUANTILE = 0.9
 
 
-@njit(cache=True)
 def pack_cells(x, v, m, h, order, cid, ncell):
     """The particles in cell order ("slots", :func:`spherofuse.neighbors.bin_into_cells`): ``packed`` (N, 4) =
-    (x, y, z, h) and ``pv`` (N, 4) = (vx, vy, vz, m), so the neighbour loops read neighbouring particles from
-    nearby memory; and ``hc`` (ncell,), the largest support radius in each cell."""
-    n = x.shape[0]
-    packed = np.empty((n, 4))
-    pv = np.empty((n, 4))
+    (x, y, z, h) and ``pv`` (N, 4) = (vx, vy, vz, m) from :func:`pack_slots`, so the neighbour loops read
+    neighbouring particles from nearby memory; and ``hc`` (ncell,), the largest support radius in each cell."""
+    packed, pv = pack_slots(x, np.ascontiguousarray(v, np.float64), m, h, order)
     hc = np.zeros(ncell)
-    for q in range(n):
-        i = order[q]
-        packed[q, 0] = x[i, 0]
-        packed[q, 1] = x[i, 1]
-        packed[q, 2] = x[i, 2]
-        packed[q, 3] = h[i]
-        pv[q, 0] = v[i, 0]
-        pv[q, 1] = v[i, 1]
-        pv[q, 2] = v[i, 2]
-        pv[q, 3] = m[i]
-        c = cid[i]
-        hc[c] = max(hc[c], h[i])
+    np.maximum.at(hc, cid, h)
     return packed, pv, hc
 
 
 @parallel_kernel
 def pack_slots(x, v, m, h, order):
-    """:func:`pack_cells` without the grid: the particles in the slot order of the last neighbour build."""
+    """The particles in the slot order ``order`` (of the last neighbour build): ``packed`` (N, 4) = (x, y, z, h),
+    ``pv`` (N, 4) = (vx, vy, vz, m)."""
     n = x.shape[0]
     packed = np.empty((n, 4))
     pv = np.empty((n, 4))

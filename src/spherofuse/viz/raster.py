@@ -273,6 +273,20 @@ def downsample(colour, depth, bg, factor, out):
     downsample_region(colour, depth, bg, factor, out, 0, out.shape[0], 0, out.shape[1])
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _store_row(acc, inv, out, i, j0, j1):
+    """Output row ``i``, columns ``j0:j1``: the accumulated RGB sums ``acc`` times ``inv``, clamped to 0..255 and
+    rounded to uint8 (the last step of :func:`downsample_region` and :func:`outline_downsample`)."""
+    for j in range(j0, j1):
+        for c in range(3):
+            v = acc[3 * j + c] * inv
+            if v < 0.0:
+                v = 0.0
+            elif v > 255.0:
+                v = 255.0
+            out[i, j, c] = np.uint8(v + 0.5)
+
+
 @njit(cache=True, nogil=True)
 def downsample_region(colour, depth, bg, factor, out, i0, i1, j0, j1):
     """:func:`downsample` of output rows ``i0:i1`` and columns ``j0:j1`` only (the rest of ``out`` is kept).
@@ -302,14 +316,7 @@ def downsample_region(colour, depth, bg, factor, out, i0, i1, j0, j1):
                         acc[3 * j] += row[jj, 0]
                         acc[3 * j + 1] += row[jj, 1]
                         acc[3 * j + 2] += row[jj, 2]
-        for j in range(j0, j1):
-            for c in range(3):
-                v = acc[3 * j + c] * inv
-                if v < 0.0:
-                    v = 0.0
-                elif v > 255.0:
-                    v = 255.0
-                out[i, j, c] = np.uint8(v + 0.5)
+        _store_row(acc, inv, out, i, j0, j1)
 
 
 @njit(cache=True, nogil=True)
@@ -361,14 +368,7 @@ def outline_downsample(colour, depth, bg, factor, out, jump, strength, i0, i1, j
                         acc[3 * j] += row[jj, 0]
                         acc[3 * j + 1] += row[jj, 1]
                         acc[3 * j + 2] += row[jj, 2]
-        for j in range(j0, j1):
-            for c in range(3):
-                v = acc[3 * j + c] * inv
-                if v < 0.0:
-                    v = 0.0
-                elif v > 255.0:
-                    v = 255.0
-                out[i, j, c] = np.uint8(v + 0.5)
+        _store_row(acc, inv, out, i, j0, j1)
 
 
 def background_image(bg, factor, width) -> np.ndarray:
