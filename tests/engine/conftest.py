@@ -62,6 +62,7 @@ class MLSBody:
                                               self.lam + self.kv + 2.0 * self.mu)
         self.hg_grad = np.zeros((len(self.index), 3))
         self.hg_energy = np.zeros(n)
+        self.hg_plastic = np.zeros(len(self.index))  # the pairs' plastic residuals q_ij
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
         self.grad_u = np.zeros((n, 9))
@@ -79,15 +80,16 @@ class MLSBody:
                    self.g2, self.alpha, self.plastic, self.pv, self.det_f, self.sn, self.pn,
                    self.law, self.grad_u)
         f = np.zeros_like(x)
-        if self.beta.any():  # as SolidTerm.add_forces: dU_hg/dF into pv, then the fixed-F pair forces
-            self.hourglass(x, self.pv, f)
+        if self.beta.any():  # as SolidTerm.add_forces: q flows, dU_hg/dF into pv, then the fixed-F pair forces
+            self.hourglass(x, self.pv, f, flow=True)
         mls_forces(*self.rev, self.pv, f)
         return f
 
-    def hourglass(self, x, pv, f):
-        """The hourglass kernels alone: add dU_hg/dF to ``pv`` and the fixed-F pair forces to ``f``."""
+    def hourglass(self, x, pv, f, flow=False):
+        """The hourglass kernels alone: add dU_hg/dF to ``pv`` and the fixed-F pair forces to ``f`` (``flow``: update
+        the plastic residuals ``hg_plastic`` first, else hold them)."""
         hourglass_pairs(x, self.x0, self.start, self.index, self.grad_u, self.hg_coef, self.vol, pv, self.hg_grad,
-                        self.hg_energy)
+                        self.hg_energy, self.hg_plastic, self.g1, self.g2, self.alpha, flow)
         hourglass_forces(self.start, self.rev_start, self.rev_pair, self.hg_grad, f)
 
     def hourglass_only(self, x):

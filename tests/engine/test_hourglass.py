@@ -24,11 +24,11 @@ def _validation():
     return mod
 
 
-def _sphere(count, beta, **solver):
+def _sphere(count, beta, elastic_limit=1e6, plastic_limit=0.0, **solver):
     raw = Scenario.default().data
     raw = {**raw, "spheroids": [{**raw["spheroids"][0], "centre": [0.0, 0.0, 0.0], "particles": count}]}
-    raw["materials"] = {"cells": {**raw["materials"]["cells"], "elastic_limit": 1e6, "plastic_limit": 0.0,
-                                  "hourglass": beta}}
+    raw["materials"] = {"cells": {**raw["materials"]["cells"], "elastic_limit": elastic_limit,
+                                  "plastic_limit": plastic_limit, "hourglass": beta}}
     raw["medium"] = {**raw["medium"], "damping": 0.0}
     raw["solver"] = {**raw["solver"], **solver}
     return Simulation(Scenario.from_dict(raw))
@@ -74,6 +74,7 @@ def test_undamped_run_stays_bounded_and_conserves_energy(beta):
     assert drift < 0.05, drift
     if beta > 0:  # the random field is non-affine: the control holds a real share of the energy
         assert max(hourglass) > 0.01 * e0
+        assert not solid.hg_plastic.any()  # plastic flow off (plastic_limit 0): the pairs' residuals stay 0
     else:
         assert not solid.hg_on
 
@@ -92,3 +93,22 @@ def test_hourglass_off_is_the_plain_solid_in_the_engine():
         sim.term("solid").add_forces(sim.state, f)
         forces.append(f)
     assert np.abs(forces[1] - forces[0]).max() > 0.01 * np.abs(forces[0]).max()
+
+
+def test_pair_residuals_flow_in_a_plastic_run():
+    """A plastic material (elastic limit 0.02, plastic limit 0.9): the pairs' residuals start at 0, flow under a
+    strong random (non-affine) motion, stay within the cap, and absorb part of the hourglass energy (U_hg measured
+    from q is below U_hg measured from q = 0)."""
+    sim = _sphere(200, 2.0, elastic_limit=0.02, plastic_limit=0.9)
+    st, solid = sim.state, sim.term("solid")
+    assert solid.hg_plastic.shape == solid.nb_index.shape and not solid.hg_plastic.any()
+    rng = np.random.default_rng(2)
+    st.v[:] = rng.normal(scale=0.2, size=st.v.shape)
+    st.v -= st.v.mean(0)
+    sim.step(50)
+    q = solid.hg_plastic
+    assert np.count_nonzero(q) > 0.1 * len(q) and np.abs(q).max() <= 0.9
+    held = stored_energy(solid, st)
+    np.testing.assert_array_equal(solid.hg_plastic, q)  # the stored energy holds q
+    solid.hg_plastic = np.zeros_like(q)
+    assert stored_energy(solid, st) > held

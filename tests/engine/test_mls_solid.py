@@ -5,6 +5,7 @@ import pytest
 from conftest import MLSBody, random_rotation
 
 from spherofuse.forces.elastic import lame
+from spherofuse.geometry import sample_sphere
 
 
 def test_mls_gradient_exact_for_affine_fields(ball):
@@ -40,21 +41,30 @@ def test_internal_forces_sum_to_zero(ball):
     np.testing.assert_allclose(torque, 0.0, atol=1e-11 * len(f) * scale)
 
 
-def _hourglass_energy(body, x):
-    """U_hg = sum_i beta M_i v_i sum_j w_ij s_ij^2 / (2 sum_j w_ij |x_ij|^2) (forces.elastic docstring), in numpy.
-
-    s_ij = (x'_ij - F_i x_ij) . x'_ij / |x'_ij|; the weights without the poly6 normalisation, which cancels in
-    the ratio (one h_i per owner).
-    """
+def _relative_stretch(body, x):
+    """e_ij = s_ij / |x_ij|, s_ij = (x'_ij - F_i x_ij) . x'_ij / |x'_ij| (forces.elastic docstring), in numpy;
+    also returns the pair owners, the rest offsets and their unnormalised poly6 weights."""
     owner = np.repeat(np.arange(body.n), np.diff(body.start))
     rest = body.x0[body.index] - body.x0[owner]
     w = np.clip(1.0 - np.sum(rest**2, 1) / body.h[owner] ** 2, 0.0, None) ** 3
-    total = np.bincount(owner, w * np.sum(rest**2, 1), body.n)
     cur = x[body.index] - x[owner]
     resid = cur - np.einsum("pab,pb->pa", body.gradients(x)[owner], rest)
     s = np.sum(resid * cur, 1) / np.linalg.norm(cur, axis=1)
+    return s / np.linalg.norm(rest, axis=1), owner, rest, w
+
+
+def _hourglass_energy(body, x):
+    """U_hg = sum_i beta M_i v_i sum_j w_ij |x_ij|^2 (e_ij - q_ij)^2 / (2 sum_j w_ij |x_ij|^2) (forces.elastic
+    docstring) at the body's plastic residuals q, in numpy.
+
+    The weights without the poly6 normalisation, which cancels in the ratio (one h_i per owner).
+    """
+    e, owner, rest, w = _relative_stretch(body, x)
+    rr = np.sum(rest**2, 1)
+    total = np.bincount(owner, w * rr, body.n)
     modulus = body.lam + body.kv + 2.0 * body.mu
-    return float(np.sum((body.beta * modulus * body.vol)[owner] * w * s**2 / (2.0 * total[owner])))
+    return float(np.sum((body.beta * modulus * body.vol)[owner] * w * rr * (e - body.hg_plastic) ** 2
+                        / (2.0 * total[owner])))
 
 
 def _energy(body, x):
@@ -115,6 +125,71 @@ def test_hourglass_off_is_the_plain_solid(ball):
     # beta = 0 skips the kernels; beta > 0 adds exactly the hourglass forces to the plain solid's
     np.testing.assert_allclose(f_hg - f_plain, ball.hourglass_only(x), atol=1e-12 * np.abs(f_plain).max())
     assert np.abs(f_hg - f_plain).max() > 1e-3 * np.abs(f_plain).max()
+
+
+def _plastic_ball(gamma1, gamma2):
+    pts, _ = sample_sphere(1.0, 300)
+    return MLSBody(pts, youngs=2.0, poisson=0.4, kv=1.0, gamma1=gamma1, gamma2=gamma2,
+                   vol=np.full(len(pts), 4.0 / 3.0 * np.pi / len(pts)))
+
+
+def test_hourglass_force_is_the_energy_gradient_at_fixed_plastic_residual():
+    """With plastic residuals q_ij held (an elastic limit nothing reaches), the forces are still -dU/dx of the
+    energy with (e_ij - q_ij)^2, sum to zero and exert no torque; an affine motion is now resisted (q is a
+    non-affine rest shape)."""
+    body = _plastic_ball(gamma1=1e6, gamma2=0.5)
+    rng = np.random.default_rng(7)
+    body.hg_plastic[:] = rng.normal(scale=0.05, size=body.hg_plastic.shape)
+    held = body.hg_plastic.copy()
+    x = body.x0 + rng.normal(scale=0.05, size=body.x0.shape)
+    f = body.forces(x)
+    np.testing.assert_array_equal(body.hg_plastic, held)  # below the elastic limit: no flow
+    h = 1e-6
+    for i in rng.choice(body.n, 6, replace=False):
+        for c in range(3):
+            xp, xm = x.copy(), x.copy()
+            xp[i, c] += h
+            xm[i, c] -= h
+            numeric = -(_energy(body, xp) - _energy(body, xm)) / (2 * h)
+            assert f[i, c] == pytest.approx(numeric, rel=1e-5, abs=1e-9)
+    f_hg = body.hourglass_only(x)
+    scale = np.abs(f_hg).max()
+    np.testing.assert_allclose(f_hg.sum(axis=0), 0.0, atol=1e-12 * len(f) * scale)
+    np.testing.assert_allclose(np.cross(x, f_hg).sum(axis=0), 0.0, atol=1e-11 * len(f) * scale)
+    affine = body.x0 + body.x0 @ rng.normal(scale=0.1, size=(3, 3)).T
+    assert np.abs(body.hourglass_only(affine)).max() > 1e-3 * scale
+
+
+def test_plastic_residual_flows_only_past_the_elastic_limit_and_is_capped():
+    """q_ij follows the particles' return mapping on e_ij: nothing below gamma1; past it q += alpha (|e - q| -
+    gamma1) sign(e - q), capped at |q| = gamma2; nothing at all where plastic flow is off (gamma2 = 0)."""
+    gamma1, gamma2 = 0.02, 0.05
+    body = _plastic_ball(gamma1, gamma2)
+    rng = np.random.default_rng(8)
+    noise = rng.normal(size=body.x0.shape)
+    e_unit = np.abs(_relative_stretch(body, body.x0 + 1e-3 * noise)[0]).max() / 1e-3
+    small = body.x0 + 0.5 * gamma1 / e_unit * noise  # every |e_ij| about half the limit
+    assert np.abs(_relative_stretch(body, small)[0]).max() < gamma1
+    body.forces(small)
+    assert not body.hg_plastic.any()
+    big = body.x0 + 0.08 * noise
+    e = _relative_stretch(body, big)[0]
+    past = np.abs(e) > gamma1
+    capped = np.abs(e) - gamma1 > gamma2
+    assert past.mean() > 0.2 and capped.mean() > 0.05 and (past & ~capped).mean() > 0.05  # all three cases
+    for alpha in (1.0, 0.3):  # the full return, then a creep fraction, each from q = 0
+        body.hg_plastic[:] = 0.0
+        body.alpha[:] = alpha
+        body.forces(big)
+        expected = np.where(past, np.sign(e) * np.minimum(alpha * (np.abs(e) - gamma1), gamma2), 0.0)
+        np.testing.assert_allclose(body.hg_plastic, expected, rtol=1e-9, atol=1e-14)
+        if alpha == 1.0:  # the full return: the uncapped pairs end exactly at the elastic limit
+            np.testing.assert_allclose(np.abs(body.hg_plastic).max(), gamma2, rtol=1e-12)
+            free = past & ~capped
+            np.testing.assert_allclose(np.abs(e - body.hg_plastic)[free], gamma1, rtol=1e-9)
+    off = _plastic_ball(gamma1, 0.0)
+    off.forces(big)
+    assert not off.hg_plastic.any()
 
 
 def _block(nx=13, ny=6, nz=6):

@@ -26,18 +26,28 @@ Hourglass (non-affine) control (material key ``hourglass`` = beta; Ganzenmüller
 algorithm for Lagrangian Smooth Particle Hydrodynamics", CMAME 286, 87-106).  F_i is the weighted least-squares
 affine fit of the current pair vectors x'_ij = x_j - x_i to the rest ones, so motions that are not locally affine
 (the zero-energy "hourglass" modes, and the near-isochoric motion of the surface layer that its one-sided fit
-cannot represent: validation/breathing) cost nothing in U_i above.  The residual of the fit along each current pair
-direction is penalised:
+cannot represent: validation/breathing) cost nothing in U_i above.  The elastic part of the fit's residual along
+each current pair direction is penalised:
 
     s_ij = (x'_ij - F_i x_ij) . x'_ij / |x'_ij|          (non-affine stretch of pair ij)
-    U_hg = sum_i beta M_i v_i sum_j w_ij s_ij^2 / (2 sum_j w_ij |x_ij|^2),   M_i = lambda_i + k_v,i + 2 mu_i
+    e_ij = s_ij / |x_ij|                                 (relative to the rest length: a strain)
+    U_hg = sum_i beta M_i v_i sum_j w_ij |x_ij|^2 (e_ij - q_ij)^2 / (2 sum_j w_ij |x_ij|^2),
+    M_i = lambda_i + k_v,i + 2 mu_i
 
-(M the P-wave modulus of the linearised law, so beta is dimensionless; w_ij the poly6 weights of the fit).  The
-forces are its exact negative gradient, with r_ij = x'_ij - F_i x_ij, L = |x'_ij|, c_ij = beta M_i v_i w_ij /
-sum_k w_ik |x_ik|^2 and d s_ij / d F_i = -x'_ij x_ij^T / L:
+(M the P-wave modulus of the linearised law, so beta is dimensionless; w_ij the poly6 weights of the fit).  q_ij is
+the pair's plastic residual, the non-affine counterpart of E_p: zero at rest and updated once per step, before the
+forces, by the particles' plastic law applied to the scalar e_ij - q_ij with the owner's keys (elastic limit
+gamma1, creep fraction alpha, plastic limit gamma2):
 
-    f_j = -g_ij,  f_i = +g_ij,  g_ij = c_ij s_ij (x'_ij (1 - s_ij / L) / L + r_ij / L)    (F_i held fixed)
-    v_i P_i += -sum_j c_ij s_ij x'_ij x_ij^T / L                                         (through F_i)
+    if |e_ij - q_ij| > gamma1:  q_ij += alpha (|e_ij - q_ij| - gamma1) sign(e_ij - q_ij),  then |q_ij| <= gamma2
+
+and never where plastic flow is off (gamma2 = 0: q_ij stays 0 and U_hg penalises the whole residual).  Without
+q_ij the control would resist the non-affine part of plastic flow elastically, however plastic the solid.  The forces are the exact negative gradient of U_hg at fixed q_ij, with
+sigma_ij = s_ij - q_ij |x_ij| (the elastic stretch), r_ij = x'_ij - F_i x_ij, L = |x'_ij|, c_ij = beta M_i v_i
+w_ij / sum_k w_ik |x_ik|^2 and d s_ij / d F_i = -x'_ij x_ij^T / L:
+
+    f_j = -g_ij,  f_i = +g_ij,  g_ij = c_ij sigma_ij (x'_ij (1 - s_ij / L) / L + r_ij / L)    (F_i held fixed)
+    v_i P_i += -sum_j c_ij sigma_ij x'_ij x_ij^T / L                                        (through F_i)
 
 the second gathered with the stress by :func:`mls_forces`.  Ganzenmüller keeps only the pair force along x'_ij with
 F_i held fixed; that is not the gradient of any energy (its linearised stiffness is not symmetric) and measured
@@ -45,7 +55,7 @@ worse here: breathing +10.3 % / +2.2 % at 400 / 1,600 particles against +2.7 / +
 (validation/breathing/results.md).  The exact gradient keeps the energy bounded under the symplectic integrator, and
 momentum and angular momentum (U_hg is translation invariant and objective: s_ij is unchanged by a rotation of the
 current configuration); s_ij = 0 for every affine motion (F_i is then exact), so affine and rigid motions feel no
-hourglass force.  :func:`stored_energy` includes U_hg.
+hourglass force while q = 0.  :func:`stored_energy` includes U_hg (at the current q).
 """
 
 from __future__ import annotations
@@ -456,11 +466,18 @@ def hourglass_coefficients(x0: np.ndarray, h: np.ndarray, start: np.ndarray, ind
 
 
 @parallel_kernel
-def hourglass_pairs(x, x0, start, index, grad_u, coef, vol, pv, grad, energy):
+def hourglass_pairs(x, x0, start, index, grad_u, coef, vol, pv, grad, energy, residual, gamma1, gamma2, alpha,
+                    flow):
     """Per owner i, with G_i = F_i - I from :func:`mls_stress` (``grad_u`` (N, 9), row-major): for each rest
-    pair p = (i, j) the gradient grad[p] = dU_hg / dx'_ij at fixed F_i (the force on j is -grad[p], on i
-    +grad[p]); adds dU_hg,i / dF_i to ``pv[i]`` (N, 9) and writes energy[i] = sum_j c_ij s_ij^2 / 2 (module
-    docstring; c_ij = coef[p] v_i).
+    pair p = (i, j) the gradient grad[p] = dU_hg / dx'_ij at fixed F_i and fixed plastic residual q_ij (the force
+    on j is -grad[p], on i +grad[p]); adds dU_hg,i / dF_i to ``pv[i]`` (N, 9) and writes energy[i] =
+    sum_j c_ij |x_ij|^2 (e_ij - q_ij)^2 / 2 (module docstring; c_ij = coef[p] v_i, e_ij = s_ij / |x_ij|).
+
+    ``residual`` (M,) holds q_ij (dimensionless).  Where ``flow`` and the owner's plastic flow is on
+    (``gamma2[i] > 0``), q_ij is first updated in place by the scalar form of the particles' return mapping
+    (:mod:`.plasticity`): past the elastic limit, |e_ij - q_ij| > gamma1_i, q_ij += alpha_i (|e_ij - q_ij| -
+    gamma1_i) sign(e_ij - q_ij), then |q_ij| is capped at gamma2_i; ``flow = False`` evaluates at fixed q (the
+    stored energy).  Where plastic flow is off the path is the one without q (no square root: q_ij stays 0).
 
     The residual is formed from displacements, r_ij = (u_j - u_i) - (F_i - I) x_ij, so that it is round-off small
     (not of the order of |x_ij| eps) for affine motion.
@@ -475,6 +492,10 @@ def hourglass_pairs(x, x0, start, index, grad_u, coef, vol, pv, grad, energy):
         g10, g11, g12 = gu[3], gu[4], gu[5]
         g20, g21, g22 = gu[6], gu[7], gu[8]
         vi = vol[i]
+        plastic = gamma2[i] > 0.0
+        g1 = gamma1[i]
+        g2 = gamma2[i]
+        a_i = alpha[i]
         e = 0.0
         q00 = q01 = q02 = q10 = q11 = q12 = q20 = q21 = q22 = 0.0  # dU_hg,i / dF_i
         for p in range(start[i], start[i + 1]):
@@ -494,12 +515,30 @@ def hourglass_pairs(x, x0, start, index, grad_u, coef, vol, pv, grad, energy):
                 # everything in s_ij / L = (r . x') / L^2: no square root on this (latency-bound) path
                 c = coef[p] * vi
                 t = (e0 * c0 + e1 * c1 + e2 * c2) / length2  # s_ij / L
-                cs = c * t
-                a = cs * (1.0 - t)  # dU/dx' = c s (x' (1 - s/L)/L + r/L) = a x' + cs r
+                if plastic:
+                    # elastic part of the stretch, sigma = s - q |x_ij| (q the relative plastic residual); the
+                    # plastic law acts on the relative stretch e = s / |x_ij|, a strain like the particle's
+                    rest = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+                    length = math.sqrt(length2)
+                    qp = residual[p]
+                    if flow:
+                        el = t * length / rest - qp
+                        mag = abs(el)
+                        if mag > g1:
+                            qp += math.copysign(a_i * (mag - g1), el)
+                            if abs(qp) > g2:
+                                qp = math.copysign(g2, qp)
+                            residual[p] = qp
+                    ts = t - qp * rest / length  # sigma / L
+                else:
+                    ts = t
+                cs = c * ts
+                # dU/dx' = c sigma ds/dx' = c sigma (x' (1 - s/L)/L + r/L) = a x' + cs r
+                a = cs * (1.0 - t)
                 grad[p, 0] = a * c0 + cs * e0
                 grad[p, 1] = a * c1 + cs * e1
                 grad[p, 2] = a * c2 + cs * e2
-                # dU/dF = c s ds/dF = -c s x' x^T / L = -cs x' x^T
+                # dU/dF = c sigma ds/dF = -c sigma x' x^T / L = -cs x' x^T
                 q00 -= cs * c0 * r0
                 q01 -= cs * c0 * r1
                 q02 -= cs * c0 * r2
@@ -509,7 +548,7 @@ def hourglass_pairs(x, x0, start, index, grad_u, coef, vol, pv, grad, energy):
                 q20 -= cs * c2 * r0
                 q21 -= cs * c2 * r1
                 q22 -= cs * c2 * r2
-                e += 0.5 * cs * t * length2  # c s^2 / 2
+                e += 0.5 * cs * ts * length2  # c sigma^2 / 2
             else:
                 grad[p, 0] = 0.0
                 grad[p, 1] = 0.0
@@ -614,6 +653,10 @@ class SolidTerm(Term):
                                                   self.lam + self.kv + 2.0 * self.mu)
             self.hg_grad = np.zeros((len(self.nb_index), 3))
             self.hg_energy = np.zeros(n)
+            # plastic residual q_ij of every rest pair (pair order), the non-affine counterpart of ``plastic``:
+            # zero at rest, updated by the plastic law in add_forces
+            self.hg_plastic = np.zeros(len(self.nb_index))
+            self.hg_limit = self.gamma1  # elastic limit of e_ij - q_ij (the material's elastic limit)
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
         self.grad_u = np.zeros((n, 9))  # F - I of the last stress pass (read by the hourglass control)
@@ -644,20 +687,23 @@ class SolidTerm(Term):
 
     def add_forces(self, state, force):
         self.stress(state)
-        if self.hg_on:  # adds dU_hg/dF to pv (gathered below) and the fixed-F pair forces
-            self.hourglass(state, self.pv, force)
+        if self.hg_on:  # plastic residuals, then dU_hg/dF into pv (gathered below) and the fixed-F pair forces
+            self.hourglass(state, self.pv, force, flow=True)
         mls_forces(self.mls_dsum, self.rev_start, self.rev_owner, self.mls_d_rev, self.pv, force)
 
-    def hourglass(self, state, pv, force, grad_u=None):
+    def hourglass(self, state, pv, force, grad_u=None, flow=False):
         """Hourglass control at ``state.x``: add dU_hg,i/dF_i to ``pv`` (N, 9), the pair forces at fixed F to
         ``force`` (N, 3), and set ``hg_energy`` (per owner; module docstring).
 
         ``grad_u`` (N, 9): F - I at ``state.x``; by default that of the last :meth:`stress`, which must then have
-        been called at the same positions (as :meth:`add_forces` does).
+        been called at the same positions (as :meth:`add_forces` does).  ``flow``: first update the pairs'
+        plastic residuals ``hg_plastic`` by the plastic law (once per step, as :meth:`add_forces` does); otherwise
+        they are held fixed.
         """
         grad_u = self.grad_u if grad_u is None else grad_u
         hourglass_pairs(state.x, state.x0, self.nb_start, self.nb_index, grad_u, self.hg_coef, state.vol, pv,
-                        self.hg_grad, self.hg_energy)
+                        self.hg_grad, self.hg_energy, self.hg_plastic, self.hg_limit, self.gamma2, self.alpha,
+                        bool(flow))
         hourglass_forces(self.nb_start, self.rev_start, self.rev_pair, self.hg_grad, force)
 
     def check(self, state, frame):
