@@ -93,7 +93,9 @@ MATERIAL_KEYS = {
                          "(algorithm 2, line 29; table 1: 0-0.9).", lo=0.0),
     "hourglass": Key("float", 2.0, "1", "Solid model only: hourglass-control coefficient beta, the stiffness of "
                      "the penalty on the non-affine part of each pair's stretch (the residual of the MLS fit along the "
-                     "current pair direction; Ganzenmüller 2015) in units of the P-wave modulus lambda + k_v + 2 mu. "
+                     "current pair direction; Ganzenmüller 2015) in units of the P-wave modulus lambda + k_v + 2 mu, "
+                     "less its plastic part, which flows like the plastic strain (yield at the same stress, same "
+                     "creep and plastic limit). "
                      "0 switches it off (the MLS solid of the paper); 2 brings the breathing and torsional "
                      "frequencies of a free sphere within 3.5 % from 300 to 5,000 particles (docs/solid-model.md).",
                      lo=0.0),

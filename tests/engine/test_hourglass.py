@@ -95,19 +95,38 @@ def test_hourglass_off_is_the_plain_solid_in_the_engine():
     assert np.abs(forces[1] - forces[0]).max() > 0.01 * np.abs(forces[0]).max()
 
 
-def test_pair_residuals_flow_in_a_plastic_run():
+def _relative_stretch(solid, st):
+    """e_ij = (x'_ij - F_i x_ij) . x'_ij / (|x'_ij| |x_ij|) with F_i - I from the solid's last stress pass."""
+    owner = np.repeat(np.arange(st.n), np.diff(solid.nb_start))
+    rest = st.x0[solid.nb_index] - st.x0[owner]
+    cur = st.x[solid.nb_index] - st.x[owner]
+    resid = cur - rest - np.einsum("pab,pb->pa", solid.grad_u.reshape(-1, 3, 3)[owner], rest)
+    return np.sum(resid * cur, 1) / (np.linalg.norm(cur, axis=1) * np.linalg.norm(rest, axis=1)), owner
+
+
+@pytest.mark.parametrize("beta", [2.0, 4.0])
+def test_pair_residuals_flow_in_a_plastic_run(beta):
     """A plastic material (elastic limit 0.02, plastic limit 0.9): the pairs' residuals start at 0, flow under a
-    strong random (non-affine) motion, stay within the cap, and absorb part of the hourglass energy (U_hg measured
-    from q is below U_hg measured from q = 0)."""
-    sim = _sphere(200, 2.0, elastic_limit=0.02, plastic_limit=0.9)
+    strong random (non-affine) motion, stay within the cap, hold every pair's stress beta M |e - q| at most at the
+    particles' deviatoric yield stress 2 mu gamma1 (whatever beta), and absorb part of the hourglass energy (U_hg
+    from q is below U_hg from q = 0)."""
+    sim = _sphere(200, beta, elastic_limit=0.02, plastic_limit=0.9)
     st, solid = sim.state, sim.term("solid")
     assert solid.hg_plastic.shape == solid.nb_index.shape and not solid.hg_plastic.any()
     rng = np.random.default_rng(2)
     st.v[:] = rng.normal(scale=0.2, size=st.v.shape)
     st.v -= st.v.mean(0)
     sim.step(50)
+    solid.add_forces(st, np.zeros_like(st.x))  # the return at the current positions (alpha = 1: full)
     q = solid.hg_plastic
-    assert np.count_nonzero(q) > 0.1 * len(q) and np.abs(q).max() <= 0.9
+    assert np.count_nonzero(q) > 0.5 * len(q) and np.abs(q).max() <= 0.9
+    e, owner = _relative_stretch(solid, st)
+    stress = (beta * (solid.lam + solid.kv + 2.0 * solid.mu))[owner] * np.abs(e - q)
+    yield_stress = (2.0 * solid.mu * solid.gamma1)[owner]
+    free = np.abs(q) < 0.9
+    assert free.mean() > 0.9
+    assert np.all(stress[free] <= yield_stress[free] * (1.0 + 1e-9))
+    assert np.mean(stress[free] > 0.999 * yield_stress[free]) > 0.05  # pairs yielding at this step
     held = stored_energy(solid, st)
     np.testing.assert_array_equal(solid.hg_plastic, q)  # the stored energy holds q
     solid.hg_plastic = np.zeros_like(q)

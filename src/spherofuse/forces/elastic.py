@@ -36,15 +36,20 @@ each current pair direction is penalised:
 
 (M the P-wave modulus of the linearised law, so beta is dimensionless; w_ij the poly6 weights of the fit).  q_ij is
 the pair's plastic residual, the non-affine counterpart of E_p: zero at rest and updated once per step, before the
-forces, by the particles' plastic law applied to the scalar e_ij - q_ij with the owner's keys (elastic limit
-gamma1, creep fraction alpha, plastic limit gamma2):
+forces, by the particles' plastic law (creep fraction alpha, plastic limit gamma2) applied to the scalar e_ij -
+q_ij, whose conjugate stress is beta M_i (e_ij - q_ij).  It yields where that stress reaches the particles'
+deviatoric yield stress 2 mu_i gamma1_i, i.e. past the pair elastic limit gamma_hg,i = 2 mu_i gamma1_i /
+(beta M_i) (beta, a numerical stiffness, then leaves the yield stress the material's):
 
-    if |e_ij - q_ij| > gamma1:  q_ij += alpha (|e_ij - q_ij| - gamma1) sign(e_ij - q_ij),  then |q_ij| <= gamma2
+    if |e_ij - q_ij| > gamma_hg,i:  q_ij += alpha (|e_ij - q_ij| - gamma_hg,i) sign(e_ij - q_ij),  then |q_ij| <= gamma2
 
-and never where plastic flow is off (gamma2 = 0: q_ij stays 0 and U_hg penalises the whole residual).  Without
-q_ij the control would resist the non-affine part of plastic flow elastically, however plastic the solid.  The forces are the exact negative gradient of U_hg at fixed q_ij, with
-sigma_ij = s_ij - q_ij |x_ij| (the elastic stretch), r_ij = x'_ij - F_i x_ij, L = |x'_ij|, c_ij = beta M_i v_i
-w_ij / sum_k w_ik |x_ik|^2 and d s_ij / d F_i = -x'_ij x_ij^T / L:
+and never where plastic flow is off (gamma2 = 0: q_ij stays 0 and U_hg penalises the whole residual).  With the
+particles' strain limit gamma1 itself as gamma_hg the pair's yield stress would be beta M / (2 mu) times the
+material's (12 for fig. 8a's material, nu = 0.45), and that fusion stayed medium (validation/breathing/results.md).
+Without q_ij the control would resist the non-affine part of plastic flow elastically, however plastic the solid.
+The forces are the exact negative gradient of U_hg at fixed q_ij, with sigma_ij = s_ij - q_ij |x_ij| (the
+elastic stretch), r_ij = x'_ij - F_i x_ij, L = |x'_ij|, c_ij = beta M_i v_i w_ij / sum_k w_ik |x_ik|^2 and
+d s_ij / d F_i = -x'_ij x_ij^T / L:
 
     f_j = -g_ij,  f_i = +g_ij,  g_ij = c_ij sigma_ij (x'_ij (1 - s_ij / L) / L + r_ij / L)    (F_i held fixed)
     v_i P_i += -sum_j c_ij sigma_ij x'_ij x_ij^T / L                                        (through F_i)
@@ -475,9 +480,10 @@ def hourglass_pairs(x, x0, start, index, grad_u, coef, vol, pv, grad, energy, re
 
     ``residual`` (M,) holds q_ij (dimensionless).  Where ``flow`` and the owner's plastic flow is on
     (``gamma2[i] > 0``), q_ij is first updated in place by the scalar form of the particles' return mapping
-    (:mod:`.plasticity`): past the elastic limit, |e_ij - q_ij| > gamma1_i, q_ij += alpha_i (|e_ij - q_ij| -
-    gamma1_i) sign(e_ij - q_ij), then |q_ij| is capped at gamma2_i; ``flow = False`` evaluates at fixed q (the
-    stored energy).  Where plastic flow is off the path is the one without q (no square root: q_ij stays 0).
+    (:mod:`.plasticity`): past the pair elastic limit, |e_ij - q_ij| > gamma1[i] (:class:`SolidTerm` passes
+    2 mu gamma1 / (beta M)), q_ij += alpha_i (|e_ij - q_ij| - gamma1[i]) sign(e_ij - q_ij), then |q_ij| is capped
+    at gamma2[i]; ``flow = False`` evaluates at fixed q (the stored energy).  Where plastic flow is off the path is
+    the one without q (no square root: q_ij stays 0).
 
     The residual is formed from displacements, r_ij = (u_j - u_i) - (F_i - I) x_ij, so that it is round-off small
     (not of the order of |x_ij| eps) for affine motion.
@@ -656,7 +662,13 @@ class SolidTerm(Term):
             # plastic residual q_ij of every rest pair (pair order), the non-affine counterpart of ``plastic``:
             # zero at rest, updated by the plastic law in add_forces
             self.hg_plastic = np.zeros(len(self.nb_index))
-            self.hg_limit = self.gamma1  # elastic limit of e_ij - q_ij (the material's elastic limit)
+            # elastic limit of e_ij - q_ij: where the pair's stress beta M |e - q| reaches the particle's deviatoric
+            # yield stress 2 mu gamma1 (module docstring), so that beta, a numerical stiffness, leaves the yield
+            # stress the material's
+            self.hg_cap = self.gamma2  # largest |q_ij|, the particles' plastic limit (0: no flow)
+            modulus = self.hg_beta * (self.lam + self.kv + 2.0 * self.mu)
+            self.hg_limit = np.divide(2.0 * self.mu * self.gamma1, modulus, out=self.gamma1.copy(),
+                                      where=modulus > 0.0)
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
         self.grad_u = np.zeros((n, 9))  # F - I of the last stress pass (read by the hourglass control)
@@ -702,7 +714,7 @@ class SolidTerm(Term):
         """
         grad_u = self.grad_u if grad_u is None else grad_u
         hourglass_pairs(state.x, state.x0, self.nb_start, self.nb_index, grad_u, self.hg_coef, state.vol, pv,
-                        self.hg_grad, self.hg_energy, self.hg_plastic, self.hg_limit, self.gamma2, self.alpha,
+                        self.hg_grad, self.hg_energy, self.hg_plastic, self.hg_limit, self.hg_cap, self.alpha,
                         bool(flow))
         hourglass_forces(self.nb_start, self.rev_start, self.rev_pair, self.hg_grad, force)
 
