@@ -10,6 +10,7 @@ $(STAMP): pyproject.toml
 	test -d $(VENV) || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[dev]'
+	$(BIN)/spherofuse precompile
 	touch $(STAMP)
 
 # The default doublet, then its surfaces, morphology, plots, video and report page (runs/demo/report.html).

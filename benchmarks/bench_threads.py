@@ -1,7 +1,9 @@
 """One thread against two, interleaved, for the solid and the fluid step (issue 15: more threads never slower).
 
-For each model and size one simulation is set up, then blocks of steps are timed alternately on 1 and on 2
-threads (``Simulation.threads``), so both see the same machine load; the best block of each is kept.  Prints
+For each model and size, blocks of steps (each from a fresh start of the same scenario: the same work) are
+timed in turn on 1 thread, on 2 threads fixed (``solver.thread_policy = "fixed"``) and on at most 2 threads chosen
+by measurement (``"adaptive"``, the default: :mod:`spherofuse.governor`), so all see the same machine load; the
+throughput is over all blocks of each (the governed run's probes included).  Prints
 wall-clock throughput (M particle-steps/s), throughput per CPU-second (``time.process_time``), the 2-vs-1
 ratio, the load average, Numba's threading layer and OMP_WAIT_POLICY (the package sets PASSIVE unless the user
 set a value: ``spherofuse/__init__.py``).  ``--hog`` runs a CPU-bound job (``python -c 'while 1: pass'``)
@@ -25,26 +27,36 @@ import numba  # noqa: E402
 from bench_fluid_step import scenario as fluid_scenario  # noqa: E402
 from bench_solid_step import doublet as solid_scenario  # noqa: E402
 
+from spherofuse.governor import ThreadGovernor  # noqa: E402
 from spherofuse.simulation import Simulation  # noqa: E402
 
 
-def measure(model: str, n: int, reps: int, threads: tuple[int, ...]) -> dict[int, tuple[float, float]]:
+def measure(model: str, n: int, reps: int, most: int) -> dict[str, tuple[float, float]]:
+    """Wall and CPU throughput of each mode: "1" and "<most> fixed" threads, "<most> adaptive" (governed).
+
+    Every block starts a fresh simulation of the same scenario and steps it the same number of steps, so every
+    mode does exactly the same work (the results are the same bits on any thread count); the modes take turns,
+    so all see the same machine load.  Block 0 compiles and warms each build and is not counted.  The governed
+    mode keeps its governor from block to block, as one long run would, and its probes count.
+    """
     sc = solid_scenario(n, 0) if model == "solid" else fluid_scenario(n)
-    sim = Simulation(sc)
-    # short blocks: the scaled 20,000-particle solid doublet diverges at step 503 (in main too; a bench only)
-    steps = max(2, min(40, 2_000_000 // (n * (4 if model == "fluid" else 1))))
-    for t in threads:  # compile and warm for each thread count
-        sim.threads = t
-        sim.step(2)
-    best = {t: (float("inf"), float("inf")) for t in threads}
-    for _ in range(reps):
-        for t in threads:
-            sim.threads = t
+    modes = {"1": (1, None)}
+    if most > 1:
+        modes.update({f"{most} fixed": (most, None), f"{most} adaptive": (most, ThreadGovernor(most))})
+    # the scaled solid doublet (radius 4.6 at 20,000 particles) collides within ~150 steps, after which a step
+    # costs up to 8x more: blocks stay in the first phase
+    steps = max(10, min(100, 6_000_000 // n))
+    total = {name: [0.0, 0.0] for name in modes}
+    for block in range(reps + 1):
+        for name, (threads, governor) in modes.items():
+            sim = Simulation(sc)
+            sim.threads, sim.governor = threads, governor
             w0, c0 = time.perf_counter(), time.process_time()
             sim.step(steps)
-            wall, cpu = time.perf_counter() - w0, time.process_time() - c0
-            best[t] = (min(best[t][0], wall / steps), min(best[t][1], cpu / steps))
-    return {t: (sim.n / w, sim.n / c) for t, (w, c) in best.items()}
+            if block:
+                total[name][0] += time.perf_counter() - w0
+                total[name][1] += time.process_time() - c0
+    return {name: (sim.n * steps * reps / w, sim.n * steps * reps / c) for name, (w, c) in total.items()}
 
 
 def main(argv=None) -> int:
@@ -52,18 +64,19 @@ def main(argv=None) -> int:
     parser.add_argument("--hog", action="store_true", help="run a CPU-bound job beside the benchmark")
     parser.add_argument("--models", nargs="+", default=["solid", "fluid"], choices=["solid", "fluid"])
     parser.add_argument("--sizes", nargs="+", type=int, default=[20_000, 200_000])
-    parser.add_argument("--reps", type=int, default=3, help="interleaved blocks per thread count (best kept)")
+    parser.add_argument("--reps", type=int, default=3, help="interleaved blocks per mode")
     args = parser.parse_args(argv)
-    threads = tuple(sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)}))
+    most = min(2, numba.config.NUMBA_NUM_THREADS)
     hog = subprocess.Popen([sys.executable, "-c", "while 1: pass"]) if args.hog else None
     try:
         for model in args.models:
             for n in args.sizes:
-                rates = measure(model, n, args.reps, threads)
-                cells = "   ".join(f"{t} thread(s) {w / 1e6:5.2f} M/s wall {c / 1e6:5.2f} M/CPU-s"
-                                   for t, (w, c) in rates.items())
-                ratio = rates[threads[-1]][0] / rates[1][0]
-                print(f"{model:5s} N = {n:>7d}: {cells}   2/1 = {ratio:4.2f}   load {os.getloadavg()[0]:.1f}"
+                rates = measure(model, n, args.reps, most)
+                cells = "   ".join(f"{name}: {w / 1e6:5.2f} M/s wall {c / 1e6:5.2f} M/CPU-s"
+                                   for name, (w, c) in rates.items())
+                ratios = "".join(f"   {name}/1 = {rates[name][0] / rates['1'][0]:4.2f}" for name in rates
+                                 if name != "1")
+                print(f"{model:5s} N = {n:>7d}: {cells}{ratios}   load {os.getloadavg()[0]:.1f}"
                       f"{'  (+ CPU hog)' if hog else ''}", flush=True)
     finally:
         if hog is not None:

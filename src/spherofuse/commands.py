@@ -45,6 +45,14 @@ def register(sub) -> None:
     add_set_option(p)
     p.set_defaults(func=cmd_check)
 
+    p = sub.add_parser("precompile", help="compile the numerical kernels once, so that first runs start at once",
+                       description="Compile the Numba kernels of solid, fluid and tissue runs and of make demo's "
+                                   "post-processing (mesh, analyze, render) into Numba's cache, by running small "
+                                   "cases in a temporary folder (nothing is kept). make runs it after installing; "
+                                   "a run whose kernels are not cached compiles them itself (about half a minute).")
+    p.add_argument("--runs-only", action="store_true", help="only the simulation kernels, not the post-processing")
+    p.set_defaults(func=cmd_precompile)
+
     p = sub.add_parser("demo", help="run the default doublet (two equal solid spheroids)",
                        description="Run the built-in default scenario, two equal solid spheroids side by side "
                                    "(YM 1, PR 0.45, 100 particles each), and write the run folder --out.")
@@ -135,6 +143,60 @@ def cmd_demo(args) -> int:
 
     _load_plugins(args)
     return _run(Scenario.default(), args)
+
+
+def precompile_scenarios() -> dict:
+    """Small scenarios of each continuum model, whose runs compile the kernels that runs of that model use."""
+    from .scenario import Scenario, default_dict
+
+    fluid = default_dict()
+    fluid["materials"] = {"cells": {"model": "fluid", "youngs_modulus": 3.0, "poisson_ratio": 0.45,
+                                    "volume_constant": 1.4, "plastic_limit": 0.1}}
+    tissue = default_dict()
+    tissue.update(units={"length_um": 118.0}, tissue={"duration": 0.02}, sampling={"jitter": 0.15})
+    tissue["materials"] = {"cells": {"model": "tissue", "surface_tension": 5.0, "viscosity": 1.0e5}}
+    for sp in tissue["spheroids"]:
+        sp["centre"][0] = 1.0 if sp["centre"][0] > 0 else -1.0
+    return {"solid": Scenario.default(), "fluid": Scenario.from_dict(fluid), "tissue": Scenario.from_dict(tissue)}
+
+
+def cmd_precompile(args) -> int:
+    """Compile the kernels of runs and of ``make demo``'s post-processing into Numba's cache, timed by stage."""
+    import tempfile
+    import time
+    from pathlib import Path
+
+    from .cli import main as cli_main
+
+    t_all = time.perf_counter()
+    sys.stderr.write("compiling the numerical kernels into Numba's cache (once per install; later runs start "
+                     "at once):\n")
+
+    def stage(name, work):
+        t0 = time.perf_counter()
+        sys.stderr.write(f"  {name} ...")
+        sys.stderr.flush()
+        work()
+        sys.stderr.write(f" {time.perf_counter() - t0:.0f} s\n")
+
+    for model, scenario in precompile_scenarios().items():
+        stage(f"{model} model", lambda sc=scenario: _warm_up(sc))
+    if not args.runs_only:
+        with tempfile.TemporaryDirectory(prefix="spherofuse-precompile-") as tmp:
+            run = str(Path(tmp) / "demo")
+
+            def verb(*argv):
+                status = cli_main(list(argv))
+                if status != 0:
+                    raise RuntimeError(f"spherofuse {' '.join(argv)} exited {status}")
+
+            # the demo's verbs on a run of four frames: the same kernels as the full demo, a fraction of the work
+            stage("demo run", lambda: verb("demo", "--out", run, "-q", "--set", "solver.frames=4"))
+            stage("surfaces (mesh)", lambda: verb("mesh", run, "-q"))
+            stage("morphology (analyze)", lambda: verb("analyze", run, "-q"))
+            stage("rendering (render)", lambda: verb("render", run, "--no-png", "--size", "320x180", "-q"))
+    sys.stderr.write(f"done in {time.perf_counter() - t_all:.0f} s\n")
+    return 0
 
 
 def _frames_text(sc) -> str:

@@ -49,7 +49,12 @@ SOLVER_KEYS = {
                   "Per-particle fields stored with every frame.",
                   choices=("density", "stress_norm", "plastic_strain", "volume_ratio")),
     "threads": Key("int", 0, "", "CPU threads of the Numba kernels; 0 = automatic (one below 4,000 particles, "
-                   "where thread start-up costs more than it saves, else all cores).", lo=0),
+                   "where thread start-up costs more than it saves, else all cores). With thread_policy = "
+                   "adaptive this is the most threads a step uses.", lo=0),
+    "thread_policy": Key("str", "adaptive", "", "adaptive = with more than one thread, time a few steps on fewer "
+                         "threads now and then and step on the fastest count (on a shared machine more threads can "
+                         "be slower; results are the same bits on any count); fixed = always step on threads.",
+                         choices=("adaptive", "fixed")),
     "max_kinetic_energy": Key("float_or_auto", "auto", "energy",
                               "Stop as unstable when the kinetic energy exceeds this; auto = Young's modulus x "
                               "total volume (the energy of a unit strain everywhere).", lo=0.0, lo_open=True),

@@ -21,6 +21,7 @@ import contextlib
 import itertools
 import math
 import os
+import time
 from pathlib import Path
 
 import numba
@@ -31,6 +32,7 @@ from .errors import InputError, SimulationUnstable, SpherofuseError
 from .forces.base import Term
 from .forces.density import beyond_contact_planes, other_spheroid_colour, sph_density
 from .forces.pull import centres_of_mass
+from .governor import ThreadGovernor
 from .integrate import (
     all_finite,
     damp_relative_motion,
@@ -82,6 +84,9 @@ class Simulation:
             self.threads = min(wanted, numba.config.NUMBA_NUM_THREADS)
         #: the thread count asked for and not available (NUMBA_NUM_THREADS caps it), said in run.log
         self.threads_capped = wanted if wanted > self.threads else None
+        #: picks each step's thread count (1 ... threads) by measurement; None = always ``threads``
+        self.governor = (ThreadGovernor(self.threads) if self.threads > 1
+                         and sc.solver.get("thread_policy", "adaptive") == "adaptive" else None)
         self.terms = []
         with self._threads():  # set-up kernels on the run's threads (one: their serial builds, spherofuse.jit)
             for cls in registry.stage_order():
@@ -273,8 +278,12 @@ class Simulation:
         all_damped = bool(np.all(st.damped))
         damped_first, damped_last = st.group_first[st.damped], st.group_last[st.damped]
         guard = self._guard
+        governor = self.governor
         with self._threads():
             for _ in range(n):
+                if governor is not None:  # the thread count of this step (governor module: never slower)
+                    numba.set_num_threads(governor.threads())
+                    started = time.perf_counter()
                 for t in self._prepare:
                     guard(t, "prepare", t.prepare, st)
                 f = self.compute_forces()
@@ -297,6 +306,8 @@ class Simulation:
                         f"step {st.steps_done + 1} (time {st.time:.6g}): non-finite velocities; dt = {dt:g}, stable "
                         f"step {self.stable_dt()[0]:.4g}: a force diverged (check the materials and interactions)")
                 update_positions(st.x, st.v, dt)
+                if governor is not None:
+                    governor.record(time.perf_counter() - started)
                 st.steps_done += 1
                 # a given dt: the time is exactly steps x dt; "auto" steps change dt from frame to frame
                 st.time = st.time + dt if self.auto_dt else st.steps_done * dt

@@ -169,6 +169,8 @@ def _finish_run(stop, bar, writer, handle, partial, out, sim, t0, log_lines, fai
                      f"{sim.n * sim.steps_done / max(wall, 1e-9):.4g} particle-steps/s, "
                      f"pair-list builds {sim.pairs.builds if sim.pairs else 0}, collisions {sim.collision_count}")
     log_lines.append(f"frames written {writer.n_frames}")
+    if sim.governor is not None:
+        log_lines.append(sim.governor.summary())
     if failure is not None:
         log_lines.append(f"UNSTABLE: {failure}")
     log_lines.extend(stop.log_lines(writer.n_frames))
