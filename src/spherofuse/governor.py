@@ -38,11 +38,11 @@ class ThreadGovernor:
 
     Call :meth:`threads` before a step and :meth:`record` with its wall time after.  The run starts on ``most``
     threads.  A candidate ``c`` is probed after ``interval[c]`` steps on the current count (``first`` at the
-    start): one step on ``c`` to settle (not used: a first use compiles its build, and caches refill), then
-    ``probe`` timed steps.  ``c`` becomes the current count when the median of its probe steps is shorter than
+    start): ``probe`` timed steps on ``c``, after one untimed step the first time ``c`` runs (its build compiles
+    then).  ``c`` becomes the current count when the median of its probe steps is shorter than
     the median of the current count's last ``window`` steps by more than the fraction ``margin``; otherwise its
     interval doubles, up to ``max_interval`` steps, so a count that stays slower costs at most
-    (probe + 1) / max_interval of the run's steps at its slowdown.  A switch resets every interval to ``first``:
+    probe / max_interval of the run's steps at its slowdown.  A switch resets every interval to ``first``:
     the load has changed.  Medians, so that an occasional slow step (a neighbour-list rebuild, a frame written)
     decides nothing.
 
@@ -71,6 +71,7 @@ class ThreadGovernor:
         self._probing = None        # the candidate being probed, or None
         self._settled = False       # its settling step is done
         self._probe_times = []
+        self._tried = {self.current}  # counts that have run a step
         #: (steps, switches, probes) so far, for the run log
         self.steps = self.switches = self.probes = 0
 
@@ -79,7 +80,8 @@ class ThreadGovernor:
         if self._probing is None and len(self.recent) >= min(3, self.recent.maxlen):
             due = [c for c in self.candidates if c != self.current and self.due[c] <= 0]
             if due:
-                self._probing, self._settled, self._probe_times = due[0], False, []
+                # only a count's first probe settles first (its build compiles then); later ones time at once
+                self._probing, self._settled, self._probe_times = due[0], due[0] in self._tried, []
         return self.current if self._probing is None else self._probing
 
     def record(self, seconds: float) -> None:
@@ -94,6 +96,7 @@ class ThreadGovernor:
             return
         if not self._settled:
             self._settled = True
+            self._tried.add(c)
             return
         self._probe_times.append(seconds)
         if len(self._probe_times) < self.probe:

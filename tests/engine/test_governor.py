@@ -51,7 +51,7 @@ def test_stays_on_two_threads_when_they_are_faster_and_probes_of_one_become_rare
     used = drive(gov, lambda k, t: 1.0 if t == 2 else 1.7, 20_000)
     assert gov.current == 2 and gov.switches == 0
     later = used[10_000:]
-    assert np.mean(later == 1) < 0.01   # probes (settle + 3 timed steps) at most every max_interval steps
+    assert np.mean(later == 1) < 0.01   # probes (3 timed steps) at most every max_interval steps
 
 
 def test_follows_a_change_of_load_within_a_bounded_number_of_steps():
@@ -67,6 +67,19 @@ def test_follows_a_change_of_load_within_a_bounded_number_of_steps():
     switch = 5_000 + int(np.argmax(used[5_000:] == 1))
     settled = used[5_000 + 2 * 256:]
     assert gov.current == 1 and switch < 5_000 + 260 and np.mean(settled == 1) > 0.98
+
+
+def test_the_compiling_first_step_of_a_count_is_not_timed():
+    gov = ThreadGovernor(2)
+    seen = set()
+
+    def step_time(k, t):    # one thread is faster, but its first step compiles its build: 100x slower
+        first = t not in seen
+        seen.add(t)
+        return (100.0 if first else 1.0) * (1.0 if t == 1 else 1.5)
+
+    drive(gov, step_time, 50)
+    assert gov.current == 1 and gov.probes >= 1
 
 
 def test_single_slow_steps_do_not_move_it():
