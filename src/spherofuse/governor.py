@@ -39,8 +39,10 @@ class ThreadGovernor:
     Call :meth:`threads` before a step and :meth:`record` with its wall time after.  The run starts on ``most``
     threads.  A candidate ``c`` is probed after ``interval[c]`` steps on the current count (``first`` at the
     start): ``probe`` timed steps on ``c``, after one untimed step the first time ``c`` runs (its build compiles
-    then).  ``c`` becomes the current count when the median of its probe steps is shorter than
-    the median of the current count's last ``window`` steps by more than the fraction ``margin``; otherwise its
+    then).  ``c`` becomes the current count when the median of its probe steps is shorter than the median of
+    the current count's last ``window`` steps by more than the fraction ``margin`` (a larger count), or longer
+    by less than ``margin`` (a smaller count: on a tie fewer threads win, which frees a core and keeps "more
+    threads never slower" within the noise); otherwise its
     interval doubles, up to ``max_interval`` steps, so a count that stays slower costs at most
     probe / max_interval of the run's steps at its slowdown.  A switch resets every interval to ``first``:
     the load has changed.  Medians, so that an occasional slow step (a neighbour-list rebuild, a frame written)
@@ -103,7 +105,9 @@ class ThreadGovernor:
             return
         self.probes += 1
         self._probing = None
-        if statistics.median(self._probe_times) < (1.0 - self.margin) * statistics.median(self.recent):
+        ratio = statistics.median(self._probe_times) / statistics.median(self.recent)
+        # more threads must be faster by the margin; fewer need only be no slower by it (a tie frees cores)
+        if ratio < (1.0 - self.margin if c > self.current else 1.0 + self.margin):
             self.current = c
             self.switches += 1
             self.recent.clear()

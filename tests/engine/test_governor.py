@@ -120,3 +120,9 @@ def test_fixed_policy_and_one_thread_have_no_governor():
     if numba.config.NUMBA_NUM_THREADS >= 2:
         fixed = Scenario.default().with_overrides({"solver.threads": 2, "solver.thread_policy": "fixed"})
         assert Simulation(fixed).governor is None
+
+
+def test_on_a_tie_fewer_threads_win_and_stay():
+    gov = ThreadGovernor(2)
+    used = drive(gov, lambda k, t: 1.0 if t == 1 else 1.01, 5_000)    # 2 threads 1 % slower: within the noise
+    assert gov.current == 1 and gov.switches == 1 and np.mean(used == 1) > 0.99
