@@ -96,6 +96,19 @@ def test_noisy_equal_counts_switch_rarely_and_cost_nothing_measurable():
     assert gov.switches < 60
 
 
+class Alternating:
+    """A stand-in governor that changes the thread count every step (1, 2, 1, 2, ...)."""
+
+    def __init__(self):
+        self.calls = []
+
+    def threads(self):
+        return 1 + len(self.calls) % 2
+
+    def record(self, seconds):
+        self.calls.append((numba.get_num_threads(), seconds))
+
+
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two Numba threads")
 @pytest.mark.parametrize("model", ["solid", "fluid"])
 def test_a_governed_run_gives_the_same_bits_as_one_thread(model):
@@ -104,13 +117,12 @@ def test_a_governed_run_gives_the_same_bits_as_one_thread(model):
     for threads, policy in ((1, "fixed"), (2, "adaptive")):
         sim = Simulation(base.with_overrides({"solver.threads": threads, "solver.thread_policy": policy}))
         if policy == "adaptive":
-            assert sim.governor is not None
-            # make it move between the counts: every probe wins (a margin of -1e9), probes as often as allowed
-            sim.governor = ThreadGovernor(2, first=1, probe=1, margin=-1e9, max_interval=2)
+            assert isinstance(sim.governor, ThreadGovernor)
+            sim.governor = Alternating()     # the count the step runs on changes every step
         sim.step(60)
         runs[policy] = (sim.x.copy(), sim.v.copy())
         if policy == "adaptive":
-            assert sim.governor.switches > 5
+            assert [t for t, _ in sim.governor.calls] == [1, 2] * 30   # each step ran on the count it was given
     assert np.array_equal(runs["fixed"][0], runs["adaptive"][0])
     assert np.array_equal(runs["fixed"][1], runs["adaptive"][1])
 
