@@ -64,7 +64,7 @@ class MLSBody:
             return self._forces(x)
 
     def _forces(self, x):
-        mls_stress(x - self.x0, self.start, self.index, self.d, self.vol, self.lam, self.mu, self.kv, self.g1,
+        mls_stress(x, self.x0, self.start, self.index, self.d, self.vol, self.lam, self.mu, self.kv, self.g1,
                    self.g2, self.alpha, self.plastic, self.pv, self.det_f, self.sn, self.pn,
                    self.law)
         f = np.zeros_like(x)

@@ -136,27 +136,24 @@ def reverse_neighbourhoods(start: np.ndarray, index: np.ndarray, n: int):
 
 
 @parallel_kernel
-def mls_stress(u, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, plastic, pv, det_f,
+def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, plastic, pv, det_f,
                stress_norm, plastic_norm, law):
     """Per particle: F, plastic update (in place on ``plastic`` (N, 9)), and v_i P_i into ``pv`` (N, 9).
-
-    ``u`` (N, 3) is the displacement x - x0 (one array to gather per neighbour instead of two: issue 15);
-    F_i = I + sum_j (u_j - u_i) d_ij^T.
 
     ``law[i]`` picks the stress: :data:`ST_VENANT_KIRCHHOFF` (the paper's) or :data:`NEO_HOOKEAN`.
     Also writes det F, the Frobenius norm of the Cauchy stress P F^T / det F, and |E_p|.
     """
-    n = u.shape[0]
+    n = x.shape[0]
     for i in prange(n):
-        ui0 = u[i, 0]
-        ui1 = u[i, 1]
-        ui2 = u[i, 2]
+        ui0 = x[i, 0] - x0[i, 0]
+        ui1 = x[i, 1] - x0[i, 1]
+        ui2 = x[i, 2] - x0[i, 2]
         g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
         for p in range(start[i], start[i + 1]):
             j = index[p]
-            u0 = u[j, 0] - ui0
-            u1 = u[j, 1] - ui1
-            u2 = u[j, 2] - ui2
+            u0 = x[j, 0] - x0[j, 0] - ui0
+            u1 = x[j, 1] - x0[j, 1] - ui1
+            u2 = x[j, 2] - x0[j, 2] - ui2
             d0, d1, d2 = d[p, 0], d[p, 1], d[p, 2]
             g00 += u0 * d0
             g01 += u0 * d1
@@ -425,7 +422,6 @@ class SolidTerm(Term):
         self.mls_dsum, self.mls_d_rev = force_weights(self.nb_start, self.mls_d, rev_pair)
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
-        self.displacement = np.zeros((n, 3))  # x - x0, the stress pass's input
         self._dt = state.dt
         self.stress(state)  # fields of the initial frame
 
@@ -442,8 +438,7 @@ class SolidTerm(Term):
         """F, plastic flow and stress of every particle (fills the state's per-particle fields)."""
         f = state.fields
         self._dt = state.dt
-        np.subtract(state.x, state.x0, out=self.displacement)
-        mls_stress(self.displacement, self.nb_start, self.nb_index, self.mls_d, state.vol, self.lam, self.mu,
+        mls_stress(state.x, state.x0, self.nb_start, self.nb_index, self.mls_d, state.vol, self.lam, self.mu,
                    self.kv, self.gamma1, self.gamma2, self.alpha, self.plastic, self.pv, f["volume_ratio"],
                    f["stress_norm"], f["plastic_strain"], self.law)
 
