@@ -35,6 +35,7 @@ def scenario(n_total: int) -> Scenario:
                       {"centre": [radius + gap / 2, 0.0, 0.0], "radius": radius, "particles": n,
                        "material": "cells"}],
         "interactions": {"links": {"enabled": True}},
+        "solver": {"thread_policy": "fixed"},  # the kernels' throughput on the threads given, not the governor's
     })
 
 

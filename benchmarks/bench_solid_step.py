@@ -26,6 +26,7 @@ def doublet(n_total: int, threads: int) -> Scenario:
         "spheroids.0.radius": radius, "spheroids.1.radius": radius,
         "spheroids.0.centre": [-radius - 0.05, 0.0, 0.0], "spheroids.1.centre": [radius + 0.05, 0.0, 0.0],
         "solver.threads": threads,
+        "solver.thread_policy": "fixed",  # the kernels' throughput on the threads given, not the governor's
     })
 
 

@@ -78,15 +78,13 @@ class Simulation:
         self.scenario = sc = scenario
         self.state = st = initial_state(sc)
         wanted = sc.solver["threads"]
+        self._adaptive = sc.solver.get("thread_policy", "adaptive") == "adaptive"
         if wanted == 0:
             self.threads = 1 if st.n < PARALLEL_MIN_PARTICLES else numba.config.NUMBA_NUM_THREADS
         else:
             self.threads = min(wanted, numba.config.NUMBA_NUM_THREADS)
         #: the thread count asked for and not available (NUMBA_NUM_THREADS caps it), said in run.log
         self.threads_capped = wanted if wanted > self.threads else None
-        #: picks each step's thread count (1 ... threads) by measurement; None = always ``threads``
-        self.governor = (ThreadGovernor(self.threads) if self.threads > 1
-                         and sc.solver.get("thread_policy", "adaptive") == "adaptive" else None)
         self.terms = []
         with self._threads():  # set-up kernels on the run's threads (one: their serial builds, spherofuse.jit)
             for cls in registry.stage_order():
@@ -116,6 +114,17 @@ class Simulation:
         e_max = max(m["youngs_modulus"] for m in sc.materials.values())
         ke = sc.solver["max_kinetic_energy"]
         self.max_kinetic_energy = e_max * total_volume if ke == "auto" else float(ke)
+
+    @property
+    def threads(self) -> int:
+        """The most threads a step uses; setting it also sets :attr:`governor` (``solver.thread_policy``)."""
+        return self._most_threads
+
+    @threads.setter
+    def threads(self, value: int) -> None:
+        self._most_threads = int(value)
+        #: picks each step's thread count (1 ... threads) by measurement; None = always ``threads``
+        self.governor = ThreadGovernor(self._most_threads) if self._most_threads > 1 and self._adaptive else None
 
     def stable_dt(self) -> tuple[float, Term | None]:
         """The smallest stable step of the active terms at the current state, and the term that sets it."""
