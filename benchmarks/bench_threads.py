@@ -24,6 +24,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numba  # noqa: E402
+from bench_args import count  # noqa: E402
 from bench_fluid_step import scenario as fluid_scenario  # noqa: E402
 from bench_solid_step import doublet as solid_scenario  # noqa: E402
 
@@ -63,8 +64,9 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--hog", action="store_true", help="run a CPU-bound job beside the benchmark")
     parser.add_argument("--models", nargs="+", default=["solid", "fluid"], choices=["solid", "fluid"])
-    parser.add_argument("--sizes", nargs="+", type=int, default=[20_000, 200_000])
-    parser.add_argument("--reps", type=int, default=3, help="interleaved blocks per mode")
+    parser.add_argument("--sizes", nargs="+", type=count(200), default=[20_000, 200_000],
+                        help="particles in all (at least 200)")
+    parser.add_argument("--reps", type=count(1), default=3, help="interleaved blocks per mode")
     args = parser.parse_args(argv)
     most = min(2, numba.config.NUMBA_NUM_THREADS)
     hog = subprocess.Popen([sys.executable, "-c", "while 1: pass"]) if args.hog else None

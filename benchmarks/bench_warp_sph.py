@@ -212,14 +212,17 @@ def our_neighbours(sim) -> tuple[float, float]:
 
 
 def main(argv=None) -> int:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_args import count
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--warp-python", default=DEFAULT_WARP_PYTHON, help="python of a venv with warp-lang")
-    parser.add_argument("--blocks", type=int, default=5, help="timed blocks of each (interleaved)")
-    parser.add_argument("--warp-substeps", type=int, default=10, help="Warp substeps per block")
-    parser.add_argument("--ours-steps", type=int, default=40, help="our steps per block")
-    parser.add_argument("--threads", type=int, nargs="+", default=[1],
+    parser.add_argument("--blocks", type=count(1), default=5, help="timed blocks of each (interleaved)")
+    parser.add_argument("--warp-substeps", type=count(1), default=10, help="Warp substeps per block")
+    parser.add_argument("--ours-steps", type=count(1), default=40, help="our steps per block")
+    parser.add_argument("--threads", type=count(1), nargs="+", default=[1],
                         help="our thread counts (Warp's CPU device always uses one)")
-    parser.add_argument("--warp-advance-frames", type=int, default=0,
+    parser.add_argument("--warp-advance-frames", type=count(0), default=0,
                         help="frames of Warp's example to run, untimed, before the first block")
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -229,8 +232,12 @@ def main(argv=None) -> int:
         print(f"error: no Warp python at {args.warp_python} (make one: python3 -m venv /work/warpvenv && "
               f"/work/warpvenv/bin/pip install warp-lang numpy; or pass --warp-python)", file=sys.stderr)
         return 2
+    has_warp = subprocess.run([args.warp_python, "-c", "import warp"], capture_output=True)
+    if has_warp.returncode != 0:
+        print(f"error: {args.warp_python} cannot import warp (pip install warp-lang into its venv, or pass "
+              "--warp-python)", file=sys.stderr)
+        return 2
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
     import numba
     from bench_fluid_step import scenario
 

@@ -75,9 +75,15 @@ def _compile_notice(scenario, package=None) -> str:
     needed = [package / "neighbors.py"] + [package / "forces" / f"{'elastic' if m == 'solid' else m}.py"
                                            for m in sorted(models)]
     needed = [p for p in needed if p.exists()]
-    # NUMBA_CACHE_DIR, when set, is the only place Numba keeps its cache
-    dirs = ({Path(os.environ["NUMBA_CACHE_DIR"])} if os.environ.get("NUMBA_CACHE_DIR")
-            else {p.parent / "__pycache__" for p in needed})
+    # NUMBA_CACHE_DIR when set and usable (Numba creates it), else beside each module, where Numba falls back
+    dirs = {p.parent / "__pycache__" for p in needed}
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        try:
+            Path(os.environ["NUMBA_CACHE_DIR"]).mkdir(parents=True, exist_ok=True)
+        except OSError:
+            pass
+        else:
+            dirs = {Path(os.environ["NUMBA_CACHE_DIR"])}
     cached = {f.name.split(".")[0] for d in dirs if d.is_dir() for f in d.rglob("*.nbi")}
     if all(p.stem in cached for p in needed):
         return ""
@@ -166,18 +172,30 @@ def cmd_precompile(args) -> int:
     import time
     from pathlib import Path
 
-    from .cli import main as cli_main
+    from . import interrupt
+    from .cli import build_parser
 
     t_all = time.perf_counter()
-    sys.stderr.write("compiling the numerical kernels into Numba's cache (once per install; later runs start "
-                     "at once):\n")
+    sys.stderr.write("compiling the numerical kernels into Numba's cache, where they are not there yet (later "
+                     "runs start at once):\n")
 
     def stage(name, work):
         t0 = time.perf_counter()
         sys.stderr.write(f"  {name} ...")
         sys.stderr.flush()
-        work()
+        try:
+            work()
+        except KeyboardInterrupt:
+            sys.stderr.write("\n")
+            raise
+        except Exception:
+            # a stop request raised inside a Numba kernel or h5py comes out as another error: it is a stop
+            if interrupt.requested():
+                sys.stderr.write("\n")
+                raise KeyboardInterrupt from None
+            raise
         sys.stderr.write(f" {time.perf_counter() - t0:.0f} s\n")
+        interrupt.check()  # a request swallowed on the way (h5py, Numba) stops here
 
     for model, scenario in precompile_scenarios().items():
         stage(f"{model} model", lambda sc=scenario: _warm_up(sc))
@@ -185,10 +203,11 @@ def cmd_precompile(args) -> int:
         with tempfile.TemporaryDirectory(prefix="spherofuse-precompile-") as tmp:
             run = str(Path(tmp) / "demo")
 
-            def verb(*argv):
-                status = cli_main(list(argv))
-                if status != 0:
-                    raise RuntimeError(f"spherofuse {' '.join(argv)} exited {status}")
+            parser = build_parser()
+
+            def verb(*argv):  # in this process, under this command's own stop handling and error lines
+                args = parser.parse_args(list(argv))
+                args.func(args)
 
             # the demo's verbs on a run of four frames: the same kernels as the full demo, a fraction of the work
             stage("demo run", lambda: verb("demo", "--out", run, "-q", "--set", "solver.frames=4"))

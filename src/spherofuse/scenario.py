@@ -49,8 +49,9 @@ SOLVER_KEYS = {
                   "Per-particle fields stored with every frame.",
                   choices=("density", "stress_norm", "plastic_strain", "volume_ratio")),
     "threads": Key("int", 0, "", "CPU threads of the Numba kernels; 0 = automatic (one below 4,000 particles, "
-                   "where thread start-up costs more than it saves, else all cores). With thread_policy = "
-                   "adaptive this is the most threads a step uses.", lo=0),
+                   "where thread start-up costs more than it saves, else all cores); more than NUMBA_NUM_THREADS "
+                   "allows are capped (run.log says so). With thread_policy = adaptive this is the most threads a "
+                   "step uses.", lo=0),
     "thread_policy": Key("str", "adaptive", "", "adaptive = with more than one thread, time a few steps on fewer "
                          "threads now and then and step on the fastest count (on a shared machine more threads can "
                          "be slower; results are the same bits on any count); fixed = always step on threads.",

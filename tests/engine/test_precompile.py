@@ -28,3 +28,20 @@ def test_precompile_compiles_every_stage_and_leaves_nothing(tmp_path, monkeypatc
     # afterwards a run of each model finds its kernels cached (no "compiling" notice)
     for sc in precompile_scenarios().values():
         assert _compile_notice(sc) == ""
+
+
+def test_a_stop_inside_a_kernel_ends_precompile_as_a_stop(monkeypatch, capsys):
+    """SIGTERM caught inside Numba comes out as another error (SystemError): precompile still exits 143."""
+    import signal
+
+    from spherofuse import commands, interrupt
+
+    def stopped_inside_a_kernel(scenario):
+        interrupt.request(signal.SIGTERM)
+        raise SystemError("CPUDispatcher(<function f>) returned a result with an exception set")
+
+    monkeypatch.setattr(commands, "_warm_up", stopped_inside_a_kernel)
+    assert main(["precompile", "--runs-only"]) == 143
+    err = capsys.readouterr().err
+    assert err.strip().splitlines()[-1] == "spherofuse precompile: interrupted"
+    assert "Traceback" not in err
