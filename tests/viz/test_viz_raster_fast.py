@@ -107,3 +107,56 @@ def test_direct_ply_reader_matches_trimesh(tmp_path):
     m.export(str(ascii_path), encoding="ascii")
     v2, f2, n2 = load_mesh(ascii_path)
     assert np.allclose(v2, v, atol=1e-5) and (f2 == f).all() and np.abs(n2 - n).max() < 1e-4
+
+
+def closed_sphere(n=400, centre=(50.0, 50.0, 0.0), radius=30.0):
+    """A closed, outward-oriented triangulated sphere (convex hull of a Fibonacci lattice): vertices, faces."""
+    from scipy.spatial import ConvexHull
+
+    k = np.arange(n) + 0.5
+    z, ph = 1 - 2 * k / n, np.pi * (1 + 5**0.5) * k
+    u = np.stack([np.sqrt(1 - z * z) * np.cos(ph), np.sqrt(1 - z * z) * np.sin(ph), z], axis=-1)
+    faces = ConvexHull(u).simplices.copy()
+    p = u[faces]
+    inward = np.einsum("ij,ij->i", np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), p.sum(axis=1)) < 0
+    faces[inward] = faces[inward][:, ::-1]  # each face counter-clockwise seen from outside
+    return np.asarray(centre) + radius * u, np.ascontiguousarray(faces, dtype=np.int64), u
+
+
+def test_cull_sign_only_for_closed_consistently_oriented_meshes():
+    v, f, _ = closed_sphere()
+    assert raster.backface_cull_sign(v, f) == 1
+    assert raster.backface_cull_sign(v, f[:, ::-1]) == -1  # inward
+    assert raster.backface_cull_sign(v, f[1:]) == 0  # a hole: open
+    flipped = f.copy()
+    flipped[0] = flipped[0, ::-1]
+    assert raster.backface_cull_sign(v, flipped) == 0  # one face against its neighbours
+    # two spheres, overlapping: outward both -> 1; one outward and one inward -> 0 (not decided by the total)
+    v2, f2, _ = closed_sphere(centre=(60.0, 50.0, 5.0), radius=10.0)
+    both = np.concatenate([f, f2 + len(v)])
+    assert raster.backface_cull_sign(np.concatenate([v, v2]), both) == 1
+    assert raster.backface_cull_sign(np.concatenate([v, v2]), np.concatenate([f, f2[:, ::-1] + len(v)])) == 0
+    assert raster.backface_cull_sign(v[:0], f[:0]) == 0
+
+
+def test_culled_back_faces_give_the_same_picture():
+    """Two overlapping closed spheres, outward: culling the back faces (screen y down, so back faces have
+    positive area) leaves depth and colour as drawn two-sided, bit for bit."""
+    v1, f1, n1 = closed_sphere()
+    v2, f2, n2 = closed_sphere(centre=(62.0, 45.0, 8.0), radius=18.0)
+    v, n = np.concatenate([v1, v2]), np.ascontiguousarray(np.concatenate([n1, n2]))
+    f = np.ascontiguousarray(np.concatenate([f1, f2 + len(v1)]))
+    # the eye on +z (depth -z), y up: screen y = 100 - y flips the winding; normals stay in camera space
+    px, py, pz = v[:, 0].copy(), 100.0 - v[:, 1], -v[:, 2].copy()
+    nrm = n
+    vrgb = np.tile([0.3, 0.6, 0.9], (len(v), 1))
+    out = []
+    for cull in (0.0, 1.0, -1.0):
+        colour = np.zeros((100, 100, 3), np.float32)
+        depth = np.full((100, 100), np.inf, np.float32)
+        raster.draw_triangles(colour, depth, px, py, pz, nrm, vrgb, f, raster.shading(), 1.0, cull)
+        out.append((colour, depth))
+    assert np.isfinite(out[0][1]).sum() > 2500
+    assert (out[1][0] == out[0][0]).all() and (out[1][1] == out[0][1]).all()
+    # culling the other side draws the far faces: a different picture (the test can fail)
+    assert not (out[2][1] == out[0][1]).all()

@@ -107,7 +107,7 @@ def splat_spheres(colour, depth, sx, sy, sz, rad_px, rad_world, rgb, sh):
 
 
 @njit(cache=True, nogil=True)
-def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
+def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha, cull=0.0):
     """Z-buffered triangles with per-vertex normals (camera space) and colours, Gouraud-free Phong shading.
 
     ``px, py`` are pixel coordinates, ``pz`` depths of the vertices; ``faces`` (T, 3).  Lighting is two-sided
@@ -117,6 +117,9 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
     Opaque triangles (``alpha`` >= 1) are drawn nearest first, so a hidden pixel fails the depth test before
     it is shaded (the image is the same as in any order, up to which of two exactly equal depths wins); each
     row visits only the span between the triangle's edges, not its whole bounding box.
+
+    ``cull`` != 0 skips the triangles whose signed screen area has that sign: the back faces of closed,
+    consistently oriented meshes (:func:`backface_cull_sign`), which the front faces hide everywhere.
     """
     h, w = depth.shape
     nt = faces.shape[0]
@@ -134,7 +137,7 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
         c = faces[t, 2]
         ax, ay, bx, by, cx, cy = px[a], py[a], px[b], py[b], px[c], py[c]
         area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
-        if area == 0.0 or not math.isfinite(area):
+        if area == 0.0 or not math.isfinite(area) or area * cull > 0.0:
             continue
         x0 = max(0, int(math.floor(min(ax, bx, cx))))
         x1 = min(w - 1, int(math.ceil(max(ax, bx, cx))))
@@ -156,27 +159,31 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
         ex0 = (by - cy) * inv
         ex1 = (cy - ay) * inv
         ex2 = -ex0 - ex1
+        # bound on how far the row formula below for a weight can be from the exact test's (both round
+        # products of coordinates up to `mag`): the span is widened by it, so no covered pixel is left out
+        mag = max(abs(ax), abs(bx), abs(cx), abs(ay), abs(by), abs(cy), x1 + 1.0, y1 + 1.0)
+        tol = 1e-12 * mag * mag * abs(inv)
         for i in range(y0, y1 + 1):
             yy = i + 0.5
             e00 = (bx * (cy - yy) - (by - yy) * cx) * inv
             e01 = (cx * (ay - yy) - (cy - yy) * ax) * inv
             e02 = 1.0 - e00 - e01
-            # the x interval where all three are >= 0, widened by a pixel against rounding (the exact
-            # test below decides each pixel, as over the whole bounding box)
+            # the x interval where all three are >= -tol (the exact test below decides each pixel, as over
+            # the whole bounding box); pixel centres j + 0.5 inside it
             lo = x0 - 0.5
             hi = x1 + 0.5
             empty = False
             for e0, ex in ((e00, ex0), (e01, ex1), (e02, ex2)):
                 if ex > 0.0:
-                    lo = max(lo, -e0 / ex)
+                    lo = max(lo, -(e0 + tol) / ex)
                 elif ex < 0.0:
-                    hi = min(hi, -e0 / ex)
-                elif e0 < -1e-9:
+                    hi = min(hi, -(e0 + tol) / ex)
+                elif e0 < -tol:
                     empty = True
-            if empty or not (lo <= hi + 2.0):
+            if empty or not (lo <= hi):
                 continue
-            j0 = max(x0, int(math.floor(lo - 0.5)) - 1)
-            j1 = min(x1, int(math.ceil(hi - 0.5)) + 1)
+            j0 = max(x0, int(math.ceil(lo - 0.5)))
+            j1 = min(x1, int(math.floor(hi - 0.5)))
             drow = depth[i]
             crow = colour[i]
             for j in range(j0, j1 + 1):
@@ -212,6 +219,38 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
                     crow[j, 0] = alpha * sr + (1 - alpha) * crow[j, 0]
                     crow[j, 1] = alpha * sg + (1 - alpha) * crow[j, 1]
                     crow[j, 2] = alpha * sb + (1 - alpha) * crow[j, 2]
+
+
+def backface_cull_sign(vertices: np.ndarray, faces: np.ndarray) -> int:
+    """Orientation of a mesh for back-face culling: +1 outward, -1 inward, 0 (draw both sides) otherwise.
+
+    Nonzero only where every directed edge (a, b) of a face has exactly one twin (b, a) in another face (a
+    closed, consistently oriented surface) and every connected component encloses a signed volume of the
+    same sign.  Then, in an orthographic view, each ray meets a front face of every component before its back
+    faces, so the back faces are hidden however the components overlap (self-intersecting surfaces aside).
+    splashsurf's meshes are closed and outward; open or mixed meshes keep two-sided drawing.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = np.asarray(faces, dtype=np.int64)
+    v = np.asarray(vertices, dtype=np.float64)
+    nv = len(v)
+    if len(f) == 0 or nv == 0:
+        return 0
+    a, b = f.ravel(), f[:, [1, 2, 0]].ravel()
+    key = np.sort(a * nv + b)
+    if (key[1:] == key[:-1]).any() or not (np.sort(b * nv + a) == key).all():
+        return 0  # an edge used twice the same way, or one without its reversed twin: open or inconsistent
+    _, label = connected_components(coo_matrix((np.ones(len(a)), (a, b)), shape=(nv, nv)), directed=False)
+    p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    vol = np.bincount(label[f[:, 0]], weights=np.einsum("ij,ij->i", p0, np.cross(p1, p2)))
+    vol = vol[np.unique(label[f[:, 0]])]  # components with faces (a lone vertex has none)
+    if (vol > 0).all():
+        return 1
+    if (vol < 0).all():
+        return -1
+    return 0
 
 
 @njit(cache=True, nogil=True)
@@ -324,7 +363,7 @@ def outline_downsample(colour, depth, bg, factor, out, jump, strength, i0, i1, j
     """:func:`outline` then :func:`downsample_region` in one pass, without writing the darkened samples back.
 
     The same image as the two in turn (the darkened colour is rounded to float32 as :func:`outline` stores
-    it) for output rows ``i0:i1`` and columns ``j0:j1``; the rest of ``out`` is kept.
+    it) for output rows ``i0:i1`` and columns ``j0:j1``; the rest of ``out`` is kept.  ``jump`` >= 0.
     """
     h, w = out.shape[0], out.shape[1]
     hs, ws = depth.shape
@@ -338,6 +377,10 @@ def outline_downsample(colour, depth, bg, factor, out, jump, strength, i0, i1, j
             ii = i * factor + a
             row = colour[ii]
             drow = depth[ii]
+            # the rows above and below (clamped: a missing neighbour is then the sample itself, which never
+            # marks an edge), so the interior samples need no bounds checks
+            up = depth[max(ii - 1, 0)]
+            dn = depth[min(ii + 1, hs - 1)]
             b0, b1, b2 = bg[ii, 0], bg[ii, 1], bg[ii, 2]
             for j in range(j0, j1):
                 for b in range(factor):
@@ -349,17 +392,14 @@ def outline_downsample(colour, depth, bg, factor, out, jump, strength, i0, i1, j
                         acc[3 * j + 2] += b2
                         continue
                     # outline: a neighbour that is background or farther by more than `jump`
-                    edge = False
-                    if not math.isinf(d):
-                        for di, dj in ((0, 1), (1, 0), (0, -1), (-1, 0)):
-                            pi = ii + di
-                            pj = jj + dj
-                            if pi < 0 or pj < 0 or pi >= hs or pj >= ws:
-                                continue
-                            e = depth[pi, pj]
-                            if math.isinf(e) or e - d > jump:
-                                edge = True
-                                break
+                    e0 = drow[jj + 1] if jj + 1 < ws else d
+                    e1 = drow[jj - 1] if jj > 0 else d
+                    e2 = up[jj]
+                    e3 = dn[jj]
+                    edge = not math.isinf(d) and (
+                        math.isinf(e0) or e0 - d > jump or math.isinf(e1) or e1 - d > jump
+                        or math.isinf(e2) or e2 - d > jump or math.isinf(e3) or e3 - d > jump
+                    )
                     if edge:
                         acc[3 * j] += np.float32(row[jj, 0] * k)
                         acc[3 * j + 1] += np.float32(row[jj, 1] * k)

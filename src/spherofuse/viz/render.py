@@ -269,6 +269,11 @@ class FrameRenderer:
                 nc = np.ascontiguousarray(cam.rotate_normals(n))
                 sx, sy = W / 2 + c[:, 0] * s, H / 2 - c[:, 1] * s
                 extent.add(sx, sy, 0.0)
+                # back faces of closed meshes are hidden: skip them.  An outward face toward the eye turns
+                # counter-clockwise in camera space when the basis is right-handed, clockwise on screen
+                # (y down), so the back faces' screen area has the sign of orientation * handedness
+                hand = np.sign(np.linalg.det(np.stack([cam.right, cam.up, cam.back])))
+                cull = float(raster.backface_cull_sign(v, faces) * hand)
                 args = (
                     sx,
                     sy,
@@ -279,10 +284,10 @@ class FrameRenderer:
                     self.sh,
                 )
                 if self.show == "surfaces":
-                    raster.draw_triangles(b.colour, b.depth, *args, 1.0)
+                    raster.draw_triangles(b.colour, b.depth, *args, 1.0, cull)
                 else:
                     raster.clear(b.colour2, b.depth2, self.bg)
-                    raster.draw_triangles(b.colour2, b.depth2, *args, 1.0)
+                    raster.draw_triangles(b.colour2, b.depth2, *args, 1.0, cull)
                     raster.composite_front(
                         b.colour,
                         b.depth,
