@@ -130,6 +130,15 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha, cull=
         order = np.argsort(near)
     else:  # blending depends on the order: keep the caller's
         order = np.arange(nt)
+    # per-row scratch of the samples that pass (a row of a triangle spans at most w pixels)
+    jx = np.empty(w, np.int64)
+    W0 = np.empty(w)
+    W1 = np.empty(w)
+    W2 = np.empty(w)
+    SR = np.empty(w)
+    SG = np.empty(w)
+    SB = np.empty(w)
+    l0, l1, l2, h0, h1, h2, amb, spec = sh[0], sh[1], sh[2], sh[3], sh[4], sh[5], sh[6], sh[7]
     for k in range(nt):
         t = order[k]
         a = faces[t, 0]
@@ -186,6 +195,10 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha, cull=
             j1 = min(x1, int(math.floor(hi - 0.5)))
             drow = depth[i]
             crow = colour[i]
+            # three passes over the row: the coverage and depth tests (writing the depths and listing the
+            # samples that pass), then their shading without branches (selects, so LLVM vectorises it; the
+            # same IEEE operations as _shade, so the same values), then the colour stores
+            m = 0
             for j in range(j0, j1 + 1):
                 xx = j + 0.5
                 w0 = ((bx - xx) * (cy - yy) - (by - yy) * (cx - xx)) * inv
@@ -197,20 +210,46 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha, cull=
                 if d >= drow[j]:
                     continue
                 drow[j] = d
+                jx[m] = j
+                W0[m] = w0
+                W1[m] = w1
+                W2[m] = w2
+                m += 1
+            for q in range(m):
+                w0 = W0[q]
+                w1 = W1[q]
+                w2 = W2[q]
                 nx = w0 * nax + w1 * nbx + w2 * ncx
                 ny = w0 * nay + w1 * nby + w2 * ncy
                 nz = w0 * naz + w1 * nbz + w2 * ncz
                 ln = math.sqrt(nx * nx + ny * ny + nz * nz)
-                if ln > 0.0:
-                    nx /= ln
-                    ny /= ln
-                    nz /= ln
-                if nz < 0.0:
-                    nx, ny, nz = -nx, -ny, -nz
+                pos = ln > 0.0
+                nx = nx / ln if pos else nx
+                ny = ny / ln if pos else ny
+                nz = nz / ln if pos else nz
+                neg = nz < 0.0
+                nx = -nx if neg else nx
+                ny = -ny if neg else ny
+                nz = -nz if neg else nz
                 r = w0 * ra + w1 * rb + w2 * rc
                 g = w0 * ga + w1 * gb + w2 * gc
                 bb = w0 * ba + w1 * bb_ + w2 * bc
-                sr, sg, sb = _shade(nx, ny, nz, r, g, bb, sh)
+                ndl = nx * l0 + ny * l1 + nz * l2
+                ndl = 0.0 if ndl < 0.0 else ndl
+                ndh = nx * h0 + ny * h1 + nz * h2
+                p = ndh * ndh
+                p *= p
+                p *= p
+                p *= p
+                p *= p
+                s = spec * p if ndh > 0.5 else 0.0
+                kk = amb + (1.0 - amb) * ndl
+                SR[q] = r * kk + s
+                SG[q] = g * kk + s
+                SB[q] = bb * kk + s
+            for q in range(m):
+                j = jx[q]
+                sr, sg, sb = SR[q], SG[q], SB[q]
                 if alpha >= 1.0:
                     crow[j, 0] = sr
                     crow[j, 1] = sg
