@@ -118,6 +118,9 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha, cull=
     it is shaded (the image is the same as in any order, up to which of two exactly equal depths wins); each
     row visits only the span between the triangle's edges, not its whole bounding box.
 
+    Per row the covered samples that pass the depth test are listed, then shaded in a branch-free loop (the
+    Blinn–Phong of :func:`_shade`, written with selects so that it vectorises; the same values), then stored.
+
     ``cull`` != 0 skips the triangles whose signed screen area has that sign: the back faces of closed,
     consistently oriented meshes (:func:`backface_cull_sign`), which the front faces hide everywhere.
     """
