@@ -45,6 +45,14 @@ def register(sub) -> None:
     add_set_option(p)
     p.set_defaults(func=cmd_check)
 
+    p = sub.add_parser("precompile", help="compile the numerical kernels once, so that first runs start at once",
+                       description="Compile the Numba kernels of solid, fluid and tissue runs and of make demo's "
+                                   "post-processing (mesh, analyze, render) into Numba's cache, by running small "
+                                   "cases in a temporary folder (nothing is kept). make runs it after installing; "
+                                   "a run whose kernels are not cached compiles them itself (about half a minute).")
+    p.add_argument("--runs-only", action="store_true", help="only the simulation kernels, not the post-processing")
+    p.set_defaults(func=cmd_precompile)
+
     p = sub.add_parser("demo", help="run the default doublet (two equal solid spheroids)",
                        description="Run the built-in default scenario, two equal solid spheroids side by side "
                                    "(YM 1, PR 0.45, 100 particles each), and write the run folder --out.")
@@ -67,9 +75,15 @@ def _compile_notice(scenario, package=None) -> str:
     needed = [package / "neighbors.py"] + [package / "forces" / f"{'elastic' if m == 'solid' else m}.py"
                                            for m in sorted(models)]
     needed = [p for p in needed if p.exists()]
-    # NUMBA_CACHE_DIR, when set, is the only place Numba keeps its cache
-    dirs = ({Path(os.environ["NUMBA_CACHE_DIR"])} if os.environ.get("NUMBA_CACHE_DIR")
-            else {p.parent / "__pycache__" for p in needed})
+    # NUMBA_CACHE_DIR when set and usable (Numba creates it), else beside each module, where Numba falls back
+    dirs = {p.parent / "__pycache__" for p in needed}
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        try:
+            Path(os.environ["NUMBA_CACHE_DIR"]).mkdir(parents=True, exist_ok=True)
+        except OSError:
+            pass
+        else:
+            dirs = {Path(os.environ["NUMBA_CACHE_DIR"])}
     cached = {f.name.split(".")[0] for d in dirs if d.is_dir() for f in d.rglob("*.nbi")}
     if all(p.stem in cached for p in needed):
         return ""
@@ -135,6 +149,73 @@ def cmd_demo(args) -> int:
 
     _load_plugins(args)
     return _run(Scenario.default(), args)
+
+
+def precompile_scenarios() -> dict:
+    """Small scenarios of each continuum model, whose runs compile the kernels that runs of that model use."""
+    from .scenario import Scenario, default_dict
+
+    fluid = default_dict()
+    fluid["materials"] = {"cells": {"model": "fluid", "youngs_modulus": 3.0, "poisson_ratio": 0.45,
+                                    "volume_constant": 1.4, "plastic_limit": 0.1}}
+    tissue = default_dict()
+    tissue.update(units={"length_um": 118.0}, tissue={"duration": 0.02}, sampling={"jitter": 0.15})
+    tissue["materials"] = {"cells": {"model": "tissue", "surface_tension": 5.0, "viscosity": 1.0e5}}
+    for sp in tissue["spheroids"]:
+        sp["centre"][0] = 1.0 if sp["centre"][0] > 0 else -1.0
+    return {"solid": Scenario.default(), "fluid": Scenario.from_dict(fluid), "tissue": Scenario.from_dict(tissue)}
+
+
+def cmd_precompile(args) -> int:
+    """Compile the kernels of runs and of ``make demo``'s post-processing into Numba's cache, timed by stage."""
+    import tempfile
+    import time
+    from pathlib import Path
+
+    from . import interrupt
+    from .cli import build_parser
+
+    t_all = time.perf_counter()
+    sys.stderr.write("compiling the numerical kernels into Numba's cache, where they are not there yet (later "
+                     "runs start at once):\n")
+
+    def stage(name, work):
+        t0 = time.perf_counter()
+        sys.stderr.write(f"  {name} ...")
+        sys.stderr.flush()
+        try:
+            work()
+        except KeyboardInterrupt:
+            sys.stderr.write("\n")
+            raise
+        except Exception:
+            # a stop request raised inside a Numba kernel or h5py comes out as another error: it is a stop
+            if interrupt.requested():
+                sys.stderr.write("\n")
+                raise KeyboardInterrupt from None
+            raise
+        sys.stderr.write(f" {time.perf_counter() - t0:.0f} s\n")
+        interrupt.check()  # a request swallowed on the way (h5py, Numba) stops here
+
+    for model, scenario in precompile_scenarios().items():
+        stage(f"{model} model", lambda sc=scenario: _warm_up(sc))
+    if not args.runs_only:
+        with tempfile.TemporaryDirectory(prefix="spherofuse-precompile-") as tmp:
+            run = str(Path(tmp) / "demo")
+
+            parser = build_parser()
+
+            def verb(*argv):  # in this process, under this command's own stop handling and error lines
+                args = parser.parse_args(list(argv))
+                args.func(args)
+
+            # the demo's verbs on a run of four frames: the same kernels as the full demo, a fraction of the work
+            stage("demo run", lambda: verb("demo", "--out", run, "-q", "--set", "solver.frames=4"))
+            stage("surfaces (mesh)", lambda: verb("mesh", run, "-q"))
+            stage("morphology (analyze)", lambda: verb("analyze", run, "-q"))
+            stage("rendering (render)", lambda: verb("render", run, "--no-png", "--size", "320x180", "-q"))
+    sys.stderr.write(f"done in {time.perf_counter() - t_all:.0f} s\n")
+    return 0
 
 
 def _frames_text(sc) -> str:

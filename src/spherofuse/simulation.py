@@ -21,6 +21,7 @@ import contextlib
 import itertools
 import math
 import os
+import time
 from pathlib import Path
 
 import numba
@@ -31,6 +32,7 @@ from .errors import InputError, SimulationUnstable, SpherofuseError
 from .forces.base import Term
 from .forces.density import beyond_contact_planes, other_spheroid_colour, sph_density
 from .forces.pull import centres_of_mass
+from .governor import ThreadGovernor
 from .integrate import (
     all_finite,
     damp_relative_motion,
@@ -76,6 +78,7 @@ class Simulation:
         self.scenario = sc = scenario
         self.state = st = initial_state(sc)
         wanted = sc.solver["threads"]
+        self._adaptive = sc.solver.get("thread_policy", "adaptive") == "adaptive"
         if wanted == 0:
             self.threads = 1 if st.n < PARALLEL_MIN_PARTICLES else numba.config.NUMBA_NUM_THREADS
         else:
@@ -111,6 +114,17 @@ class Simulation:
         e_max = max(m["youngs_modulus"] for m in sc.materials.values())
         ke = sc.solver["max_kinetic_energy"]
         self.max_kinetic_energy = e_max * total_volume if ke == "auto" else float(ke)
+
+    @property
+    def threads(self) -> int:
+        """The most threads a step uses; setting it also sets :attr:`governor` (``solver.thread_policy``)."""
+        return self._most_threads
+
+    @threads.setter
+    def threads(self, value: int) -> None:
+        self._most_threads = int(value)
+        #: picks each step's thread count (1 ... threads) by measurement; None = always ``threads``
+        self.governor = ThreadGovernor(self._most_threads) if self._most_threads > 1 and self._adaptive else None
 
     def stable_dt(self) -> tuple[float, Term | None]:
         """The smallest stable step of the active terms at the current state, and the term that sets it."""
@@ -273,8 +287,12 @@ class Simulation:
         all_damped = bool(np.all(st.damped))
         damped_first, damped_last = st.group_first[st.damped], st.group_last[st.damped]
         guard = self._guard
+        governor = self.governor
         with self._threads():
             for _ in range(n):
+                if governor is not None:  # the thread count of this step (governor module: never slower)
+                    numba.set_num_threads(governor.threads())
+                    started = time.perf_counter()
                 for t in self._prepare:
                     guard(t, "prepare", t.prepare, st)
                 f = self.compute_forces()
@@ -297,6 +315,8 @@ class Simulation:
                         f"step {st.steps_done + 1} (time {st.time:.6g}): non-finite velocities; dt = {dt:g}, stable "
                         f"step {self.stable_dt()[0]:.4g}: a force diverged (check the materials and interactions)")
                 update_positions(st.x, st.v, dt)
+                if governor is not None:
+                    governor.record(time.perf_counter() - started)
                 st.steps_done += 1
                 # a given dt: the time is exactly steps x dt; "auto" steps change dt from frame to frame
                 st.time = st.time + dt if self.auto_dt else st.steps_done * dt

@@ -107,7 +107,7 @@ def splat_spheres(colour, depth, sx, sy, sz, rad_px, rad_world, rgb, sh):
 
 
 @njit(cache=True, nogil=True)
-def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
+def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha, cull=0.0):
     """Z-buffered triangles with per-vertex normals (camera space) and colours, Gouraud-free Phong shading.
 
     ``px, py`` are pixel coordinates, ``pz`` depths of the vertices; ``faces`` (T, 3).  Lighting is two-sided
@@ -117,6 +117,12 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
     Opaque triangles (``alpha`` >= 1) are drawn nearest first, so a hidden pixel fails the depth test before
     it is shaded (the image is the same as in any order, up to which of two exactly equal depths wins); each
     row visits only the span between the triangle's edges, not its whole bounding box.
+
+    Per row the covered samples that pass the depth test are listed, then shaded in a branch-free loop (the
+    Blinn–Phong of :func:`_shade`, written with selects so that it vectorises; the same values), then stored.
+
+    ``cull`` != 0 skips the triangles whose signed screen area has that sign: the back faces of closed,
+    consistently oriented meshes (:func:`backface_cull_sign`), which the front faces hide everywhere.
     """
     h, w = depth.shape
     nt = faces.shape[0]
@@ -127,6 +133,15 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
         order = np.argsort(near)
     else:  # blending depends on the order: keep the caller's
         order = np.arange(nt)
+    # per-row scratch of the samples that pass (a row of a triangle spans at most w pixels)
+    jx = np.empty(w, np.int64)
+    W0 = np.empty(w)
+    W1 = np.empty(w)
+    W2 = np.empty(w)
+    SR = np.empty(w)
+    SG = np.empty(w)
+    SB = np.empty(w)
+    l0, l1, l2, h0, h1, h2, amb, spec = sh[0], sh[1], sh[2], sh[3], sh[4], sh[5], sh[6], sh[7]
     for k in range(nt):
         t = order[k]
         a = faces[t, 0]
@@ -134,7 +149,7 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
         c = faces[t, 2]
         ax, ay, bx, by, cx, cy = px[a], py[a], px[b], py[b], px[c], py[c]
         area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
-        if area == 0.0 or not math.isfinite(area):
+        if area == 0.0 or not math.isfinite(area) or area * cull > 0.0:
             continue
         x0 = max(0, int(math.floor(min(ax, bx, cx))))
         x1 = min(w - 1, int(math.ceil(max(ax, bx, cx))))
@@ -156,29 +171,37 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
         ex0 = (by - cy) * inv
         ex1 = (cy - ay) * inv
         ex2 = -ex0 - ex1
+        # bound on how far the row formula below for a weight can be from the exact test's (both round
+        # products of coordinates up to `mag`): the span is widened by it, so no covered pixel is left out
+        mag = max(abs(ax), abs(bx), abs(cx), abs(ay), abs(by), abs(cy), x1 + 1.0, y1 + 1.0)
+        tol = 1e-12 * mag * mag * abs(inv)
         for i in range(y0, y1 + 1):
             yy = i + 0.5
             e00 = (bx * (cy - yy) - (by - yy) * cx) * inv
             e01 = (cx * (ay - yy) - (cy - yy) * ax) * inv
             e02 = 1.0 - e00 - e01
-            # the x interval where all three are >= 0, widened by a pixel against rounding (the exact
-            # test below decides each pixel, as over the whole bounding box)
+            # the x interval where all three are >= -tol (the exact test below decides each pixel, as over
+            # the whole bounding box); pixel centres j + 0.5 inside it
             lo = x0 - 0.5
             hi = x1 + 0.5
             empty = False
             for e0, ex in ((e00, ex0), (e01, ex1), (e02, ex2)):
                 if ex > 0.0:
-                    lo = max(lo, -e0 / ex)
+                    lo = max(lo, -(e0 + tol) / ex)
                 elif ex < 0.0:
-                    hi = min(hi, -e0 / ex)
-                elif e0 < -1e-9:
+                    hi = min(hi, -(e0 + tol) / ex)
+                elif e0 < -tol:
                     empty = True
-            if empty or not (lo <= hi + 2.0):
+            if empty or not (lo <= hi):
                 continue
-            j0 = max(x0, int(math.floor(lo - 0.5)) - 1)
-            j1 = min(x1, int(math.ceil(hi - 0.5)) + 1)
+            j0 = max(x0, int(math.ceil(lo - 0.5)))
+            j1 = min(x1, int(math.floor(hi - 0.5)))
             drow = depth[i]
             crow = colour[i]
+            # three passes over the row: the coverage and depth tests (writing the depths and listing the
+            # samples that pass), then their shading without branches (selects, so LLVM vectorises it; the
+            # same IEEE operations as _shade, so the same values), then the colour stores
+            m = 0
             for j in range(j0, j1 + 1):
                 xx = j + 0.5
                 w0 = ((bx - xx) * (cy - yy) - (by - yy) * (cx - xx)) * inv
@@ -190,20 +213,46 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
                 if d >= drow[j]:
                     continue
                 drow[j] = d
+                jx[m] = j
+                W0[m] = w0
+                W1[m] = w1
+                W2[m] = w2
+                m += 1
+            for q in range(m):
+                w0 = W0[q]
+                w1 = W1[q]
+                w2 = W2[q]
                 nx = w0 * nax + w1 * nbx + w2 * ncx
                 ny = w0 * nay + w1 * nby + w2 * ncy
                 nz = w0 * naz + w1 * nbz + w2 * ncz
                 ln = math.sqrt(nx * nx + ny * ny + nz * nz)
-                if ln > 0.0:
-                    nx /= ln
-                    ny /= ln
-                    nz /= ln
-                if nz < 0.0:
-                    nx, ny, nz = -nx, -ny, -nz
+                pos = ln > 0.0
+                nx = nx / ln if pos else nx
+                ny = ny / ln if pos else ny
+                nz = nz / ln if pos else nz
+                neg = nz < 0.0
+                nx = -nx if neg else nx
+                ny = -ny if neg else ny
+                nz = -nz if neg else nz
                 r = w0 * ra + w1 * rb + w2 * rc
                 g = w0 * ga + w1 * gb + w2 * gc
                 bb = w0 * ba + w1 * bb_ + w2 * bc
-                sr, sg, sb = _shade(nx, ny, nz, r, g, bb, sh)
+                ndl = nx * l0 + ny * l1 + nz * l2
+                ndl = 0.0 if ndl < 0.0 else ndl
+                ndh = nx * h0 + ny * h1 + nz * h2
+                p = ndh * ndh
+                p *= p
+                p *= p
+                p *= p
+                p *= p
+                s = spec * p if ndh > 0.5 else 0.0
+                kk = amb + (1.0 - amb) * ndl
+                SR[q] = r * kk + s
+                SG[q] = g * kk + s
+                SB[q] = bb * kk + s
+            for q in range(m):
+                j = jx[q]
+                sr, sg, sb = SR[q], SG[q], SB[q]
                 if alpha >= 1.0:
                     crow[j, 0] = sr
                     crow[j, 1] = sg
@@ -212,6 +261,38 @@ def draw_triangles(colour, depth, px, py, pz, nrm, vrgb, faces, sh, alpha):
                     crow[j, 0] = alpha * sr + (1 - alpha) * crow[j, 0]
                     crow[j, 1] = alpha * sg + (1 - alpha) * crow[j, 1]
                     crow[j, 2] = alpha * sb + (1 - alpha) * crow[j, 2]
+
+
+def backface_cull_sign(vertices: np.ndarray, faces: np.ndarray) -> int:
+    """Orientation of a mesh for back-face culling: +1 outward, -1 inward, 0 (draw both sides) otherwise.
+
+    Nonzero only where every directed edge (a, b) of a face has exactly one twin (b, a) in another face (a
+    closed, consistently oriented surface) and every connected component encloses a signed volume of the
+    same sign.  Then, in an orthographic view, each ray meets a front face of every component before its back
+    faces, so the back faces are hidden however the components overlap (self-intersecting surfaces aside).
+    splashsurf's meshes are closed and outward; open or mixed meshes keep two-sided drawing.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = np.asarray(faces, dtype=np.int64)
+    v = np.asarray(vertices, dtype=np.float64)
+    nv = len(v)
+    if len(f) == 0 or nv == 0:
+        return 0
+    a, b = f.ravel(), f[:, [1, 2, 0]].ravel()
+    key = np.sort(a * nv + b)
+    if (key[1:] == key[:-1]).any() or not (np.sort(b * nv + a) == key).all():
+        return 0  # an edge used twice the same way, or one without its reversed twin: open or inconsistent
+    _, label = connected_components(coo_matrix((np.ones(len(a)), (a, b)), shape=(nv, nv)), directed=False)
+    p0, p1, p2 = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    vol = np.bincount(label[f[:, 0]], weights=np.einsum("ij,ij->i", p0, np.cross(p1, p2)))
+    vol = vol[np.unique(label[f[:, 0]])]  # components with faces (a lone vertex has none)
+    if (vol > 0).all():
+        return 1
+    if (vol < 0).all():
+        return -1
+    return 0
 
 
 @njit(cache=True, nogil=True)
@@ -324,7 +405,7 @@ def outline_downsample(colour, depth, bg, factor, out, jump, strength, i0, i1, j
     """:func:`outline` then :func:`downsample_region` in one pass, without writing the darkened samples back.
 
     The same image as the two in turn (the darkened colour is rounded to float32 as :func:`outline` stores
-    it) for output rows ``i0:i1`` and columns ``j0:j1``; the rest of ``out`` is kept.
+    it) for output rows ``i0:i1`` and columns ``j0:j1``; the rest of ``out`` is kept.  ``jump`` >= 0.
     """
     h, w = out.shape[0], out.shape[1]
     hs, ws = depth.shape
@@ -338,6 +419,10 @@ def outline_downsample(colour, depth, bg, factor, out, jump, strength, i0, i1, j
             ii = i * factor + a
             row = colour[ii]
             drow = depth[ii]
+            # the rows above and below (clamped: a missing neighbour is then the sample itself, which never
+            # marks an edge), so the interior samples need no bounds checks
+            up = depth[max(ii - 1, 0)]
+            dn = depth[min(ii + 1, hs - 1)]
             b0, b1, b2 = bg[ii, 0], bg[ii, 1], bg[ii, 2]
             for j in range(j0, j1):
                 for b in range(factor):
@@ -349,17 +434,14 @@ def outline_downsample(colour, depth, bg, factor, out, jump, strength, i0, i1, j
                         acc[3 * j + 2] += b2
                         continue
                     # outline: a neighbour that is background or farther by more than `jump`
-                    edge = False
-                    if not math.isinf(d):
-                        for di, dj in ((0, 1), (1, 0), (0, -1), (-1, 0)):
-                            pi = ii + di
-                            pj = jj + dj
-                            if pi < 0 or pj < 0 or pi >= hs or pj >= ws:
-                                continue
-                            e = depth[pi, pj]
-                            if math.isinf(e) or e - d > jump:
-                                edge = True
-                                break
+                    e0 = drow[jj + 1] if jj + 1 < ws else d
+                    e1 = drow[jj - 1] if jj > 0 else d
+                    e2 = up[jj]
+                    e3 = dn[jj]
+                    edge = not math.isinf(d) and (
+                        math.isinf(e0) or e0 - d > jump or math.isinf(e1) or e1 - d > jump
+                        or math.isinf(e2) or e2 - d > jump or math.isinf(e3) or e3 - d > jump
+                    )
                     if edge:
                         acc[3 * j] += np.float32(row[jj, 0] * k)
                         acc[3 * j + 1] += np.float32(row[jj, 1] * k)
