@@ -21,17 +21,17 @@ from numba import njit
 class ParallelKernel:
     """A kernel with a serial and a parallel Numba build of the same function (see the module docstring)."""
 
-    def __init__(self, fn):
+    def __init__(self, fn, **options):
         functools.update_wrapper(self, fn)
         self.py_func = fn
-        self.parallel = njit(parallel=True, cache=True)(fn)
+        self.parallel = njit(parallel=True, cache=True, **options)(fn)
         # a twin with its own qualified name, so that the two builds get separate cache files
         twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_serial", fn.__defaults__,
                                   fn.__closure__)
         twin.__qualname__ = fn.__qualname__ + "_serial"
         twin.__module__ = fn.__module__
         twin.__doc__ = fn.__doc__
-        self.serial = njit(cache=True)(twin)
+        self.serial = njit(cache=True, **options)(twin)
 
     def __call__(self, *args):
         if numba.get_num_threads() > 1:
@@ -39,9 +39,12 @@ class ParallelKernel:
         return self.serial(*args)
 
 
-def parallel_kernel(fn) -> ParallelKernel:
-    """Decorator replacing ``@njit(parallel=True, cache=True)`` for kernels called from Python."""
-    return ParallelKernel(fn)
+def parallel_kernel(fn=None, **options):
+    """Decorator replacing ``@njit(parallel=True, cache=True)`` for kernels called from Python; keyword
+    ``options`` (e.g. ``fastmath={"contract"}``) go to both builds."""
+    if fn is None:
+        return lambda f: ParallelKernel(f, **options)
+    return ParallelKernel(fn, **options)
 
 
 __all__ = ["ParallelKernel", "parallel_kernel"]

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from spherofuse import Scenario, Simulation
-from spherofuse.forces.elastic import HOURGLASS_WAVE, stored_energy
+from spherofuse.forces.elastic import HOURGLASS_WAVE, mls_forces, stored_energy
 from spherofuse.integrate import kinetic_energy
 
 SCRIPT = Path(__file__).resolve().parents[2] / "validation" / "breathing" / "highest_frequency.py"
@@ -131,3 +131,37 @@ def test_pair_residuals_flow_in_a_plastic_run(beta):
     np.testing.assert_array_equal(solid.hg_plastic, q)  # the stored energy holds q
     solid.hg_plastic = np.zeros_like(q)
     assert stored_energy(solid, st) > held
+
+
+@pytest.mark.parametrize("plastic_limit", [0.0, 0.9])
+def test_fused_step_pass_gives_the_separate_kernels_forces(plastic_limit):
+    """The step's hourglass pass (hourglass_step, then the gather with grad_rev in mls_forces) against the separate
+    kernels (stress, hourglass_pairs with flow, hourglass_forces, mls_forces), from the same state: the same forces,
+    plastic strains and pair residuals up to the order of summation (1e-12 of the largest force), elastic and
+    plastic (elastic limit 0.02: pairs and particles flow in this step)."""
+    sims = [_sphere(300, 2.0, elastic_limit=0.02, plastic_limit=plastic_limit) for _ in range(2)]
+    rng = np.random.default_rng(5)
+    x = sims[0].state.x0 + rng.normal(scale=0.03, size=sims[0].state.x0.shape)
+    q0 = rng.normal(scale=0.01, size=len(sims[0].term("solid").nb_index)) if plastic_limit else None
+    forces = []
+    for k, sim in enumerate(sims):
+        st, solid = sim.state, sim.term("solid")
+        st.x[:] = x
+        if q0 is not None:
+            solid.hg_plastic[:] = q0
+        f = np.zeros_like(x)
+        if k == 0:
+            solid.add_forces(st, f)
+        else:
+            solid.stress(st)
+            solid.hourglass(st, solid.pv, f, flow=True)
+            mls_forces(solid.mls_dsum, solid.rev_start, solid.rev_owner, solid.mls_d_rev, solid.pv, f)
+        forces.append(f)
+    scale = np.abs(forces[1]).max()
+    assert scale > 0
+    np.testing.assert_allclose(forces[0], forces[1], rtol=0, atol=1e-12 * scale)
+    a, b = sims[0].term("solid"), sims[1].term("solid")
+    np.testing.assert_allclose(a.hg_plastic, b.hg_plastic, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(a.plastic, b.plastic, rtol=0, atol=1e-14)
+    if plastic_limit:
+        assert np.count_nonzero(a.hg_plastic != q0) > 0.1 * len(q0)  # the pairs flowed

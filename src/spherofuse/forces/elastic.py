@@ -180,6 +180,43 @@ def reverse_neighbourhoods(start: np.ndarray, index: np.ndarray, n: int):
     return _reverse(np.ascontiguousarray(start, np.int64), np.ascontiguousarray(index, np.int64), int(n))
 
 
+@njit(cache=True, fastmath={"contract"})
+def _hourglass_pair(e0, e1, e2, c0, c1, c2, rest, inv_rest, c, plastic, qp, flow, limit, cap, alpha):
+    """One rest pair of the hourglass control (module docstring): residual r = (e0, e1, e2), current pair vector
+    x' = (c0, c1, c2), rest length ``rest`` = |x_ij| and its reciprocal, stiffness c = c_ij, plastic residual qp
+    (updated first if ``flow``, by the scalar return of the particles' law: past ``limit``, capped at ``cap``).
+
+    Returns (dU/dx' (3 values), c sigma / L (the factor of dU/dF = -(c sigma / L) x' x^T), energy, qp).  One
+    division, and one square root where plastic: the per-pair arithmetic, not the gathers, bounds this pass.
+    """
+    length2 = c0 * c0 + c1 * c1 + c2 * c2
+    if length2 <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, qp
+    inv_l2 = 1.0 / length2
+    t = (e0 * c0 + e1 * c1 + e2 * c2) * inv_l2  # s_ij / L
+    if plastic:
+        # elastic part of the stretch, sigma = s - q |x_ij| (q the relative plastic residual); the plastic law
+        # acts on the relative stretch e = s / |x_ij|, a strain like the particle's
+        length = math.sqrt(length2)
+        if flow:
+            el = t * length * inv_rest - qp
+            mag = abs(el)
+            if mag > limit:
+                qp += math.copysign(alpha * (mag - limit), el)
+                if abs(qp) > cap:
+                    qp = math.copysign(cap, qp)
+        ts = t - qp * rest * length * inv_l2  # sigma / L
+    else:
+        ts = t
+    cs = c * ts
+    # dU/dx' = c sigma ds/dx' = c sigma (x' (1 - s/L)/L + r/L) = a x' + cs r
+    a = cs * (1.0 - t)
+    return a * c0 + cs * e0, a * c1 + cs * e1, a * c2 + cs * e2, cs, 0.5 * cs * ts * length2, qp
+
+
+_NO_ROWS = np.zeros((0, 3))
+
+
 @parallel_kernel
 def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, plastic, pv, det_f,
                stress_norm, plastic_norm, law, grad_u):
@@ -399,13 +436,20 @@ def force_weights(start: np.ndarray, d: np.ndarray, rev_pair: np.ndarray):
     return _weight_sums(start, d, rev_pair)
 
 
-@parallel_kernel
-def mls_forces(dsum, rev_start, rev_owner, d_rev, pv, force):
+def mls_forces(dsum, rev_start, rev_owner, d_rev, pv, force, grad_rev=None):
     """Gather the elastic-plastic forces: f_k = v_k P_k sum_j d_kj - sum_{i: k in N(i)} v_i P_i d_ik (adds).
 
     ``dsum`` and ``d_rev`` are from :func:`force_weights`; ``rev_start``/``rev_owner`` from
-    :func:`reverse_neighbourhoods`.
+    :func:`reverse_neighbourhoods`.  ``grad_rev`` (M, 3), in reverse-pair order: the hourglass pair gradients of
+    :func:`mls_stress_hourglass`, subtracted in the same gather (f_k -= sum_{i: k in N(i)} dU/dx'_ik).
     """
+    _mls_forces(dsum, rev_start, rev_owner, d_rev, pv, force, _NO_ROWS if grad_rev is None else grad_rev)
+
+
+@parallel_kernel
+def _mls_forces(dsum, rev_start, rev_owner, d_rev, pv, force, grad_rev):
+    """:func:`mls_forces` (``grad_rev`` of zero rows: no hourglass forces)."""
+    hg = grad_rev.shape[0] > 0
     n = force.shape[0]
     for k in prange(n):
         s0 = dsum[k, 0]
@@ -422,6 +466,10 @@ def mls_forces(dsum, rev_start, rev_owner, d_rev, pv, force):
             f0 -= pv[o, 0] * d0 + pv[o, 1] * d1 + pv[o, 2] * d2
             f1 -= pv[o, 3] * d0 + pv[o, 4] * d1 + pv[o, 5] * d2
             f2 -= pv[o, 6] * d0 + pv[o, 7] * d1 + pv[o, 8] * d2
+            if hg:
+                f0 -= grad_rev[q, 0]
+                f1 -= grad_rev[q, 1]
+                f2 -= grad_rev[q, 2]
         force[k, 0] += f0
         force[k, 1] += f1
         force[k, 2] += f2
@@ -516,49 +564,25 @@ def hourglass_pairs(x, x0, start, index, grad_u, coef, vol, pv, grad, energy, re
             c0 = x[j, 0] - x[i, 0]
             c1 = x[j, 1] - x[i, 1]
             c2 = x[j, 2] - x[i, 2]
-            length2 = c0 * c0 + c1 * c1 + c2 * c2
-            if length2 > 0.0:
-                # everything in s_ij / L = (r . x') / L^2: no square root on this (latency-bound) path
-                c = coef[p] * vi
-                t = (e0 * c0 + e1 * c1 + e2 * c2) / length2  # s_ij / L
-                if plastic:
-                    # elastic part of the stretch, sigma = s - q |x_ij| (q the relative plastic residual); the
-                    # plastic law acts on the relative stretch e = s / |x_ij|, a strain like the particle's
-                    rest = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-                    length = math.sqrt(length2)
-                    qp = residual[p]
-                    if flow:
-                        el = t * length / rest - qp
-                        mag = abs(el)
-                        if mag > g1:
-                            qp += math.copysign(a_i * (mag - g1), el)
-                            if abs(qp) > g2:
-                                qp = math.copysign(g2, qp)
-                            residual[p] = qp
-                    ts = t - qp * rest / length  # sigma / L
-                else:
-                    ts = t
-                cs = c * ts
-                # dU/dx' = c sigma ds/dx' = c sigma (x' (1 - s/L)/L + r/L) = a x' + cs r
-                a = cs * (1.0 - t)
-                grad[p, 0] = a * c0 + cs * e0
-                grad[p, 1] = a * c1 + cs * e1
-                grad[p, 2] = a * c2 + cs * e2
-                # dU/dF = c sigma ds/dF = -c sigma x' x^T / L = -cs x' x^T
-                q00 -= cs * c0 * r0
-                q01 -= cs * c0 * r1
-                q02 -= cs * c0 * r2
-                q10 -= cs * c1 * r0
-                q11 -= cs * c1 * r1
-                q12 -= cs * c1 * r2
-                q20 -= cs * c2 * r0
-                q21 -= cs * c2 * r1
-                q22 -= cs * c2 * r2
-                e += 0.5 * cs * ts * length2  # c sigma^2 / 2
-            else:
-                grad[p, 0] = 0.0
-                grad[p, 1] = 0.0
-                grad[p, 2] = 0.0
+            rest = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+            gr0, gr1, gr2, cs, ep, qp = _hourglass_pair(e0, e1, e2, c0, c1, c2, rest, 1.0 / rest if rest > 0 else 0.0,
+                                                        coef[p] * vi, plastic, residual[p], flow, g1, g2, a_i)
+            if plastic and flow:
+                residual[p] = qp
+            grad[p, 0] = gr0
+            grad[p, 1] = gr1
+            grad[p, 2] = gr2
+            # dU/dF = c sigma ds/dF = -c sigma x' x^T / L = -cs x' x^T
+            q00 -= cs * c0 * r0
+            q01 -= cs * c0 * r1
+            q02 -= cs * c0 * r2
+            q10 -= cs * c1 * r0
+            q11 -= cs * c1 * r1
+            q12 -= cs * c1 * r2
+            q20 -= cs * c2 * r0
+            q21 -= cs * c2 * r1
+            q22 -= cs * c2 * r2
+            e += ep
         out = pv[i]
         out[0] += q00
         out[1] += q01
@@ -570,6 +594,83 @@ def hourglass_pairs(x, x0, start, index, grad_u, coef, vol, pv, grad, energy, re
         out[7] += q21
         out[8] += q22
         energy[i] = e
+
+
+@parallel_kernel(fastmath={"contract"})
+def hourglass_step(x, x0, start, index, grad_u, coef, rest_len, inv_rest, vol, pv, residual, limit, cap, alpha,
+                   rev_pos, grad_rev, force):
+    """The step's hourglass pass (:meth:`SolidTerm.add_forces`): :func:`hourglass_pairs` with ``flow``, less its
+    energy, with the pair forces placed for one gather.
+
+    Per owner i (G_i = F_i - I in ``grad_u`` from :func:`mls_stress`): updates the pairs' plastic residuals
+    ``residual`` (limit ``limit[i]``, cap ``cap[i]``, creep ``alpha[i]``; where ``cap[i] > 0``), adds dU_hg,i/dF_i to
+    ``pv[i]``, adds the owner's pair forces sum_j dU/dx'_ij to ``force[i]``, and stores each pair's dU/dx'_ij at its
+    reverse slot ``grad_rev[rev_pos[p]]``, which :func:`mls_forces` subtracts from the neighbour in the stress's
+    gather (reading it in sequence).  ``rest_len``, ``inv_rest``: |x_ij| and 1/|x_ij| of every pair (fixed).
+    """
+    n = x.shape[0]
+    for i in prange(n):
+        ui0 = x[i, 0] - x0[i, 0]
+        ui1 = x[i, 1] - x0[i, 1]
+        ui2 = x[i, 2] - x0[i, 2]
+        gu = grad_u[i]
+        g00, g01, g02 = gu[0], gu[1], gu[2]
+        g10, g11, g12 = gu[3], gu[4], gu[5]
+        g20, g21, g22 = gu[6], gu[7], gu[8]
+        vi = vol[i]
+        plastic = cap[i] > 0.0
+        lim = limit[i]
+        cp = cap[i]
+        a_i = alpha[i]
+        fo0 = fo1 = fo2 = 0.0
+        q00 = q01 = q02 = q10 = q11 = q12 = q20 = q21 = q22 = 0.0  # dU_hg,i / dF_i
+        for p in range(start[i], start[i + 1]):
+            j = index[p]
+            r0 = x0[j, 0] - x0[i, 0]
+            r1 = x0[j, 1] - x0[i, 1]
+            r2 = x0[j, 2] - x0[i, 2]
+            e0 = x[j, 0] - x0[j, 0] - ui0 - (g00 * r0 + g01 * r1 + g02 * r2)
+            e1 = x[j, 1] - x0[j, 1] - ui1 - (g10 * r0 + g11 * r1 + g12 * r2)
+            e2 = x[j, 2] - x0[j, 2] - ui2 - (g20 * r0 + g21 * r1 + g22 * r2)
+            c0 = x[j, 0] - x[i, 0]
+            c1 = x[j, 1] - x[i, 1]
+            c2 = x[j, 2] - x[i, 2]
+            gr0, gr1, gr2, cs, ep, qp = _hourglass_pair(e0, e1, e2, c0, c1, c2, rest_len[p], inv_rest[p],
+                                                        coef[p] * vi, plastic, residual[p], True, lim, cp, a_i)
+            if plastic:
+                residual[p] = qp
+            q = rev_pos[p]
+            grad_rev[q, 0] = gr0
+            grad_rev[q, 1] = gr1
+            grad_rev[q, 2] = gr2
+            fo0 += gr0
+            fo1 += gr1
+            fo2 += gr2
+            w0 = cs * c0
+            w1 = cs * c1
+            w2 = cs * c2
+            q00 -= w0 * r0
+            q01 -= w0 * r1
+            q02 -= w0 * r2
+            q10 -= w1 * r0
+            q11 -= w1 * r1
+            q12 -= w1 * r2
+            q20 -= w2 * r0
+            q21 -= w2 * r1
+            q22 -= w2 * r2
+        out = pv[i]
+        out[0] += q00
+        out[1] += q01
+        out[2] += q02
+        out[3] += q10
+        out[4] += q11
+        out[5] += q12
+        out[6] += q20
+        out[7] += q21
+        out[8] += q22
+        force[i, 0] += fo0
+        force[i, 1] += fo1
+        force[i, 2] += fo2
 
 
 @parallel_kernel
@@ -669,6 +770,15 @@ class SolidTerm(Term):
             modulus = self.hg_beta * (self.lam + self.kv + 2.0 * self.mu)
             self.hg_limit = np.divide(2.0 * self.mu * self.gamma1, modulus, out=self.gamma1.copy(),
                                       where=modulus > 0.0)
+            # the step's pass (hourglass_step) stores each pair's gradient at its reverse slot, where the gather of
+            # mls_forces reads it in sequence; fixed rest lengths and their reciprocals save a root and a division
+            # per pair
+            self.hg_rev_pos = np.empty(len(self.nb_index), np.int64)
+            self.hg_rev_pos[self.rev_pair] = np.arange(len(self.nb_index))
+            self.hg_grad_rev = np.zeros((len(self.nb_index), 3))
+            owner = np.repeat(np.arange(n), np.diff(self.nb_start))
+            self.hg_rest = np.linalg.norm(state.x0[self.nb_index] - state.x0[owner], axis=1)
+            self.hg_inv_rest = np.divide(1.0, self.hg_rest, out=np.zeros_like(self.hg_rest), where=self.hg_rest > 0)
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
         self.grad_u = np.zeros((n, 9))  # F - I of the last stress pass (read by the hourglass control)
@@ -699,9 +809,15 @@ class SolidTerm(Term):
 
     def add_forces(self, state, force):
         self.stress(state)
-        if self.hg_on:  # plastic residuals, then dU_hg/dF into pv (gathered below) and the fixed-F pair forces
-            self.hourglass(state, self.pv, force, flow=True)
-        mls_forces(self.mls_dsum, self.rev_start, self.rev_owner, self.mls_d_rev, self.pv, force)
+        if not self.hg_on:
+            mls_forces(self.mls_dsum, self.rev_start, self.rev_owner, self.mls_d_rev, self.pv, force)
+            return
+        # plastic residuals, dU_hg/dF into pv and the owners' pair forces; then one gather of the stress and the
+        # neighbours' pair forces (the forces of hourglass(flow=True) + mls_forces, summed in another order)
+        hourglass_step(state.x, state.x0, self.nb_start, self.nb_index, self.grad_u, self.hg_coef, self.hg_rest,
+                       self.hg_inv_rest, state.vol, self.pv, self.hg_plastic, self.hg_limit, self.hg_cap, self.alpha,
+                       self.hg_rev_pos, self.hg_grad_rev, force)
+        mls_forces(self.mls_dsum, self.rev_start, self.rev_owner, self.mls_d_rev, self.pv, force, self.hg_grad_rev)
 
     def hourglass(self, state, pv, force, grad_u=None, flow=False):
         """Hourglass control at ``state.x``: add dU_hg,i/dF_i to ``pv`` (N, 9), the pair forces at fixed F to
@@ -738,7 +854,7 @@ def creep_fraction(creep_time: float, dt: float) -> float:
 
 __all__ = ["LAWS", "NEO_HOOKEAN", "ST_VENANT_KIRCHHOFF", "SOLID_COURANT", "HOURGLASS_WAVE",
            "lame", "mls_weights", "reverse_neighbourhoods", "force_weights", "mls_stress", "mls_forces",
-           "hourglass_coefficients", "hourglass_pairs", "hourglass_forces",
+           "hourglass_coefficients", "hourglass_pairs", "hourglass_step", "hourglass_forces",
            "stored_energy", "SolidTerm",
            "creep_fraction"]
 
