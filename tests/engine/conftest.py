@@ -66,6 +66,7 @@ class MLSBody:
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
         self.grad_u = np.zeros((n, 9))
+        self.yielded = np.zeros(n, np.uint8)  # particles that flowed in the last stress pass
         self.det_f = np.zeros(n)
         self.sn = np.zeros(n)
         self.pn = np.zeros(n)
@@ -78,7 +79,7 @@ class MLSBody:
     def _forces(self, x):
         mls_stress(x, self.x0, self.start, self.index, self.d, self.vol, self.lam, self.mu, self.kv, self.g1,
                    self.g2, self.alpha, self.plastic, self.pv, self.det_f, self.sn, self.pn,
-                   self.law, self.grad_u)
+                   self.law, self.grad_u, self.yielded)
         f = np.zeros_like(x)
         if self.beta.any():  # as SolidTerm.add_forces: q flows, dU_hg/dF into pv, then the fixed-F pair forces
             self.hourglass(x, self.pv, f, flow=True)
@@ -89,7 +90,7 @@ class MLSBody:
         """The hourglass kernels alone: add dU_hg/dF to ``pv`` and the fixed-F pair forces to ``f`` (``flow``: update
         the plastic residuals ``hg_plastic`` first, else hold them)."""
         hourglass_pairs(x, self.x0, self.start, self.index, self.grad_u, self.hg_coef, self.vol, pv, self.hg_grad,
-                        self.hg_energy, self.hg_plastic, self.g1, self.g2, self.alpha, flow)
+                        self.hg_energy, self.hg_plastic, self.g1, self.g2, self.alpha, flow, self.yielded)
         hourglass_forces(self.start, self.rev_start, self.rev_pair, self.hg_grad, f)
 
     def hourglass_only(self, x):
@@ -100,7 +101,7 @@ class MLSBody:
             # the stress pass for its F - I only (scratch plastic strain and outputs: the body is left as it was)
             mls_stress(x, self.x0, self.start, self.index, self.d, self.vol, self.lam, self.mu, self.kv, self.g1,
                        self.g2, self.alpha, self.plastic.copy(), pv, np.zeros(self.n), np.zeros(self.n),
-                       np.zeros(self.n), self.law, self.grad_u)
+                       np.zeros(self.n), self.law, self.grad_u, np.zeros(self.n, np.uint8))
             pv[:] = 0.0
             f = np.zeros_like(x)
             self.hourglass(x, pv, f)

@@ -107,9 +107,9 @@ def _relative_stretch(solid, st):
 @pytest.mark.parametrize("beta", [2.0, 4.0])
 def test_pair_residuals_flow_in_a_plastic_run(beta):
     """A plastic material (elastic limit 0.02, plastic limit 0.9): the pairs' residuals start at 0, flow under a
-    strong random (non-affine) motion, stay within the cap, hold every pair's stress beta M |e - q| at most at the
-    particles' deviatoric yield stress 2 mu gamma1 (whatever beta), and absorb part of the hourglass energy (U_hg
-    from q is below U_hg from q = 0)."""
+    strong random (non-affine) motion, stay within the cap, hold the stress beta M |e - q| of every pair whose owner
+    yielded in the step at most at the particles' deviatoric yield stress 2 mu gamma1 (whatever beta), and absorb
+    part of the hourglass energy (U_hg from q is below U_hg from q = 0)."""
     sim = _sphere(200, beta, elastic_limit=0.02, plastic_limit=0.9)
     st, solid = sim.state, sim.term("solid")
     assert solid.hg_plastic.shape == solid.nb_index.shape and not solid.hg_plastic.any()
@@ -123,8 +123,8 @@ def test_pair_residuals_flow_in_a_plastic_run(beta):
     e, owner = _relative_stretch(solid, st)
     stress = (beta * (solid.lam + solid.kv + 2.0 * solid.mu))[owner] * np.abs(e - q)
     yield_stress = (2.0 * solid.mu * solid.gamma1)[owner]
-    free = np.abs(q) < 0.9
-    assert free.mean() > 0.9
+    free = (np.abs(q) < 0.9) & (solid.yielded[owner] == 1)  # pairs of owners that flowed in this step
+    assert free.sum() > 0.5 * len(q)
     assert np.all(stress[free] <= yield_stress[free] * (1.0 + 1e-9))
     assert np.mean(stress[free] > 0.999 * yield_stress[free]) > 0.05  # pairs yielding at this step
     held = stored_energy(solid, st)
@@ -165,3 +165,37 @@ def test_fused_step_pass_gives_the_separate_kernels_forces(plastic_limit):
     np.testing.assert_allclose(a.plastic, b.plastic, rtol=0, atol=1e-14)
     if plastic_limit:
         assert np.count_nonzero(a.hg_plastic != q0) > 0.1 * len(q0)  # the pairs flowed
+
+
+def test_plastic_material_below_yield_is_the_elastic_one():
+    """A plastic material (elastic limit 0.02, plastic limit 0.1: the default's) in small-amplitude motion, where no
+    particle yields, steps bit for bit as the same material without plastic flow: its pairs' plastic residuals flow
+    only where their owner yields (module docstring), so they stay 0 and the control is the elastic one.  (Before
+    this gate the pairs yielded at 2 mu gamma1 / (beta M) = 1.3e-3, 15 times below gamma1, and the plastic sphere's
+    breathing at 400 particles read +9.6 % against +2.7 % elastic.)"""
+    runs = []
+    for plastic_limit in (0.1, 0.0):
+        sim = _sphere(400, 2.0, elastic_limit=0.02, plastic_limit=plastic_limit)
+        r = sim.state.x - sim.state.x.mean(0)
+        sim.state.v[:] = 0.01 * r  # a breathing start: strains of order 1e-3, far below the elastic limit
+        sim.step(200)
+        solid = sim.term("solid")
+        assert not solid.hg_plastic.any() and not solid.plastic.any() and not solid.yielded.any()
+        runs.append(sim.state.x.copy())
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_pairs_flow_only_where_their_owner_yields():
+    """A strong random motion of a plastic sphere: after a step, every pair whose plastic residual changed belongs to
+    an owner that yielded in that step, and some pairs of yielding owners flowed."""
+    sim = _sphere(300, 2.0, elastic_limit=0.02, plastic_limit=0.9)
+    st, solid = sim.state, sim.term("solid")
+    st.v[:] = np.random.default_rng(4).normal(scale=0.2, size=st.v.shape)
+    st.v -= st.v.mean(0)
+    sim.step(20)
+    before = solid.hg_plastic.copy()
+    sim.step(1)
+    owner = np.repeat(np.arange(st.n), np.diff(solid.nb_start))
+    changed = solid.hg_plastic != before
+    assert changed.any() and 0 < solid.yielded.sum() < st.n
+    assert np.all(solid.yielded[owner[changed]] == 1)

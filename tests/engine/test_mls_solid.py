@@ -161,8 +161,9 @@ def test_hourglass_force_is_the_energy_gradient_at_fixed_plastic_residual():
 
 
 def test_plastic_residual_flows_only_past_the_elastic_limit_and_is_capped():
-    """q_ij follows the particles' return mapping on e_ij: nothing below gamma1; past it q += alpha (|e - q| -
-    gamma1) sign(e - q), capped at |q| = gamma2; nothing at all where plastic flow is off (gamma2 = 0)."""
+    """q_ij follows the particles' return mapping on e_ij where its owner particle yields in the step: nothing below
+    gamma1; past it q += alpha (|e - q| - gamma1) sign(e - q), capped at |q| = gamma2; nothing where the owner did not
+    yield, nor at all where plastic flow is off (gamma2 = 0)."""
     gamma1, gamma2 = 0.02, 0.05
     body = _plastic_ball(gamma1, gamma2)
     rng = np.random.default_rng(8)
@@ -173,7 +174,7 @@ def test_plastic_residual_flows_only_past_the_elastic_limit_and_is_capped():
     body.forces(small)
     assert not body.hg_plastic.any()
     big = body.x0 + 0.08 * noise
-    e = _relative_stretch(body, big)[0]
+    e, owner = _relative_stretch(body, big)[:2]
     past = np.abs(e) > gamma1
     capped = np.abs(e) - gamma1 > gamma2
     assert past.mean() > 0.2 and capped.mean() > 0.05 and (past & ~capped).mean() > 0.05  # all three cases
@@ -181,11 +182,13 @@ def test_plastic_residual_flows_only_past_the_elastic_limit_and_is_capped():
         body.hg_plastic[:] = 0.0
         body.alpha[:] = alpha
         body.forces(big)
-        expected = np.where(past, np.sign(e) * np.minimum(alpha * (np.abs(e) - gamma1), gamma2), 0.0)
+        flowed = body.yielded[owner] == 1
+        assert (past & flowed).mean() > 0.2  # (owners that did not yield: test_hourglass.py)
+        expected = np.where(past & flowed, np.sign(e) * np.minimum(alpha * (np.abs(e) - gamma1), gamma2), 0.0)
         np.testing.assert_allclose(body.hg_plastic, expected, rtol=1e-9, atol=1e-14)
         if alpha == 1.0:  # the full return: the uncapped pairs end exactly at the elastic limit
             np.testing.assert_allclose(np.abs(body.hg_plastic).max(), gamma2, rtol=1e-12)
-            free = past & ~capped
+            free = past & ~capped & flowed
             np.testing.assert_allclose(np.abs(e - body.hg_plastic)[free], gamma1, rtol=1e-9)
     off = _plastic_ball(gamma1, 0.0)
     off.forces(big)

@@ -219,12 +219,13 @@ _NO_ROWS = np.zeros((0, 3))
 
 @parallel_kernel
 def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, plastic, pv, det_f,
-               stress_norm, plastic_norm, law, grad_u):
+               stress_norm, plastic_norm, law, grad_u, yielded):
     """Per particle: F, plastic update (in place on ``plastic`` (N, 9)), and v_i P_i into ``pv`` (N, 9).
 
     ``law[i]`` picks the stress: :data:`ST_VENANT_KIRCHHOFF` (the paper's) or :data:`NEO_HOOKEAN`.
     Also writes det F, the Frobenius norm of the Cauchy stress P F^T / det F, |E_p| and the displacement
-    gradient G = F - I (row-major) into ``grad_u`` (N, 9) for :func:`hourglass_pairs`.
+    gradient G = F - I (row-major) into ``grad_u`` (N, 9) for :func:`hourglass_pairs`, and ``yielded[i]`` (N,)
+    1 where particle i flowed plastically in this call, else 0 (the hourglass control's pairs flow only there).
     """
     n = x.shape[0]
     for i in prange(n):
@@ -275,9 +276,11 @@ def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, 
         a01 = e01 - pl[1]
         a02 = e02 - pl[2]
         a12 = e12 - pl[5]
+        yielded[i] = 0
         if gamma2[i] > 0.0:
             v00, v11, v22, dn = deviator(a00, a11, a22, a01, a02, a12)
             if dn > gamma1[i]:
+                yielded[i] = 1
                 q00, q11, q22, q01, q02, q12 = plastic_return(pl[0], pl[4], pl[8], pl[1], pl[2], pl[5], v00, v11,
                                                               v22, a01, a02, a12, dn, gamma1[i], gamma2[i],
                                                               alpha[i])
@@ -520,14 +523,15 @@ def hourglass_coefficients(x0: np.ndarray, h: np.ndarray, start: np.ndarray, ind
 
 @parallel_kernel
 def hourglass_pairs(x, x0, start, index, grad_u, coef, vol, pv, grad, energy, residual, gamma1, gamma2, alpha,
-                    flow):
+                    flow, yielded):
     """Per owner i, with G_i = F_i - I from :func:`mls_stress` (``grad_u`` (N, 9), row-major): for each rest
     pair p = (i, j) the gradient grad[p] = dU_hg / dx'_ij at fixed F_i and fixed plastic residual q_ij (the force
     on j is -grad[p], on i +grad[p]); adds dU_hg,i / dF_i to ``pv[i]`` (N, 9) and writes energy[i] =
     sum_j c_ij |x_ij|^2 (e_ij - q_ij)^2 / 2 (module docstring; c_ij = coef[p] v_i, e_ij = s_ij / |x_ij|).
 
-    ``residual`` (M,) holds q_ij (dimensionless).  Where ``flow`` and the owner's plastic flow is on
-    (``gamma2[i] > 0``), q_ij is first updated in place by the scalar form of the particles' return mapping
+    ``residual`` (M,) holds q_ij (dimensionless).  Where ``flow``, the owner's plastic flow is on
+    (``gamma2[i] > 0``) and the owner particle yielded in this step's stress pass (``yielded[i]``, from
+    :func:`mls_stress`), q_ij is first updated in place by the scalar form of the particles' return mapping
     (:mod:`.plasticity`): past the pair elastic limit, |e_ij - q_ij| > gamma1[i] (:class:`SolidTerm` passes
     2 mu gamma1 / (beta M)), q_ij += alpha_i (|e_ij - q_ij| - gamma1[i]) sign(e_ij - q_ij), then |q_ij| is capped
     at gamma2[i]; ``flow = False`` evaluates at fixed q (the stored energy).  Where plastic flow is off the path is
@@ -547,6 +551,7 @@ def hourglass_pairs(x, x0, start, index, grad_u, coef, vol, pv, grad, energy, re
         g20, g21, g22 = gu[6], gu[7], gu[8]
         vi = vol[i]
         plastic = gamma2[i] > 0.0
+        flows = flow and plastic and yielded[i] != 0  # the pairs flow where their owner flows (module docstring)
         g1 = gamma1[i]
         g2 = gamma2[i]
         a_i = alpha[i]
@@ -566,8 +571,8 @@ def hourglass_pairs(x, x0, start, index, grad_u, coef, vol, pv, grad, energy, re
             c2 = x[j, 2] - x[i, 2]
             rest = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
             gr0, gr1, gr2, cs, ep, qp = _hourglass_pair(e0, e1, e2, c0, c1, c2, rest, 1.0 / rest if rest > 0 else 0.0,
-                                                        coef[p] * vi, plastic, residual[p], flow, g1, g2, a_i)
-            if plastic and flow:
+                                                        coef[p] * vi, plastic, residual[p], flows, g1, g2, a_i)
+            if flows:
                 residual[p] = qp
             grad[p, 0] = gr0
             grad[p, 1] = gr1
@@ -598,12 +603,13 @@ def hourglass_pairs(x, x0, start, index, grad_u, coef, vol, pv, grad, energy, re
 
 @parallel_kernel(fastmath={"contract"})
 def hourglass_step(x, x0, start, index, grad_u, coef, rest_len, inv_rest, vol, pv, residual, limit, cap, alpha,
-                   rev_pos, grad_rev, force):
+                   yielded, rev_pos, grad_rev, force):
     """The step's hourglass pass (:meth:`SolidTerm.add_forces`): :func:`hourglass_pairs` with ``flow``, less its
     energy, with the pair forces placed for one gather.
 
     Per owner i (G_i = F_i - I in ``grad_u`` from :func:`mls_stress`): updates the pairs' plastic residuals
-    ``residual`` (limit ``limit[i]``, cap ``cap[i]``, creep ``alpha[i]``; where ``cap[i] > 0``), adds dU_hg,i/dF_i to
+    ``residual`` (limit ``limit[i]``, cap ``cap[i]``, creep ``alpha[i]``; where ``cap[i] > 0`` and particle i
+    yielded in this step's stress pass, ``yielded[i]``), adds dU_hg,i/dF_i to
     ``pv[i]``, adds the owner's pair forces sum_j dU/dx'_ij to ``force[i]``, and stores each pair's dU/dx'_ij at its
     reverse slot ``grad_rev[rev_pos[p]]``, which :func:`mls_forces` subtracts from the neighbour in the stress's
     gather (reading it in sequence).  ``rest_len``, ``inv_rest``: |x_ij| and 1/|x_ij| of every pair (fixed).
@@ -619,6 +625,7 @@ def hourglass_step(x, x0, start, index, grad_u, coef, rest_len, inv_rest, vol, p
         g20, g21, g22 = gu[6], gu[7], gu[8]
         vi = vol[i]
         plastic = cap[i] > 0.0
+        flows = plastic and yielded[i] != 0  # the pairs flow where their owner flows (module docstring)
         lim = limit[i]
         cp = cap[i]
         a_i = alpha[i]
@@ -636,8 +643,8 @@ def hourglass_step(x, x0, start, index, grad_u, coef, rest_len, inv_rest, vol, p
             c1 = x[j, 1] - x[i, 1]
             c2 = x[j, 2] - x[i, 2]
             gr0, gr1, gr2, cs, ep, qp = _hourglass_pair(e0, e1, e2, c0, c1, c2, rest_len[p], inv_rest[p],
-                                                        coef[p] * vi, plastic, residual[p], True, lim, cp, a_i)
-            if plastic:
+                                                        coef[p] * vi, plastic, residual[p], flows, lim, cp, a_i)
+            if flows:
                 residual[p] = qp
             q = rev_pos[p]
             grad_rev[q, 0] = gr0
@@ -782,6 +789,7 @@ class SolidTerm(Term):
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
         self.grad_u = np.zeros((n, 9))  # F - I of the last stress pass (read by the hourglass control)
+        self.yielded = np.zeros(n, np.uint8)  # 1 where the particle flowed in the last stress pass
         self._dt = state.dt
         self.stress(state)  # fields of the initial frame
 
@@ -800,7 +808,7 @@ class SolidTerm(Term):
         self._dt = state.dt
         mls_stress(state.x, state.x0, self.nb_start, self.nb_index, self.mls_d, state.vol, self.lam, self.mu,
                    self.kv, self.gamma1, self.gamma2, self.alpha, self.plastic, self.pv, f["volume_ratio"],
-                   f["stress_norm"], f["plastic_strain"], self.law, self.grad_u)
+                   f["stress_norm"], f["plastic_strain"], self.law, self.grad_u, self.yielded)
 
     def stable_dt(self, state):
         """Courant limit of the elastic wave: SOLID_COURANT x rest spacing / sqrt((lambda + 2 mu + k_v)
@@ -816,7 +824,7 @@ class SolidTerm(Term):
         # neighbours' pair forces (the forces of hourglass(flow=True) + mls_forces, summed in another order)
         hourglass_step(state.x, state.x0, self.nb_start, self.nb_index, self.grad_u, self.hg_coef, self.hg_rest,
                        self.hg_inv_rest, state.vol, self.pv, self.hg_plastic, self.hg_limit, self.hg_cap, self.alpha,
-                       self.hg_rev_pos, self.hg_grad_rev, force)
+                       self.yielded, self.hg_rev_pos, self.hg_grad_rev, force)
         mls_forces(self.mls_dsum, self.rev_start, self.rev_owner, self.mls_d_rev, self.pv, force, self.hg_grad_rev)
 
     def hourglass(self, state, pv, force, grad_u=None, flow=False):
@@ -831,7 +839,7 @@ class SolidTerm(Term):
         grad_u = self.grad_u if grad_u is None else grad_u
         hourglass_pairs(state.x, state.x0, self.nb_start, self.nb_index, grad_u, self.hg_coef, state.vol, pv,
                         self.hg_grad, self.hg_energy, self.hg_plastic, self.hg_limit, self.hg_cap, self.alpha,
-                        bool(flow))
+                        bool(flow), self.yielded)
         hourglass_forces(self.nb_start, self.rev_start, self.rev_pair, self.hg_grad, force)
 
     def check(self, state, frame):
