@@ -36,8 +36,10 @@ each current pair direction is penalised:
 
 (M the P-wave modulus of the linearised law, so beta is dimensionless; w_ij the poly6 weights of the fit).  q_ij is
 the pair's plastic residual, the non-affine counterpart of E_p: zero at rest and updated once per step, before the
-forces, by the particles' plastic law (creep fraction alpha, plastic limit gamma2) applied to the scalar e_ij -
-q_ij, whose conjugate stress is beta M_i (e_ij - q_ij).  It yields where that stress reaches the particles'
+forces, in a step where its owner particle i yields (its return mapping acts), by the particles' plastic law (creep
+fraction alpha, plastic limit gamma2) applied to the scalar e_ij - q_ij, whose conjugate stress is
+beta M_i (e_ij - q_ij).  The gate makes a plastic material below yield the elastic one, bit for bit (the pair
+criterion alone yielded 15 x below gamma1 for the default material: validation/breathing/results.md).  It yields where that stress reaches the particles'
 deviatoric yield stress 2 mu_i gamma1_i, i.e. past the pair elastic limit gamma_hg,i = 2 mu_i gamma1_i /
 (beta M_i) (beta, a numerical stiffness, then leaves the yield stress the material's):
 
@@ -45,7 +47,8 @@ deviatoric yield stress 2 mu_i gamma1_i, i.e. past the pair elastic limit gamma_
 
 and never where plastic flow is off (gamma2 = 0: q_ij stays 0 and U_hg penalises the whole residual).  With the
 particles' strain limit gamma1 itself as gamma_hg the pair's yield stress would be beta M / (2 mu) times the
-material's (12 for fig. 8a's material, nu = 0.45), and that fusion stayed medium (validation/breathing/results.md).
+material's (12 for fig. 8a's material, nu = 0.45), and that fusion stayed medium (validation/breathing/results.md):
+gamma_hg is a modelling choice made on that example, not derived.
 Without q_ij the control would resist the non-affine part of plastic flow elastically, however plastic the solid.
 The forces are the exact negative gradient of U_hg at fixed q_ij, with sigma_ij = s_ij - q_ij |x_ij| (the
 elastic stretch), r_ij = x'_ij - F_i x_ij, L = |x'_ij|, c_ij = beta M_i v_i w_ij / sum_k w_ik |x_ik|^2 and
@@ -84,10 +87,12 @@ LAWS = {"st_venant_kirchhoff": ST_VENANT_KIRCHHOFF, "neo_hookean": NEO_HOOKEAN}
 #: Courant number of the solid's elastic wave on the rest spacing (measured stability limit over it: see
 #: validation/breathing; the step is refused above this, "auto" takes DT_SAFETY of the smallest limit)
 SOLID_COURANT = 0.5
-#: the hourglass control raises the solid's highest linearised frequency: omega_max^2 grows by this factor x beta
-#: (validation/breathing/highest_frequency.py, free spheres of the default material, beta = 2: x 1.25 at 400
-#: particles, x 1.22 at 1,600); the wave speed of the step limit carries sqrt(1 + HOURGLASS_WAVE beta) so the limit
-#: keeps its margin
+#: the hourglass control raises the solid's highest linearised frequency: omega_max^2 grows by about this factor x
+#: beta (validation/breathing/highest_frequency.py, free spheres of the default material, beta = 2: x 1.25 at 400
+#: particles, x 1.22 at 1,600); the wave speed of the step limit carries sqrt(1 + HOURGLASS_WAVE beta).  A fit, not a
+#: bound: at nu = 0 / 0.35 and beta = 2 the growth is x 1.31 / 1.27, at beta = 4 up to x 1.84 (referee check), and the
+#: step stayed stable with a wide margin (omega_max x stable_dt <= 1.013 for nu 0-0.45, beta 0-4, 400-3,200
+#: particles; leapfrog's limit is 2)
 HOURGLASS_WAVE = 0.125
 
 
@@ -871,7 +876,8 @@ def stored_energy(solid: SolidTerm, state) -> float:
     """Elastic energy sum_i v_i Psi(F_i) of the solid particles at ``state`` without plastic strain (validation
     of energy conservation; the laws' energies: St Venant-Kirchhoff mu E:E + lambda/2 tr(E)^2 + k_v/2 (J - 1)^2,
     neo-Hookean mu/2 (tr C - 3) - mu ln J + (lambda + k_v)/2 (ln J)^2), plus the hourglass energy U_hg (module
-    docstring) where the control is on."""
+    docstring) where the control is on, at the pairs' current plastic residuals q (the particles' E_p is ignored
+    but the pairs' q is not: the two conventions agree for elastic runs, the energy validation's)."""
     n = state.n
     counts = np.diff(solid.nb_start)
     owner = np.repeat(np.arange(n), counts)
