@@ -39,7 +39,8 @@ the pair's plastic residual, the non-affine counterpart of E_p: zero at rest and
 forces, in a step where its owner particle i yields (its return mapping acts), by the particles' plastic law (creep
 fraction alpha, plastic limit gamma2) applied to the scalar e_ij - q_ij, whose conjugate stress is
 beta M_i (e_ij - q_ij).  The gate makes a plastic material below yield the elastic one, bit for bit (the pair
-criterion alone yielded 15 x below gamma1 for the default material: validation/breathing/results.md).  It yields where that stress reaches the particles'
+criterion alone yielded 15 x below gamma1 for the default material: validation/breathing/results.md).
+It yields where that stress reaches the particles'
 deviatoric yield stress 2 mu_i gamma1_i, i.e. past the pair elastic limit gamma_hg,i = 2 mu_i gamma1_i /
 (beta M_i) (beta, a numerical stiffness, then leaves the yield stress the material's):
 
