@@ -8,6 +8,7 @@ from spherofuse.forces.elastic import (
     ST_VENANT_KIRCHHOFF,
     force_weights,
     hourglass_coefficients,
+    hourglass_constants,
     hourglass_forces,
     hourglass_pairs,
     lame,
@@ -60,7 +61,9 @@ class MLSBody:
         self.beta = np.full(n, float(hourglass))
         self.hg_coef = hourglass_coefficients(self.x0, self.h, self.start, self.index, self.beta,
                                               self.lam + self.kv + 2.0 * self.mu)
-        self.hg_grad = np.zeros((len(self.index), 3))
+        self.hg_rest, self.hg_inv_rest, self.hg_rev_pos = hourglass_constants(self.x0, self.start, self.index,
+                                                                              rev_pair)
+        self.hg_grad_rev = np.zeros((len(self.index), 3))
         self.hg_energy = np.zeros(n)
         self.hg_plastic = np.zeros(len(self.index))  # the pairs' plastic residuals q_ij
         self.plastic = np.zeros((n, 9))
@@ -89,9 +92,11 @@ class MLSBody:
     def hourglass(self, x, pv, f, flow=False):
         """The hourglass kernels alone: add dU_hg/dF to ``pv`` and the fixed-F pair forces to ``f`` (``flow``: update
         the plastic residuals ``hg_plastic`` first, else hold them)."""
-        hourglass_pairs(x, self.x0, self.start, self.index, self.grad_u, self.hg_coef, self.vol, pv, self.hg_grad,
-                        self.hg_energy, self.hg_plastic, self.g1, self.g2, self.alpha, flow, self.yielded)
-        hourglass_forces(self.start, self.rev_start, self.rev_pair, self.hg_grad, f)
+        hold = np.zeros(self.n, np.uint8)  # nobody yielded: the plastic residuals are held
+        hourglass_pairs(x, self.x0, self.start, self.index, self.grad_u, self.hg_coef, self.hg_rest, self.hg_inv_rest,
+                        self.vol, pv, self.hg_plastic, self.g1, self.g2, self.alpha, self.yielded if flow else hold,
+                        self.hg_rev_pos, self.hg_grad_rev, self.hg_energy, f)
+        hourglass_forces(self.rev_start, self.hg_grad_rev, f)
 
     def hourglass_only(self, x):
         """The hourglass forces alone at ``x`` (N, 3), gathered like the engine's (fills ``hg_energy``)."""

@@ -135,10 +135,11 @@ def test_pair_residuals_flow_in_a_plastic_run(beta):
 
 @pytest.mark.parametrize("plastic_limit", [0.0, 0.9])
 def test_fused_step_pass_gives_the_separate_kernels_forces(plastic_limit):
-    """The step's hourglass pass (hourglass_step, then the gather with grad_rev in mls_forces) against the separate
-    kernels (stress, hourglass_pairs with flow, hourglass_forces, mls_forces), from the same state: the same forces,
-    plastic strains and pair residuals up to the order of summation (1e-12 of the largest force), elastic and
-    plastic (elastic limit 0.02: pairs and particles flow in this step)."""
+    """The step's path (stress, hourglass_pairs, the neighbours' hourglass forces inside the stress's gather in
+    mls_forces) against the term's separate one (stress, hourglass() with flow: hourglass_pairs and hourglass_forces,
+    then mls_forces), from the same state: the same forces, plastic strains and pair residuals up to the order of
+    summation (1e-12 of the largest force), elastic and plastic (elastic limit 0.02: pairs and particles flow in
+    this step)."""
     sims = [_sphere(300, 2.0, elastic_limit=0.02, plastic_limit=plastic_limit) for _ in range(2)]
     rng = np.random.default_rng(5)
     x = sims[0].state.x0 + rng.normal(scale=0.03, size=sims[0].state.x0.shape)

@@ -255,7 +255,7 @@ def _traction_across_cut(body, right, owners):
     owner = np.repeat(np.arange(body.n), counts)
     pv = body.pv.reshape(-1, 3, 3)
     # v_i P_i d_ij (pv holds dU_hg/dF too) plus the hourglass pair force at fixed F (on j: -g_ij, on i: +g_ij)
-    contrib = np.einsum("pab,pb->pa", pv[owner], body.d) + body.hg_grad
+    contrib = np.einsum("pab,pb->pa", pv[owner], body.d) + body.hg_grad_rev[body.hg_rev_pos]  # pair order
     left_to_right = (~right[owner]) & right[body.index] & owners[owner]
     right_to_left = right[owner] & (~right[body.index]) & owners[owner]
     return -contrib[left_to_right].sum(0) + contrib[right_to_left].sum(0)

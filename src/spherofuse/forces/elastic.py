@@ -527,98 +527,23 @@ def hourglass_coefficients(x0: np.ndarray, h: np.ndarray, start: np.ndarray, ind
     return coef
 
 
-@parallel_kernel
-def hourglass_pairs(x, x0, start, index, grad_u, coef, vol, pv, grad, energy, residual, gamma1, gamma2, alpha,
-                    flow, yielded):
-    """Per owner i, with G_i = F_i - I from :func:`mls_stress` (``grad_u`` (N, 9), row-major): for each rest
-    pair p = (i, j) the gradient grad[p] = dU_hg / dx'_ij at fixed F_i and fixed plastic residual q_ij (the force
-    on j is -grad[p], on i +grad[p]); adds dU_hg,i / dF_i to ``pv[i]`` (N, 9) and writes energy[i] =
-    sum_j c_ij |x_ij|^2 (e_ij - q_ij)^2 / 2 (module docstring; c_ij = coef[p] v_i, e_ij = s_ij / |x_ij|).
+@parallel_kernel(fastmath={"contract"})
+def hourglass_pairs(x, x0, start, index, grad_u, coef, rest_len, inv_rest, vol, pv, residual, limit, cap, alpha,
+                    yielded, rev_pos, grad_rev, energy, force):
+    """The hourglass control's pass over the owners (module docstring), after :func:`mls_stress`.
 
-    ``residual`` (M,) holds q_ij (dimensionless).  Where ``flow``, the owner's plastic flow is on
-    (``gamma2[i] > 0``) and the owner particle yielded in this step's stress pass (``yielded[i]``, from
-    :func:`mls_stress`), q_ij is first updated in place by the scalar form of the particles' return mapping
-    (:mod:`.plasticity`): past the pair elastic limit, |e_ij - q_ij| > gamma1[i] (:class:`SolidTerm` passes
-    2 mu gamma1 / (beta M)), q_ij += alpha_i (|e_ij - q_ij| - gamma1[i]) sign(e_ij - q_ij), then |q_ij| is capped
-    at gamma2[i]; ``flow = False`` evaluates at fixed q (the stored energy).  Where plastic flow is off the path is
-    the one without q (no square root: q_ij stays 0).
+    Per owner i (G_i = F_i - I in ``grad_u``, row-major): first the pairs' plastic residuals ``residual`` (q_ij,
+    dimensionless) flow where the owner's plastic flow is on (``cap[i] > 0``) and the owner yielded in the stress
+    pass (``yielded[i]``; zeros hold every q fixed, as the stored energy needs): past ``limit[i]``,
+    q_ij += alpha_i (|e_ij - q_ij| - limit_i) sign(e_ij - q_ij), then |q_ij| <= cap_i (:func:`_hourglass_pair`).
+    Then, at fixed F_i and q: adds dU_hg,i/dF_i to ``pv[i]`` (N, 9), the owner's pair forces sum_j dU/dx'_ij to
+    ``force[i]``, writes energy[i] = sum_j c_ij |x_ij|^2 (e_ij - q_ij)^2 / 2, and stores each pair's dU/dx'_ij at its
+    reverse slot ``grad_rev[rev_pos[p]]`` (:func:`hourglass_constants`): the force on the neighbour is minus it,
+    subtracted by :func:`mls_forces` in the stress's gather, which reads it in sequence.  ``coef``: c_ij / v_i
+    (:func:`hourglass_coefficients`); ``rest_len``, ``inv_rest``: |x_ij| and 1/|x_ij| (fixed).
 
     The residual is formed from displacements, r_ij = (u_j - u_i) - (F_i - I) x_ij, so that it is round-off small
     (not of the order of |x_ij| eps) for affine motion.
-    """
-    n = x.shape[0]
-    for i in prange(n):
-        ui0 = x[i, 0] - x0[i, 0]
-        ui1 = x[i, 1] - x0[i, 1]
-        ui2 = x[i, 2] - x0[i, 2]
-        gu = grad_u[i]
-        g00, g01, g02 = gu[0], gu[1], gu[2]
-        g10, g11, g12 = gu[3], gu[4], gu[5]
-        g20, g21, g22 = gu[6], gu[7], gu[8]
-        vi = vol[i]
-        plastic = gamma2[i] > 0.0
-        flows = flow and plastic and yielded[i] != 0  # the pairs flow where their owner flows (module docstring)
-        g1 = gamma1[i]
-        g2 = gamma2[i]
-        a_i = alpha[i]
-        e = 0.0
-        q00 = q01 = q02 = q10 = q11 = q12 = q20 = q21 = q22 = 0.0  # dU_hg,i / dF_i
-        for p in range(start[i], start[i + 1]):
-            j = index[p]
-            r0 = x0[j, 0] - x0[i, 0]
-            r1 = x0[j, 1] - x0[i, 1]
-            r2 = x0[j, 2] - x0[i, 2]
-            # non-affine residual r_ij = (u_j - u_i) - G_i x_ij, G_i = F_i - I
-            e0 = x[j, 0] - x0[j, 0] - ui0 - (g00 * r0 + g01 * r1 + g02 * r2)
-            e1 = x[j, 1] - x0[j, 1] - ui1 - (g10 * r0 + g11 * r1 + g12 * r2)
-            e2 = x[j, 2] - x0[j, 2] - ui2 - (g20 * r0 + g21 * r1 + g22 * r2)
-            c0 = x[j, 0] - x[i, 0]
-            c1 = x[j, 1] - x[i, 1]
-            c2 = x[j, 2] - x[i, 2]
-            rest = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-            gr0, gr1, gr2, cs, ep, qp = _hourglass_pair(e0, e1, e2, c0, c1, c2, rest, 1.0 / rest if rest > 0 else 0.0,
-                                                        coef[p] * vi, plastic, residual[p], flows, g1, g2, a_i)
-            if flows:
-                residual[p] = qp
-            grad[p, 0] = gr0
-            grad[p, 1] = gr1
-            grad[p, 2] = gr2
-            # dU/dF = c sigma ds/dF = -c sigma x' x^T / L = -cs x' x^T
-            q00 -= cs * c0 * r0
-            q01 -= cs * c0 * r1
-            q02 -= cs * c0 * r2
-            q10 -= cs * c1 * r0
-            q11 -= cs * c1 * r1
-            q12 -= cs * c1 * r2
-            q20 -= cs * c2 * r0
-            q21 -= cs * c2 * r1
-            q22 -= cs * c2 * r2
-            e += ep
-        out = pv[i]
-        out[0] += q00
-        out[1] += q01
-        out[2] += q02
-        out[3] += q10
-        out[4] += q11
-        out[5] += q12
-        out[6] += q20
-        out[7] += q21
-        out[8] += q22
-        energy[i] = e
-
-
-@parallel_kernel(fastmath={"contract"})
-def hourglass_step(x, x0, start, index, grad_u, coef, rest_len, inv_rest, vol, pv, residual, limit, cap, alpha,
-                   yielded, rev_pos, grad_rev, force):
-    """The step's hourglass pass (:meth:`SolidTerm.add_forces`): :func:`hourglass_pairs` with ``flow``, less its
-    energy, with the pair forces placed for one gather.
-
-    Per owner i (G_i = F_i - I in ``grad_u`` from :func:`mls_stress`): updates the pairs' plastic residuals
-    ``residual`` (limit ``limit[i]``, cap ``cap[i]``, creep ``alpha[i]``; where ``cap[i] > 0`` and particle i
-    yielded in this step's stress pass, ``yielded[i]``), adds dU_hg,i/dF_i to
-    ``pv[i]``, adds the owner's pair forces sum_j dU/dx'_ij to ``force[i]``, and stores each pair's dU/dx'_ij at its
-    reverse slot ``grad_rev[rev_pos[p]]``, which :func:`mls_forces` subtracts from the neighbour in the stress's
-    gather (reading it in sequence).  ``rest_len``, ``inv_rest``: |x_ij| and 1/|x_ij| of every pair (fixed).
     """
     n = x.shape[0]
     for i in prange(n):
@@ -636,6 +561,7 @@ def hourglass_step(x, x0, start, index, grad_u, coef, rest_len, inv_rest, vol, p
         cp = cap[i]
         a_i = alpha[i]
         fo0 = fo1 = fo2 = 0.0
+        en = 0.0
         q00 = q01 = q02 = q10 = q11 = q12 = q20 = q21 = q22 = 0.0  # dU_hg,i / dF_i
         for p in range(start[i], start[i + 1]):
             j = index[p]
@@ -671,6 +597,7 @@ def hourglass_step(x, x0, start, index, grad_u, coef, rest_len, inv_rest, vol, p
             q20 -= w2 * r0
             q21 -= w2 * r1
             q22 -= w2 * r2
+            en += ep
         out = pv[i]
         out[0] += q00
         out[1] += q01
@@ -684,29 +611,33 @@ def hourglass_step(x, x0, start, index, grad_u, coef, rest_len, inv_rest, vol, p
         force[i, 0] += fo0
         force[i, 1] += fo1
         force[i, 2] += fo2
+        energy[i] = en
+
+
+def hourglass_constants(x0: np.ndarray, start: np.ndarray, index: np.ndarray, rev_pair: np.ndarray):
+    """The fixed per-pair arrays of :func:`hourglass_pairs`: rest lengths |x_ij|, their reciprocals (0 for a zero
+    length), and each pair slot's position in reverse-pair order (``rev_pos[rev_pair[q]] = q``)."""
+    owner = np.repeat(np.arange(len(start) - 1), np.diff(start))
+    rest = np.linalg.norm(x0[index] - x0[owner], axis=1)
+    inv_rest = np.divide(1.0, rest, out=np.zeros_like(rest), where=rest > 0)
+    rev_pos = np.empty(len(index), np.int64)
+    rev_pos[rev_pair] = np.arange(len(index))
+    return rest, inv_rest, rev_pos
 
 
 @parallel_kernel
-def hourglass_forces(start, rev_start, rev_pair, grad, force):
-    """Gather the hourglass pair forces at fixed F (adds): f_k = sum_{j in N(k)} g_kj - sum_{i: k in N(i)} g_ik.
-
-    ``grad`` is from :func:`hourglass_pairs` (pair order); ``rev_*`` from :func:`reverse_neighbourhoods`.  Each
-    particle writes only its own row, so no atomics.
-    """
+def hourglass_forces(rev_start, grad_rev, force):
+    """The neighbours' half of the hourglass pair forces alone (adds): f_k -= sum_{i: k in N(i)} dU/dx'_ik, from
+    ``grad_rev`` of :func:`hourglass_pairs` (the step does this inside :func:`mls_forces` instead)."""
     n = force.shape[0]
     for k in prange(n):
         f0 = 0.0
         f1 = 0.0
         f2 = 0.0
-        for p in range(start[k], start[k + 1]):  # k as the owner i: +g
-            f0 += grad[p, 0]
-            f1 += grad[p, 1]
-            f2 += grad[p, 2]
-        for q in range(rev_start[k], rev_start[k + 1]):  # k as a neighbour j: -g
-            p = rev_pair[q]
-            f0 -= grad[p, 0]
-            f1 -= grad[p, 1]
-            f2 -= grad[p, 2]
+        for q in range(rev_start[k], rev_start[k + 1]):
+            f0 -= grad_rev[q, 0]
+            f1 -= grad_rev[q, 1]
+            f2 -= grad_rev[q, 2]
         force[k, 0] += f0
         force[k, 1] += f1
         force[k, 2] += f2
@@ -771,7 +702,6 @@ class SolidTerm(Term):
         if self.hg_on:
             self.hg_coef = hourglass_coefficients(state.x0, state.h, self.nb_start, self.nb_index, self.hg_beta,
                                                   self.lam + self.kv + 2.0 * self.mu)
-            self.hg_grad = np.zeros((len(self.nb_index), 3))
             self.hg_energy = np.zeros(n)
             # plastic residual q_ij of every rest pair (pair order), the non-affine counterpart of ``plastic``:
             # zero at rest, updated by the plastic law in add_forces
@@ -783,15 +713,12 @@ class SolidTerm(Term):
             modulus = self.hg_beta * (self.lam + self.kv + 2.0 * self.mu)
             self.hg_limit = np.divide(2.0 * self.mu * self.gamma1, modulus, out=self.gamma1.copy(),
                                       where=modulus > 0.0)
-            # the step's pass (hourglass_step) stores each pair's gradient at its reverse slot, where the gather of
-            # mls_forces reads it in sequence; fixed rest lengths and their reciprocals save a root and a division
-            # per pair
-            self.hg_rev_pos = np.empty(len(self.nb_index), np.int64)
-            self.hg_rev_pos[self.rev_pair] = np.arange(len(self.nb_index))
+            # each pair's gradient goes to its reverse slot, where the gather of mls_forces reads it in sequence;
+            # fixed rest lengths and their reciprocals save a root and a division per pair
+            self.hg_rest, self.hg_inv_rest, self.hg_rev_pos = hourglass_constants(state.x0, self.nb_start,
+                                                                                  self.nb_index, self.rev_pair)
             self.hg_grad_rev = np.zeros((len(self.nb_index), 3))
-            owner = np.repeat(np.arange(n), np.diff(self.nb_start))
-            self.hg_rest = np.linalg.norm(state.x0[self.nb_index] - state.x0[owner], axis=1)
-            self.hg_inv_rest = np.divide(1.0, self.hg_rest, out=np.zeros_like(self.hg_rest), where=self.hg_rest > 0)
+            self._hg_hold = np.zeros(n, np.uint8)  # "nobody yielded": the plastic residuals held
         self.plastic = np.zeros((n, 9))
         self.pv = np.zeros((n, 9))
         self.grad_u = np.zeros((n, 9))  # F - I of the last stress pass (read by the hourglass control)
@@ -828,9 +755,9 @@ class SolidTerm(Term):
             return
         # plastic residuals, dU_hg/dF into pv and the owners' pair forces; then one gather of the stress and the
         # neighbours' pair forces (the forces of hourglass(flow=True) + mls_forces, summed in another order)
-        hourglass_step(state.x, state.x0, self.nb_start, self.nb_index, self.grad_u, self.hg_coef, self.hg_rest,
-                       self.hg_inv_rest, state.vol, self.pv, self.hg_plastic, self.hg_limit, self.hg_cap, self.alpha,
-                       self.yielded, self.hg_rev_pos, self.hg_grad_rev, force)
+        hourglass_pairs(state.x, state.x0, self.nb_start, self.nb_index, self.grad_u, self.hg_coef, self.hg_rest,
+                        self.hg_inv_rest, state.vol, self.pv, self.hg_plastic, self.hg_limit, self.hg_cap, self.alpha,
+                        self.yielded, self.hg_rev_pos, self.hg_grad_rev, self.hg_energy, force)
         mls_forces(self.mls_dsum, self.rev_start, self.rev_owner, self.mls_d_rev, self.pv, force, self.hg_grad_rev)
 
     def hourglass(self, state, pv, force, grad_u=None, flow=False):
@@ -843,10 +770,11 @@ class SolidTerm(Term):
         they are held fixed.
         """
         grad_u = self.grad_u if grad_u is None else grad_u
-        hourglass_pairs(state.x, state.x0, self.nb_start, self.nb_index, grad_u, self.hg_coef, state.vol, pv,
-                        self.hg_grad, self.hg_energy, self.hg_plastic, self.hg_limit, self.hg_cap, self.alpha,
-                        bool(flow), self.yielded)
-        hourglass_forces(self.nb_start, self.rev_start, self.rev_pair, self.hg_grad, force)
+        hourglass_pairs(state.x, state.x0, self.nb_start, self.nb_index, grad_u, self.hg_coef, self.hg_rest,
+                        self.hg_inv_rest, state.vol, pv, self.hg_plastic, self.hg_limit, self.hg_cap, self.alpha,
+                        self.yielded if flow else self._hg_hold, self.hg_rev_pos, self.hg_grad_rev, self.hg_energy,
+                        force)
+        hourglass_forces(self.rev_start, self.hg_grad_rev, force)
 
     def check(self, state, frame):
         det = state.fields["volume_ratio"][~self.fluid]
@@ -868,7 +796,7 @@ def creep_fraction(creep_time: float, dt: float) -> float:
 
 __all__ = ["LAWS", "NEO_HOOKEAN", "ST_VENANT_KIRCHHOFF", "SOLID_COURANT", "HOURGLASS_WAVE",
            "lame", "mls_weights", "reverse_neighbourhoods", "force_weights", "mls_stress", "mls_forces",
-           "hourglass_coefficients", "hourglass_pairs", "hourglass_step", "hourglass_forces",
+           "hourglass_coefficients", "hourglass_constants", "hourglass_pairs", "hourglass_forces",
            "stored_energy", "SolidTerm",
            "creep_fraction"]
 
