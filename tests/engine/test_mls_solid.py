@@ -76,19 +76,23 @@ def _energy(body, x):
     return float(np.sum(body.vol * psi)) + _hourglass_energy(body, x)
 
 
+def _assert_minus_gradient(body, x, f, rng, h=1e-6):
+    """f = -dU/dx by central differences of the body's energy at six random particles (all three components)."""
+    for i in rng.choice(body.n, 6, replace=False):
+        for c in range(3):
+            xp, xm = x.copy(), x.copy()
+            xp[i, c] += h
+            xm[i, c] -= h
+            numeric = -(_energy(body, xp) - _energy(body, xm)) / (2 * h)
+            assert f[i, c] == pytest.approx(numeric, rel=1e-5, abs=1e-9)
+
+
 def test_force_is_negative_energy_gradient(ball):
     # f = -dU/dx checked by central differences on a few coordinates of a finite deformation
     rng = np.random.default_rng(3)
     x = ball.x0 + rng.normal(scale=0.08, size=ball.x0.shape)
     f = ball.forces(x)
-    h = 1e-6
-    for i in rng.choice(ball.n, 6, replace=False):
-        for c in range(3):
-            xp, xm = x.copy(), x.copy()
-            xp[i, c] += h
-            xm[i, c] -= h
-            numeric = -(_energy(ball, xp) - _energy(ball, xm)) / (2 * h)
-            assert f[i, c] == pytest.approx(numeric, rel=1e-5, abs=1e-9)
+    _assert_minus_gradient(ball, x, f, rng)
 
 
 def test_hourglass_force_vanishes_for_affine_motion(ball):
@@ -144,14 +148,7 @@ def test_hourglass_force_is_the_energy_gradient_at_fixed_plastic_residual():
     x = body.x0 + rng.normal(scale=0.05, size=body.x0.shape)
     f = body.forces(x)
     np.testing.assert_array_equal(body.hg_plastic, held)  # below the elastic limit: no flow
-    h = 1e-6
-    for i in rng.choice(body.n, 6, replace=False):
-        for c in range(3):
-            xp, xm = x.copy(), x.copy()
-            xp[i, c] += h
-            xm[i, c] -= h
-            numeric = -(_energy(body, xp) - _energy(body, xm)) / (2 * h)
-            assert f[i, c] == pytest.approx(numeric, rel=1e-5, abs=1e-9)
+    _assert_minus_gradient(body, x, f, rng)
     f_hg = body.hourglass_only(x)
     scale = np.abs(f_hg).max()
     np.testing.assert_allclose(f_hg.sum(axis=0), 0.0, atol=1e-12 * len(f) * scale)
