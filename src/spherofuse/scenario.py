@@ -100,8 +100,9 @@ MATERIAL_KEYS = {
     "hourglass": Key("float", 2.0, "1", "Solid model only: hourglass-control coefficient beta, the stiffness of "
                      "the penalty on the non-affine part of each pair's stretch (the residual of the MLS fit along the "
                      "current pair direction; Ganzenmüller 2015) in units of the P-wave modulus lambda + k_v + 2 mu, "
-                     "less its plastic part, which flows like the plastic strain (yield at the same stress, same "
-                     "creep and plastic limit). "
+                     "less its plastic part, which flows like the plastic strain where the particle yields (yield "
+                     "at the same stress, same creep and plastic limit), so below yield a plastic material is the "
+                     "elastic one. 2 costs about twice the solid step. "
                      "0 switches it off (the MLS solid of the paper); 2 brings the breathing and torsional "
                      "frequencies of a free sphere within 3.5 % from 300 to 5,000 particles (docs/solid-model.md).",
                      lo=0.0),
