@@ -200,9 +200,10 @@ def _hourglass_pair(e0, e1, e2, c0, c1, c2, rest, inv_rest, c, plastic, qp, flow
         return 0.0, 0.0, 0.0, 0.0, 0.0, qp
     inv_l2 = 1.0 / length2
     t = (e0 * c0 + e1 * c1 + e2 * c2) * inv_l2  # s_ij / L
-    if plastic:
+    if plastic and (flow or qp != 0.0):
         # elastic part of the stretch, sigma = s - q |x_ij| (q the relative plastic residual); the plastic law
-        # acts on the relative stretch e = s / |x_ij|, a strain like the particle's
+        # acts on the relative stretch e = s / |x_ij|, a strain like the particle's (a pair that neither flows
+        # nor has flowed, q = 0, skips the root: sigma = s)
         length = math.sqrt(length2)
         if flow:
             el = t * length * inv_rest - qp
@@ -643,6 +644,14 @@ def hourglass_forces(rev_start, grad_rev, force):
         force[k, 2] += f2
 
 
+def compact_index(a: np.ndarray) -> np.ndarray:
+    """``a`` (indices) as int32 when every value fits, else as it is: the step's gathers read these arrays every
+    step, and half the bytes is half that memory traffic."""
+    if a.size == 0 or int(a.max()) < np.iinfo(np.int32).max:
+        return np.ascontiguousarray(a, np.int32)
+    return a
+
+
 class SolidTerm(Term):
     """The MLS elastic-plastic solid (paper §2.1) over fixed rest neighbourhoods, on the particles of every
     material with ``model = "solid"``; its parameters are the material's keys (``[materials.NAME]``)."""
@@ -723,6 +732,12 @@ class SolidTerm(Term):
         self.pv = np.zeros((n, 9))
         self.grad_u = np.zeros((n, 9))  # F - I of the last stress pass (read by the hourglass control)
         self.yielded = np.zeros(n, np.uint8)  # 1 where the particle flowed in the last stress pass
+        # the step's kernels read the fixed CSR arrays every step: 32-bit indices halve that traffic (the set-up
+        # above ran on the 64-bit ones)
+        self.nb_start, self.nb_index, self.rev_start, self.rev_owner = map(
+            compact_index, (self.nb_start, self.nb_index, self.rev_start, self.rev_owner))
+        if self.hg_on:
+            self.hg_rev_pos = compact_index(self.hg_rev_pos)
         self._dt = state.dt
         self.stress(state)  # fields of the initial frame
 
