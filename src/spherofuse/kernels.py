@@ -1,6 +1,7 @@
 """SPH smoothing kernels (paper eq. 10, 15, 17; errata 7), each normalised to integrate to 1 over its support.
 
-Scalar Numba functions of the distance ``r`` and support radius ``h``; vectorised wrappers for NumPy callers.
+Scalar Numba functions of the distance ``r`` and support radius ``h``; vectorised wrappers for NumPy callers
+(``poly6_v`` etc., built on first use).
 """
 
 from __future__ import annotations
@@ -65,31 +66,46 @@ def viscosity_laplacian(r: float, h: float) -> float:
     return 3.0 * SPIKY_NORM / h**6 * (h - r)
 
 
-@vectorize(["float64(float64, float64)"], cache=True)
-def poly6_v(r, h):
-    """Vectorised :func:`poly6`."""
+# Vectorised wrappers for NumPy callers (tests, notebooks), built on first use: building the five ufuncs, even
+# from Numba's cache, costs about a second, which every process importing this module (each ``spherofuse``
+# command) would otherwise pay for functions the engine never calls.
+def _poly6_elementwise(r, h):
     return poly6(r, h)
 
 
-@vectorize(["float64(float64, float64)"], cache=True)
-def spiky_v(r, h):
-    """Vectorised :func:`spiky`."""
+def _spiky_elementwise(r, h):
     return spiky(r, h)
 
 
-@vectorize(["float64(float64, float64)"], cache=True)
-def spiky_grad_v(r, h):
-    """Vectorised :func:`spiky_grad_scalar`."""
+def _spiky_grad_elementwise(r, h):
     return spiky_grad_scalar(r, h)
 
 
-@vectorize(["float64(float64, float64)"], cache=True)
-def viscosity_v(r, h):
-    """Vectorised :func:`viscosity`."""
+def _viscosity_elementwise(r, h):
     return viscosity(r, h)
 
 
-@vectorize(["float64(float64, float64)"], cache=True)
-def viscosity_laplacian_v(r, h):
-    """Vectorised :func:`viscosity_laplacian`."""
+def _viscosity_laplacian_elementwise(r, h):
     return viscosity_laplacian(r, h)
+
+
+_VECTORISED = {
+    "poly6_v": (_poly6_elementwise, "poly6"),
+    "spiky_v": (_spiky_elementwise, "spiky"),
+    "spiky_grad_v": (_spiky_grad_elementwise, "spiky_grad_scalar"),
+    "viscosity_v": (_viscosity_elementwise, "viscosity"),
+    "viscosity_laplacian_v": (_viscosity_laplacian_elementwise, "viscosity_laplacian"),
+}
+
+
+def __getattr__(name: str):
+    """``poly6_v``, ``spiky_v``, ``spiky_grad_v``, ``viscosity_v``, ``viscosity_laplacian_v``: NumPy ufuncs of
+    ``(r, h)`` (float64) for the scalar kernels of the same name, compiled (or loaded from the cache) on first
+    access."""
+    if name not in _VECTORISED:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    fn, scalar = _VECTORISED[name]
+    ufunc = vectorize(["float64(float64, float64)"], cache=True)(fn)
+    ufunc.__doc__ = f"Vectorised :func:`{scalar}`."
+    globals()[name] = ufunc
+    return ufunc
