@@ -78,8 +78,9 @@ class SegmentOptions:
     body_smooth: tuple = (0.025, 0.035)
 
 
-#: Settings for noise-free silhouettes rendered from simulations: no smoothing (nothing to denoise).
-SILHOUETTE_OPTIONS = SegmentOptions(polarity="bright", smooth=0.0, flatten=True, min_area=20, min_contrast=0.0,
+#: Settings for noise-free silhouettes rendered from simulations: no smoothing (nothing to denoise), no background
+#: surface (the background is exactly 0: a fitted one is 0 too, at the cost of a fit per image).
+SILHOUETTE_OPTIONS = SegmentOptions(polarity="bright", smooth=0.0, flatten=False, min_area=20, min_contrast=0.0,
                                     auto_scale=False)
 
 

@@ -39,6 +39,9 @@ from ..errors import InputError
 
 FORMAT_VERSION = 1
 
+#: a /frames dataset up to this size is read whole on first use (:meth:`TrajectoryReader._whole_dataset`)
+WHOLE_READ_BYTES = 64 * 2**20
+
 
 @dataclass
 class Trajectory:
@@ -123,6 +126,7 @@ class TrajectoryReader:
         except OSError as exc:
             raise InputError(f"trajectory: {path} is not a readable HDF5 file ({_reason(exc)})") from None
         self.path = path
+        self._whole = {}  # /frames datasets read whole on first use (_frame_data); False: read per frame
         try:
             self._validate()
         except InputError:
@@ -247,11 +251,35 @@ class TrajectoryReader:
             raise InputError(f"frame: {frame} is out of range; the trajectory holds {self.n_frames} frames")
         return frame
 
+    def _whole_dataset(self, name: str):
+        """All frames of ``/frames/<name>`` in memory when they fit in :data:`WHOLE_READ_BYTES`, else False.
+
+        The analysis verbs read every frame of small runs one by one, and each read through h5py costs about a
+        millisecond (the lookup, the selection): one read of the whole dataset replaces them.  A dataset that
+        cannot be read whole (a damaged chunk) falls back to per-frame reads, so each frame still reads or fails
+        on its own.
+        """
+        whole = self._whole.get(name)
+        if whole is None:
+            whole = False
+            try:
+                ds = self._file[f"frames/{name}"]
+                if ds.size * ds.dtype.itemsize <= WHOLE_READ_BYTES:
+                    whole = ds[: self.n_frames]
+            except (OSError, KeyError, ValueError, TypeError):
+                whole = False
+            self._whole[name] = whole
+        return whole
+
     def _frame_data(self, name: str, frame: int, finite: bool) -> np.ndarray:
         """One frame of ``/frames/<name>`` as float64; a damaged chunk or NaN/inf positions are one error."""
         frame = self._check(frame)
         try:
-            data = self._file[f"frames/{name}"][frame].astype(np.float64)
+            whole = self._whole_dataset(name)
+            if whole is not False:
+                data = whole[frame].astype(np.float64)  # a copy: callers may change it
+            else:
+                data = self._file[f"frames/{name}"][frame].astype(np.float64)
         except (OSError, KeyError, ValueError, TypeError) as exc:
             raise self._bad(f"frame {frame} of /frames/{name} cannot be read ({_reason(exc)})") from None
         if finite and not np.all(np.isfinite(data)):
@@ -408,14 +436,18 @@ class TrajectoryWriter:
         lk.create_dataset("pairs", shape=(0, 2), maxshape=(None, 2), dtype=np.int64, chunks=(4096, 2))
         lk.create_dataset("rest_length", shape=(0,), maxshape=(None,), dtype=np.float64, chunks=(4096,))
         self.n_frames = 0
+        # the datasets' handles and the links' end offset, kept: looking them up by name in every append cost more
+        # than writing a small frame
+        self._frames = {name: fr[name] for name in ("time", "positions", "velocities", *self.fields)}
+        self._links = {name: lk[name] for name in ("frame_offset", "pairs", "rest_length")}
+        self._links_end = 0
         f.flush()
 
     def append(self, time: float, positions, velocities, fields: dict | None = None,
                link_pairs=None, link_rest_length=None) -> None:
         """Write one frame and flush it to disk (time last, so a partial frame is never counted)."""
-        f = self._file
         i = self.n_frames
-        fr = f["frames"]
+        fr = self._frames
         for name, data in (("positions", positions), ("velocities", velocities)):
             ds = fr[name]
             ds.resize(i + 1, axis=0)
@@ -424,23 +456,24 @@ class TrajectoryWriter:
             ds = fr[name]
             ds.resize(i + 1, axis=0)
             ds[i] = (fields or {})[name]
-        lk = f["links"]
+        lk = self._links
         pairs = np.zeros((0, 2), np.int64) if link_pairs is None else np.asarray(link_pairs, np.int64)
         rest = np.zeros(0) if link_rest_length is None else np.asarray(link_rest_length, np.float64)
-        off = lk["frame_offset"]
-        start = int(off[i])
+        start = self._links_end
         if len(pairs):
             lk["pairs"].resize(start + len(pairs), axis=0)
             lk["pairs"][start:] = pairs
             lk["rest_length"].resize(start + len(pairs), axis=0)
             lk["rest_length"][start:] = rest
+        off = lk["frame_offset"]
         off.resize(i + 2, axis=0)
         off[i + 1] = start + len(pairs)
+        self._links_end = start + len(pairs)
         t = fr["time"]
         t.resize(i + 1, axis=0)
         t[i] = time
         self.n_frames = i + 1
-        f.flush()
+        self._file.flush()
 
     def close(self):
         if self._file.id.valid:
