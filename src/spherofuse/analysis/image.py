@@ -27,6 +27,7 @@ No doublet is reported (not measured) when no object is large enough, when its c
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -186,12 +187,62 @@ def _erode_cross(mask: np.ndarray, k: int) -> np.ndarray:
     return ndi.distance_transform_cdt(np.pad(mask, 1), metric="taxicab")[1:-1, 1:-1] > k
 
 
+@njit(cache=True)
+def _uniform_histogram(a, first, last, edges):
+    """Counts of ``a`` in the bins ``edges`` (uniform from ``first`` to ``last``), binned exactly as
+    ``np.histogram(a, len(edges) - 1, (first, last))`` bins them: the scaled index, then its one-ulp corrections
+    against the edges (the last bin holds its right edge)."""
+    nbins = edges.shape[0] - 1
+    counts = np.zeros(nbins, np.int64)
+    denom = last - first
+    for x in a:
+        if not (x >= first and x <= last):
+            continue
+        k = int((x - first) / denom * nbins)
+        if k == nbins:
+            k -= 1
+        if x < edges[k]:
+            k -= 1
+        if x >= edges[k + 1] and k != nbins - 1:
+            k += 1
+        counts[k] += 1
+    return counts
+
+
+@njit(cache=True)
+def _finite_range(a):
+    """Smallest and largest finite value of ``a`` (1D) and how many values are finite."""
+    lo = np.inf
+    hi = -np.inf
+    count = 0
+    for x in a:
+        if math.isfinite(x):
+            count += 1
+            lo = min(lo, x)
+            hi = max(hi, x)
+    return lo, hi, count
+
+
 def _otsu(values: np.ndarray) -> float:
+    """Otsu's threshold of the finite values (scikit-image's ``threshold_otsu``, 256 bins over their range).
+
+    The histogram is counted in one compiled pass, bin for bin the one scikit-image takes from ``np.histogram``
+    (the same threshold; ``np.histogram`` took most of the time of measuring a small silhouette)."""
     from skimage.filters import threshold_otsu
-    v = values[np.isfinite(values)]
-    if v.size == 0 or np.ptp(v) == 0:
+    if values.dtype != np.float64:
+        v = values[np.isfinite(values)]
+        if v.size == 0 or np.ptp(v) == 0:
+            raise NoDoublet("no doublet found: the image is uniform")
+        return float(threshold_otsu(v))
+    v = np.ascontiguousarray(values).ravel()
+    first, last, finite = _finite_range(v)
+    if finite < v.size:
+        v = v[np.isfinite(v)]
+    if finite == 0 or first == last:
         raise NoDoublet("no doublet found: the image is uniform")
-    return float(threshold_otsu(v))
+    edges = np.linspace(first, last, 257)
+    counts = _uniform_histogram(v, first, last, edges)
+    return float(threshold_otsu(hist=(counts, (edges[:-1] + edges[1:]) / 2.0)))
 
 
 def _foreground(gs: np.ndarray, polarity: str) -> tuple[np.ndarray, float]:
