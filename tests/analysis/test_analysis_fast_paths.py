@@ -44,3 +44,29 @@ def test_least_squares_agrees_with_svd_and_falls_back_when_singular():
     flat = A.copy()
     flat[:, 2] = flat[:, 1]  # two equal columns: the SVD's minimum-norm answer
     assert np.allclose(_least_squares(flat, z), np.linalg.lstsq(flat, z, rcond=None)[0])
+
+
+def test_otsu_equals_scikit_image():
+    """The compiled histogram gives scikit-image's threshold bit for bit: values on bin edges, ties, NaN/inf (left
+    out), 2D input; a uniform image is no doublet."""
+    from skimage.filters import threshold_otsu
+
+    from spherofuse.analysis.image import NoDoublet, _otsu
+
+    rng = np.random.default_rng(7)
+    for k in range(400):
+        n = int(rng.integers(2, 3000))
+        a = [rng.random(n), np.round(rng.random(n) * rng.integers(2, 300)) / 7.0,  # many values on bin edges
+             np.concatenate([rng.normal(0, 1, n), rng.normal(5, 0.3, n // 3 + 1)]),
+             rng.integers(0, 256, n) / 255.0][k % 4]
+        if k % 3 == 0:
+            a = a.copy()
+            a[rng.random(a.size) < 0.1] = np.nan
+            a[rng.random(a.size) < 0.05] = -np.inf
+        finite = a[np.isfinite(a)]
+        if finite.size == 0 or np.ptp(finite) == 0:
+            continue
+        assert _otsu(a.reshape(1, -1) if k % 2 else a) == float(threshold_otsu(finite))
+    for uniform in (np.ones((4, 4)), np.full(5, np.nan), np.array([2.0, np.inf, 2.0])):
+        with pytest.raises(NoDoublet, match="uniform"):
+            _otsu(uniform)

@@ -200,3 +200,25 @@ def test_pairs_flow_only_where_their_owner_yields():
     changed = solid.hg_plastic != before
     assert changed.any() and 0 < solid.yielded.sum() < st.n
     assert np.all(solid.yielded[owner[changed]] == 1)
+
+
+@pytest.mark.parametrize("plastic_limit", [0.0, 0.1])
+def test_32_bit_step_indices_give_the_64_bit_step(plastic_limit):
+    """The term keeps its fixed CSR arrays as int32 for the step's kernels (compact_index): the same step, bit for
+    bit, as with the int64 arrays of the set-up, elastic and plastic (the pairs flow; the root skipped where q = 0
+    gives the same sigma)."""
+    sims = [_sphere(300, 2.0, elastic_limit=0.02, plastic_limit=plastic_limit) for _ in range(2)]
+    wide = sims[1].term("solid")
+    assert sims[0].term("solid").nb_index.dtype == np.int32
+    for name in ("nb_start", "nb_index", "rev_start", "rev_owner", "hg_rev_pos"):
+        setattr(wide, name, getattr(wide, name).astype(np.int64))
+    rng = np.random.default_rng(11)
+    kick = rng.normal(scale=0.05, size=sims[0].state.v.shape)
+    for sim in sims:
+        sim.state.v[:] = kick
+        sim.step(20)
+    np.testing.assert_array_equal(sims[0].state.x, sims[1].state.x)
+    a, b = sims[0].term("solid"), sims[1].term("solid")
+    np.testing.assert_array_equal(a.hg_plastic, b.hg_plastic)
+    if plastic_limit:
+        assert np.count_nonzero(a.hg_plastic) > 0  # the pairs flowed: the plastic branch ran

@@ -48,3 +48,15 @@ def test_viscosity_laplacian_matches_kernel():
     w0, wp, wm = viscosity_v(r, hh), viscosity_v(r + e, hh), viscosity_v(r - e, hh)
     lap = (wp - 2 * w0 + wm) / e**2 + 2.0 / r * (wp - wm) / (2 * e)
     np.testing.assert_allclose(viscosity_laplacian_v(r, hh), lap, rtol=1e-5)
+
+
+def test_vectorised_kernels_are_built_on_first_use():
+    """Importing the kernels module builds none of the NumPy wrappers (about a second at every command's start);
+    the first access builds one, and an unknown name is still an AttributeError."""
+    import subprocess
+    import sys
+
+    code = ("import spherofuse.kernels as k; assert 'poly6_v' not in vars(k); import numpy as np; "
+            "assert k.poly6_v(np.array([0.0]), 1.0)[0] == k.POLY6_NORM; assert 'poly6_v' in vars(k)\n"
+            "try:\n    k.no_such_kernel\nexcept AttributeError:\n    pass\nelse:\n    raise SystemExit(1)")
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -47,6 +47,29 @@ def test_round_trip(tmp_path):
     assert sub.n_frames == 2 and sub.frames.tolist() == [0, 2]
 
 
+def test_whole_and_per_frame_reads_agree(tmp_path, monkeypatch):
+    """Small datasets are read whole on first use, larger ones frame by frame: the same frames either way, and each
+    read is a copy (a caller changing it changes nothing else)."""
+    import spherofuse.io.trajectory as trajectory
+
+    data = _write(tmp_path / "t.h5", frames=4)
+    got = {}
+    for limit in (trajectory.WHOLE_READ_BYTES, 0):
+        monkeypatch.setattr(trajectory, "WHOLE_READ_BYTES", limit)
+        with TrajectoryReader(tmp_path / "t.h5") as r:
+            got[limit] = [(r.positions(f), r.velocities(f), r.field("density", f)) for f in range(4)]
+            assert (r._whole["positions"] is False) == (limit == 0)
+            first = r.positions(0)
+            first[:] = 99.0
+            np.testing.assert_array_equal(r.positions(0), data[0][0])
+    for (xa, va, da), (xb, vb, db), (x, v) in zip(*got.values(), data, strict=True):
+        np.testing.assert_array_equal(xa, x)
+        np.testing.assert_array_equal(xb, x)
+        np.testing.assert_array_equal(va, v)
+        np.testing.assert_array_equal(vb, v)
+        np.testing.assert_array_equal(da, db)
+
+
 def test_missing_or_corrupt_file(tmp_path):
     with pytest.raises(InputError, match="does not exist"):
         load_trajectory(tmp_path / "none.h5")
