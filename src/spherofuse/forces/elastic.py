@@ -615,15 +615,32 @@ def hourglass_pairs(x, x0, start, index, grad_u, coef, rest_len, inv_rest, vol, 
         energy[i] = en
 
 
+@njit(cache=True)
+def _hourglass_constants(x0, start, index, rev_pair):
+    m = index.shape[0]
+    rest = np.empty(m)
+    inv_rest = np.zeros(m)
+    for i in range(start.shape[0] - 1):
+        for p in range(start[i], start[i + 1]):
+            j = index[p]
+            d0 = x0[j, 0] - x0[i, 0]
+            d1 = x0[j, 1] - x0[i, 1]
+            d2 = x0[j, 2] - x0[i, 2]
+            r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            rest[p] = r
+            if r > 0.0:
+                inv_rest[p] = 1.0 / r
+    rev_pos = np.empty(m, np.int64)
+    for q in range(m):
+        rev_pos[rev_pair[q]] = q
+    return rest, inv_rest, rev_pos
+
+
 def hourglass_constants(x0: np.ndarray, start: np.ndarray, index: np.ndarray, rev_pair: np.ndarray):
     """The fixed per-pair arrays of :func:`hourglass_pairs`: rest lengths |x_ij|, their reciprocals (0 for a zero
-    length), and each pair slot's position in reverse-pair order (``rev_pos[rev_pair[q]] = q``)."""
-    owner = np.repeat(np.arange(len(start) - 1), np.diff(start))
-    rest = np.linalg.norm(x0[index] - x0[owner], axis=1)
-    inv_rest = np.divide(1.0, rest, out=np.zeros_like(rest), where=rest > 0)
-    rev_pos = np.empty(len(index), np.int64)
-    rev_pos[rev_pair] = np.arange(len(index))
-    return rest, inv_rest, rev_pos
+    length), and each pair slot's position in reverse-pair order (``rev_pos[rev_pair[q]] = q``).  One compiled
+    pass (the NumPy expression of the same arithmetic took 4 s of the set-up at 1,000,000 particles)."""
+    return _hourglass_constants(np.ascontiguousarray(x0, np.float64), start, index, rev_pair)
 
 
 @parallel_kernel
