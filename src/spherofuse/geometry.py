@@ -13,9 +13,8 @@ import math
 
 import numpy as np
 from numba import njit
-from scipy.spatial import cKDTree
 
-from .neighbors import neighbour_list_within
+from .neighbors import k_nearest_distances, neighbour_list_within
 
 N_SUPPORT_NEIGHBOURS = 15
 
@@ -187,19 +186,13 @@ def sample_pressed_half(a0: float, theta0: float, n: int, jitter: float = 0.0,
     return points, s
 
 
-def _workers() -> int:
-    """Threads for the k-d tree queries: Numba's thread count (``solver.threads`` / NUMBA_NUM_THREADS)."""
-    import numba
-
-    return max(1, int(numba.get_num_threads()))
-
-
 def support_and_spacing(points: np.ndarray, k: int = N_SUPPORT_NEIGHBOURS) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`support_radii` and :func:`nearest_spacing` of ``points`` from one k-d tree query."""
+    """:func:`support_radii` and :func:`nearest_spacing` of ``points`` from one nearest-neighbour search
+    (:func:`spherofuse.neighbors.k_nearest_distances`: the k-d tree's distances from a Numba cell list)."""
     if len(points) <= k:
         raise ValueError(f"need more than {k} points to form neighbourhoods, got {len(points)}")
-    d, _ = cKDTree(points).query(points, k=k + 1, workers=_workers())
-    return d[:, k].copy(), d[:, 1].copy()
+    d = k_nearest_distances(points, k)
+    return d[:, k - 1].copy(), d[:, 0].copy()
 
 
 def support_radii(points: np.ndarray, k: int = N_SUPPORT_NEIGHBOURS) -> np.ndarray:
@@ -209,8 +202,7 @@ def support_radii(points: np.ndarray, k: int = N_SUPPORT_NEIGHBOURS) -> np.ndarr
 
 def nearest_spacing(points: np.ndarray) -> np.ndarray:
     """Distance from each point to its nearest neighbour."""
-    d, _ = cKDTree(points).query(points, k=2, workers=_workers())
-    return d[:, 1].copy()
+    return k_nearest_distances(points, 1)[:, 0].copy()
 
 
 def rest_neighbourhoods(points: np.ndarray, h: np.ndarray, group: np.ndarray):

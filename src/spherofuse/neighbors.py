@@ -150,8 +150,19 @@ def _scan(x, group, cross_only, cxyz, start, order, gmin, gmax, dims, r2, counts
 
 @parallel_kernel
 def _sort_rows(start, index):
+    """Sort each CSR row in place: insertion sort for the short rows of neighbour lists, quicksort beyond."""
     for i in prange(start.shape[0] - 1):
-        index[start[i]:start[i + 1]].sort()
+        a, b = start[i], start[i + 1]
+        if b - a > 32:
+            index[a:b].sort()
+            continue
+        for p in range(a + 1, b):
+            v = index[p]
+            q = p
+            while q > a and index[q - 1] > v:
+                index[q] = index[q - 1]
+                q -= 1
+            index[q] = v
 
 
 def neighbour_list(x: np.ndarray, radius: float, group: np.ndarray | None = None, cross_only: bool = False,
@@ -195,14 +206,17 @@ def neighbour_list(x: np.ndarray, radius: float, group: np.ndarray | None = None
 
 
 @parallel_kernel
-def _scan_radii(x, radii, group, lo, cell, start, order, dims, out_start, counts, out_index, fill):
-    """Count (fill=False) or write (fill=True) the j != i of the same group with |x_j - x_i| <= radii[i],
-    scanning the cells that overlap the cube of half-side radii[i] around x_i."""
-    n = x.shape[0]
+def _scan_radii(x, radii, group, lo, cell, start, order, dims, rows, out_start, counts, out_index, fill):
+    """The j != i of the same group with |x_j - x_i| <= radii[i] for each i in ``rows``, scanning the cells that
+    overlap the cube of half-side radii[i] around x_i: ``fill`` 0 counts them (``counts``), 1 writes them at
+    ``out_start`` into ``out_index``, 2 counts them and writes the first ``cap`` of row i at ``i * cap`` (one
+    pass for the rows that fit)."""
     nx, ny, nz = dims[0], dims[1], dims[2]
-    for i in prange(n):
+    cap = out_start.shape[0] if fill == 2 else 0
+    for t in prange(rows.shape[0]):
+        i = rows[t]
         c = 0
-        base = out_start[i] if fill else 0
+        base = out_start[i] if fill == 1 else i * cap
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
         gi = group[i]
         ri = radii[i]
@@ -224,16 +238,29 @@ def _scan_radii(x, radii, group, lo, cell, start, order, dims, out_start, counts
                     d1 = x[j, 1] - xi1
                     d2 = x[j, 2] - xi2
                     if d0 * d0 + d1 * d1 + d2 * d2 <= ri2:
-                        if fill:
+                        if fill == 1 or c < cap:
                             out_index[base + c] = j
                         c += 1
-        if not fill:
+        if fill != 1:
             counts[i] = c
+
+
+@parallel_kernel
+def _gather_rows(buf, cap, start, index):
+    """Copy row i of ``buf`` (rows of ``cap``) to the CSR index, for the rows that fit (the others are rescanned)."""
+    for i in prange(start.shape[0] - 1):
+        a = start[i]
+        m = start[i + 1] - a
+        if m <= cap:
+            for c in range(m):
+                index[a + c] = buf[i * cap + c]
 
 
 #: Cell size of :func:`neighbour_list_within` as a fraction of the largest radius (each particle scans the
 #: cells overlapping its own search cube, so smaller radii scan fewer cells)
 WITHIN_CELL_FRACTION = 0.5
+#: Row capacity of the one-pass build of :func:`neighbour_list_within` (rows beyond it: a counted second pass)
+WITHIN_ROW_CAPACITY = 32
 
 
 def neighbour_list_within(x: np.ndarray, radii: np.ndarray, group: np.ndarray):
@@ -252,13 +279,121 @@ def neighbour_list_within(x: np.ndarray, radii: np.ndarray, group: np.ndarray):
     _, _, cstart, order = bin_into_cells(x, lo, cell, dims)
     counts = np.zeros(n, np.int64)
     start = np.zeros(n + 1, np.int64)
-    dummy = np.zeros(1, np.int64)
-    _scan_radii(x, radii, group, lo, cell, cstart, order, dims, start, counts, dummy, False)
+    # one pass into rows of WITHIN_ROW_CAPACITY (a rest neighbourhood has about 20), then the rows that overflow
+    # it again, written straight into the CSR index
+    cap = WITHIN_ROW_CAPACITY
+    buf = np.empty(n * cap, np.int32 if n < np.iinfo(np.int32).max else np.int64)
+    _scan_radii(x, radii, group, lo, cell, cstart, order, dims, np.arange(n), np.zeros(cap, np.int64), counts, buf,
+                2)
     np.cumsum(counts, out=start[1:])
     index = np.empty(int(start[-1]), np.int64)
-    _scan_radii(x, radii, group, lo, cell, cstart, order, dims, start, counts, index, True)
+    _gather_rows(buf, cap, start, index)
+    del buf
+    over = np.flatnonzero(counts > cap)
+    if len(over):
+        _scan_radii(x, radii, group, lo, cell, cstart, order, dims, over, start, counts, index, 1)
     _sort_rows(start, index)
     return start, index
+
+
+@parallel_kernel
+def _knn_scan(x, lo, cell, dims, cstart, order, best):
+    """Squared distances to the ``best.shape[1]`` nearest j != i of every particle, ascending, in ``best``.
+
+    Cells are scanned in Chebyshev shells of growing radius r around i's cell; the search stops once the
+    k-th distance so far is within the distance from x_i to the faces of the (2r + 1)^3 block scanned (no
+    point outside it can be nearer) or the block covers the grid.  Exact, whatever the distribution.
+    """
+    n = x.shape[0]
+    k = best.shape[1]
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    for i in prange(n):
+        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+        cx = min(max(int((xi0 - lo[0]) / cell), 0), nx - 1)
+        cy = min(max(int((xi1 - lo[1]) / cell), 0), ny - 1)
+        cz = min(max(int((xi2 - lo[2]) / cell), 0), nz - 1)
+        for m in range(k):
+            best[i, m] = np.inf
+        r = 0
+        while True:
+            for ax in range(max(cx - r, 0), min(cx + r, nx - 1) + 1):
+                edge_x = ax == cx - r or ax == cx + r
+                for ay in range(max(cy - r, 0), min(cy + r, ny - 1) + 1):
+                    edge_y = edge_x or ay == cy - r or ay == cy + r
+                    row = (ax * ny + ay) * nz
+                    for az in range(max(cz - r, 0), min(cz + r, nz - 1) + 1):
+                        # on the shell only: inner cells were scanned at smaller r
+                        if not edge_y and az != cz - r and az != cz + r:
+                            continue
+                        c = row + az
+                        for q in range(cstart[c], cstart[c + 1]):
+                            j = order[q]
+                            if j == i:
+                                continue
+                            d0 = x[j, 0] - xi0
+                            d1 = x[j, 1] - xi1
+                            d2 = x[j, 2] - xi2
+                            dd = d0 * d0 + d1 * d1 + d2 * d2
+                            if dd < best[i, k - 1]:
+                                m = k - 1
+                                while m > 0 and best[i, m - 1] > dd:
+                                    best[i, m] = best[i, m - 1]
+                                    m -= 1
+                                best[i, m] = dd
+            # nearest face of the scanned block (faces on the grid's boundary bound nothing: nothing beyond)
+            reach = np.inf
+            if cx - r > 0:
+                reach = min(reach, xi0 - (lo[0] + (cx - r) * cell))
+            if cx + r < nx - 1:
+                reach = min(reach, lo[0] + (cx + r + 1) * cell - xi0)
+            if cy - r > 0:
+                reach = min(reach, xi1 - (lo[1] + (cy - r) * cell))
+            if cy + r < ny - 1:
+                reach = min(reach, lo[1] + (cy + r + 1) * cell - xi1)
+            if cz - r > 0:
+                reach = min(reach, xi2 - (lo[2] + (cz - r) * cell))
+            if cz + r < nz - 1:
+                reach = min(reach, lo[2] + (cz + r + 1) * cell - xi2)
+            if reach == np.inf or best[i, k - 1] <= reach * reach:
+                break
+            r += 1
+
+
+#: Largest number of points in one cell for which :func:`k_nearest_distances` keeps its grid
+KNN_MAX_CELL_OCCUPANCY = 64
+#: Points per cell of the bounding box in :func:`k_nearest_distances`
+KNN_POINTS_PER_CELL = 2.0
+
+
+def k_nearest_distances(x: np.ndarray, k: int) -> np.ndarray:
+    """Distances from each point to its ``k`` nearest other points, ascending: ``(N, k)``.
+
+    The same values as ``scipy.spatial.cKDTree(x).query(x, k + 1)[0][:, 1:]`` (the squared distance summed
+    over x, y, z, then its square root), from one uniform-grid cell list: cells hold about two points, and
+    each point scans shells of cells until no unscanned point can be nearer (:func:`_knn_scan`).
+    """
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    n = x.shape[0]
+    if not 0 < k < n:
+        raise ValueError(f"k_nearest_distances: need 0 < k < N points, got k = {k}, N = {n}")
+    span = np.ptp(x, axis=0)
+    if not np.all(np.isfinite(span)):
+        raise ValueError("k_nearest_distances: positions must be finite")
+    # the grid's box (grid_shape pads it by 1e-9); flat or linear sets get thin boxes, not empty ones
+    extent = np.maximum(span + 1e-9, float(span.max()) * 1e-6)
+    # about two points per cell of the bounding box (a sphere fills half its box: about four in the body)
+    cell = float((np.prod(extent) * KNN_POINTS_PER_CELL / n) ** (1.0 / 3.0))
+    lo, cell, dims = grid_shape(x, cell, max(int(2 * n / KNN_POINTS_PER_CELL), 27), fit_budget=True)
+    _, _, cstart, order = bin_into_cells(x, lo, cell, dims)
+    if np.diff(cstart).max() > KNN_MAX_CELL_OCCUPANCY:
+        # strongly clustered points (a few far outliers stretch the box): the grid would scan whole clusters
+        import numba
+        from scipy.spatial import cKDTree
+
+        return cKDTree(x).query(x, k=k + 1, workers=numba.get_num_threads())[0][:, 1:].copy()
+    best = np.empty((n, k))
+    _knn_scan(x, lo, cell, dims, cstart, order, best)
+    return np.sqrt(best, out=best)
 
 
 @parallel_kernel

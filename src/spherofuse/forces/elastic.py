@@ -103,43 +103,80 @@ def lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
     return e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), e / (2.0 * (1.0 + nu))
 
 
+@njit(cache=True)
+def _symmetric_eigen_extremes(a00, a01, a02, a11, a12, a22):
+    """Smallest and largest eigenvalue of the symmetric 3x3 matrix [[a00, a01, a02], [., a11, a12], [., ., a22]].
+
+    Closed form (the trigonometric solution of the characteristic cubic): with q = tr(A) / 3,
+    p^2 = |A - q I|_F^2 / 6 and r = det((A - q I) / p) / 2, the eigenvalues are q + 2 p cos(phi + 2 pi k / 3),
+    phi = arccos(r) / 3.  Absolute error about eps |A| (enough for a conditioning test at 1e-4).
+    """
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    q = (a00 + a11 + a22) / 3.0
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1
+    if p2 <= 0.0:
+        return q, q
+    p = math.sqrt(p2 / 6.0)
+    det_b = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02))
+    r = det_b / (2.0 * p * p * p)
+    r = min(1.0, max(-1.0, r))
+    phi = math.acos(r) / 3.0
+    largest = q + 2.0 * p * math.cos(phi)
+    smallest = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
+    return smallest, largest
+
+
 @parallel_kernel
 def _mls_weights(x0, h, start, index, d, wsum, min_rcond):
-    """d_ij = A_i^-1 x_ij w_ij for every rest pair; returns the indices of ill-conditioned moment matrices."""
+    """d_ij = A_i^-1 x_ij w_ij for every rest pair; returns the indices of ill-conditioned moment matrices.
+
+    The moment matrix A_i = sum_j w_ij x_ij x_ij^T is symmetric: its six entries are accumulated as scalars and
+    inverted by cofactors (no per-particle allocation or LAPACK call).
+    """
     n = x0.shape[0]
     bad = np.zeros(n, np.bool_)
     for i in prange(n):
-        a = np.zeros((3, 3))
         hi = h[i]
+        a00 = a01 = a02 = a11 = a12 = a22 = 0.0
+        ws = 0.0
         for p in range(start[i], start[i + 1]):
             j = index[p]
             r0 = x0[j, 0] - x0[i, 0]
             r1 = x0[j, 1] - x0[i, 1]
             r2 = x0[j, 2] - x0[i, 2]
             w = poly6(math.sqrt(r0 * r0 + r1 * r1 + r2 * r2), hi)
-            wsum[i] += w
-            a[0, 0] += r0 * r0 * w
-            a[0, 1] += r0 * r1 * w
-            a[0, 2] += r0 * r2 * w
-            a[1, 1] += r1 * r1 * w
-            a[1, 2] += r1 * r2 * w
-            a[2, 2] += r2 * r2 * w
-        a[1, 0] = a[0, 1]
-        a[2, 0] = a[0, 2]
-        a[2, 1] = a[1, 2]
-        ev = np.linalg.eigvalsh(a)
-        if ev[2] <= 0.0 or ev[0] < min_rcond * ev[2]:
+            ws += w
+            a00 += r0 * r0 * w
+            a01 += r0 * r1 * w
+            a02 += r0 * r2 * w
+            a11 += r1 * r1 * w
+            a12 += r1 * r2 * w
+            a22 += r2 * r2 * w
+        wsum[i] += ws
+        smallest, largest = _symmetric_eigen_extremes(a00, a01, a02, a11, a12, a22)
+        if largest <= 0.0 or smallest < min_rcond * largest:
             bad[i] = True
             continue
-        ainv = np.linalg.inv(a)
+        # inverse by cofactors (A symmetric, so is its inverse)
+        c00 = a11 * a22 - a12 * a12
+        c01 = a02 * a12 - a01 * a22
+        c02 = a01 * a12 - a02 * a11
+        c11 = a00 * a22 - a02 * a02
+        c12 = a01 * a02 - a00 * a12
+        c22 = a00 * a11 - a01 * a01
+        inv_det = 1.0 / (a00 * c00 + a01 * c01 + a02 * c02)
+        i00, i01, i02 = c00 * inv_det, c01 * inv_det, c02 * inv_det
+        i11, i12, i22 = c11 * inv_det, c12 * inv_det, c22 * inv_det
         for p in range(start[i], start[i + 1]):
             j = index[p]
             r0 = x0[j, 0] - x0[i, 0]
             r1 = x0[j, 1] - x0[i, 1]
             r2 = x0[j, 2] - x0[i, 2]
             w = poly6(math.sqrt(r0 * r0 + r1 * r1 + r2 * r2), hi)
-            for c in range(3):
-                d[p, c] = (ainv[c, 0] * r0 + ainv[c, 1] * r1 + ainv[c, 2] * r2) * w
+            d[p, 0] = (i00 * r0 + i01 * r1 + i02 * r2) * w
+            d[p, 1] = (i01 * r0 + i11 * r1 + i12 * r2) * w
+            d[p, 2] = (i02 * r0 + i12 * r1 + i22 * r2) * w
     return np.nonzero(bad)[0]
 
 
@@ -411,17 +448,17 @@ def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, 
         stress_norm[i] = math.sqrt(acc) * abs(inv_j)
 
 
-@njit(cache=True)
+@parallel_kernel
 def _weight_sums(start, d, rev_pair):
     n = start.shape[0] - 1
     d_rev = np.empty((rev_pair.shape[0], 3))
-    for q in range(rev_pair.shape[0]):
+    for q in prange(rev_pair.shape[0]):
         p = rev_pair[q]
         d_rev[q, 0] = d[p, 0]
         d_rev[q, 1] = d[p, 1]
         d_rev[q, 2] = d[p, 2]
     dsum = np.zeros((n, 3))
-    for k in range(n):
+    for k in prange(n):
         s0 = 0.0
         s1 = 0.0
         s2 = 0.0
@@ -615,12 +652,12 @@ def hourglass_pairs(x, x0, start, index, grad_u, coef, rest_len, inv_rest, vol, 
         energy[i] = en
 
 
-@njit(cache=True)
+@parallel_kernel
 def _hourglass_constants(x0, start, index, rev_pair):
     m = index.shape[0]
     rest = np.empty(m)
     inv_rest = np.zeros(m)
-    for i in range(start.shape[0] - 1):
+    for i in prange(start.shape[0] - 1):
         for p in range(start[i], start[i + 1]):
             j = index[p]
             d0 = x0[j, 0] - x0[i, 0]
@@ -631,7 +668,7 @@ def _hourglass_constants(x0, start, index, rev_pair):
             if r > 0.0:
                 inv_rest[p] = 1.0 / r
     rev_pos = np.empty(m, np.int64)
-    for q in range(m):
+    for q in prange(m):  # rev_pair is a permutation: each slot written once
         rev_pos[rev_pair[q]] = q
     return rest, inv_rest, rev_pos
 
