@@ -111,7 +111,7 @@ def initial_state(scenario: Scenario) -> State:
         group.append(np.full(len(pts), s_index))
         volume = 4.0 / 3.0 * math.pi * s["radius"] ** 3
         mass.append(np.full(len(pts), mat["rest_density"] * volume / len(pts)))
-        support, near = support_and_spacing(pts)  # one k-d tree query for both
+        support, near = support_and_spacing(pts)  # one nearest-neighbour search for both
         h.append(sc["sampling"]["support_scale"] * support)
         nearest.append(near)
         table["centre"].append(s["centre"])

@@ -100,7 +100,11 @@ def test_support_radii_of_a_sphere_sampling_are_the_k_d_trees():
 @settings(max_examples=300, deadline=None)
 @given(seed=st.integers(0, 2**31), scale=st.floats(1e-6, 1e6), squash=st.floats(1e-9, 1.0))
 def test_closed_form_eigen_extremes_match_lapack(seed, scale, squash):
-    """The moment matrix's conditioning test (eigenvalue ratio) uses a closed form: within eps x |A| of LAPACK."""
+    """The moment matrix's conditioning test (eigenvalue ratio 1e-4) uses a closed form: within 1e-7 |A| of LAPACK.
+
+    The trigonometric solution is accurate to about eps |A| for separated eigenvalues and to about sqrt(eps) |A|
+    where two coincide (arccos near +-1), far below the 1e-4 |A| that the test compares with.
+    """
     rng = np.random.default_rng(seed)
     q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
     ev = scale * np.array([squash, rng.uniform(squash, 1.0), 1.0])
@@ -108,7 +112,7 @@ def test_closed_form_eigen_extremes_match_lapack(seed, scale, squash):
     a = 0.5 * (a + a.T)
     lo, hi = _symmetric_eigen_extremes(a[0, 0], a[0, 1], a[0, 2], a[1, 1], a[1, 2], a[2, 2])
     ref = np.linalg.eigvalsh(a)
-    tol = 1e-13 * abs(ref).max()
+    tol = 1e-7 * abs(ref).max()
     assert abs(lo - ref[0]) <= tol and abs(hi - ref[2]) <= tol
 
 
