@@ -114,3 +114,24 @@ material = "cells"
     assert traj.n_frames >= 10
     assert np.isfinite(traj.positions).all()
     assert np.all(np.diff(traj.time) > 0)
+
+
+def test_unreadable_tail_rows_are_not_complete_frames():
+    """A killed run can leave the last rows of a dataset unreadable (HDF5 "addr overflow"): the reader drops
+    them from the end, and only from the end."""
+    from spherofuse.io.trajectory import _readable_frames
+
+    class Rows:
+        def __init__(self, n, bad):
+            self.shape, self.bad = (n,), set(bad)
+
+        def __getitem__(self, k):
+            if k in self.bad:
+                raise OSError("Can't synchronously read data (addr overflow)")
+            return 0.0
+
+    assert _readable_frames([Rows(12, []), Rows(12, [])], 12) == 12
+    assert _readable_frames([Rows(12, []), Rows(13, [10, 11, 12])], 12) == 10
+    assert _readable_frames([Rows(12, [11]), Rows(12, [9])], 12) == 11     # frame 9: damage before a good one
+    assert _readable_frames([Rows(5, [0, 1, 2, 3, 4])], 5) == 0
+    assert _readable_frames([Rows(12, [3])], 12) == 12          # damage inside: reported when read, not hidden

@@ -183,6 +183,7 @@ class TrajectoryReader:
                     or ds.shape[0] < self.n_frames:
                 raise self._bad(f"/frames/{name} has shape {getattr(ds, 'shape', '?')}; expected "
                                 f"({self.n_frames}, {', '.join(map(str, want))}) floats")
+        self.n_frames = _readable_frames([ds for ds in fr.values() if isinstance(ds, h5py.Dataset)], self.n_frames)
         times = time[: self.n_frames]
         if not np.all(np.isfinite(times)):
             raise self._bad("/frames/time holds NaN or infinite times")
@@ -364,6 +365,28 @@ class TrajectoryReader:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _readable_frames(datasets: list, n: int) -> int:
+    """The number of leading frames whose rows of every ``/frames`` dataset can be read (at most ``n``).
+
+    A run killed while HDF5 was updating a dataset's chunk index can leave the last rows of that dataset
+    pointing past the end of the file ("addr overflow"), although ``/frames/time`` counts their frame: those
+    frames are not complete, so they are dropped from the end, like the frame that time does not count.
+    A row that cannot be read before a readable last frame is damage, not a killed run's tail, and is reported
+    when it is read.
+    """
+    def readable(k: int) -> bool:
+        try:
+            for ds in datasets:
+                ds[k]
+        except (OSError, ValueError):
+            return False
+        return True
+
+    while n > 0 and not readable(n - 1):
+        n -= 1
+    return n
 
 
 def load_trajectory(path: str | os.PathLike, frames=None) -> Trajectory:
