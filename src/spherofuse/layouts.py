@@ -392,14 +392,27 @@ def read_csv(path: str | Path, length_um: float | None = None, coordinates: str 
     return out
 
 
+#: Up to this many spheroids :func:`first_overlap` compares every pair directly; a k-d tree beyond
+BRUTE_FORCE_OVERLAP_CHECK = 512
+
+
 def first_overlap(spheroids: list[dict], tol: float = 1e-9) -> tuple[int, int, float] | None:
     """The first pair ``(i, j, distance)`` with ``i < j`` whose balls overlap (beyond ``tol``), else None."""
     if len(spheroids) < 2:
         return None
-    from scipy.spatial import cKDTree
-
     c = np.asarray([s["centre"] for s in spheroids], float)
     r = np.asarray([s["radius"] for s in spheroids], float)
+    if len(c) <= BRUTE_FORCE_OVERLAP_CHECK:
+        # all pairs at once (a doublet's check need not import scipy.spatial: 1.6 s of a first run)
+        d = np.linalg.norm(c[:, None, :] - c[None, :, :], axis=-1)
+        bad = np.triu(d < (r[:, None] + r[None, :]) * (1.0 - tol), k=1)
+        if not bad.any():
+            return None
+        ii, jj = np.nonzero(bad.T)          # ordered by j, then i: the pair the k-d tree branch reports
+        i, j = int(jj[0]), int(ii[0])
+        return i, j, float(np.linalg.norm(c[i] - c[j]))
+    from scipy.spatial import cKDTree
+
     tree = cKDTree(c)
     pairs = tree.query_pairs(2.0 * float(r.max()), output_type="ndarray")
     if len(pairs) == 0:

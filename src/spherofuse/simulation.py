@@ -86,6 +86,7 @@ class Simulation:
         #: the thread count asked for and not available (NUMBA_NUM_THREADS caps it), said in run.log
         self.threads_capped = wanted if wanted > self.threads else None
         self.terms = []
+        self._frame_neighbours = None  # (radius, positions, start, index) of the observables' neighbour list
         with self._threads():  # set-up kernels on the run's threads (one: their serial builds, spherofuse.jit)
             for cls in registry.stage_order():
                 term = self._guard(cls, "setup", cls.setup, sc, st)
@@ -279,6 +280,7 @@ class Simulation:
         non-finite velocity.
         """
         st = self.state
+        self._frame_neighbours = None
         if self.auto_dt and not _keep_dt:
             self._set_dt()
         dt = st.dt
@@ -331,11 +333,28 @@ class Simulation:
             numba.set_num_threads(previous)
 
     # ---- observables -----------------------------------------------------------------------------------
+    def _neighbours(self) -> tuple[np.ndarray, np.ndarray]:
+        """All pairs within the largest support radius at the current positions, for the observables.
+
+        A frame's density (:meth:`fields`) and overlap (:meth:`metrics`) use the same list: it is built once and
+        kept while the positions are those it was built for (compared whole, so a change made between the two
+        calls is never missed), and dropped by the next step.
+        """
+        st = self.state
+        radius = float(st.h.max())
+        kept = self._frame_neighbours
+        if kept is not None and kept[0] == radius and np.array_equal(kept[1], st.x):
+            return kept[2], kept[3]
+        with self._threads():
+            start, index = neighbour_list(st.x, radius)
+        self._frame_neighbours = (radius, st.x.copy(), start, index)
+        return start, index
+
     def density(self) -> np.ndarray:
         """SPH density (eq. 11) of every particle over all particles within its support radius."""
         st = self.state
+        start, index = self._neighbours()
         with self._threads():
-            start, index = neighbour_list(st.x, float(st.h.max()))
             return sph_density(st.x, st.m, st.h, start, index)
 
     def overlap(self) -> tuple[float, float]:
@@ -360,8 +379,8 @@ class Simulation:
         st = self.state
         if st.n_spheroids < 2:
             return self.volume_ratio(0), 0.0
+        start, index = self._neighbours()
         with self._threads():
-            start, index = neighbour_list(st.x, float(st.h.max()))
             colour = other_spheroid_colour(st.x, st.vol, st.h, st.spheroid, start, index)
         covered = colour > 0.5
         mixed = beyond_contact_planes(st.x, st.m, st.h, st.spheroid, st.group_first, st.group_last, start, index,
@@ -417,6 +436,7 @@ class Simulation:
             for s in range(self.n_spheroids):
                 row[f"volume_ratio_{s}"] = self.volume_ratio(s)
         row["body_volume_ratio"], row["overlap_fraction"] = self.overlap()
+        self._frame_neighbours = None  # the frame's last use of the list: its memory is not held between frames
         row["dt"] = st.dt
         active = {type(t): t for t in self.terms}
         for cls in registry.terms():  # every registered term's columns, active or not: a stable header

@@ -335,3 +335,18 @@ def test_docs_key_reference_is_current():
     page = (Path(__file__).resolve().parents[2] / "docs" / "layouts.md").read_text(encoding="utf-8")
     assert page.endswith(layouts.reference_markdown()), \
         "regenerate the end of docs/layouts.md with: python -m spherofuse.layouts"
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_first_overlap_direct_and_k_d_tree_agree(seed, monkeypatch):
+    """The all-pairs check of small layouts reports the pair the k-d tree branch reports (first by j, then i)."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 60))
+    sp = [{"centre": list(rng.uniform(0, 6, 3)), "radius": float(rng.uniform(0.2, 1.0))} for _ in range(n)]
+    direct = layouts.first_overlap(sp)
+    monkeypatch.setattr(layouts, "BRUTE_FORCE_OVERLAP_CHECK", 0)
+    assert layouts.first_overlap(sp) == direct
+    apart = [{"centre": [3.0 * k, 0.0, 0.0], "radius": 1.0} for k in range(5)]   # gaps of 1: no overlap
+    touching = apart + [{"centre": [13.5, 0.0, 0.0], "radius": 1.0}]             # 1.5 from the last: overlap
+    assert layouts.first_overlap(apart) is None
+    assert layouts.first_overlap(touching)[:2] == (4, 5)
