@@ -4,7 +4,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from spherofuse.forces.elastic import _symmetric_eigen_extremes, force_weights, mls_weights, reverse_neighbourhoods
+from spherofuse.forces.algebra import symmetric_eigen_extremes
+from spherofuse.forces.elastic import force_weights, mls_weights, reverse_neighbourhoods
 from spherofuse.geometry import _interior_count, _interior_lattice, rest_neighbourhoods, sample_sphere, support_radii
 from spherofuse.neighbors import k_nearest_distances, neighbour_list_within
 
@@ -110,7 +111,7 @@ def test_closed_form_eigen_extremes_match_lapack(seed, scale, squash):
     ev = scale * np.array([squash, rng.uniform(squash, 1.0), 1.0])
     a = (q * ev) @ q.T
     a = 0.5 * (a + a.T)
-    lo, hi = _symmetric_eigen_extremes(a[0, 0], a[0, 1], a[0, 2], a[1, 1], a[1, 2], a[2, 2])
+    lo, hi = symmetric_eigen_extremes(a[0, 0], a[0, 1], a[0, 2], a[1, 1], a[1, 2], a[2, 2])
     ref = np.linalg.eigvalsh(a)
     tol = 1e-7 * abs(ref).max()
     assert abs(lo - ref[0]) <= tol and abs(hi - ref[2]) <= tol

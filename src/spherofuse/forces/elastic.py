@@ -78,6 +78,7 @@ from ..errors import InputError, SimulationUnstable
 from ..geometry import rest_neighbourhoods
 from ..jit import parallel_kernel
 from ..kernels import poly6
+from .algebra import symmetric_cofactors, symmetric_eigen_extremes
 from .base import Term
 from .plasticity import deviator, plastic_return
 
@@ -101,30 +102,6 @@ def lame(youngs_modulus: float, poisson_ratio: float) -> tuple[float, float]:
     """Lamé constants (errata 5): lambda = E nu / ((1+nu)(1-2nu)), mu = E / (2(1+nu))."""
     e, nu = float(youngs_modulus), float(poisson_ratio)
     return e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), e / (2.0 * (1.0 + nu))
-
-
-@njit(cache=True)
-def _symmetric_eigen_extremes(a00, a01, a02, a11, a12, a22):
-    """Smallest and largest eigenvalue of the symmetric 3x3 matrix [[a00, a01, a02], [., a11, a12], [., ., a22]].
-
-    Closed form (the trigonometric solution of the characteristic cubic): with q = tr(A) / 3,
-    p^2 = |A - q I|_F^2 / 6 and r = det((A - q I) / p) / 2, the eigenvalues are q + 2 p cos(phi + 2 pi k / 3),
-    phi = arccos(r) / 3.  Absolute error about eps |A| (enough for a conditioning test at 1e-4).
-    """
-    p1 = a01 * a01 + a02 * a02 + a12 * a12
-    q = (a00 + a11 + a22) / 3.0
-    b00, b11, b22 = a00 - q, a11 - q, a22 - q
-    p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1
-    if p2 <= 0.0:
-        return q, q
-    p = math.sqrt(p2 / 6.0)
-    det_b = (b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02))
-    r = det_b / (2.0 * p * p * p)
-    r = min(1.0, max(-1.0, r))
-    phi = math.acos(r) / 3.0
-    largest = q + 2.0 * p * math.cos(phi)
-    smallest = q + 2.0 * p * math.cos(phi + 2.0 * math.pi / 3.0)
-    return smallest, largest
 
 
 @parallel_kernel
@@ -154,18 +131,12 @@ def _mls_weights(x0, h, start, index, d, wsum, min_rcond):
             a12 += r1 * r2 * w
             a22 += r2 * r2 * w
         wsum[i] += ws
-        smallest, largest = _symmetric_eigen_extremes(a00, a01, a02, a11, a12, a22)
+        smallest, largest = symmetric_eigen_extremes(a00, a01, a02, a11, a12, a22)
         if largest <= 0.0 or smallest < min_rcond * largest:
             bad[i] = True
             continue
-        # inverse by cofactors (A symmetric, so is its inverse)
-        c00 = a11 * a22 - a12 * a12
-        c01 = a02 * a12 - a01 * a22
-        c02 = a01 * a12 - a02 * a11
-        c11 = a00 * a22 - a02 * a02
-        c12 = a01 * a02 - a00 * a12
-        c22 = a00 * a11 - a01 * a01
-        inv_det = 1.0 / (a00 * c00 + a01 * c01 + a02 * c02)
+        c00, c01, c02, c11, c12, c22, det = symmetric_cofactors(a00, a01, a02, a11, a12, a22)
+        inv_det = 1.0 / det
         i00, i01, i02 = c00 * inv_det, c01 * inv_det, c02 * inv_det
         i11, i12, i22 = c11 * inv_det, c12 * inv_det, c22 * inv_det
         for p in range(start[i], start[i + 1]):

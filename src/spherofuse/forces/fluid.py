@@ -49,6 +49,7 @@ from ..errors import SimulationUnstable
 from ..jit import parallel_kernel
 from ..kernels import POLY6_NORM, SPIKY_NORM, poly6
 from ..neighbors import bin_into_cells, dilate_max, grid_shape, max_displacement_sq, neighbour_list
+from .algebra import symmetric_cofactors
 from .base import Term
 from .plasticity import deviator, plastic_return
 
@@ -250,13 +251,7 @@ def fluid_state(packed, pv, order, nbr, cnt, rho_scale, rho_ref, free, k, mu, vi
             g22 += u2 * r2
         rt = rho * rho_scale[i]
         # L = G A^-1 (A symmetric): inverse by cofactors
-        c00 = a11 * a22 - a12 * a12
-        c01 = a02 * a12 - a01 * a22
-        c02 = a01 * a12 - a02 * a11
-        c11 = a00 * a22 - a02 * a02
-        c12 = a01 * a02 - a00 * a12
-        c22 = a00 * a11 - a01 * a01
-        det_a = a00 * c00 + a01 * c01 + a02 * c02
+        c00, c01, c02, c11, c12, c22, det_a = symmetric_cofactors(a00, a01, a02, a11, a12, a22)
         t3 = (a00 + a11 + a22) / 3.0
         l00 = l01 = l02 = l10 = l11 = l12 = l20 = l21 = l22 = 0.0
         if t3 > 0.0 and det_a > MIN_MOMENT_RCOND * t3 * t3 * t3:
