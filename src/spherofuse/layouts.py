@@ -403,18 +403,12 @@ def first_overlap(spheroids: list[dict], tol: float = 1e-9) -> tuple[int, int, f
     c = np.asarray([s["centre"] for s in spheroids], float)
     r = np.asarray([s["radius"] for s in spheroids], float)
     if len(c) <= BRUTE_FORCE_OVERLAP_CHECK:
-        # all pairs at once (a doublet's check need not import scipy.spatial: 1.6 s of a first run)
-        d = np.linalg.norm(c[:, None, :] - c[None, :, :], axis=-1)
-        bad = np.triu(d < (r[:, None] + r[None, :]) * (1.0 - tol), k=1)
-        if not bad.any():
-            return None
-        ii, jj = np.nonzero(bad.T)          # ordered by j, then i: the pair the k-d tree branch reports
-        i, j = int(jj[0]), int(ii[0])
-        return i, j, float(np.linalg.norm(c[i] - c[j]))
-    from scipy.spatial import cKDTree
+        # every pair (a doublet's check need not import scipy.spatial: 1.6 s of a first run)
+        pairs = np.column_stack(np.triu_indices(len(c), k=1))
+    else:
+        from scipy.spatial import cKDTree
 
-    tree = cKDTree(c)
-    pairs = tree.query_pairs(2.0 * float(r.max()), output_type="ndarray")
+        pairs = cKDTree(c).query_pairs(2.0 * float(r.max()), output_type="ndarray")
     if len(pairs) == 0:
         return None
     d = np.linalg.norm(c[pairs[:, 0]] - c[pairs[:, 1]], axis=1)

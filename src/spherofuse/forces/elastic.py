@@ -130,7 +130,7 @@ def _mls_weights(x0, h, start, index, d, wsum, min_rcond):
             a11 += r1 * r1 * w
             a12 += r1 * r2 * w
             a22 += r2 * r2 * w
-        wsum[i] += ws
+        wsum[i] = ws
         smallest, largest = symmetric_eigen_extremes(a00, a01, a02, a11, a12, a22)
         if largest <= 0.0 or smallest < min_rcond * largest:
             bad[i] = True
