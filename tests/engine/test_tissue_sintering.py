@@ -176,3 +176,39 @@ def test_pressed_doublet_follows_pokluda_and_not_its_numerical_inertia():
     for oh in (2.12, 4.24):
         other, _ = _pressed_doublet_angles(oh)
         assert np.abs(other / base - 1.0).max() < 0.02
+
+
+def _tissue_cases():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "validation" / "tissue" / "cases.py"
+    spec = importlib.util.spec_from_file_location("tissue_cases", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_settled_pressed_half_is_a_cut_settled_drop():
+    """validation/tissue's settled start: n particles with x > 0 from a settled drop of the pressed half's ball,
+    cut at x = 0 so that the half reaches a (1 + cos θ0) along x (within a spacing), no longer on the sampling
+    lattice, the same from the same seed."""
+    from spherofuse.analysis.sintering import cap_radius
+    from spherofuse.geometry import nearest_spacing
+
+    cases = _tissue_cases()
+    n = 200
+    sc = cases.doublet_scenario(particles=n, duration=1.0, frames=1)
+    theta0 = math.radians(20.0)
+    half = cases.settled_pressed_half(sc, theta0, seed=5, settle_tau=0.3)
+    assert half.shape == (n, 3) and half[:, 0].min() > 0.0
+    spacing = float(np.median(nearest_spacing(half)))
+    a = float(cap_radius(theta0, 1.0))
+    assert half[:, 0].min() < 0.5 * spacing
+    assert abs(half[:, 0].max() + 0.5 * spacing - a * (1.0 + math.cos(theta0))) < spacing
+    # the drop flowed: the x-coordinates are no longer a few lattice planes (the jittered lattice's planes are
+    # 0.15 spacing wide)
+    frac = (half[:, 0] / spacing) % 1.0
+    assert np.histogram(frac, bins=4, range=(0, 1))[0].min() > 0.1 * n
+    again = cases.settled_pressed_half(sc, theta0, seed=5, settle_tau=0.3)
+    assert np.array_equal(half, again)  # reproducible from the seed

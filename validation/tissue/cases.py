@@ -42,8 +42,46 @@ def doublet_scenario(particles=500, radius=1.0, surface_tension=5.0, viscosity=1
     })
 
 
+def settled_pressed_half(scenario: Scenario, theta0: float, seed: int, settle_tau: float = 2.0) -> np.ndarray:
+    """One half of the doublet pressed to ``theta0`` (rad), cut from a settled liquid drop (x > 0).
+
+    A drop of the pressed half's full ball, radius a = a0 (4 / ((1 + cos θ0)² (2 - cos θ0)))^(1/3), with the
+    doublet's particle volume (a ball of a0 over its count n), sampled with the scenario's jitter and ``seed``,
+    runs ``settle_tau`` τ alone under its own surface tension: its particles take the disordered arrangement
+    of the resting liquid.  The n particles farthest along +x are kept and shifted so that the plane midway
+    between the last kept and the first dropped lies at x = 0: a cut through settled bulk tissue (the neck).
+    """
+    from spherofuse.analysis.sintering import cap_radius
+
+    s0 = scenario.spheroids[0]
+    a0, n = s0["radius"], s0["particles"]
+    a = float(cap_radius(theta0, a0))
+    cap = a - a * math.cos(theta0)  # height of the cap beyond the cut
+    ball = (4.0 / 3.0) * math.pi * a**3
+    cap_volume = math.pi * cap * cap * (3.0 * a - cap) / 3.0
+    n_full = int(round(n * ball / (ball - cap_volume)))
+    data = scenario.data
+    drop = Scenario.from_dict({
+        "name": "settling_half", "seed": seed,
+        "materials": data["materials"],
+        "spheroids": [{"centre": [0.0, 0.0, 0.0], "radius": a, "particles": n_full, "material": s0["material"]}],
+        "units": {"length_um": data["units"]["length_um"]},
+        "tissue": {**data["tissue"], "duration": settle_tau},
+        "solver": {"frames": 4, "threads": data["solver"]["threads"]},
+        "sampling": {"jitter": data["sampling"]["jitter"]},
+    })
+    sim = Simulation(drop)
+    for _ in range(drop.solver["frames"]):
+        sim.advance_frame()
+    x = sim.x - sim.x.mean(axis=0)
+    order = np.argsort(x[:, 0])
+    keep = order[-n:]
+    plane = 0.5 * (x[order[-n - 1], 0] + x[order[-n], 0])
+    return x[keep] - np.array([plane, 0.0, 0.0])
+
+
 def run_doublet(scenario: Scenario, progress=False, theta0_deg: float | None = None,
-                keep_positions: bool = False) -> dict[str, np.ndarray]:
+                keep_positions: bool = False, settled: bool = False) -> dict[str, np.ndarray]:
     """Step a doublet scenario frame by frame; per frame: time (τ and h), neck and length over a0, the angles
     from the neck and from the length (degrees), the volume ratio and the gyration radii over a0.
 
@@ -59,8 +97,12 @@ def run_doublet(scenario: Scenario, progress=False, theta0_deg: float | None = N
         a0 = scenario.spheroids[0]["radius"]
         n = scenario.spheroids[0]["particles"]
         rng = np.random.default_rng(scenario.seed)
-        half, _ = sample_pressed_half(a0, math.radians(theta0_deg), n, scenario["sampling"]["jitter"], rng)
-        mirror, _ = sample_pressed_half(a0, math.radians(theta0_deg), n, scenario["sampling"]["jitter"], rng)
+        if settled:  # two independently settled liquid halves (seeds 2 s and 2 s + 1)
+            half = settled_pressed_half(scenario, math.radians(theta0_deg), 2 * scenario.seed)
+            mirror = settled_pressed_half(scenario, math.radians(theta0_deg), 2 * scenario.seed + 1)
+        else:
+            half, _ = sample_pressed_half(a0, math.radians(theta0_deg), n, scenario["sampling"]["jitter"], rng)
+            mirror, _ = sample_pressed_half(a0, math.radians(theta0_deg), n, scenario["sampling"]["jitter"], rng)
         mirror = mirror * np.array([-1.0, 1.0, 1.0])
         pts = np.vstack([mirror, half])
         from spherofuse.geometry import nearest_spacing, sample_sphere

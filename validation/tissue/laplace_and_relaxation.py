@@ -57,6 +57,7 @@ def main() -> None:
     ap.add_argument("--settle", type=float, default=4.0, help="equilibration time in τ")
     ap.add_argument("--relax", type=float, default=5.0, help="relaxation run time in τ")
     ap.add_argument("--jitter", type=float, default=JITTER, help="sampling jitter (fraction of the spacing)")
+    ap.add_argument("--out", type=Path, default=HERE, help="folder for the outputs (default: beside this file)")
     ap.add_argument("--replot", default=None, help="only redraw the figure of a recorded tag (e.g. n1000_j0.15)")
     args = ap.parse_args()
     if args.replot:
@@ -64,6 +65,8 @@ def main() -> None:
         return
     frames = int(10 * args.settle)
     sim = drop(args.particles, args.settle, frames, args.jitter)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
     model = sim.term("tissue").model
     rows = []
     for _ in range(frames):
@@ -80,7 +83,7 @@ def main() -> None:
     late = lap[:, 0] > 0.5 * args.settle
     ratio = float(lap[late, 1].mean())
     tag = f"n{args.particles}_j{args.jitter:g}"
-    np.savetxt(HERE / f"laplace_{tag}.csv", lap, delimiter=",",
+    np.savetxt(out / f"laplace_{tag}.csv", lap, delimiter=",",
                header="t_tau,eos_pressure_over_2gamma_R,virial_pressure_over_2gamma_R,volume_ratio", comments="")
     print(f"Laplace: p R / (2 γ) = {ratio:.4f} +- {lap[late, 1].std():.4f} (EOS pressure, mean over t > "
           f"{0.5 * args.settle:g} τ; virial {lap[late, 2].mean():.4f}), volume ratio {lap[-1, 3]:.4f}")
@@ -99,14 +102,14 @@ def main() -> None:
     rel = np.asarray(rel)
     radius = (3.0 * model.volume.sum() / (4.0 * math.pi)) ** (1.0 / 3.0)
     tau2 = fit_tau2(rel, radius)
-    np.savetxt(HERE / f"relaxation_{tag}.csv", rel, delimiter=",", header="t_tau,deformation", comments="")
+    np.savetxt(out / f"relaxation_{tag}.csv", rel, delimiter=",", header="t_tau,deformation", comments="")
     print(f"Relaxation: τ_2 = {tau2:.3f} η R / γ (Lamb 3.8; ratio {tau2 / LAMB_L2:.3f})")
-    with open(HERE / f"laplace_relaxation_n{args.particles}_j{args.jitter:g}.txt", "w") as fh:
+    with open(out / f"laplace_relaxation_{tag}.txt", "w") as fh:
         fh.write(f"particles {args.particles}\njitter {args.jitter:g}\n")
         fh.write(f"laplace_eos {ratio:.4f}\nlaplace_virial {lap[late, 2].mean():.4f}\n"
                  f"volume_ratio {lap[-1, 3]:.4f}\ntau2_over_lamb {tau2 / LAMB_L2:.4f}\n")
 
-    plot(lap, rel, tau2, radius, HERE / f"laplace_relaxation_{tag}.png")
+    plot(lap, rel, tau2, radius, out / f"laplace_relaxation_{tag}.png")
 
 
 def fit_tau2(rel: np.ndarray, radius: float) -> float:

@@ -37,14 +37,21 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=40)
     ap.add_argument("--theta0", type=float, default=None,
                     help="start pressed into contact at this sintering angle (deg; default: two touching balls)")
+    ap.add_argument("--seed", type=int, default=1, help="the jittered sampling's seed (labels gain _s<seed> if not 1)")
+    ap.add_argument("--out", type=Path, default=HERE, help="folder for the outputs (default: beside this file)")
+    ap.add_argument("--settled", action="store_true",
+                    help="with --theta0: cut each half from a settled liquid drop (labels gain _settled)")
     ap.add_argument("--positions", default=None, help="folder for the per-frame particle positions (npz)")
     args = ap.parse_args()
     results = {}
     for n in args.particles:
         for oh in args.ohnesorge:
-            label = f"n{n}_oh{oh:g}" + ("" if args.theta0 is None else f"_th{args.theta0:g}")
-            res = run_doublet(doublet_scenario(particles=n, duration=args.tau, frames=args.frames, ohnesorge=oh),
-                              theta0_deg=args.theta0, keep_positions=args.positions is not None)
+            label = (f"n{n}_oh{oh:g}" + ("" if args.theta0 is None else f"_th{args.theta0:g}")
+                     + ("_settled" if args.settled else "") + ("" if args.seed == 1 else f"_s{args.seed}"))
+            res = run_doublet(doublet_scenario(particles=n, duration=args.tau, frames=args.frames, ohnesorge=oh,
+                                               seed=args.seed),
+                              theta0_deg=args.theta0, keep_positions=args.positions is not None,
+                              settled=args.settled)
             if args.positions is not None:
                 Path(args.positions).mkdir(parents=True, exist_ok=True)
                 np.savez_compressed(Path(args.positions) / f"{label}.npz", positions=res["positions"],
@@ -52,7 +59,8 @@ def main() -> None:
             results[label] = res
             cols = ["t_tau", "time_h", "neck", "length", "angle_neck", "angle_length", "volume_ratio", "gyr0",
                     "gyr1", "gyr2"]
-            np.savetxt(HERE / f"sintering_{label}.csv", np.column_stack([res[c] for c in cols]), delimiter=",",
+            args.out.mkdir(parents=True, exist_ok=True)
+            np.savetxt(args.out / f"sintering_{label}.csv", np.column_stack([res[c] for c in cols]), delimiter=",",
                        header=",".join(cols), comments="")
             theta0 = 0.0 if args.theta0 is None else math.radians(args.theta0)
             pok = np.degrees(pokluda_angle(res["t_tau"], theta0=theta0))
@@ -73,7 +81,7 @@ def main() -> None:
 
     for res in results.values():
         res["angle_gyration"] = np.degrees(angle_from_gyration(res["gyr2"]))
-    plot_curves(results, args.theta0 or 0.0, HERE / "sintering.png")
+    plot_curves(results, args.theta0 or 0.0, args.out / "sintering.png")
 
 
 if __name__ == "__main__":
