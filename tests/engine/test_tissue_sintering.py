@@ -117,8 +117,8 @@ def test_resting_drop_has_the_laplace_pressure():
     """EOS pressure K (ρ/ρ_n - 1) within R/2 of the centre of a 500-particle lattice drop at rest: 2γ/R within 5 %.
 
     A regression bound for this one configuration only: the same measure reads 1.078 for a 1,000-particle lattice
-    drop, 1.086 (1,000) and 0.81 (500) for jittered ones (validation/tissue/results.md): not within 5 % in
-    general."""
+    drop (an earlier commit), 0.832 / 1.040 / 1.031 for jittered ones of 500 / 1,000 / 2,000 settled 4 τ
+    (validation/tissue/results.md): not within 5 % at 500."""
     sc = Scenario.from_dict({
         "materials": {"tissue": {"model": "tissue", "surface_tension": 5.0, "viscosity": 1e5}},
         "spheroids": [{"centre": [0.0, 0, 0], "radius": 1.0, "particles": 500, "material": "tissue"}],
@@ -190,9 +190,9 @@ def _tissue_cases():
 
 
 def test_settled_pressed_half_is_a_cut_settled_drop():
-    """validation/tissue's settled start: n particles with x > 0 from a settled drop of the pressed half's ball,
-    cut at x = 0 so that the half reaches a (1 + cos θ0) along x (within a spacing), no longer on the sampling
-    lattice, the same from the same seed."""
+    """validation/tissue's settled start: the n particles beyond the neck plane x = 0 (within half a spacing) of
+    a settled drop of the pressed half's ball centred at x = a cos θ0, so that the half reaches a (1 + cos θ0)
+    along x (within a spacing); no longer on the sampling lattice; the same from the same seed."""
     from spherofuse.analysis.sintering import cap_radius
     from spherofuse.geometry import nearest_spacing
 
@@ -201,7 +201,7 @@ def test_settled_pressed_half_is_a_cut_settled_drop():
     sc = cases.doublet_scenario(particles=n, duration=1.0, frames=1)
     theta0 = math.radians(20.0)
     half = cases.settled_pressed_half(sc, theta0, seed=5, settle_tau=0.3)
-    assert half.shape == (n, 3) and half[:, 0].min() > 0.0
+    assert half.shape == (n, 3) and half[:, 0].min() > -0.5 * (4.19 / n) ** (1 / 3)
     spacing = float(np.median(nearest_spacing(half)))
     a = float(cap_radius(theta0, 1.0))
     assert half[:, 0].min() < 0.5 * spacing

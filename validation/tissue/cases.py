@@ -48,8 +48,10 @@ def settled_pressed_half(scenario: Scenario, theta0: float, seed: int, settle_ta
     A drop of the pressed half's full ball, radius a = a0 (4 / ((1 + cos θ0)² (2 - cos θ0)))^(1/3), with the
     doublet's particle volume (a ball of a0 over its count n), sampled with the scenario's jitter and ``seed``,
     runs ``settle_tau`` τ alone under its own surface tension: its particles take the disordered arrangement
-    of the resting liquid.  The n particles farthest along +x are kept and shifted so that the plane midway
-    between the last kept and the first dropped lies at x = 0: a cut through settled bulk tissue (the neck).
+    of the resting liquid.  The drop is placed with its centroid at x = a cos θ0 (the pressed half's ball centre:
+    the cut x = 0 is the two-cap geometry's neck plane, whatever the particles near it) and its n particles
+    farthest along +x are kept (the 1-3 beyond the cut at 20° and these resolutions are dropped; a kept one may
+    lie a fraction of a spacing across it).
     """
     from spherofuse.analysis.sintering import cap_radius
 
@@ -73,11 +75,8 @@ def settled_pressed_half(scenario: Scenario, theta0: float, seed: int, settle_ta
     sim = Simulation(drop)
     for _ in range(drop.solver["frames"]):
         sim.advance_frame()
-    x = sim.x - sim.x.mean(axis=0)
-    order = np.argsort(x[:, 0])
-    keep = order[-n:]
-    plane = 0.5 * (x[order[-n - 1], 0] + x[order[-n], 0])
-    return x[keep] - np.array([plane, 0.0, 0.0])
+    x = sim.x - sim.x.mean(axis=0) + np.array([a * math.cos(theta0), 0.0, 0.0])
+    return x[np.argsort(x[:, 0])[-n:]]
 
 
 def run_doublet(scenario: Scenario, progress=False, theta0_deg: float | None = None,
