@@ -43,7 +43,7 @@ def doublet_scenario(particles=500, radius=1.0, surface_tension=5.0, viscosity=1
 
 
 def settled_pressed_half(scenario: Scenario, theta0: float, seed: int, settle_tau: float = 2.0) -> np.ndarray:
-    """One half of the doublet pressed to ``theta0`` (rad), cut from a settled liquid drop (x > 0).
+    """One half of the doublet pressed to ``theta0`` (rad), cut from a settled liquid drop (beyond x = 0).
 
     A drop of the pressed half's full ball, radius a = a0 (4 / ((1 + cos θ0)² (2 - cos θ0)))^(1/3), with the
     doublet's particle volume (a ball of a0 over its count n), sampled with the scenario's jitter and ``seed``,
@@ -89,7 +89,10 @@ def run_doublet(scenario: Scenario, progress=False, theta0_deg: float | None = N
     replaced, before the first step, by :func:`sample_pressed_half` and its mirror, the same count and volume; the
     tissue's kernel support was set from the (jittered) balls' spacing; the unjittered pressed and ball samplings'
     median nearest spacings agree within 6 % (checked here: 500 particles 5.8 %, 1,000 3.3 %, 2,000 and 4,000
-    0.5 %)."""
+    0.5 %).  ``settled``: the halves are instead cut from two drops settled under their own tension
+    (:func:`settled_pressed_half`, seeds 2 S and 2 S + 1 for the scenario's seed S); needs ``theta0_deg``."""
+    if settled and theta0_deg is None:
+        raise ValueError("run_doublet: settled=True needs theta0_deg (the pressed start it replaces)")
     sim = Simulation(scenario)
     st = sim.state
     if theta0_deg is not None:

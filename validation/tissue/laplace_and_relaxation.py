@@ -1,4 +1,4 @@
-"""Validation: the Laplace pressure 2γ/R of a resting tissue drop, and Lamb's decay of its l = 2 shape mode.
+"""Validation: the Laplace pressure 2γ/R of a resting tissue drop, and the Stokes decay of its l = 2 shape mode.
 
 1. Laplace: one spheroid at rest; the pressure of the equation of state, K (ρ/ρ_n - 1), of the particles within
    R/2 of the centre, averaged over the second half of the run, against 2γ/R (R from the particle volumes).
@@ -7,8 +7,11 @@
    1.08 on the 1,000-particle rest lattice), so it is not the measure of the field itself.
 2. Relaxation: the same spheroid stretched along x into a volume-preserving ellipsoid (1 + ε, 1/sqrt(1 + ε)),
    ε = 0.15, after the Laplace run's equilibration; the deformation D = (a_x - a_perp)/(a_x + a_perp) of the
-   gyration tensor decays as exp(-t/τ_2), τ_2 = (2l²+4l+3)/((l-1)(2l+1)) η R/γ = 3.8 η R/γ for l = 2 (Lamb,
-   Hydrodynamics §355; Chandrasekhar 1959).  Fit over D from 0.8 to 0.2 of its start; tolerance 10 %.
+   gyration tensor decays as exp(-t/τ_2), τ_2 = 19 η R / (20 γ) = 0.95 η R/γ for l = 2
+   (:func:`spherofuse.analysis.drop_modes.decay_time`: Lamb's interior Stokes solution with the free-surface
+   conditions; the (2l²+4l+3)/((l-1)(2l+1)) η R/γ = 3.8 η R/γ quoted before is four times too long).
+   Fit over D from 0.8 to 0.2 of its start; tolerance 10 %.  The affine stretch also deforms the particle
+   arrangement (results.md section 5: `held_stretch.py` stretches by flow instead).
 
 Usage: ``.venv/bin/python validation/tissue/laplace_and_relaxation.py [--particles 1000] [--settle 4]``;
 writes ``laplace_<tag>.csv``, ``relaxation_<tag>.csv``, ``laplace_relaxation_<tag>.png`` and a summary
@@ -25,9 +28,10 @@ import numpy as np
 from cases import JITTER
 
 from spherofuse import Scenario, Simulation
+from spherofuse.analysis.drop_modes import decay_time
 
 HERE = Path(__file__).parent
-LAMB_L2 = (2 * 4 + 4 * 2 + 3) / ((2 - 1) * (2 * 2 + 1))  # 3.8
+STOKES_L2 = decay_time(2)  # 19/20
 
 
 def drop(particles: int, duration: float, frames: int, jitter: float = JITTER) -> Simulation:
@@ -103,11 +107,11 @@ def main() -> None:
     radius = (3.0 * model.volume.sum() / (4.0 * math.pi)) ** (1.0 / 3.0)
     tau2 = fit_tau2(rel, radius)
     np.savetxt(out / f"relaxation_{tag}.csv", rel, delimiter=",", header="t_tau,deformation", comments="")
-    print(f"Relaxation: τ_2 = {tau2:.3f} η R / γ (Lamb 3.8; ratio {tau2 / LAMB_L2:.3f})")
+    print(f"Relaxation: τ_2 = {tau2:.3f} η R / γ (Stokes {STOKES_L2:.3f}; ratio {tau2 / STOKES_L2:.3f})")
     with open(out / f"laplace_relaxation_{tag}.txt", "w") as fh:
         fh.write(f"particles {args.particles}\njitter {args.jitter:g}\n")
         fh.write(f"laplace_eos {ratio:.4f}\nlaplace_virial {lap[late, 2].mean():.4f}\n"
-                 f"volume_ratio {lap[-1, 3]:.4f}\ntau2_over_lamb {tau2 / LAMB_L2:.4f}\n")
+                 f"volume_ratio {lap[-1, 3]:.4f}\ntau2_over_stokes {tau2 / STOKES_L2:.4f}\n")
 
     plot(lap, rel, tau2, radius, out / f"laplace_relaxation_{tag}.png")
 
@@ -135,7 +139,7 @@ def plot(lap: np.ndarray, rel: np.ndarray, tau2: float, radius: float, path: Pat
     a.set_ylabel("p R / (2 γ)")
     a.legend()
     b.semilogy(rel[:, 0], rel[:, 1] / d0, label=f"simulation (τ_2 = {tau2:.2f} ηR/γ)")
-    b.semilogy(rel[:, 0], np.exp(-rel[:, 0] / (LAMB_L2 * radius)), "k--", label="Lamb: τ_2 = 3.8 ηR/γ")
+    b.semilogy(rel[:, 0], np.exp(-rel[:, 0] / (STOKES_L2 * radius)), "k--", label="Stokes: τ_2 = 0.95 ηR/γ")
     b.set_xlabel("t / τ")
     b.set_ylabel("D / D(0)")
     b.legend()

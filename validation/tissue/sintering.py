@@ -13,6 +13,7 @@ Usage::
     .venv/bin/python validation/tissue/sintering.py --particles 500 1000 2000 --ohnesorge 3
     .venv/bin/python validation/tissue/sintering.py --particles 500 --theta0 20 --tau 16   # pressed to 20°
     .venv/bin/python validation/tissue/sintering.py --particles 500 --ohnesorge 2.12 3 4.24   # inertia x2, /2
+    .venv/bin/python validation/tissue/sintering.py --particles 1000 --theta0 20 --tau 2 --frames 8 --settled --seed 2
 """
 
 from __future__ import annotations
@@ -43,6 +44,8 @@ def main() -> None:
                     help="with --theta0: cut each half from a settled liquid drop (labels gain _settled)")
     ap.add_argument("--positions", default=None, help="folder for the per-frame particle positions (npz)")
     args = ap.parse_args()
+    if args.settled and args.theta0 is None:
+        ap.error("--settled needs --theta0 (it replaces the pressed start's sampling)")
     results = {}
     for n in args.particles:
         for oh in args.ohnesorge:

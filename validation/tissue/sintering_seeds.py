@@ -3,7 +3,8 @@
 Reads ``sintering_n<N>_oh3_th20[_settled][_s<seed>].csv`` beside this file (written by ``sintering.py --theta0 20
 [--settled] --seed S``; seed 1 has no ``_s`` suffix), plots the neck angle against t/τ for each resolution,
 start and seed with Pokluda et al. 1997 integrated from 20° (``sintering_seeds.png``), and prints, per
-resolution and start, the angles at 1 and 2 τ, their spread over the seeds and the mean's distance to Pokluda.
+resolution and start, the angles at 1 and 2 τ, their spread over the seeds and the mean's distance to Pokluda,
+and the spread of the settled runs' seed-averaged curves across the resolutions, frame by frame.
 
 Usage: ``.venv/bin/python validation/tissue/sintering_seeds.py``
 """
@@ -65,6 +66,16 @@ def main() -> None:
         ax.set_title(f"2 × {n} particles")
         ax.set_xlabel("t / τ")
         ax.grid(alpha=0.3)
+    # the seed-averaged settled curves against each other (every run records the same frame times)
+    means = {n: np.mean([d[:, 4] for d in seeds.values()], axis=0)
+             for (n, start), seeds in sorted(data.items()) if start == "settled"}
+    if len(means) > 1:
+        lengths = {len(m) for m in means.values()}
+        if len(lengths) == 1:
+            stack = np.array(list(means.values()))
+            times = next(iter(data[(min(means), "settled")].values()))[:, 0]
+            print(f"settled seed means of {sorted(means)} per half: spread across resolutions per frame "
+                  f"(t/τ {times.round(2)}): {(stack.max(axis=0) - stack.min(axis=0)).round(1)}°")
     axes[0][0].set_ylabel("neck angle (°)")
     axes[0][0].legend(fontsize=8, loc="lower right")
     fig.tight_layout()
