@@ -26,3 +26,11 @@ def test_decay_time_obeys_the_minimum_dissipation_bound_and_falls_with_the_degre
 def test_degree_below_two_is_refused():
     with pytest.raises(ValueError, match="l >= 2"):
         decay_time(1)
+
+
+def test_decay_time_matches_the_closed_form_for_every_degree():
+    """τ_l = 2 (2l² + 4l + 3) / (l (l + 2)(2l + 1)) η R / γ (an independent derivation by a reviewer); 1e-5: the
+    nested central differences of a degree-l polynomial field lose ~2e-6 at l = 5."""
+    for degree in range(2, 7):
+        closed = 2 * (2 * degree**2 + 4 * degree + 3) / (degree * (degree + 2) * (2 * degree + 1))
+        assert decay_time(degree) == pytest.approx(closed, rel=1e-5)

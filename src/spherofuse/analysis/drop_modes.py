@@ -8,14 +8,16 @@ flow (no inertia) as δ ∝ exp(-t / τ_l).  The flow is Lamb's general interior
     Φ = A r^l P_l,  p = B r^l P_l,
 
 which is divergence-free with η ∇²v = ∇p.  At r = R the tangential stress vanishes and the normal stress balances
-the curvature perturbation, σ_rr = -γ (l - 1)(l + 2) δ P_l / R²; the kinematic condition dδ/dt P_l R = v_r then
-gives τ_l.  This module solves those two conditions numerically (the stresses by central differences of the
-polynomial field, exact to rounding) so that the validation's reference is computed, not quoted:
+the curvature perturbation, σ_rr = -γ (l - 1)(l + 2) δ P_l / R (δ dimensionless); the kinematic condition
+dδ/dt P_l R = v_r then gives τ_l, in closed form τ_l = 2 (2l² + 4l + 3) / (l (l + 2)(2l + 1)) η R / γ.
+This module solves those two conditions numerically (the stresses by nested central differences of the
+polynomial field: relative error ~1e-8 at l = 2, ~2e-6 at l = 5) so that the validation's reference is
+computed, not quoted:
 τ_2 = 19 η R / (20 γ) = 0.95 η R / γ, the viscosity-ratio → ∞ limit of Taylor's (1932) and Rallison's (1984)
 small-deformation drop, (2λ + 3)(19λ + 16) / (40 (λ + 1)) η_m R / γ with λ η_m = η.  (The often-quoted
 (2l² + 4l + 3) / ((l - 1)(2l + 1)) η R / γ = 3.8 η R / γ for l = 2 is four times too long: it breaks the
-minimum-dissipation bound τ_2 <= 5 η R / (4 γ) of the affine flow v = (x, y, -2z)/2 with the same surface
-velocity, see :func:`affine_bound`.)
+minimum-dissipation bound τ_2 <= 5 η R / (4 γ) of the affine flow v = (-x/2, -y/2, z) with the same surface
+velocity, see :func:`affine_bound`; its factor (2l² + 4l + 3) is that of Lamb's self-gravitating viscous sphere.)
 """
 
 from __future__ import annotations
@@ -82,7 +84,7 @@ def decay_time(l: int) -> float:
 
 def affine_bound() -> float:
     """Upper bound on τ_2 γ / (η R) from the affine flow with the mode's surface velocity: surface energy
-    γ ΔA = (8π/5) γ R² δ², dissipation of v = δ' (-x/2, -y/2, z) 2 η (3/2) (4π/3) R³ δ'², so τ <= 5/4."""
+    γ ΔA = (8π/5) γ R² δ², dissipation of v = δ' (-x/2, -y/2, z): 2 η (3/2) (4π/3) R³ δ'², so τ <= 5/4."""
     return 1.25
 
 
