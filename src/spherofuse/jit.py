@@ -21,17 +21,13 @@ from numba import njit
 class ParallelKernel:
     """A kernel with a serial and a parallel Numba build of the same function (see the module docstring)."""
 
-    def __init__(self, fn, **options):
+    def __init__(self, fn, name=None, **options):
         functools.update_wrapper(self, fn)
         self.py_func = fn
-        self.parallel = njit(parallel=True, cache=True, **options)(fn)
-        # a twin with its own qualified name, so that the two builds get separate cache files
-        twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_serial", fn.__defaults__,
-                                  fn.__closure__)
-        twin.__qualname__ = fn.__qualname__ + "_serial"
-        twin.__module__ = fn.__module__
-        twin.__doc__ = fn.__doc__
-        self.serial = njit(cache=True, **options)(twin)
+        # twins with their own qualified names, so that the builds get separate cache files (Numba's cache is
+        # keyed by the function's name, not by its options)
+        self.parallel = njit(parallel=True, cache=True, **options)(fn if name is None else _twin(fn, name))
+        self.serial = njit(cache=True, **options)(_twin(fn, (name or fn.__name__) + "_serial"))
 
     def __call__(self, *args):
         if numba.get_num_threads() > 1:
@@ -39,9 +35,19 @@ class ParallelKernel:
         return self.serial(*args)
 
 
+def _twin(fn, name):
+    """``fn`` under another name (the same code, globals and docstring)."""
+    twin = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__, fn.__closure__)
+    twin.__qualname__ = fn.__qualname__.rsplit(".", 1)[0] + "." + name if "." in fn.__qualname__ else name
+    twin.__module__ = fn.__module__
+    twin.__doc__ = fn.__doc__
+    return twin
+
+
 def parallel_kernel(fn=None, **options):
     """Decorator replacing ``@njit(parallel=True, cache=True)`` for kernels called from Python; keyword
-    ``options`` (e.g. ``fastmath={"contract"}``) go to both builds."""
+    ``options`` (e.g. ``fastmath={"contract"}``) go to both builds, except ``name``: the builds' name, so that the
+    same function can be built twice with different options (``parallel_kernel(name=..., ...)(fn)``)."""
     if fn is None:
         return lambda f: ParallelKernel(f, **options)
     return ParallelKernel(fn, **options)

@@ -36,6 +36,7 @@ from .governor import ThreadGovernor
 from .integrate import (
     all_finite,
     damp_relative_motion,
+    group_chunks,
     kinetic_energy,
     scale_group_velocities,
     update_positions,
@@ -288,6 +289,7 @@ class Simulation:
         relative = self.damping_mode == "relative"
         all_damped = bool(np.all(st.damped))
         damped_first, damped_last = st.group_first[st.damped], st.group_last[st.damped]
+        damped_chunks = group_chunks(damped_first, damped_last)  # the work items of the per-spheroid sums
         guard = self._guard
         governor = self.governor
         with self._threads():
@@ -303,7 +305,7 @@ class Simulation:
                 if relative:
                     update_velocities(st.v, f, st.m, dt, 1.0)
                     if keep < 1.0:
-                        damp_relative_motion(st.x, st.v, st.m, damped_first, damped_last, keep)
+                        damp_relative_motion(st.x, st.v, st.m, damped_first, damped_last, keep, damped_chunks)
                 elif all_damped:
                     update_velocities(st.v, f, st.m, dt, keep)
                 else:

@@ -204,12 +204,12 @@ def test_pairs_flow_only_where_their_owner_yields():
 
 @pytest.mark.parametrize("plastic_limit", [0.0, 0.1])
 def test_32_bit_step_indices_give_the_64_bit_step(plastic_limit):
-    """The term keeps its fixed CSR arrays as int32 for the step's kernels (compact_index): the same step, bit for
+    """The term keeps its fixed CSR arrays as uint32 for the step's kernels (compact_index): the same step, bit for
     bit, as with the int64 arrays of the set-up, elastic and plastic (the pairs flow; the root skipped where q = 0
     gives the same sigma)."""
     sims = [_sphere(300, 2.0, elastic_limit=0.02, plastic_limit=plastic_limit) for _ in range(2)]
     wide = sims[1].term("solid")
-    assert sims[0].term("solid").nb_index.dtype == np.int32
+    assert sims[0].term("solid").nb_index.dtype == np.uint32
     for name in ("nb_start", "nb_index", "rev_start", "rev_owner", "hg_rev_pos"):
         setattr(wide, name, getattr(wide, name).astype(np.int64))
     rng = np.random.default_rng(11)

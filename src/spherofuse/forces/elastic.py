@@ -232,7 +232,277 @@ def _hourglass_pair(e0, e1, e2, c0, c1, c2, rest, inv_rest, c, plastic, qp, flow
 _NO_ROWS = np.zeros((0, 3))
 
 
-@parallel_kernel
+def _solid_pass(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, plastic, pv, det_f, stress_norm,
+                plastic_norm, law, grad_u, yielded, coef, rest_len, inv_rest, residual, limit, cap, rev_pos, grad_rev,
+                energy, force, with_gradient, with_stress, with_hourglass):
+    """The solid's passes over the owners, by stage: the displacement gradient G_i = F_i - I = sum_j (u_j - u_i)
+    d_ij^T into ``grad_u`` (``with_gradient``), the stress at the G in ``grad_u`` (``with_stress``: the rest of
+    :func:`mls_stress`) and the hourglass pairs at it (``with_hourglass``: :func:`hourglass_pairs`); the arrays of a
+    stage that is off may be empty.  One function for the three, built twice (:data:`_contracted_pass`,
+    :data:`_exact_pass`), with the code written out: Numba does not inline helpers that take arrays (measured 1.5 x
+    slower per pair), and the owner's own rows are read once, before the pair loops (their stores could alias them).
+    """
+    n = x.shape[0]
+    for i in prange(n):
+        if with_gradient:
+            ui0 = x[i, 0] - x0[i, 0]
+            ui1 = x[i, 1] - x0[i, 1]
+            ui2 = x[i, 2] - x0[i, 2]
+            g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
+            for p in range(start[i], start[i + 1]):
+                j = index[p]
+                u0 = x[j, 0] - x0[j, 0] - ui0
+                u1 = x[j, 1] - x0[j, 1] - ui1
+                u2 = x[j, 2] - x0[j, 2] - ui2
+                d0, d1, d2 = d[p, 0], d[p, 1], d[p, 2]
+                g00 += u0 * d0
+                g01 += u0 * d1
+                g02 += u0 * d2
+                g10 += u1 * d0
+                g11 += u1 * d1
+                g12 += u1 * d2
+                g20 += u2 * d0
+                g21 += u2 * d1
+                g22 += u2 * d2
+            gu = grad_u[i]
+            gu[0] = g00
+            gu[1] = g01
+            gu[2] = g02
+            gu[3] = g10
+            gu[4] = g11
+            gu[5] = g12
+            gu[6] = g20
+            gu[7] = g21
+            gu[8] = g22
+        else:
+            gu = grad_u[i]
+            g00, g01, g02, g10, g11, g12, g20, g21, g22 = gu[0], gu[1], gu[2], gu[3], gu[4], gu[5], gu[6], gu[7], gu[8]
+        if with_stress:
+            f00, f01, f02 = 1.0 + g00, g01, g02
+            f10, f11, f12 = g10, 1.0 + g11, g12
+            f20, f21, f22 = g20, g21, 1.0 + g22
+            # Green-Saint-Venant strain E = 1/2 (F^T F - I)  (errata 3)
+            e00 = 0.5 * (f00 * f00 + f10 * f10 + f20 * f20 - 1.0)
+            e11 = 0.5 * (f01 * f01 + f11 * f11 + f21 * f21 - 1.0)
+            e22 = 0.5 * (f02 * f02 + f12 * f12 + f22 * f22 - 1.0)
+            e01 = 0.5 * (f00 * f01 + f10 * f11 + f20 * f21)
+            e02 = 0.5 * (f00 * f02 + f10 * f12 + f20 * f22)
+            e12 = 0.5 * (f01 * f02 + f11 * f12 + f21 * f22)
+            pl = plastic[i]
+            # elastic strain, then plastic flow on its deviatoric part (algorithm 2 lines 24-30; errata 6)
+            a00 = e00 - pl[0]
+            a11 = e11 - pl[4]
+            a22 = e22 - pl[8]
+            a01 = e01 - pl[1]
+            a02 = e02 - pl[2]
+            a12 = e12 - pl[5]
+            yielded[i] = 0
+            if gamma2[i] > 0.0:
+                v00, v11, v22, dn = deviator(a00, a11, a22, a01, a02, a12)
+                if dn > gamma1[i]:
+                    yielded[i] = 1
+                    q00, q11, q22, q01, q02, q12 = plastic_return(pl[0], pl[4], pl[8], pl[1], pl[2], pl[5], v00, v11,
+                                                                  v22, a01, a02, a12, dn, gamma1[i], gamma2[i],
+                                                                  alpha[i])
+                    pl[0] = q00
+                    pl[4] = q11
+                    pl[8] = q22
+                    pl[1] = q01
+                    pl[3] = q01
+                    pl[2] = q02
+                    pl[6] = q02
+                    pl[5] = q12
+                    pl[7] = q12
+                    a00 = e00 - q00
+                    a11 = e11 - q11
+                    a22 = e22 - q22
+                    a01 = e01 - q01
+                    a02 = e02 - q02
+                    a12 = e12 - q12
+            plastic_norm[i] = math.sqrt(pl[0] ** 2 + pl[4] ** 2 + pl[8] ** 2 + 2.0 * (pl[1] ** 2 + pl[2] ** 2
+                                                                                      + pl[5] ** 2))
+            # cofactor matrix of F and det F (volume term, eq. 4-5)
+            c00 = f11 * f22 - f12 * f21
+            c01 = f12 * f20 - f10 * f22
+            c02 = f10 * f21 - f11 * f20
+            c10 = f02 * f21 - f01 * f22
+            c11 = f00 * f22 - f02 * f20
+            c12 = f01 * f20 - f00 * f21
+            c20 = f01 * f12 - f02 * f11
+            c21 = f02 * f10 - f00 * f12
+            c22 = f00 * f11 - f01 * f10
+            jac = f00 * c00 + f01 * c01 + f02 * c02
+            det_f[i] = jac
+            la = lam[i]
+            m2 = 2.0 * mu[i]
+            if law[i] == NEO_HOOKEAN and jac > 0.0:
+                # P = mu F C_p^-1 + ((lambda + k_v) ln J - mu) F^-T, the gradient of the neo-Hookean energy
+                # mu/2 (tr(C C_p^-1) - 3) - mu ln J + (lambda + k_v)/2 (ln J)^2 about the plastic metric C_p
+                # (stress free at C = C_p); the ln J terms diverge as J -> 0 (a barrier against collapse, which
+                # (J - 1)^2 lacks).  C_p^-1 = (I - E_p)(I + E_p)^-1 (the (1,1) Pade form of exp(-2 E_p)), scaled to
+                # det C_p = 1 (plastic flow keeps the volume): symmetric positive definite for any plastic strain with
+                # eigenvalues in (-1, 1) (|E_p| <= 0.9 is), and I - 2 E_p + O(E_p^2) like the paper's additive split.
+                if plastic_norm[i] == 0.0:  # C_p = I (no plastic strain yet): the same values, without the root
+                    q00 = q11 = q22 = 1.0
+                    q01 = q02 = q12 = 0.0
+                else:
+                    b00 = 1.0 + pl[0]
+                    b11 = 1.0 + pl[4]
+                    b22 = 1.0 + pl[8]
+                    b01 = pl[1]
+                    b02 = pl[2]
+                    b12 = pl[5]
+                    i00 = b11 * b22 - b12 * b12
+                    i01 = b02 * b12 - b01 * b22
+                    i02 = b01 * b12 - b02 * b11
+                    i11 = b00 * b22 - b02 * b02
+                    i12 = b01 * b02 - b00 * b12
+                    i22 = b00 * b11 - b01 * b01
+                    det_b = b00 * i00 + b01 * i01 + b02 * i02
+                    n00 = 1.0 - pl[0]
+                    n11 = 1.0 - pl[4]
+                    n22 = 1.0 - pl[8]
+                    n01 = -pl[1]
+                    n02 = -pl[2]
+                    n12 = -pl[5]
+                    det_n = (n00 * (n11 * n22 - n12 * n12) - n01 * (n01 * n22 - n12 * n02)
+                             + n02 * (n01 * n12 - n11 * n02))
+                    inv = (det_b / det_n) ** (1.0 / 3.0) / det_b
+                    q00 = (n00 * i00 + n01 * i01 + n02 * i02) * inv
+                    q01 = (n00 * i01 + n01 * i11 + n02 * i12) * inv
+                    q02 = (n00 * i02 + n01 * i12 + n02 * i22) * inv
+                    q11 = (n01 * i01 + n11 * i11 + n12 * i12) * inv
+                    q12 = (n01 * i02 + n11 * i12 + n12 * i22) * inv
+                    q22 = (n02 * i02 + n12 * i12 + n22 * i22) * inv
+                mu_i = mu[i]
+                kvol = ((la + kv[i]) * math.log(jac) - mu_i) / jac  # times cof F = J F^-T
+                p00 = mu_i * (f00 * q00 + f01 * q01 + f02 * q02) + kvol * c00
+                p01 = mu_i * (f00 * q01 + f01 * q11 + f02 * q12) + kvol * c01
+                p02 = mu_i * (f00 * q02 + f01 * q12 + f02 * q22) + kvol * c02
+                p10 = mu_i * (f10 * q00 + f11 * q01 + f12 * q02) + kvol * c10
+                p11 = mu_i * (f10 * q01 + f11 * q11 + f12 * q12) + kvol * c11
+                p12 = mu_i * (f10 * q02 + f11 * q12 + f12 * q22) + kvol * c12
+                p20 = mu_i * (f20 * q00 + f21 * q01 + f22 * q02) + kvol * c20
+                p21 = mu_i * (f20 * q01 + f21 * q11 + f22 * q12) + kvol * c21
+                p22 = mu_i * (f20 * q02 + f21 * q12 + f22 * q22) + kvol * c22
+            else:
+                # second Piola-Kirchhoff stress S = lambda tr(E_e) I + 2 mu E_e, P = F S + k_v (J - 1) cof F
+                tr = a00 + a11 + a22
+                s00 = la * tr + m2 * a00
+                s11 = la * tr + m2 * a11
+                s22 = la * tr + m2 * a22
+                s01 = m2 * a01
+                s02 = m2 * a02
+                s12 = m2 * a12
+                kvol = kv[i] * (jac - 1.0)
+                p00 = f00 * s00 + f01 * s01 + f02 * s02 + kvol * c00
+                p01 = f00 * s01 + f01 * s11 + f02 * s12 + kvol * c01
+                p02 = f00 * s02 + f01 * s12 + f02 * s22 + kvol * c02
+                p10 = f10 * s00 + f11 * s01 + f12 * s02 + kvol * c10
+                p11 = f10 * s01 + f11 * s11 + f12 * s12 + kvol * c11
+                p12 = f10 * s02 + f11 * s12 + f12 * s22 + kvol * c12
+                p20 = f20 * s00 + f21 * s01 + f22 * s02 + kvol * c20
+                p21 = f20 * s01 + f21 * s11 + f22 * s12 + kvol * c21
+                p22 = f20 * s02 + f21 * s12 + f22 * s22 + kvol * c22
+            vi = vol[i]
+            out = pv[i]
+            out[0] = vi * p00
+            out[1] = vi * p01
+            out[2] = vi * p02
+            out[3] = vi * p10
+            out[4] = vi * p11
+            out[5] = vi * p12
+            out[6] = vi * p20
+            out[7] = vi * p21
+            out[8] = vi * p22
+            # Cauchy stress sigma = P F^T / J, Frobenius norm
+            inv_j = 1.0 / jac if jac != 0.0 else 0.0
+            acc = 0.0
+            for r in range(3):
+                pr0 = p00 if r == 0 else (p10 if r == 1 else p20)
+                pr1 = p01 if r == 0 else (p11 if r == 1 else p21)
+                pr2 = p02 if r == 0 else (p12 if r == 1 else p22)
+                t0 = pr0 * f00 + pr1 * f01 + pr2 * f02
+                t1 = pr0 * f10 + pr1 * f11 + pr2 * f12
+                t2 = pr0 * f20 + pr1 * f21 + pr2 * f22
+                acc += t0 * t0 + t1 * t1 + t2 * t2
+            stress_norm[i] = math.sqrt(acc) * abs(inv_j)
+        if with_hourglass:
+            # the owner's coordinates in locals: the pair loop's stores could alias the arrays, and loads of x[i]
+            # and x0[i] inside it would then be repeated per pair
+            xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
+            ri0, ri1, ri2 = x0[i, 0], x0[i, 1], x0[i, 2]
+            ui0 = xi0 - ri0
+            ui1 = xi1 - ri1
+            ui2 = xi2 - ri2
+            vi = vol[i]
+            pairs_plastic = cap[i] > 0.0
+            flows = pairs_plastic and yielded[i] != 0  # the pairs flow where their owner flows (module docstring)
+            lim = limit[i]
+            cp = cap[i]
+            a_i = alpha[i]
+            fo0 = fo1 = fo2 = 0.0
+            en = 0.0
+            q00 = q01 = q02 = q10 = q11 = q12 = q20 = q21 = q22 = 0.0  # dU_hg,i / dF_i
+            for p in range(start[i], start[i + 1]):
+                j = index[p]
+                r0 = x0[j, 0] - ri0
+                r1 = x0[j, 1] - ri1
+                r2 = x0[j, 2] - ri2
+                e0 = x[j, 0] - x0[j, 0] - ui0 - (g00 * r0 + g01 * r1 + g02 * r2)
+                e1 = x[j, 1] - x0[j, 1] - ui1 - (g10 * r0 + g11 * r1 + g12 * r2)
+                e2 = x[j, 2] - x0[j, 2] - ui2 - (g20 * r0 + g21 * r1 + g22 * r2)
+                c0 = x[j, 0] - xi0
+                c1 = x[j, 1] - xi1
+                c2 = x[j, 2] - xi2
+                gr0, gr1, gr2, cs, ep, qp = _hourglass_pair(e0, e1, e2, c0, c1, c2, rest_len[p], inv_rest[p],
+                                                            coef[p] * vi, pairs_plastic, residual[p], flows, lim, cp,
+                                                            a_i)
+                if flows:
+                    residual[p] = qp
+                q = rev_pos[p]
+                grad_rev[q, 0] = gr0
+                grad_rev[q, 1] = gr1
+                grad_rev[q, 2] = gr2
+                fo0 += gr0
+                fo1 += gr1
+                fo2 += gr2
+                w0 = cs * c0
+                w1 = cs * c1
+                w2 = cs * c2
+                q00 -= w0 * r0
+                q01 -= w0 * r1
+                q02 -= w0 * r2
+                q10 -= w1 * r0
+                q11 -= w1 * r1
+                q12 -= w1 * r2
+                q20 -= w2 * r0
+                q21 -= w2 * r1
+                q22 -= w2 * r2
+                en += ep
+            out = pv[i]
+            out[0] += q00
+            out[1] += q01
+            out[2] += q02
+            out[3] += q10
+            out[4] += q11
+            out[5] += q12
+            out[6] += q20
+            out[7] += q21
+            out[8] += q22
+            force[i, 0] += fo0
+            force[i, 1] += fo1
+            force[i, 2] += fo2
+            energy[i] = en
+
+
+#: the builds of :func:`_solid_pass`: FMA contraction for the gradient's and the hourglass pairs' sums, not for the
+#: stress (contracted, its serial and parallel builds differ in the last bits, and a run's bits must not depend on its
+#: thread count)
+_contracted_pass = parallel_kernel(fastmath={"contract"})(_solid_pass)
+_exact_pass = parallel_kernel(name="_solid_pass_exact")(_solid_pass)
+
+
 def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, plastic, pv, det_f,
                stress_norm, plastic_norm, law, grad_u, yielded):
     """Per particle: F, plastic update (in place on ``plastic`` (N, 9)), and v_i P_i into ``pv`` (N, 9).
@@ -242,181 +512,34 @@ def mls_stress(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, 
     gradient G = F - I (row-major) into ``grad_u`` (N, 9) for :func:`hourglass_pairs`, and ``yielded[i]`` (N,)
     1 where particle i flowed plastically in this call, else 0 (the hourglass control's pairs flow only there).
     """
-    n = x.shape[0]
-    for i in prange(n):
-        ui0 = x[i, 0] - x0[i, 0]
-        ui1 = x[i, 1] - x0[i, 1]
-        ui2 = x[i, 2] - x0[i, 2]
-        g00 = g01 = g02 = g10 = g11 = g12 = g20 = g21 = g22 = 0.0
-        for p in range(start[i], start[i + 1]):
-            j = index[p]
-            u0 = x[j, 0] - x0[j, 0] - ui0
-            u1 = x[j, 1] - x0[j, 1] - ui1
-            u2 = x[j, 2] - x0[j, 2] - ui2
-            d0, d1, d2 = d[p, 0], d[p, 1], d[p, 2]
-            g00 += u0 * d0
-            g01 += u0 * d1
-            g02 += u0 * d2
-            g10 += u1 * d0
-            g11 += u1 * d1
-            g12 += u1 * d2
-            g20 += u2 * d0
-            g21 += u2 * d1
-            g22 += u2 * d2
-        gu = grad_u[i]
-        gu[0] = g00
-        gu[1] = g01
-        gu[2] = g02
-        gu[3] = g10
-        gu[4] = g11
-        gu[5] = g12
-        gu[6] = g20
-        gu[7] = g21
-        gu[8] = g22
-        f00, f01, f02 = 1.0 + g00, g01, g02
-        f10, f11, f12 = g10, 1.0 + g11, g12
-        f20, f21, f22 = g20, g21, 1.0 + g22
-        # Green-Saint-Venant strain E = 1/2 (F^T F - I)  (errata 3)
-        e00 = 0.5 * (f00 * f00 + f10 * f10 + f20 * f20 - 1.0)
-        e11 = 0.5 * (f01 * f01 + f11 * f11 + f21 * f21 - 1.0)
-        e22 = 0.5 * (f02 * f02 + f12 * f12 + f22 * f22 - 1.0)
-        e01 = 0.5 * (f00 * f01 + f10 * f11 + f20 * f21)
-        e02 = 0.5 * (f00 * f02 + f10 * f12 + f20 * f22)
-        e12 = 0.5 * (f01 * f02 + f11 * f12 + f21 * f22)
-        pl = plastic[i]
-        # elastic strain, then plastic flow on its deviatoric part (algorithm 2 lines 24-30; errata 6)
-        a00 = e00 - pl[0]
-        a11 = e11 - pl[4]
-        a22 = e22 - pl[8]
-        a01 = e01 - pl[1]
-        a02 = e02 - pl[2]
-        a12 = e12 - pl[5]
-        yielded[i] = 0
-        if gamma2[i] > 0.0:
-            v00, v11, v22, dn = deviator(a00, a11, a22, a01, a02, a12)
-            if dn > gamma1[i]:
-                yielded[i] = 1
-                q00, q11, q22, q01, q02, q12 = plastic_return(pl[0], pl[4], pl[8], pl[1], pl[2], pl[5], v00, v11,
-                                                              v22, a01, a02, a12, dn, gamma1[i], gamma2[i],
-                                                              alpha[i])
-                pl[0] = q00
-                pl[4] = q11
-                pl[8] = q22
-                pl[1] = q01
-                pl[3] = q01
-                pl[2] = q02
-                pl[6] = q02
-                pl[5] = q12
-                pl[7] = q12
-                a00 = e00 - q00
-                a11 = e11 - q11
-                a22 = e22 - q22
-                a01 = e01 - q01
-                a02 = e02 - q02
-                a12 = e12 - q12
-        plastic_norm[i] = math.sqrt(pl[0] ** 2 + pl[4] ** 2 + pl[8] ** 2 + 2.0 * (pl[1] ** 2 + pl[2] ** 2
-                                                                                  + pl[5] ** 2))
-        # cofactor matrix of F and det F (volume term, eq. 4-5)
-        c00 = f11 * f22 - f12 * f21
-        c01 = f12 * f20 - f10 * f22
-        c02 = f10 * f21 - f11 * f20
-        c10 = f02 * f21 - f01 * f22
-        c11 = f00 * f22 - f02 * f20
-        c12 = f01 * f20 - f00 * f21
-        c20 = f01 * f12 - f02 * f11
-        c21 = f02 * f10 - f00 * f12
-        c22 = f00 * f11 - f01 * f10
-        jac = f00 * c00 + f01 * c01 + f02 * c02
-        det_f[i] = jac
-        la = lam[i]
-        m2 = 2.0 * mu[i]
-        if law[i] == NEO_HOOKEAN and jac > 0.0:
-            # P = mu F C_p^-1 + ((lambda + k_v) ln J - mu) F^-T, the gradient of the neo-Hookean energy
-            # mu/2 (tr(C C_p^-1) - 3) - mu ln J + (lambda + k_v)/2 (ln J)^2 about the plastic metric C_p
-            # (stress free at C = C_p); the ln J terms diverge as J -> 0 (a barrier against collapse, which
-            # (J - 1)^2 lacks).  C_p^-1 = (I - E_p)(I + E_p)^-1 (the (1,1) Pade form of exp(-2 E_p)), scaled to
-            # det C_p = 1 (plastic flow keeps the volume): symmetric positive definite for any plastic strain with
-            # eigenvalues in (-1, 1) (|E_p| <= 0.9 is), and I - 2 E_p + O(E_p^2) like the paper's additive split.
-            b00 = 1.0 + pl[0]
-            b11 = 1.0 + pl[4]
-            b22 = 1.0 + pl[8]
-            b01 = pl[1]
-            b02 = pl[2]
-            b12 = pl[5]
-            i00 = b11 * b22 - b12 * b12
-            i01 = b02 * b12 - b01 * b22
-            i02 = b01 * b12 - b02 * b11
-            i11 = b00 * b22 - b02 * b02
-            i12 = b01 * b02 - b00 * b12
-            i22 = b00 * b11 - b01 * b01
-            det_b = b00 * i00 + b01 * i01 + b02 * i02
-            n00 = 1.0 - pl[0]
-            n11 = 1.0 - pl[4]
-            n22 = 1.0 - pl[8]
-            n01 = -pl[1]
-            n02 = -pl[2]
-            n12 = -pl[5]
-            det_n = n00 * (n11 * n22 - n12 * n12) - n01 * (n01 * n22 - n12 * n02) + n02 * (n01 * n12 - n11 * n02)
-            inv = (det_b / det_n) ** (1.0 / 3.0) / det_b
-            q00 = (n00 * i00 + n01 * i01 + n02 * i02) * inv
-            q01 = (n00 * i01 + n01 * i11 + n02 * i12) * inv
-            q02 = (n00 * i02 + n01 * i12 + n02 * i22) * inv
-            q11 = (n01 * i01 + n11 * i11 + n12 * i12) * inv
-            q12 = (n01 * i02 + n11 * i12 + n12 * i22) * inv
-            q22 = (n02 * i02 + n12 * i12 + n22 * i22) * inv
-            mu_i = mu[i]
-            kvol = ((la + kv[i]) * math.log(jac) - mu_i) / jac  # times cof F = J F^-T
-            p00 = mu_i * (f00 * q00 + f01 * q01 + f02 * q02) + kvol * c00
-            p01 = mu_i * (f00 * q01 + f01 * q11 + f02 * q12) + kvol * c01
-            p02 = mu_i * (f00 * q02 + f01 * q12 + f02 * q22) + kvol * c02
-            p10 = mu_i * (f10 * q00 + f11 * q01 + f12 * q02) + kvol * c10
-            p11 = mu_i * (f10 * q01 + f11 * q11 + f12 * q12) + kvol * c11
-            p12 = mu_i * (f10 * q02 + f11 * q12 + f12 * q22) + kvol * c12
-            p20 = mu_i * (f20 * q00 + f21 * q01 + f22 * q02) + kvol * c20
-            p21 = mu_i * (f20 * q01 + f21 * q11 + f22 * q12) + kvol * c21
-            p22 = mu_i * (f20 * q02 + f21 * q12 + f22 * q22) + kvol * c22
-        else:
-            # second Piola-Kirchhoff stress S = lambda tr(E_e) I + 2 mu E_e, P = F S + k_v (J - 1) cof F
-            tr = a00 + a11 + a22
-            s00 = la * tr + m2 * a00
-            s11 = la * tr + m2 * a11
-            s22 = la * tr + m2 * a22
-            s01 = m2 * a01
-            s02 = m2 * a02
-            s12 = m2 * a12
-            kvol = kv[i] * (jac - 1.0)
-            p00 = f00 * s00 + f01 * s01 + f02 * s02 + kvol * c00
-            p01 = f00 * s01 + f01 * s11 + f02 * s12 + kvol * c01
-            p02 = f00 * s02 + f01 * s12 + f02 * s22 + kvol * c02
-            p10 = f10 * s00 + f11 * s01 + f12 * s02 + kvol * c10
-            p11 = f10 * s01 + f11 * s11 + f12 * s12 + kvol * c11
-            p12 = f10 * s02 + f11 * s12 + f12 * s22 + kvol * c12
-            p20 = f20 * s00 + f21 * s01 + f22 * s02 + kvol * c20
-            p21 = f20 * s01 + f21 * s11 + f22 * s12 + kvol * c21
-            p22 = f20 * s02 + f21 * s12 + f22 * s22 + kvol * c22
-        vi = vol[i]
-        out = pv[i]
-        out[0] = vi * p00
-        out[1] = vi * p01
-        out[2] = vi * p02
-        out[3] = vi * p10
-        out[4] = vi * p11
-        out[5] = vi * p12
-        out[6] = vi * p20
-        out[7] = vi * p21
-        out[8] = vi * p22
-        # Cauchy stress sigma = P F^T / J, Frobenius norm
-        inv_j = 1.0 / jac if jac != 0.0 else 0.0
-        acc = 0.0
-        for r in range(3):
-            pr0 = p00 if r == 0 else (p10 if r == 1 else p20)
-            pr1 = p01 if r == 0 else (p11 if r == 1 else p21)
-            pr2 = p02 if r == 0 else (p12 if r == 1 else p22)
-            t0 = pr0 * f00 + pr1 * f01 + pr2 * f02
-            t1 = pr0 * f10 + pr1 * f11 + pr2 * f12
-            t2 = pr0 * f20 + pr1 * f21 + pr2 * f22
-            acc += t0 * t0 + t1 * t1 + t2 * t2
-        stress_norm[i] = math.sqrt(acc) * abs(inv_j)
+    none = np.zeros(0)
+    for kernel, gradient in ((_contracted_pass, True), (_exact_pass, False)):  # G, then the stress at that G
+        kernel(x, x0, start, index, d, vol, lam, mu, kv, gamma1, gamma2, alpha, plastic, pv, det_f, stress_norm,
+               plastic_norm, law, grad_u, yielded, none, none, none, none, none, none, np.zeros(0, index.dtype),
+               _NO_ROWS, none, _NO_ROWS, gradient, not gradient, False)
+
+
+def hourglass_pairs(x, x0, start, index, grad_u, coef, rest_len, inv_rest, vol, pv, residual, limit, cap, alpha,
+                    yielded, rev_pos, grad_rev, energy, force):
+    """The hourglass control's pass over the owners (module docstring), after :func:`mls_stress`.
+
+    Per owner i (G_i = F_i - I in ``grad_u``, row-major): first the pairs' plastic residuals ``residual`` (q_ij,
+    dimensionless) flow where the owner's plastic flow is on (``cap[i] > 0``) and the owner yielded in the stress
+    pass (``yielded[i]``; zeros hold every q fixed, as the stored energy needs): past ``limit[i]``,
+    q_ij += alpha_i (|e_ij - q_ij| - limit_i) sign(e_ij - q_ij), then |q_ij| <= cap_i (:func:`_hourglass_pair`).
+    Then, at fixed F_i and q: adds dU_hg,i/dF_i to ``pv[i]`` (N, 9), the owner's pair forces sum_j dU/dx'_ij to
+    ``force[i]``, writes energy[i] = sum_j c_ij |x_ij|^2 (e_ij - q_ij)^2 / 2, and stores each pair's dU/dx'_ij at its
+    reverse slot ``grad_rev[rev_pos[p]]`` (:func:`hourglass_constants`): the force on the neighbour is minus it,
+    subtracted by :func:`mls_forces` in the stress's gather, which reads it in sequence.  ``coef``: c_ij / v_i
+    (:func:`hourglass_coefficients`); ``rest_len``, ``inv_rest``: |x_ij| and 1/|x_ij| (fixed).
+
+    The residual is formed from displacements, r_ij = (u_j - u_i) - (F_i - I) x_ij, so that it is round-off small
+    (not of the order of |x_ij| eps) for affine motion.
+    """
+    none = np.zeros(0)
+    _contracted_pass(x, x0, start, index, _NO_ROWS, vol, none, none, none, none, none, alpha,
+                     np.zeros((0, 9)), pv, none, none, none, np.zeros(0, np.int64), grad_u, yielded, coef, rest_len,
+                     inv_rest, residual, limit, cap, rev_pos, grad_rev, energy, force, False, False, True)
 
 
 @parallel_kernel
@@ -536,93 +659,6 @@ def hourglass_coefficients(x0: np.ndarray, h: np.ndarray, start: np.ndarray, ind
     return coef
 
 
-@parallel_kernel(fastmath={"contract"})
-def hourglass_pairs(x, x0, start, index, grad_u, coef, rest_len, inv_rest, vol, pv, residual, limit, cap, alpha,
-                    yielded, rev_pos, grad_rev, energy, force):
-    """The hourglass control's pass over the owners (module docstring), after :func:`mls_stress`.
-
-    Per owner i (G_i = F_i - I in ``grad_u``, row-major): first the pairs' plastic residuals ``residual`` (q_ij,
-    dimensionless) flow where the owner's plastic flow is on (``cap[i] > 0``) and the owner yielded in the stress
-    pass (``yielded[i]``; zeros hold every q fixed, as the stored energy needs): past ``limit[i]``,
-    q_ij += alpha_i (|e_ij - q_ij| - limit_i) sign(e_ij - q_ij), then |q_ij| <= cap_i (:func:`_hourglass_pair`).
-    Then, at fixed F_i and q: adds dU_hg,i/dF_i to ``pv[i]`` (N, 9), the owner's pair forces sum_j dU/dx'_ij to
-    ``force[i]``, writes energy[i] = sum_j c_ij |x_ij|^2 (e_ij - q_ij)^2 / 2, and stores each pair's dU/dx'_ij at its
-    reverse slot ``grad_rev[rev_pos[p]]`` (:func:`hourglass_constants`): the force on the neighbour is minus it,
-    subtracted by :func:`mls_forces` in the stress's gather, which reads it in sequence.  ``coef``: c_ij / v_i
-    (:func:`hourglass_coefficients`); ``rest_len``, ``inv_rest``: |x_ij| and 1/|x_ij| (fixed).
-
-    The residual is formed from displacements, r_ij = (u_j - u_i) - (F_i - I) x_ij, so that it is round-off small
-    (not of the order of |x_ij| eps) for affine motion.
-    """
-    n = x.shape[0]
-    for i in prange(n):
-        ui0 = x[i, 0] - x0[i, 0]
-        ui1 = x[i, 1] - x0[i, 1]
-        ui2 = x[i, 2] - x0[i, 2]
-        gu = grad_u[i]
-        g00, g01, g02 = gu[0], gu[1], gu[2]
-        g10, g11, g12 = gu[3], gu[4], gu[5]
-        g20, g21, g22 = gu[6], gu[7], gu[8]
-        vi = vol[i]
-        plastic = cap[i] > 0.0
-        flows = plastic and yielded[i] != 0  # the pairs flow where their owner flows (module docstring)
-        lim = limit[i]
-        cp = cap[i]
-        a_i = alpha[i]
-        fo0 = fo1 = fo2 = 0.0
-        en = 0.0
-        q00 = q01 = q02 = q10 = q11 = q12 = q20 = q21 = q22 = 0.0  # dU_hg,i / dF_i
-        for p in range(start[i], start[i + 1]):
-            j = index[p]
-            r0 = x0[j, 0] - x0[i, 0]
-            r1 = x0[j, 1] - x0[i, 1]
-            r2 = x0[j, 2] - x0[i, 2]
-            e0 = x[j, 0] - x0[j, 0] - ui0 - (g00 * r0 + g01 * r1 + g02 * r2)
-            e1 = x[j, 1] - x0[j, 1] - ui1 - (g10 * r0 + g11 * r1 + g12 * r2)
-            e2 = x[j, 2] - x0[j, 2] - ui2 - (g20 * r0 + g21 * r1 + g22 * r2)
-            c0 = x[j, 0] - x[i, 0]
-            c1 = x[j, 1] - x[i, 1]
-            c2 = x[j, 2] - x[i, 2]
-            gr0, gr1, gr2, cs, ep, qp = _hourglass_pair(e0, e1, e2, c0, c1, c2, rest_len[p], inv_rest[p],
-                                                        coef[p] * vi, plastic, residual[p], flows, lim, cp, a_i)
-            if flows:
-                residual[p] = qp
-            q = rev_pos[p]
-            grad_rev[q, 0] = gr0
-            grad_rev[q, 1] = gr1
-            grad_rev[q, 2] = gr2
-            fo0 += gr0
-            fo1 += gr1
-            fo2 += gr2
-            w0 = cs * c0
-            w1 = cs * c1
-            w2 = cs * c2
-            q00 -= w0 * r0
-            q01 -= w0 * r1
-            q02 -= w0 * r2
-            q10 -= w1 * r0
-            q11 -= w1 * r1
-            q12 -= w1 * r2
-            q20 -= w2 * r0
-            q21 -= w2 * r1
-            q22 -= w2 * r2
-            en += ep
-        out = pv[i]
-        out[0] += q00
-        out[1] += q01
-        out[2] += q02
-        out[3] += q10
-        out[4] += q11
-        out[5] += q12
-        out[6] += q20
-        out[7] += q21
-        out[8] += q22
-        force[i, 0] += fo0
-        force[i, 1] += fo1
-        force[i, 2] += fo2
-        energy[i] = en
-
-
 @parallel_kernel
 def _hourglass_constants(x0, start, index, rev_pair):
     m = index.shape[0]
@@ -670,10 +706,12 @@ def hourglass_forces(rev_start, grad_rev, force):
 
 
 def compact_index(a: np.ndarray) -> np.ndarray:
-    """``a`` (indices) as int32 when every value fits, else as it is: the step's gathers read these arrays every
-    step, and half the bytes is half that memory traffic."""
-    if a.size == 0 or int(a.max()) < np.iinfo(np.int32).max:
-        return np.ascontiguousarray(a, np.int32)
+    """``a`` (non-negative indices) as uint32 when every value fits, else as it is: the step's gathers read these
+    arrays every step, and half the bytes is half that memory traffic; unsigned, Numba also drops the check for a
+    negative index (wraparound) at every access they make (the solid's step 1.1-1.2 x faster than with int32,
+    timed in one process at 20,000 particles)."""
+    if a.size == 0 or int(a.max()) < np.iinfo(np.uint32).max:
+        return np.ascontiguousarray(a, np.uint32)
     return a
 
 
@@ -757,8 +795,8 @@ class SolidTerm(Term):
         self.pv = np.zeros((n, 9))
         self.grad_u = np.zeros((n, 9))  # F - I of the last stress pass (read by the hourglass control)
         self.yielded = np.zeros(n, np.uint8)  # 1 where the particle flowed in the last stress pass
-        # the step's kernels read the fixed CSR arrays every step: 32-bit indices halve that traffic (the set-up
-        # above ran on the 64-bit ones)
+        # the step's kernels read the fixed CSR arrays every step: 32-bit unsigned indices halve that traffic and
+        # skip the wraparound checks (the set-up above ran on the 64-bit ones)
         self.nb_start, self.nb_index, self.rev_start, self.rev_owner = map(
             compact_index, (self.nb_start, self.nb_index, self.rev_start, self.rev_owner))
         if self.hg_on:

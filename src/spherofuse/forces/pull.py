@@ -22,7 +22,8 @@ halves of one ball.  Like the range weight it multiplies the force, so within th
 pull is not the gradient of the energy it reports; momentum and angular momentum stay conserved (the weight
 depends only on the pair).
 
-Particles of a spheroid are contiguous (``first[s]:last[s]``); both loops are parallel gathers.
+Particles of a spheroid are contiguous (``first[s]:last[s]``); the loops run in parallel over pieces of the
+spheroids (:func:`spherofuse.integrate.group_chunks`), and the pull and its reaction come from one pass.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from ..integrate import group_chunks, group_first_moments
 from ..jit import parallel_kernel
 from ..schema import Key
 from .base import Term
@@ -127,94 +129,99 @@ def pull_partners(c, pull_range, merged):
 
 
 @parallel_kernel
-def _pull_on_particles(x, m, group, c, mass, pstart, pindex, pweight, strength, s2, force):
-    for i in prange(x.shape[0]):
-        a = group[i]
-        f0 = 0.0
-        f1 = 0.0
-        f2 = 0.0
+def _pull_on_chunks(x, m, item_group, lo, hi, c, mass, pstart, pindex, pweight, strength, s2, force):
+    """The pull on every particle (adds to ``force``) over the work items of
+    :func:`spherofuse.integrate.group_chunks`; returns each item's reaction on its spheroid's partners,
+    (items, largest row, 3) by the partner's slot in the row, and each item's energy (items,)."""
+    n_items = item_group.shape[0]
+    width = 0
+    for a in range(pstart.shape[0] - 1):
+        width = max(width, pstart[a + 1] - pstart[a])
+    reaction = np.zeros((n_items, max(width, 1), 3))
+    energy = np.zeros(n_items)
+    for k in prange(n_items):
+        a = item_group[k]
+        e = 0.0
+        for i in range(lo[k], hi[k]):
+            x0, x1, x2 = x[i, 0], x[i, 1], x[i, 2]
+            mi = m[i]
+            f0 = 0.0
+            f1 = 0.0
+            f2 = 0.0
+            for q in range(pstart[a], pstart[a + 1]):
+                b = pindex[q]
+                d0 = c[b, 0] - x0
+                d1 = c[b, 1] - x1
+                d2 = c[b, 2] - x2
+                r2 = d0 * d0 + d1 * d1 + d2 * d2 + s2
+                g = strength * pweight[q] * mi * mass[b] / (r2 * math.sqrt(r2))
+                f0 += g * d0
+                f1 += g * d1
+                f2 += g * d2
+                slot = q - pstart[a]
+                reaction[k, slot, 0] -= g * d0
+                reaction[k, slot, 1] -= g * d1
+                reaction[k, slot, 2] -= g * d2
+                e -= g * r2  # -G w m_i M_b / sqrt(r2)
+            force[i, 0] += f0
+            force[i, 1] += f1
+            force[i, 2] += f2
+        energy[k] = e
+    return reaction, energy
+
+
+@njit(cache=True)
+def _sum_reactions(item_group, pstart, pindex, reaction, n_groups):
+    """Total reaction (G, 3) on each spheroid b: the items' reactions summed in item order (any thread count gives
+    the same sums)."""
+    total = np.zeros((n_groups, 3))
+    for k in range(item_group.shape[0]):
+        a = item_group[k]
         for q in range(pstart[a], pstart[a + 1]):
             b = pindex[q]
-            d0 = c[b, 0] - x[i, 0]
-            d1 = c[b, 1] - x[i, 1]
-            d2 = c[b, 2] - x[i, 2]
-            r2 = d0 * d0 + d1 * d1 + d2 * d2 + s2
-            k = strength * pweight[q] * m[i] * mass[b] / (r2 * math.sqrt(r2))
-            f0 += k * d0
-            f1 += k * d1
-            f2 += k * d2
-        force[i, 0] += f0
-        force[i, 1] += f1
-        force[i, 2] += f2
+            for j in range(3):
+                total[b, j] += reaction[k, q - pstart[a], j]
+    return total
 
 
 @parallel_kernel
-def _pull_reactions(x, m, first, last, c, mass, pstart, pindex, pweight, strength, s2, total, energy):
-    """Reaction on each spheroid b: minus the pull it exerts on the particles of its partners (same terms)."""
-    for b in prange(c.shape[0]):
-        t0 = 0.0
-        t1 = 0.0
-        t2 = 0.0
-        e = 0.0
-        for a in range(c.shape[0]):
-            # find w_ab in a's partner row (rows are short: neighbouring spheroids)
-            w = 0.0
-            for q in range(pstart[a], pstart[a + 1]):
-                if pindex[q] == b:
-                    w = pweight[q]
-            if w == 0.0:
-                continue
-            for i in range(first[a], last[a]):
-                d0 = c[b, 0] - x[i, 0]
-                d1 = c[b, 1] - x[i, 1]
-                d2 = c[b, 2] - x[i, 2]
-                r2 = d0 * d0 + d1 * d1 + d2 * d2 + s2
-                k = strength * w * m[i] * mass[b] / (r2 * math.sqrt(r2))
-                t0 -= k * d0
-                t1 -= k * d1
-                t2 -= k * d2
-                e -= strength * w * m[i] * mass[b] / math.sqrt(r2)
-        total[b, 0] = t0
-        total[b, 1] = t1
-        total[b, 2] = t2
-        energy[b] = e
-
-
-@parallel_kernel
-def _share_reactions(m, group, mass, total, force):
-    for i in prange(m.shape[0]):
-        g = group[i]
-        share = m[i] / mass[g]
-        force[i, 0] += share * total[g, 0]
-        force[i, 1] += share * total[g, 1]
-        force[i, 2] += share * total[g, 2]
+def _share_reactions(m, item_group, lo, hi, mass, total, force):
+    for k in prange(item_group.shape[0]):
+        g = item_group[k]
+        for i in range(lo[k], hi[k]):
+            share = m[i] / mass[g]
+            force[i, 0] += share * total[g, 0]
+            force[i, 1] += share * total[g, 1]
+            force[i, 2] += share * total[g, 2]
 
 
 def pull_forces(x, m, group, n_groups, strength, softening, force, first=None, last=None, pull_range=0.0,
-                merged=None):
+                merged=None, chunks=None):
     """Add the softened centre-of-mass pull and its reaction (see module docstring); returns the energy.
 
     ``first``/``last`` give each group's contiguous particle range (computed from ``group`` if omitted; the
     particles of a group must then be contiguous).  ``pull_range`` 0 means every pair of spheroids attracts.
     ``merged``: (S, S) merged distances d_m (:func:`merged_distance`) below 1 + MERGE_BAND times which the pull
-    of a pair fades out; None: no fading.
+    of a pair fades out; None: no fading.  ``chunks``: the work items of
+    :func:`spherofuse.integrate.group_chunks` for ``first``/``last`` (computed if omitted).
     """
     if strength == 0.0 or n_groups < 2:
         return 0.0
     if first is None:
         first = np.searchsorted(group, np.arange(n_groups), side="left")
         last = np.searchsorted(group, np.arange(n_groups), side="right")
-    c, mass = centres_of_mass(x, m, group, n_groups)
+    if chunks is None:
+        chunks = group_chunks(np.asarray(first, np.int64), np.asarray(last, np.int64))
+    item_group, lo, hi = chunks
+    mass, c = group_first_moments(x, m, item_group, lo, hi, n_groups)
     if merged is None:
         merged = np.zeros((n_groups, n_groups))
     pstart, pindex, pweight = pull_partners(c, float(pull_range), np.ascontiguousarray(merged, np.float64))
     s2 = float(softening) ** 2
-    _pull_on_particles(x, m, group, c, mass, pstart, pindex, pweight, float(strength), s2, force)
-    total = np.zeros((n_groups, 3))
-    energy = np.zeros(n_groups)
-    _pull_reactions(x, m, np.asarray(first, np.int64), np.asarray(last, np.int64), c, mass, pstart, pindex,
-                    pweight, float(strength), s2, total, energy)
-    _share_reactions(m, group, mass, total, force)
+    reaction, energy = _pull_on_chunks(x, m, item_group, lo, hi, c, mass, pstart, pindex, pweight, float(strength),
+                                       s2, force)
+    total = _sum_reactions(item_group, pstart, pindex, reaction, n_groups)
+    _share_reactions(m, item_group, lo, hi, mass, total, force)
     return float(energy.sum())
 
 
@@ -254,6 +261,7 @@ class PullTerm(Term):
     def __init__(self, p, state):
         self.strength, self.softening, self.range = p["strength"], p["softening"], p["range"]
         self.stop_at_merged = bool(p["stop_at_merged"])
+        self._chunks = None
         self.merged = None
         if self.stop_at_merged:
             # rest volumes: the particles' sum_i m_i / rho0_i per spheroid (the sampled balls' volumes)
@@ -262,8 +270,11 @@ class PullTerm(Term):
             np.fill_diagonal(self.merged, 0.0)
 
     def add_forces(self, state, force):
+        if self._chunks is None:  # the spheroids' particle ranges are fixed: their work items once
+            self._chunks = group_chunks(np.asarray(state.group_first, np.int64),
+                                        np.asarray(state.group_last, np.int64))
         pull_forces(state.x, state.m, state.spheroid, state.n_spheroids, self.strength, self.softening, force,
-                    state.group_first, state.group_last, self.range, self.merged)
+                    state.group_first, state.group_last, self.range, self.merged, self._chunks)
 
     def describe(self):
         stop = ", fading out at the merged distance" if self.stop_at_merged else ""
