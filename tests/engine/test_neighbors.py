@@ -46,3 +46,28 @@ def test_verlet_list_contains_every_pair_within_cutoff():
         listed = csr_pairs(vl.start, vl.index)
         assert brute_force_pairs(x, 0.4, group, cross_only=True) <= listed
     assert vl.builds < builds + 30  # the skin spares rebuilds
+
+
+def test_bounding_box_is_numpys_min_and_max_nan_included():
+    from spherofuse.neighbors import bounding_box
+
+    x = np.random.default_rng(3).normal(size=(500, 3))
+    lo, hi = bounding_box(x)
+    np.testing.assert_array_equal(lo, x.min(axis=0))
+    np.testing.assert_array_equal(hi, x.max(axis=0))
+    x[7, 1] = np.nan  # a blown-up particle: that axis's bounds are NaN, as NumPy's
+    lo, hi = bounding_box(x)
+    assert np.isnan(lo[1]) and np.isnan(hi[1]) and np.isfinite(lo[[0, 2]]).all() and np.isfinite(hi[[0, 2]]).all()
+
+
+def test_cross_list_of_two_pressed_bodies_misses_no_pair():
+    """Two dense balls pressed together (a fused doublet), most cells holding one of them: the cross-group scan skips
+    the particles whose 3x3x3 block of cells holds their own group alone, and still finds every cross pair."""
+    rng = np.random.default_rng(4)
+    a = rng.uniform(-1, 1, size=(4000, 3))
+    a = a[np.linalg.norm(a, axis=1) < 1]
+    x = np.vstack([a - [0.9, 0, 0], a + [0.9, 0, 0]])
+    group = np.repeat([0, 1], len(a))
+    start, index = neighbour_list(x, 0.15, group, cross_only=True)
+    assert csr_pairs(start, index) == brute_force_pairs(x, 0.15, group, cross_only=True)
+    assert 0 < np.count_nonzero(np.diff(start)) < len(x) // 4  # a thin contact layer has cross neighbours

@@ -146,3 +146,37 @@ def test_pull_fades_out_at_the_merged_distance_and_keeps_momentum():
     f, full = pull(1.12, True), pull(1.12, False)
     np.testing.assert_allclose(f.sum(0), 0.0, atol=1e-14 * 60 * np.abs(f).max())
     assert 0.0 < np.abs(f).max() < np.abs(full).max()
+
+
+def test_pull_over_several_work_items_per_spheroid_is_the_direct_sum():
+    """Spheroids larger than one work item of the per-spheroid sums (integrate.GROUP_CHUNK particles): the pull
+    and its reaction equal the direct NumPy sums of the module docstring's formula, with momentum conserved."""
+    from spherofuse.integrate import GROUP_CHUNK
+
+    rng = np.random.default_rng(7)
+    sizes = [2 * GROUP_CHUNK + 123, GROUP_CHUNK + 1, 50]
+    centres = np.array([[-1.5, 0.0, 0.0], [1.5, 0.0, 0.0], [0.0, 2.0, 0.0]])
+    x = np.vstack([rng.normal(size=(k, 3)) * 0.4 + c for k, c in zip(sizes, centres, strict=True)])
+    group = np.repeat(np.arange(3), sizes).astype(np.int64)
+    m = rng.uniform(0.5, 1.5, len(x))
+    g_strength, soft = 0.2, 0.5
+    f = np.zeros_like(x)
+    energy = pull_forces(x, m, group, 3, g_strength, soft, f)
+    mass = np.bincount(group, m)
+    c = np.stack([np.bincount(group, m * x[:, k]) for k in range(3)], axis=1) / mass[:, None]
+    expected = np.zeros_like(x)
+    expected_energy = 0.0
+    for a in range(3):
+        own = group == a
+        for b in range(3):
+            if b == a:
+                continue
+            d = c[b] - x[own]
+            r2 = (d * d).sum(1) + soft ** 2
+            pair = (g_strength * m[own] * mass[b] / r2 ** 1.5)[:, None] * d
+            expected[own] += pair
+            expected[group == b] -= (m[group == b] / mass[b])[:, None] * pair.sum(0)  # the reaction, shared
+            expected_energy -= (g_strength * m[own] * mass[b] / np.sqrt(r2)).sum()
+    np.testing.assert_allclose(f, expected, rtol=0, atol=1e-12 * np.abs(expected).max())
+    np.testing.assert_allclose(energy, expected_energy, rtol=1e-12)
+    np.testing.assert_allclose(f.sum(0), 0.0, atol=1e-14 * len(x) * np.abs(f).max())

@@ -277,3 +277,41 @@ def test_lennard_jones_and_links_scale_with_the_contact_area():
     assert fine.links.stiffness / coarse.links.stiffness == pytest.approx(r)
     col = Simulation(small_doublet(**{"interactions.collisions.enabled": True})).term("collisions")
     assert col.contact == pytest.approx((3 * np.median(coarse.vol) / (4 * np.pi)) ** (1 / 3))
+
+
+def test_rigid_motions_over_several_work_items_and_thread_counts():
+    """Groups larger than one work item of the per-group sums (integrate.GROUP_CHUNK): the rigid fit is the NumPy
+    one (c, V, w = I^-1 L), rigid velocities are recovered exactly, and 1 and 2 threads give the same bits."""
+    import numba
+
+    from spherofuse.integrate import GROUP_CHUNK, rigid_motions
+
+    rng = np.random.default_rng(8)
+    sizes = np.array([GROUP_CHUNK * 2 + 17, 300, GROUP_CHUNK + 5])
+    first = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    last = np.cumsum(sizes)
+    x = rng.normal(size=(sizes.sum(), 3)) * [1.0, 0.6, 0.3]
+    m = rng.uniform(0.5, 2.0, len(x))
+    omegas = rng.normal(size=(3, 3))
+    vels = rng.normal(size=(3, 3))
+    v = np.empty_like(x)
+    for g in range(3):
+        s = slice(first[g], last[g])
+        c = np.average(x[s], axis=0, weights=m[s])
+        v[s] = vels[g] + np.cross(omegas[g], x[s] - c)
+    runs = []
+    for threads in (1, 2):
+        numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        runs.append(rigid_motions(x, v, m, first, last))
+    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    for a, b in zip(*runs, strict=True):
+        np.testing.assert_array_equal(a, b)
+    c, vel, w = runs[0]
+    np.testing.assert_allclose(vel, vels, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(w, omegas, rtol=0, atol=1e-11)
+    for g in range(3):
+        s = slice(first[g], last[g])
+        np.testing.assert_allclose(c[g], np.average(x[s], axis=0, weights=m[s]), rtol=0, atol=1e-13)
+    v2 = v + 0.0
+    damp_relative_motion(x, v2, m, first, last, 0.3)  # rigid motion alone: left as it is
+    np.testing.assert_allclose(v2, v, rtol=0, atol=1e-11)
