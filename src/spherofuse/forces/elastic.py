@@ -708,8 +708,8 @@ def hourglass_forces(rev_start, grad_rev, force):
 def compact_index(a: np.ndarray) -> np.ndarray:
     """``a`` (non-negative indices) as uint32 when every value fits, else as it is: the step's gathers read these
     arrays every step, and half the bytes is half that memory traffic; unsigned, Numba also drops the check for a
-    negative index (wraparound) at every access they make (the solid's step 1.1-1.2 x faster than with int32,
-    timed in one process at 20,000 particles)."""
+    negative index (wraparound) at every access they make (the solid's forces 1.12 x faster than with int32 on 2
+    threads, the same on 1: timed in one process at 20,000 particles)."""
     if a.size == 0 or int(a.max()) < np.iinfo(np.uint32).max:
         return np.ascontiguousarray(a, np.uint32)
     return a
