@@ -31,12 +31,12 @@ from . import registry
 from .errors import InputError, SimulationUnstable, SpherofuseError
 from .forces.base import Term
 from .forces.density import beyond_contact_planes, other_spheroid_colour, sph_density
-from .forces.pull import centres_of_mass
 from .governor import ThreadGovernor
 from .integrate import (
     all_finite,
     damp_relative_motion,
     group_chunks,
+    group_first_moments,
     kinetic_energy,
     scale_group_velocities,
     update_positions,
@@ -426,7 +426,7 @@ class Simulation:
     def metrics(self, density: np.ndarray | None = None) -> dict[str, float]:
         """Engine-level quantities of the current state (one row of metrics.csv)."""
         st = self.state
-        c, _ = centres_of_mass(st.x, st.m, st.spheroid, st.n_spheroids)
+        _, c = group_first_moments(st.x, st.m, *group_chunks(st.group_first, st.group_last), st.n_spheroids)
         row = {"time": st.time}
         for i, j in self.pair_columns():
             row[f"com_distance_{i}_{j}"] = float(np.linalg.norm(c[i] - c[j]))

@@ -38,24 +38,6 @@ from ..jit import parallel_kernel
 from ..schema import Key
 from .base import Term
 
-
-@njit(cache=True)
-def centres_of_mass(x, m, group, n_groups):
-    """Centre of mass (S, 3) and total mass (S,) of each group."""
-    c = np.zeros((n_groups, 3))
-    mass = np.zeros(n_groups)
-    for i in range(x.shape[0]):
-        g = group[i]
-        mass[g] += m[i]
-        c[g, 0] += m[i] * x[i, 0]
-        c[g, 1] += m[i] * x[i, 1]
-        c[g, 2] += m[i] * x[i, 2]
-    for g in range(n_groups):
-        if mass[g] > 0:
-            c[g] /= mass[g]
-    return c, mass
-
-
 #: width of the band above the merged distance d_m over which the pull fades out, in units of d_m
 MERGE_BAND = 0.25
 
