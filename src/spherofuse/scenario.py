@@ -127,7 +127,23 @@ MATERIAL_KEYS = {
     "surface_tension": Key("float", 0.0, "mN/m", "Tissue model only, required: tissue surface tension (1.6-20 "
                            "mN/m for chick embryonic tissues, Foty et al. 1996; ~6 mN/m S180 aggregates, Guevorkian "
                            "et al. 2010).", lo=0.0),
+    "shear_modulus": Key("float", 0.0, "Pa", "Tissue model only, optional: shear modulus G of the tissue's "
+                         "elastic-viscoplastic element (Saramito 2007; docs/tissue.md); with relaxation_time a "
+                         "viscoelastic (Maxwell) tissue, elastic on times below it. Tissues: of order 1e2-1e3 Pa "
+                         "(Guevorkian et al. 2010: E about 700 Pa for S180 aggregates). 0: none, or with a "
+                         "yield_stress a numerical one that keeps the unyielded tissue nearly rigid.", lo=0.0),
+    "relaxation_time": Key("float", 0.0, "h", "Tissue model only, with shear_modulus: Maxwell relaxation time "
+                           "lambda; the element carries G lambda of the viscosity, which stays the tissue's long-time "
+                           "viscosity (so G lambda must be below it). 0 with a yield_stress: perfectly plastic at "
+                           "yield.", lo=0.0),
+    "yield_stress": Key("float", 0.0, "Pa", "Tissue model only, optional: yield stress tau_y (von Mises, "
+                        "sqrt(tau_d:tau_d/2)); below it the tissue is an elastic solid, above it flows with the "
+                        "viscosity: fusion arrests short of a sphere (arrested coalescence, Ongenae et al. 2021). "
+                        "0: a liquid.", lo=0.0),
 }
+
+#: the material keys of the tissue model's elastic-viscoplastic element (other models refuse them)
+TISSUE_ELEMENT_KEYS = ("shear_modulus", "relaxation_time", "yield_stress")
 
 SPHEROID_KEYS = {
     "name": Key("str", "", "", "Optional label (default: spheroid<i>)."),
@@ -393,6 +409,11 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
         out["materials"][name] = resolve_table(f"materials.{name}", table, MATERIAL_KEYS)
         if out["materials"][name]["model"] == "tissue":
             check_tissue_material(f"materials.{name}", table, out["materials"][name])
+        else:
+            for key in TISSUE_ELEMENT_KEYS:
+                if out["materials"][name][key] != 0.0:
+                    raise InputError(f"materials.{name}.{key}: model 'tissue' only (this material's model is "
+                                     f"{out['materials'][name]['model']!r}); remove it or set 0")
 
     sph = raw.get("spheroids")
     given = None

@@ -10,6 +10,9 @@ from __future__ import annotations
 from .errors import InputError
 
 SECONDS_PER_HOUR = 3600.0
+#: the largest share G λ / η of a Maxwell element in a tissue's viscosity (the Newtonian rest damps the
+#: particle-scale motion that the corrected-gradient stress does not see; docs/tissue.md)
+MAX_ELEMENT_SHARE = 0.9
 
 
 def tissue_materials(scenario) -> list[str]:
@@ -42,6 +45,19 @@ def check_tissue_material(path: str, given: dict, resolved: dict) -> None:
                       ("viscosity", "Pa s; tissues 1e5-1e6, Forgacs et al. 1998")):
         if key not in given or not resolved[key] > 0:
             raise InputError(f"{path}.{key}: required and > 0 for model 'tissue' ({what})")
+    modulus, relaxation, yield_stress = (resolved[k] for k in ("shear_modulus", "relaxation_time", "yield_stress"))
+    if relaxation > 0 and modulus == 0:
+        raise InputError(f"{path}.relaxation_time: needs shear_modulus > 0 (the Maxwell element's modulus, Pa)")
+    if modulus > 0 and relaxation == 0 and yield_stress == 0:
+        raise InputError(f"{path}.shear_modulus: needs relaxation_time > 0 (a Maxwell tissue) or yield_stress > 0 "
+                         "(an elastic solid below yield); without either the element relaxes at once")
+    element_viscosity = modulus * relaxation * SECONDS_PER_HOUR
+    if element_viscosity >= MAX_ELEMENT_SHARE * resolved["viscosity"]:
+        raise InputError(f"{path}.relaxation_time: shear_modulus x relaxation_time = {element_viscosity:.4g} Pa s "
+                         f"must be below {MAX_ELEMENT_SHARE:g} x viscosity ({resolved['viscosity']:.4g} Pa s): the "
+                         "viscosity is the tissue's long-time viscosity, of which the Maxwell element carries G "
+                         "lambda; the rest is Newtonian and damps the particle-scale motion")
 
 
-__all__ = ["SECONDS_PER_HOUR", "check_tissue_material", "derived_units", "reference_tissue", "tissue_materials"]
+__all__ = ["MAX_ELEMENT_SHARE", "SECONDS_PER_HOUR", "check_tissue_material", "derived_units", "reference_tissue",
+           "tissue_materials"]

@@ -37,11 +37,11 @@ from ..neighbors import VerletList
 from ..schema import Key
 from ..tissue_units import reference_tissue
 from .base import Term
+from .tissue_stress import WENDLAND_NORM, deviatoric_norm, stress_forces, update_stress, velocity_gradients
 
 #: support radius of the tissue kernels in particle-volume spacings V^(1/3) ((4/3) π 2.5³ = 65 particle volumes,
 #: a0/H ~ 3 at 2,000 particles)
 SUPPORT_SPACINGS = 2.5
-WENDLAND_NORM = 21.0 / (2.0 * math.pi)
 #: |∇c| H above which a particle has a normal and feels the surface force (a sharp flat surface: 1.5 at its
 #: edge; the interior: of order 0.01-0.1 from disorder)
 NORMAL_GRADIENT = 0.1
@@ -51,6 +51,10 @@ MAX_CURVATURE_SUPPORTS = 3.0
 #: viscous one. The engine's solver.dt = "auto" takes DT_SAFETY = 0.5 of the smallest limit: a resting drop with
 #: this viscosity form and kernel went unstable at the full 0.125 and is stable at 0.0625
 VISCOUS_COURANT = 0.125
+#: the numerical shear modulus of a tissue with a yield stress and no shear_modulus, over the bulk modulus K:
+#: it keeps the longitudinal wave speed within sqrt(4/3) of the acoustic one and the elastic strain at yield
+#: τ_y / G within (density_tolerance x 4) x τ_y a0 / (2γ): 2 % at the Bingham number τ_y a0 / γ = 1
+UNYIELDED_MODULUS = 0.25
 ACOUSTIC_COURANT = 0.5
 
 TISSUE_KEYS = {
@@ -275,7 +279,14 @@ def flat_colour_profile(big_h: float, n: int = 2001) -> tuple[np.ndarray, np.nda
 class TissueModel:
     """Arrays and per-step work of the tissue particles ``idx`` (one continuum over all their spheroids)."""
 
-    def __init__(self, idx, x0, vol, spacing, gamma, eta, radius_min, ohnesorge, density_tolerance):
+    def __init__(self, idx, x0, vol, spacing, gamma, eta, radius_min, ohnesorge, density_tolerance,
+                 modulus=None, relaxation_time=None, yield_stress=None):
+        """``eta``: each particle's long-time viscosity; ``modulus``, ``relaxation_time`` and ``yield_stress``
+        (None: none) its elastic-viscoplastic element (:mod:`.tissue_stress`): G, λ and τ_y, simulation units.
+        The element's viscosity G λ is part of ``eta``: the pairwise Newtonian viscosity carries η - G λ.  A
+        particle with a yield stress and G = 0 gets the numerical modulus K / 4 (``UNYIELDED_MODULUS`` of the bulk
+        modulus): below yield it is a solid whose strain τ_y / G stays small, as its density change stays within
+        ``density_tolerance``."""
         self.idx = np.ascontiguousarray(idx, np.int64)
         self.n = len(self.idx)
         self.all = self.n == len(x0) and bool(np.all(self.idx == np.arange(len(x0))))
@@ -287,7 +298,21 @@ class TissueModel:
         self.rho = float(np.min(self.eta**2) / (ohnesorge**2 * float(np.max(self.gamma)) * radius_min))
         # bulk modulus: the Laplace pressure of the smallest spheroid changes the density by the tolerance
         self.bulk = 2.0 * float(np.max(self.gamma)) / radius_min / density_tolerance
-        self.sound_speed = math.sqrt(self.bulk / self.rho)
+        zeros = np.zeros(self.n)
+        self.yield_stress = np.ascontiguousarray(zeros if yield_stress is None else yield_stress, np.float64)
+        modulus = np.array(zeros if modulus is None else modulus, np.float64)
+        modulus[(modulus == 0.0) & (self.yield_stress > 0.0)] = UNYIELDED_MODULUS * self.bulk
+        self.modulus = modulus
+        lam = np.asarray(zeros if relaxation_time is None else relaxation_time, np.float64)
+        with np.errstate(divide="ignore"):  # λ = 0: the element relaxes at once (perfectly plastic at yield)
+            self.relax_rate = np.where(lam > 0.0, 1.0 / np.where(lam > 0.0, lam, 1.0), math.inf)
+        # the Newtonian part of the viscosity: the Maxwell element carries G λ of the long-time viscosity
+        self.eta_newtonian = np.ascontiguousarray(self.eta - modulus * lam, np.float64)
+        if np.any(self.eta_newtonian <= 0.0):
+            raise ValueError("tissue: shear_modulus x relaxation_time must be below the viscosity")
+        self.elastic = bool(np.any(modulus > 0.0))
+        # longitudinal waves: the bulk modulus and 4/3 of the shear modulus
+        self.sound_speed = math.sqrt((self.bulk + 4.0 / 3.0 * float(modulus.max(initial=0.0))) / self.rho)
         h = 0.5 * self.big_h
         self.dt_viscous = VISCOUS_COURANT * h * h * self.rho / float(np.max(self.eta))
         self.dt_acoustic = ACOUSTIC_COURANT * h / self.sound_speed
@@ -305,6 +330,11 @@ class TissueModel:
         self._volume = np.zeros(self.n)
         self._pressure = np.zeros(self.n)
         self.pairs = VerletList(self.big_h, 0.15 * self.big_h, np.zeros(self.n, np.int64), cross_only=False)
+        rows = self.n if self.elastic else 0  # the element's arrays only where one is used
+        self.stress = np.zeros((rows, 6))
+        self.grad_v = np.zeros((rows, 9))
+        self.correction = np.zeros((rows, 6))
+        self.stress_force = np.zeros((rows, 3))
 
     def _local(self, a):
         return a if self.all else np.ascontiguousarray(a[self.idx])
@@ -315,10 +345,10 @@ class TissueModel:
         v = self._local(v_all)
         self.pairs.update(x)
         tissue_state(self.vol0, self.rel_rho, self.bulk, self._volume, self._pressure)
-        tissue_forces(x, v, self.rel_rho, self._volume, self._pressure, self.eta, self.pairs.start,
+        tissue_forces(x, v, self.rel_rho, self._volume, self._pressure, self.eta_newtonian, self.pairs.start,
                       self.pairs.index, self.big_h, self.force, self.drho, self.grad_c, self.colour, self.virial)
         if self.colour_bulk is None:  # the sampled interior's colour value (the first call: the rest state)
-            tissue_forces(x, v, self.rel_rho, self._volume, self._pressure, self.eta, self.pairs.start,
+            tissue_forces(x, v, self.rel_rho, self._volume, self._pressure, self.eta_newtonian, self.pairs.start,
                           self.pairs.index, self.big_h, self.force, self.drho, self.grad_c, self.colour, self.virial)
             inside = np.sqrt(np.sum(self.grad_c**2, axis=1)) * self.big_h < NORMAL_GRADIENT
             self.colour_bulk = float(np.median(self.colour[inside])) if inside.any() else 1.0
@@ -326,10 +356,23 @@ class TissueModel:
                                self.depth_d,
                                self.pairs.start, self.pairs.index, self.big_h, self.surface_force, self.curvature)
         self.force += remove_net_force_and_torque(x, self._volume, self.surface_force)
+        if self.elastic:
+            velocity_gradients(x, v, self._volume, self.pairs.start, self.pairs.index, self.big_h, self.grad_v,
+                               self.correction)
+            stress_forces(x, self._volume, self.stress, self.correction, self.pairs.start, self.pairs.index,
+                          self.big_h, self.stress_force)
+            self.force += self.stress_force
         return self.force
 
     def advance_density(self, dt):
+        """The step's density change, and the extra stress by the velocity gradients of :meth:`compute`."""
         self.rel_rho += dt * self.drho
+        if self.elastic:
+            update_stress(self.stress, self.grad_v, dt, self.modulus, self.relax_rate, self.yield_stress)
+
+    def stress_norm(self) -> np.ndarray:
+        """(n,) |τ_d| of the extra stresses (zeros without an elastic element)."""
+        return deviatoric_norm(self.stress) if self.elastic else np.zeros(self.n)
 
     @property
     def volume(self) -> np.ndarray:
@@ -352,6 +395,9 @@ class TissueTerm(Term):
     title = "[tissue] (tissue runs only: duration and numerics of model = \"tissue\")"
     keys = TISSUE_KEYS
     order = 25
+    #: |τ_d| of the elastic-viscoplastic element (simulation stress units, x [units] stress_pa for Pa; 0 without
+    #: one and for the particles of other models): where it equals the yield stress the tissue flows
+    field_names = ("tissue_stress",)
     stable_dt_reason = ("viscous limit 0.125 (H/2)^2 rho_n / eta and acoustic limit 0.5 (H/2) / c of the tissue's "
                         "rescaled inertia")
 
@@ -375,8 +421,17 @@ class TissueTerm(Term):
         # the spacing of the particle volumes, V^(1/3) (median): H then holds (4/3) π 2.5³ = 65 particle volumes
         # whatever the sampling's disorder (the median nearest distance of a jittered lattice is ~10 % shorter)
         spacing = float(np.median(np.cbrt(state.vol[idx])))
+        # the elastic-viscoplastic element in simulation units: stresses over γ_ref / L, times over η_ref L / γ_ref
+        units = scenario.data["units"]
+        stress_unit, hours = units["stress_pa"], units["time_h"]
+        modulus = state.per_particle(scenario, lambda m: m["shear_modulus"] / stress_unit if m["model"] == "tissue"
+                                     else 0.0)[idx]
+        relaxation = state.per_particle(scenario, lambda m: m["relaxation_time"] / hours if m["model"] == "tissue"
+                                        else 0.0)[idx]
+        yield_stress = state.per_particle(scenario, lambda m: m["yield_stress"] / stress_unit
+                                          if m["model"] == "tissue" else 0.0)[idx]
         self.model = TissueModel(idx, state.x0, state.vol, spacing, gamma, eta, float(radii.min()),
-                                 opts["ohnesorge"], opts["density_tolerance"])
+                                 opts["ohnesorge"], opts["density_tolerance"], modulus, relaxation, yield_stress)
         self.tau = float(ref_radius)  # τ = η a0 / γ with γ = η = 1 for the reference material
         self.duration = opts["duration"] * self.tau
         state.frame_time = self.duration / scenario.solver["frames"]
@@ -400,16 +455,30 @@ class TissueTerm(Term):
         state.fields["volume_ratio"][model.idx] = 1.0 / model.rel_rho
 
     def check(self, state, frame):
+        if self.model.elastic and not np.isfinite(self.model.stress).all():
+            raise SimulationUnstable(f"frame {frame}: the tissue's extra stress (shear_modulus, yield_stress) is not "
+                                     "finite: the step is too long for the elastic element")
         ratio = self.model.rel_rho
         if not np.isfinite(ratio).all() or ratio.min() < 0.8 or ratio.max() > 1.2:
             raise SimulationUnstable(f"frame {frame}: tissue density left [0.8, 1.2] of its rest value "
                                      f"({ratio.min():.3g}-{ratio.max():.3g}); tissue.density_tolerance is too large "
                                      "or the step too long")
 
+    def fields(self, state):
+        out = np.zeros(state.n)
+        out[self.model.idx] = self.model.stress_norm()
+        return {"tissue_stress": out}
+
     def describe(self):
         m = self.model
+        element = ""
+        if m.elastic:
+            lam = np.where(np.isfinite(m.relax_rate), 1.0 / m.relax_rate, 0.0)
+            element = (f", elastic-viscoplastic element G {m.modulus.max():.4g}, relaxation time {lam.max():.4g}, "
+                       f"yield stress {m.yield_stress.max():.4g}")
         return (f"tissue: {m.n} particles, support {m.big_h:.4g}, numerical density {m.rho:.4g}, bulk modulus "
-                f"{m.bulk:.4g}, step {m.dt_stable:.4g} (viscous {m.dt_viscous:.4g}, acoustic {m.dt_acoustic:.4g}), "
+                f"{m.bulk:.4g}{element}, step {m.dt_stable:.4g} (viscous {m.dt_viscous:.4g}, acoustic "
+                f"{m.dt_acoustic:.4g}), "
                 f"tau {self.tau:.4g}, duration {self.duration:.4g}")
 
 
