@@ -131,7 +131,8 @@ MATERIAL_KEYS = {
                          "elastic-viscoplastic element (Saramito 2007; docs/tissue.md); with relaxation_time a "
                          "viscoelastic (Maxwell) tissue, elastic on times below it. Tissues: of order 1e2-1e3 Pa "
                          "(Guevorkian et al. 2010: E about 700 Pa for S180 aggregates). 0: none, or with a "
-                         "yield_stress a numerical one that keeps the unyielded tissue nearly rigid.", lo=0.0),
+                         "yield_stress a numerical one that keeps the unyielded tissue nearly rigid. At most 1e6 Pa "
+                         "(stiffer, the elastic waves would make the step too small).", lo=0.0, hi=1e6),
     "relaxation_time": Key("float", 0.0, "h", "Tissue model only, with shear_modulus: Maxwell relaxation time "
                            "lambda; the element carries G lambda of the viscosity, which stays the tissue's long-time "
                            "viscosity (so G lambda must be below it). 0 with a yield_stress: perfectly plastic at "

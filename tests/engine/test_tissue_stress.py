@@ -227,23 +227,24 @@ def _pressed_doublet(particles, duration, frames, **material):
 
 
 def test_a_yield_stress_arrests_fusion_and_a_larger_one_earlier():
-    """Pressed doublets of 2 x 200 particles over 2 τ at the Bingham numbers τ_y a0 / γ = 0, 1, 4: the liquid's
-    neck keeps growing; with a yield stress it stops (< 1° over the last τ, where the liquid gains > 5°) at an
-    angle that falls as the yield stress rises; the volume is kept.  validation/tissue/arrest.py: the same
-    at 2 x 500 particles to 10 τ."""
+    """Pressed doublets of 2 x 200 particles over 2 τ at the Bingham numbers Bi = τ_y a0 / γ = 0, 0.5, 2: the
+    liquid's neck keeps growing (measured +18.8° over the last τ); at Bi = 2 it stops after the first
+    transient (< 0.5° over the last τ, measured 0.03°); Bi = 0.5 flows, slower than the liquid (+7.2°); the
+    angle reached falls as the yield stress rises (77.5, 49.6, 37.9°).  validation/tissue/arrest.py: 2 x 500
+    particles to 10 τ."""
     stress_unit = 5e-3 / 118e-6  # γ / a0 in Pa
-    finals = []
-    for bingham in (0.0, 1.0, 4.0):
+    finals, gains = [], []
+    for bingham in (0.0, 0.5, 2.0):
         material = {"yield_stress": bingham * stress_unit} if bingham else {}
         angles, volume = _pressed_doublet(200, 2.0, 4, **material)
         # the equation of state compresses by density_tolerance = 1 % under the Laplace pressure 2γ/a0, more at
         # the neck's curvature: 2 x 200 particles keep 0.990 (2 x 500: 0.990-0.992, results.md)
         assert volume == pytest.approx(1.0, abs=0.012)
-        print(bingham, angles.round(2), volume)
-        gain = angles[-1] - angles[1]  # over the last τ
-        assert gain > 5.0 if bingham == 0 else abs(gain) < 1.0, (bingham, angles)
         finals.append(angles[-1])
-    assert finals[0] > finals[1] > finals[2]
+        gains.append(angles[-1] - angles[1])  # over the last τ
+    assert gains[0] > 5.0 and abs(gains[2]) < 0.5, gains
+    assert gains[0] > gains[1] > gains[2]
+    assert finals[0] > finals[1] + 10.0 and finals[1] > finals[2] + 5.0, finals
 
 
 def test_the_stress_field_is_capped_by_the_yield_stress_and_written_with_the_frames(tmp_path):

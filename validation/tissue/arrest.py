@@ -46,15 +46,20 @@ def run_case(label: str, material: dict, particles: int, tau: float, frames: int
                       theta0_deg=THETA0)
     np.savetxt(out / f"{label}.csv", np.column_stack([res[c] for c in COLUMNS]), delimiter=",",
                header=",".join(COLUMNS), comments="")
-    print(f"{label} {material}: {res['particles']} particles, {res['steps']} steps, wall {res['wall_s']:.0f} s; "
+    print(f"{label} {material}: {res['particles']} particles in all, {res['steps']} steps, wall {res['wall_s']:.0f} s; "
           f"neck angle at 1 / 2 / 5 / {tau:g} τ: {np.interp([1, 2, 5, tau], res['t_tau'], res['angle_neck']).round(1)}"
           f" deg, volume ratio {res['volume_ratio'][-1]:.4f}", flush=True)
     return res
 
 
-def run(bingham: float, particles: int, tau: float, frames: int, out: Path) -> dict:
+def run(bingham: float, particles: int, tau: float, frames: int, out: Path, modulus: float = 0.0) -> dict:
+    """One pressed doublet at Bingham number ``bingham``; ``modulus`` (Pa) > 0 replaces the numerical G = K/4 of
+    the unyielded tissue (label suffix ``_g<Pa>``: not in the Bi curves)."""
     material = {"yield_stress": yield_stress_pa(bingham)} if bingham > 0 else {}
-    return run_case(f"arrest_n{particles}_bi{bingham:g}", material, particles, tau, frames, out)
+    if modulus > 0:
+        material["shear_modulus"] = modulus
+    label = f"arrest_n{particles}_bi{bingham:g}" + (f"_g{modulus:g}" if modulus > 0 else "")
+    return run_case(label, material, particles, tau, frames, out)
 
 
 def rate(t: np.ndarray, angle: np.ndarray, t0: float, t1: float) -> float:
@@ -110,14 +115,16 @@ def plot(runs: dict[tuple[int, float], np.ndarray], path: Path) -> None:
     ax.legend(fontsize=7, loc="lower right")
     ax.set_title("pressed doublet with a yield stress")
     for n in sorted({k[0] for k in runs}):
-        pts = sorted((b, d[-1, 4]) for (m, b), d in runs.items() if m == n)
-        bx.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=f"{n} particles per spheroid")
+        pts = sorted((b, d[-1, 4], d[-1, 0]) for (m, b), d in runs.items() if m == n)
+        ends = sorted({round(p[2], 3) for p in pts})
+        bx.plot([p[0] for p in pts], [p[1] for p in pts], "o-",
+                label=f"{n} particles per spheroid, at {'/'.join(f'{e:g}' for e in ends)} τ")
     bx.set_xlabel("Bingham number Bi = τ_y a0 / γ")
-    bx.set_ylabel("final sintering angle (deg)")
+    bx.set_ylabel("sintering angle at the end of the run (deg)")
     bx.set_ylim(0, 92)
     bx.axhline(90, color="grey", lw=0.8, ls=":")
     bx.legend(fontsize=8)
-    bx.set_title("arrest angle falls as the yield stress rises")
+    bx.set_title("the angle reached falls as the yield stress rises")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     print(f"wrote {path}")
@@ -130,12 +137,14 @@ def main() -> None:
     ap.add_argument("--tau", type=float, default=10.0)
     ap.add_argument("--frames", type=int, default=40)
     ap.add_argument("--out", type=Path, default=HERE)
+    ap.add_argument("--modulus", type=float, default=0.0,
+                    help="shear modulus of the unyielded tissue in Pa (default: the numerical K/4)")
     ap.add_argument("--plot", action="store_true", help="only summarise and plot the CSV files in --out")
     args = ap.parse_args()
     if not args.plot:
         args.out.mkdir(parents=True, exist_ok=True)
         for b in args.bingham:
-            run(b, args.particles, args.tau, args.frames, args.out)
+            run(b, args.particles, args.tau, args.frames, args.out, args.modulus)
     runs = load(args.out)
     summarise(runs)
     plot(runs, args.out / "arrest.png")

@@ -5,7 +5,7 @@ Maxwell element of shear modulus G and relaxation time λ carrying the share G �
 viscosity (the rest Newtonian; docs/tissue.md).  The limit to check: as λ → 0 the element is a viscosity G λ
 and the tissue the liquid of viscosity η, so the neck curve must approach the liquid's (Bi = 0 of arrest.py); at
 λ of the order of τ the elasticity shows.  Prints, per λ, the largest difference of the neck angle from the
-liquid's over 0.25-4 τ, and plots ``maxwell.png``.
+liquid's over 0.25-4 τ, and plots ``maxwell_n<N>.png``.
 
 Usage::
 
@@ -43,9 +43,11 @@ def main() -> None:
     ap.add_argument("--tau", type=float, default=4.0)
     ap.add_argument("--frames", type=int, default=16)
     ap.add_argument("--out", type=Path, default=HERE)
+    ap.add_argument("--liquid", type=Path, default=None,
+                    help="the liquid's CSV (default: arrest_n<N>_bi0.csv in --out, run to 10 τ if missing)")
     ap.add_argument("--plot", action="store_true", help="only compare and plot the CSV files in --out")
     args = ap.parse_args()
-    liquid_path = args.out / f"arrest_n{args.particles}_bi0.csv"
+    liquid_path = args.liquid or args.out / f"arrest_n{args.particles}_bi0.csv"
     if not args.plot:
         if not liquid_path.exists():
             run(0.0, args.particles, 10.0, 40, args.out)
@@ -85,10 +87,10 @@ def main() -> None:
     ax.set_ylabel("sintering angle from the neck (deg)")
     ax.set_ylim(0, 92)
     ax.legend(fontsize=7, loc="lower right")
-    ax.set_title("viscoelastic tissue: the λ → 0 limit is the liquid")
     fig.tight_layout()
-    fig.savefig(args.out / "maxwell.png", dpi=110)
-    print(f"wrote {args.out / 'maxwell.png'}")
+    ax.set_title(f"viscoelastic tissue, 2 x {args.particles} particles", fontsize=10)
+    fig.savefig(args.out / f"maxwell_n{args.particles}.png", dpi=110)
+    print(f"wrote {args.out / f'maxwell_n{args.particles}.png'}")
 
 
 if __name__ == "__main__":

@@ -12,8 +12,10 @@ exactly (Stokes flow has no other time scale; the numerical inertia is set by an
 simulation units and scales along).  One simulation is thus enough: the fit is a one-dimensional least squares
 over the factor k = (v / v_run)(a_run / a), not a search over runs (``run_calibration``'s Optuna search would
 spend a simulation per trial on the same curve).  γ and η separately cannot be learned from kinetics alone;
-with a yield stress they could (the Bingham number τ_y a / γ changes the shape), but the tissue model has no
-yield stress yet, so that case is refused rather than approximated.
+with a yield stress they could (the Bingham number τ_y a / γ changes the shape), and a Maxwell element adds the
+time λ (the Deborah number λ γ / (η a) changes the curve): one run's time cannot be rescaled then, so such a run
+is refused here; ``spherofuse calibrate TARGET.toml`` with ``[[parameters]]`` on the material's
+``surface_tension``, ``viscosity`` and ``yield_stress`` searches them by running each trial.
 """
 
 from __future__ import annotations
@@ -113,9 +115,11 @@ def run_curve(run_dir, metric: str, silhouette: bool = True):
     mat, radius = ref
     if len(sc.spheroids) != 2:
         raise InputError(f"run: {run_dir} has {len(sc.spheroids)} spheroids; calibration needs a doublet (2)")
-    if "yield_stress" in mat:
-        raise InputError("run: its tissue has a yield stress; γ and η then act separately and cannot be "
-                         "calibrated by rescaling one run's time")
+    element = [k for k in ("yield_stress", "shear_modulus") if mat.get(k, 0.0) > 0]
+    if element:
+        raise InputError(f"run: its tissue has a {element[0].replace('_', ' ')}; γ and η then act separately and "
+                         "cannot be calibrated by rescaling one run's time (calibrate a TARGET.toml whose "
+                         "[[parameters]] search them: docs/studies.md)")
     path = run_dir / "morphology.csv"
     if path.is_file():
         df = pd.read_csv(path)
