@@ -135,7 +135,7 @@ MATERIAL_KEYS = {
                          "(stiffer, the elastic waves would make the step too small).", lo=0.0, hi=1e6),
     "relaxation_time": Key("float", 0.0, "h", "Tissue model only, with shear_modulus: Maxwell relaxation time "
                            "lambda; the element carries G lambda of the viscosity, which stays the tissue's long-time "
-                           "viscosity (so G lambda must be below it). 0 with a yield_stress: perfectly plastic at "
+                           "viscosity (so G lambda is at most 0.9 of it). 0 with a yield_stress: perfectly plastic at "
                            "yield.", lo=0.0),
     "yield_stress": Key("float", 0.0, "Pa", "Tissue model only, optional: yield stress tau_y (von Mises, "
                         "sqrt(tau_d:tau_d/2)); below it the tissue is an elastic solid, above it flows with the "

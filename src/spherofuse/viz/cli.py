@@ -16,7 +16,7 @@ def register(subparsers) -> None:
         help="PNG frames and an MP4 of a run (particles and/or surfaces), off-screen",
         description="Render a run folder's frames off-screen: PNG frames in OUT/frames/ and OUT/fusion.mp4. "
         "Fields: spheroid, velocity, and those stored in the trajectory (density, stress_norm, "
-        "plastic_strain, volume_ratio when present).",
+        "plastic_strain, volume_ratio, tissue_stress when present).",
     )
     p.add_argument("run_dir", metavar="RUN_DIR", help="run folder (holds trajectory.h5)")
     p.add_argument("--out", help="output folder (default RUN_DIR/render)")
@@ -119,7 +119,7 @@ def _look_options(p) -> None:
         "--field",
         default="spheroid",
         help="colour by: spheroid (paper's red and green), velocity, density, stress_norm, "
-        "plastic_strain, volume_ratio (stored fields only)",
+        "plastic_strain, volume_ratio, tissue_stress (stored fields only)",
     )
     p.add_argument("--cmap", default="viridis", help=f"colour map for fields: {', '.join(COLORMAPS)}")
     p.add_argument(

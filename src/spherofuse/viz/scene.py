@@ -36,7 +36,8 @@ SPHEROID_COLOURS = np.array(
 
 #: Fields every renderer knows.  ``spheroid`` colours by spheroid; ``velocity`` is |v| computed from the
 #: stored velocities; the others are optional ``/frames/<name>`` datasets of the trajectory.
-KNOWN_FIELDS = ("spheroid", "velocity", "density", "stress_norm", "plastic_strain", "volume_ratio")
+KNOWN_FIELDS = ("spheroid", "velocity", "density", "stress_norm", "plastic_strain", "volume_ratio",
+                "tissue_stress")
 
 #: Colour maps offered by ``render``, ``view`` and ``report`` (sampled from matplotlib into 256-entry tables).
 COLORMAPS = ("viridis", "plasma", "inferno", "magma", "cividis", "turbo", "coolwarm")
