@@ -123,6 +123,14 @@ def test_maxwell_start_up_of_shear_against_the_upper_convected_solution():
     assert errors[0] / errors[1] == pytest.approx(2.0, rel=0.15)
 
 
+def test_a_maxwell_element_keeps_its_viscosity_at_any_step():
+    """Steady shear at dt = 3 λ: the exponential integrator's stress is G λ g exactly (the explicit predictor
+    with a separate decay would keep x / (e^x - 1) = 16 % of it at x = 3)."""
+    g, lam, modulus = 0.5, 0.01, 3.0
+    hist = shear_history(50, 3 * lam, g, modulus, lam)
+    assert hist[-1, 3] == pytest.approx(modulus * lam * g, rel=1e-3)
+
+
 def test_yield_stress_caps_the_shear_stress_and_elastic_below_it():
     """Elastic-perfectly plastic (λ = 0): τ_xy = G g t until the von Mises norm reaches τ_y, then it stays there."""
     g, modulus, ty, dt = 1.0, 10.0, 0.5, 1e-4
@@ -130,13 +138,25 @@ def test_yield_stress_caps_the_shear_stress_and_elastic_below_it():
     norm = S.deviatoric_norm(hist)
     t = dt * np.arange(1, 2001)
     elastic = t < 0.8 * ty / (modulus * g)
-    assert np.allclose(hist[elastic, 3], modulus * g * t[elastic], rtol=0.02)  # τ_xy = G γ while elastic
+    # τ_xy = G γ exactly while elastic: the upper-convected terms add g τ_yy = 0 to it (τ_xx grows, τ_yy stays 0)
+    assert np.allclose(hist[elastic, 3], modulus * g * t[elastic], rtol=1e-12)
     assert norm.max() <= ty * (1 + 1e-12)
     assert norm[-500:].min() == pytest.approx(ty, rel=1e-9)
-    # with a Maxwell time the excess over yield decays with it: the flow stress is τ_y plus a viscous part
-    hist = shear_history(20000, dt, g, modulus, 0.05, ty)
-    steady = S.deviatoric_norm(hist)[-1]
-    assert ty < steady < ty + modulus * 0.05 * g * 1.1
+    # with a Maxwell time λ the excess over yield relaxes at the rate φ = (1 - τ_y/|τ_d|)/λ: steady shear has
+    # τ_yy = 0, τ_xy = G g / φ, τ_xx = 2 g τ_xy / φ, |τ_d|² = τ_xy² + τ_xx²/3 (Saramito 2007), solved for |τ_d|
+    from scipy.optimize import brentq
+
+    lam = 0.05
+
+    def residual(norm):
+        phi = (1.0 - ty / norm) / lam
+        xy = modulus * g / phi
+        return norm**2 - xy**2 - (2.0 * g * xy / phi) ** 2 / 3.0
+
+    exact = brentq(residual, ty * (1 + 1e-9), 10.0)
+    hist = shear_history(20000, dt, g, modulus, lam, ty)
+    assert S.deviatoric_norm(hist)[-1] == pytest.approx(exact, rel=2e-3)  # first order: dt / λ = 2e-3
+    assert hist[-1, 1] == pytest.approx(0.0, abs=1e-12)
 
 
 def test_rigid_rotation_rotates_the_stress_without_changing_its_invariants():
@@ -150,8 +170,10 @@ def test_rigid_rotation_rotates_the_stress_without_changing_its_invariants():
     c, s = math.cos(w * dt * steps), math.sin(w * dt * steps)
     rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
     expected = rot @ _full(start)[0] @ rot.T
-    assert np.abs(_full(stress)[0] - expected).max() < 5e-3  # first order in dt: 0.5 rad x ω dt
-    assert S.deviatoric_norm(stress)[0] == pytest.approx(S.deviatoric_norm(start)[0], rel=5e-3)
+    # forward Euler turns by I + dt W: the invariants grow by (1 + (ω dt)²) per step, N (ω dt)² = 2e-4 here
+    err = np.abs(_full(stress)[0] - expected).max()
+    assert err < 1e-3
+    assert S.deviatoric_norm(stress)[0] == pytest.approx(S.deviatoric_norm(start)[0], rel=1e-3)
 
 
 def element_dict(**material):
@@ -247,14 +269,32 @@ def test_a_yield_stress_arrests_fusion_and_a_larger_one_earlier():
     assert finals[0] > finals[1] + 10.0 and finals[1] > finals[2] + 5.0, finals
 
 
+YIELD_PA = 5.0  # Bi = 0.12: the contact of two touching balls yields within 0.05 τ
+
+
 def test_the_stress_field_is_capped_by_the_yield_stress_and_written_with_the_frames(tmp_path):
     from spherofuse.io.trajectory import load_trajectory
     from spherofuse.simulation import Simulation
 
-    d = element_dict(yield_stress=20.0)
+    d = element_dict(yield_stress=YIELD_PA)
     d["solver"]["fields"] = ["tissue_stress"]
     sc = Scenario.from_dict(d)
     out = Simulation(sc).run(tmp_path / "run", progress=False)
     stress = load_trajectory(out / "trajectory.h5").fields["tissue_stress"]  # (frames, particles), float32
-    assert stress[-1].max() > 0.0
-    assert stress.max() <= 20.0 / sc.units["stress_pa"] * (1 + 1e-6)
+    yield_sim = YIELD_PA / sc.units["stress_pa"]
+    assert stress.max() <= yield_sim * (1 + 1e-6)
+    assert stress[-1].max() >= 0.99 * yield_sim  # the neck yields (the field reaches the cap)
+    assert np.median(stress[-1]) < 0.75 * yield_sim  # and the bulk does not (measured 0.52 of it)
+
+
+def test_a_fast_maxwell_element_is_the_liquid_of_the_same_viscosity():
+    """Pressed doublets of 2 x 200 particles over 2 τ: a Maxwell element carrying half the viscosity with
+    λ = 0.05 τ follows the liquid of the same (long-time) η within 2.5° (measured at most 1.95°; 2 x 500 to 4 τ:
+    8.3°, validation/tissue/results.md §9: the two viscosity operators differ at the particle scale)."""
+    tau_h = 1e5 * 118e-6 / 5e-3 / 3600.0
+    liquid, _ = _pressed_doublet(200, 2.0, 8)
+    lam = 0.05  # in τ
+    maxwell, volume = _pressed_doublet(200, 2.0, 8, shear_modulus=0.5 / lam * 5e-3 / 118e-6,
+                                       relaxation_time=lam * tau_h)
+    assert np.abs(maxwell - liquid).max() < 2.5, (maxwell, liquid)
+    assert volume == pytest.approx(1.0, abs=0.012)

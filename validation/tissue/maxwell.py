@@ -87,8 +87,8 @@ def main() -> None:
     ax.set_ylabel("sintering angle from the neck (deg)")
     ax.set_ylim(0, 92)
     ax.legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
     ax.set_title(f"viscoelastic tissue, 2 x {args.particles} particles", fontsize=10)
+    fig.tight_layout()
     fig.savefig(args.out / f"maxwell_n{args.particles}.png", dpi=110)
     print(f"wrote {args.out / f'maxwell_n{args.particles}.png'}")
 

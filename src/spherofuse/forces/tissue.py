@@ -316,7 +316,11 @@ class TissueModel:
         h = 0.5 * self.big_h
         self.dt_viscous = VISCOUS_COURANT * h * h * self.rho / float(np.max(self.eta))
         self.dt_acoustic = ACOUSTIC_COURANT * h / self.sound_speed
-        self.dt_stable = min(self.dt_viscous, self.dt_acoustic)
+        # the explicit coupling of v and the element's stress: stable for dt G / η_s <= 1 (tissue_stress)
+        elastic = modulus > 0.0
+        self.dt_elastic = (float(np.min(self.eta_newtonian[elastic] / modulus[elastic])) if elastic.any()
+                           else math.inf)
+        self.dt_stable = min(self.dt_viscous, self.dt_acoustic, self.dt_elastic)
         self.rel_rho = np.ones(self.n)
         self.drho = np.zeros(self.n)
         self.force = np.zeros((self.n, 3))
@@ -399,7 +403,7 @@ class TissueTerm(Term):
     #: one and for the particles of other models): where it equals the yield stress the tissue flows
     field_names = ("tissue_stress",)
     stable_dt_reason = ("viscous limit 0.125 (H/2)^2 rho_n / eta and acoustic limit 0.5 (H/2) / c of the tissue's "
-                        "rescaled inertia")
+                        "rescaled inertia; with an elastic element also eta_newtonian / shear modulus")
 
     @classmethod
     def setup(cls, scenario, state):
@@ -478,7 +482,7 @@ class TissueTerm(Term):
                        f"yield stress {m.yield_stress.max():.4g}")
         return (f"tissue: {m.n} particles, support {m.big_h:.4g}, numerical density {m.rho:.4g}, bulk modulus "
                 f"{m.bulk:.4g}{element}, step {m.dt_stable:.4g} (viscous {m.dt_viscous:.4g}, acoustic "
-                f"{m.dt_acoustic:.4g}), "
+                f"{m.dt_acoustic:.4g}" + (f", elastic {m.dt_elastic:.4g}" if m.elastic else "") + "), "
                 f"tau {self.tau:.4g}, duration {self.duration:.4g}")
 
 

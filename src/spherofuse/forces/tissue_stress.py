@@ -7,8 +7,9 @@ law of Saramito (2007) with the upper-convected derivative ∇τ = dτ/dt - L τ
 
 with the shear modulus G, the element's viscosity η_p = G λ (λ the relaxation time), the yield stress τ_y and
 D_dev the deviatoric rate of strain (the volume is the equation of state's).  τ_y = 0 is the upper-convected
-Maxwell fluid; η_p = 0 an elastic solid below the yield stress and a perfectly plastic one at it, which beside the
-Newtonian viscosity η_s is the Bingham fluid σ = 2 η_s D + τ_y D/|D| above yield (arrested coalescence).  The
+Maxwell element, with the Newtonian viscosity η_s beside it the Oldroyd-B fluid; η_p = 0 an elastic solid below
+the yield stress and a perfectly plastic one at it, which beside η_s is, up to the normal stresses that enter
+|τ_d|, the Bingham fluid σ = 2 η_s D + τ_y D/|D| above yield (arrested coalescence).  The
 total stress of the tissue is -p I + 2 η_s D + τ (the pairwise viscosity of :mod:`.tissue` carries 2 η_s D).
 
 Discretisation (all kernels Wendland C2, support H; ∇_i W_ij = W'(r) r_ij / r):
@@ -19,11 +20,15 @@ Discretisation (all kernels Wendland C2, support H; ∇_i W_ij = W'(r) r_ij / r)
 - the force that is minus the derivative of the stress power Σ_i V_i τ_i : L_i with respect to the velocities,
   F_i = Σ_j V_i V_j (τ_i B_i + τ_j B_j) ∇_i W_ij: pairwise antisymmetric (linear momentum), and since the stress
   power of a rigid motion is exactly zero (L_i = Ω, τ symmetric), without net torque (angular momentum);
-- the stress update of one step (:func:`update_stress`): the upper-convected elastic predictor
-  τ* = τ + dt (L τ + τ Lᵀ + 2 G D_dev), then the relaxation term solved exactly for the step: it scales τ*
-  by s(dt), ds/dt = -(G/η_p)(s - τ_y/|τ*_d|) from s = 1 while |τ*_d| > τ_y, so
-  s = s_y + (1 - s_y) exp(-dt G/η_p), s_y = τ_y/|τ*_d| (s = exp(-dt/λ) for the Maxwell fluid, the radial
-  return s = s_y for η_p = 0).
+- the stress update of one step (:func:`update_stress`), S = L τ + τ Lᵀ + 2 G D_dev at the step's start:
+  without a yield stress the exponential integrator τ = e^{-dt/λ} τ + λ (1 - e^{-dt/λ}) S (the element keeps
+  its viscosity G λ at any dt / λ); with one the upper-convected elastic predictor τ* = τ + dt S, then the
+  relaxation term solved exactly for the step: it scales τ* by s(dt), ds/dt = -(G/η_p)(s - τ_y/|τ*_d|) from
+  s = 1 while |τ*_d| > τ_y, so s = s_y + (1 - s_y) exp(-dt G/η_p), s_y = τ_y/|τ*_d| (the radial return
+  s = s_y for η_p = 0);
+- the step: the explicit coupling of v and τ (forces from τ_n, τ_{n+1} from L(v_n)) is a shear-wave
+  oscillator damped only by the Newtonian η_s, unstable for dt G / η_s > 1 (von Neumann); the term's stable
+  step includes dt <= η_s / G (:class:`.tissue.TissueModel`).
 """
 
 from __future__ import annotations
@@ -35,8 +40,9 @@ from numba import njit, prange
 #: 21 / (2π): the Wendland C2 kernel in 3D is WENDLAND_NORM / H³ (1-q)⁴ (1+4q) (shared with :mod:`.tissue`)
 WENDLAND_NORM = 21.0 / (2.0 * math.pi)
 #: C_i counts as singular (a particle with too few or coplanar neighbours) below this determinant relative to
-#: (tr C_i / 3)³; B_i is then the isotropic 3 / tr C_i
-SINGULAR_CORRECTION = 1e-3
+#: (tr C_i / 3)³ (0.05: an eigenvalue ratio of about 1/20 at worst); B_i is then the isotropic 3 / tr C_i for the
+#: force and the particle measures no velocity gradient (L_i = 0: its stress neither grows nor turns, it relaxes)
+SINGULAR_CORRECTION = 0.05
 
 
 @njit(parallel=True, cache=True, fastmath=True)
@@ -104,6 +110,7 @@ def velocity_gradients(x, v, volume, start, index, big_h, grad_v, correction):
         else:
             b00 = b11 = b22 = 3.0 / trace if trace > 0.0 else 0.0
             b01 = b02 = b12 = 0.0
+            l00 = l01 = l02 = l10 = l11 = l12 = l20 = l21 = l22 = 0.0  # no gradient measured (see the constant)
         correction[i, 0] = b00
         correction[i, 1] = b11
         correction[i, 2] = b22
@@ -126,9 +133,13 @@ def velocity_gradients(x, v, volume, start, index, big_h, grad_v, correction):
 def update_stress(stress, grad_v, dt, modulus, relax_rate, yield_stress):
     """One step of Saramito's law for the extra stresses ``stress`` (n, 6: xx, yy, zz, xy, xz, yz), in place.
 
-    Upper-convected elastic predictor τ* = τ + dt (L τ + τ Lᵀ + 2 G D_dev), then the relaxation term solved
-    exactly over the step: τ = s τ* with s = s_y + (1 - s_y) exp(-dt k), s_y = τ_y / |τ*_d| while
-    |τ*_d| > τ_y (s = 1 below yield), k = G / η_p (``relax_rate``; math.inf: the radial return s = s_y).
+    With S = L τ + τ Lᵀ + 2 G D_dev at the step's start: without a yield stress (the Oldroyd-B element) the
+    exponential integrator τ = e^{-k dt} τ + (1 - e^{-k dt}) S / k, exact for a constant S, so that the element
+    keeps its viscosity G λ whatever dt / λ (an explicit predictor followed by the decay would keep only
+    x / (e^x - 1) of it, x = dt / λ: 58 % at x = 1).  With a yield stress: the predictor τ* = τ + dt S, then the
+    relaxation term solved exactly over the step, τ = s τ* with s = s_y + (1 - s_y) exp(-dt k),
+    s_y = τ_y / |τ*_d| while |τ*_d| > τ_y (s = 1 below yield), k = G / η_p (``relax_rate``; math.inf: the
+    radial return s = s_y); its viscous part above yield is resolved for dt << λ.
 
     Parameters
     ----------
@@ -156,17 +167,37 @@ def update_stress(stress, grad_v, dt, modulus, relax_rate, yield_stress):
         a12 = l10 * t02 + l11 * t12 + l12 * t22
         a21 = l20 * t01 + l21 * t11 + l22 * t12
         div = (l00 + l11 + l22) / 3.0
-        t00 += dt * (2.0 * a00 + 2.0 * g * (l00 - div))
-        t11 += dt * (2.0 * a11 + 2.0 * g * (l11 - div))
-        t22 += dt * (2.0 * a22 + 2.0 * g * (l22 - div))
-        t01 += dt * (a01 + a10 + g * (l01 + l10))
-        t02 += dt * (a02 + a20 + g * (l02 + l20))
-        t12 += dt * (a12 + a21 + g * (l12 + l21))
+        k = relax_rate[i]
+        ty = yield_stress[i]
+        # the rates S of the six components, and the weights of the step: τ <- keep τ + span S
+        s00 = 2.0 * a00 + 2.0 * g * (l00 - div)
+        s11 = 2.0 * a11 + 2.0 * g * (l11 - div)
+        s22 = 2.0 * a22 + 2.0 * g * (l22 - div)
+        s01 = a01 + a10 + g * (l01 + l10)
+        s02 = a02 + a20 + g * (l02 + l20)
+        s12 = a12 + a21 + g * (l12 + l21)
+        keep = 1.0
+        span = dt
+        if ty == 0.0 and k > 0.0:  # Oldroyd-B: the exponential integrator (k = inf: no stress is kept)
+            keep = math.exp(-k * dt)
+            span = -math.expm1(-k * dt) / k if not math.isinf(k) else 0.0
+        t00 = keep * t00 + span * s00
+        t11 = keep * t11 + span * s11
+        t22 = keep * t22 + span * s22
+        t01 = keep * t01 + span * s01
+        t02 = keep * t02 + span * s02
+        t12 = keep * t12 + span * s12
+        if ty == 0.0:
+            stress[i, 0] = t00
+            stress[i, 1] = t11
+            stress[i, 2] = t22
+            stress[i, 3] = t01
+            stress[i, 4] = t02
+            stress[i, 5] = t12
+            continue
         mean = (t00 + t11 + t22) / 3.0
         e00, e11, e22 = t00 - mean, t11 - mean, t22 - mean
         norm = math.sqrt(0.5 * (e00 * e00 + e11 * e11 + e22 * e22) + t01 * t01 + t02 * t02 + t12 * t12)
-        k = relax_rate[i]
-        ty = yield_stress[i]
         s = 1.0
         if norm > ty:
             s_y = ty / norm
