@@ -134,13 +134,15 @@ def test_resting_drop_has_the_laplace_pressure():
     assert ratios[-1] == pytest.approx(1.0, abs=0.05)
 
 
-def _pressed_doublet_angles(ohnesorge: float, particles: int = 500, duration: float = 1.0, frames: int = 4):
-    """Neck angle (deg) per frame of two tissue halves pressed to 20° (jitter 0.15, as validation/tissue)."""
+def _pressed_doublet_angles(ohnesorge: float, particles: int = 500, duration: float = 1.0, frames: int = 4,
+                            **material):
+    """Neck angle (deg) per frame of two tissue halves pressed to 20° (jitter 0.15, as validation/tissue), and the
+    volume ratio; ``material``: extra keys of the tissue material (e.g. a yield stress)."""
     from spherofuse.geometry import sample_pressed_half
 
     sc = Scenario.from_dict({
         "seed": 1,
-        "materials": {"tissue": {"model": "tissue", "surface_tension": 5.0, "viscosity": 1e5}},
+        "materials": {"tissue": {"model": "tissue", "surface_tension": 5.0, "viscosity": 1e5, **material}},
         "spheroids": [{"centre": [-1.0, 0, 0], "radius": 1.0, "particles": particles, "material": "tissue"},
                       {"centre": [1.0, 0, 0], "radius": 1.0, "particles": particles, "material": "tissue"}],
         "units": {"length_um": 118.0}, "sampling": {"jitter": 0.15},

@@ -224,28 +224,10 @@ def test_element_constants_reach_the_model_in_simulation_units():
 
 
 def _pressed_doublet(particles, duration, frames, **material):
-    """Neck angles (deg) per frame of two tissue halves pressed to 20° (jitter 0.15), and the volume ratio."""
-    from spherofuse.analysis.sintering import angle_from_neck, doublet_geometry
-    from spherofuse.geometry import sample_pressed_half
-    from spherofuse.simulation import Simulation
+    """Neck angles (deg) per frame of two tissue halves pressed to 20° (jitter 0.15, Oh 3), and the volume ratio."""
+    from test_tissue_sintering import _pressed_doublet_angles
 
-    d = element_dict(**material)
-    for s in d["spheroids"]:
-        s["particles"] = particles
-    d.update(seed=1, sampling={"jitter": 0.15}, tissue={"duration": duration}, solver={"frames": frames, "threads": 1})
-    sim = Simulation(Scenario.from_dict(d))
-    rng = np.random.default_rng(1)
-    right, _ = sample_pressed_half(1.0, math.radians(20.0), particles, 0.15, rng)
-    left, _ = sample_pressed_half(1.0, math.radians(20.0), particles, 0.15, rng)
-    sim.state.x[:] = np.vstack([left * np.array([-1.0, 1.0, 1.0]), right])
-    sim.state.x0[:] = sim.state.x
-    angles = []
-    for _ in range(frames):
-        sim.advance_frame()
-        neck = doublet_geometry(sim.x, sim.spheroid, sim.spacing)["neck"]
-        angles.append(math.degrees(float(angle_from_neck(neck))))
-    model = sim.term("tissue").model
-    return np.array(angles), model.volume.sum() / model.vol0.sum()
+    return _pressed_doublet_angles(3.0, particles, duration, frames, **material)
 
 
 def test_a_yield_stress_arrests_fusion_and_a_larger_one_earlier():
