@@ -62,7 +62,8 @@ SOLVER_KEYS = {
 }
 
 UNITS_KEYS = {
-    "length_um": Key("float", None, "µm", "Micrometres per simulation length unit.", lo=0.0, lo_open=True),
+    "length_um": Key("float", None, "µm", "Micrometres per simulation length unit (1e-6 to 1e12: the derived "
+                     "units of a tissue run stay finite).", lo=1e-6, hi=1e12),
     "time_h": Key("float", None, "h", "Hours per simulation time unit.", lo=0.0, lo_open=True),
     "stress_pa": Key("float", None, "Pa", "Pascals per simulation stress unit.", lo=0.0, lo_open=True),
 }
@@ -140,7 +141,7 @@ MATERIAL_KEYS = {
     "yield_stress": Key("float", 0.0, "Pa", "Tissue model only, optional: yield stress tau_y (von Mises, "
                         "sqrt(tau_d:tau_d/2)); below it the tissue is an elastic solid, above it flows with the "
                         "viscosity: fusion arrests short of a sphere (arrested coalescence, Ongenae et al. 2021). "
-                        "0: a liquid.", lo=0.0),
+                        "0: a liquid. At most 1e9 Pa.", lo=0.0, hi=1e9),
 }
 
 #: the material keys of the tissue model's elastic-viscoplastic element (other models refuse them)
@@ -451,6 +452,11 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
     _check_overlap(out["spheroids"])
     if tissue:
         out["units"] = _tissue_units(out)
+        _check_tissue_element_steps(out)
+    if "tissue_stress" in out["solver"]["fields"] and not any(
+            out["materials"][s["material"]]["model"] == "tissue" for s in out["spheroids"]):
+        raise InputError("solver.fields: 'tissue_stress' is the stress of model 'tissue' and no spheroid is of a "
+                         "tissue material; remove it")
 
     inter = raw.get("interactions", {})
     allowed = registry.interaction_names()
@@ -505,6 +511,32 @@ def _tissue_units(out: dict) -> dict:
                              f"viscosity ({value:.10g}); remove it (got {given:g})")
         units[key] = value
     return units
+
+
+def _check_tissue_element_steps(out: dict) -> None:
+    """Refuse an elastic-viscoplastic tissue element whose step limit η_s / G would need more steps than a run may
+    take (limits.MAX_STEPS, MAX_PARTICLE_STEPS): the limit is in simulation units, G / stress_pa against
+    (η - G λ) / η_ref, so it depends on the units as well as on the modulus in Pa."""
+    from .limits import MAX_PARTICLE_STEPS, MAX_STEPS
+    from .tissue_units import SECONDS_PER_HOUR
+
+    ref_mat, ref_radius = reference_tissue(out)
+    units = out["units"]
+    duration = out["tissue"]["duration"] * ref_radius  # simulation time: τ of the reference spheroid is its radius
+    n = sum(s["particles"] for s in out["spheroids"])
+    for name in sorted({s["material"] for s in out["spheroids"]}):
+        mat = out["materials"][name]
+        modulus = mat["shear_modulus"] if mat["model"] == "tissue" else 0.0
+        if not modulus:  # no element, or a yield stress on the numerical K/4 (within the equation of state's step)
+            continue
+        newtonian = (mat["viscosity"] - modulus * mat["relaxation_time"] * SECONDS_PER_HOUR) / ref_mat["viscosity"]
+        step = 0.5 * newtonian / (modulus / units["stress_pa"])  # DT_SAFETY x η_s / G
+        steps = duration / step if step > 0 else math.inf
+        if steps > MAX_STEPS or n * steps > MAX_PARTICLE_STEPS:
+            raise InputError(f"materials.{name}.shear_modulus: {modulus:g} Pa is {modulus / units['stress_pa']:.3g} "
+                             f"surface-tension stresses γ/L here; its stable step would need {steps:.3g} steps for "
+                             f"tissue.duration ({n * steps:.3g} particle-steps); allowed at most {MAX_STEPS:.3g} "
+                             f"steps and {MAX_PARTICLE_STEPS:.3g} particle-steps: lower the modulus")
 
 
 def solver_keys() -> dict[str, Key]:

@@ -411,6 +411,8 @@ class Simulation:
             if set(type(t).field_names) & set(wanted):
                 extra = self._guard(t, "fields", t.fields, st)
                 out.update({k: np.asarray(extra[k], np.float64) for k in type(t).field_names if k in wanted})
+        for name in wanted:  # a field of a term that is inactive in this run: zero on every particle
+            out.setdefault(name, np.zeros(st.n))
         return out
 
     def pair_columns(self) -> list[tuple[int, int]]:

@@ -53,8 +53,8 @@ def check_tissue_material(path: str, given: dict, resolved: dict) -> None:
                          "(an elastic solid below yield); without either the element relaxes at once")
     element_viscosity = modulus * relaxation * SECONDS_PER_HOUR
     if element_viscosity > MAX_ELEMENT_SHARE * resolved["viscosity"] * (1.0 + 1e-9):
-        raise InputError(f"{path}.relaxation_time: shear_modulus x relaxation_time = {element_viscosity:.4g} Pa s "
-                         f"must be at most {MAX_ELEMENT_SHARE:g} x viscosity ({resolved['viscosity']:.4g} Pa s): the "
+        raise InputError(f"{path}.relaxation_time: shear_modulus x relaxation_time = {element_viscosity:.7g} Pa s "
+                         f"must be at most {MAX_ELEMENT_SHARE:g} x viscosity ({resolved['viscosity']:.7g} Pa s): the "
                          "viscosity is the tissue's long-time viscosity, of which the Maxwell element carries G "
                          "lambda; the rest is Newtonian and damps the particle-scale motion")
 

@@ -280,3 +280,27 @@ def test_a_fast_maxwell_element_is_the_liquid_of_the_same_viscosity():
                                        relaxation_time=lam * tau_h)
     assert np.abs(maxwell - liquid).max() < 2.5, (maxwell, liquid)
     assert volume == pytest.approx(1.0, abs=0.012)
+
+
+@pytest.mark.parametrize("change, message", [
+    # 1 MPa against the stress unit γ/L = 5e-9 Pa of a 1e6 m length unit: a step of 2.5e-15
+    (lambda d: (d["materials"]["tissue"].update(shear_modulus=1e6, yield_stress=1.0),
+                d["units"].update(length_um=1e12)),
+     r"materials.tissue.shear_modulus: 1e\+06 Pa is .* stable step would need"),
+    (lambda d: d["units"].update(length_um=1e-320), r"units.length_um"),
+    (lambda d: d["materials"]["tissue"].update(yield_stress=1e300), r"materials.tissue.yield_stress"),
+])
+def test_element_input_that_no_run_could_finish_is_refused(change, message):
+    d = element_dict()
+    change(d)
+    with pytest.raises(InputError, match=message):
+        Scenario.from_dict(d)
+
+
+def test_the_stress_field_needs_a_tissue():
+    d = element_dict()
+    d["materials"]["tissue"] = {"model": "solid"}
+    d["solver"]["fields"] = ["tissue_stress"]
+    del d["units"], d["tissue"]
+    with pytest.raises(InputError, match=r"solver.fields: 'tissue_stress' is the stress of model 'tissue'"):
+        Scenario.from_dict(d)

@@ -115,7 +115,8 @@ def run_curve(run_dir, metric: str, silhouette: bool = True):
     mat, radius = ref
     if len(sc.spheroids) != 2:
         raise InputError(f"run: {run_dir} has {len(sc.spheroids)} spheroids; calibration needs a doublet (2)")
-    element = [k for k in ("yield_stress", "shear_modulus") if mat.get(k, 0.0) > 0]
+    used = [sc.materials[s["material"]] for s in sc.spheroids if sc.materials[s["material"]]["model"] == "tissue"]
+    element = [k for m in used for k in ("yield_stress", "shear_modulus") if m.get(k, 0.0) > 0]
     if element:
         raise InputError(f"run: its tissue has a {element[0].replace('_', ' ')}; γ and η then act separately and "
                          "cannot be calibrated by rescaling one run's time (calibrate a TARGET.toml whose "
