@@ -89,8 +89,9 @@ def summarise(runs: dict[tuple[int, float], np.ndarray]) -> None:
             d = runs[(n, b)]
             t, a = d[:, 0], d[:, 4]
             late = rate(t, a, t[-1] - 2.0, t[-1])
+            share = f"{late / early:.3f}" if np.isfinite(early) else "-"
             print(f"| {b:g} | {yield_stress_pa(b):.1f} | {np.interp(2.0, t, a):.1f} | {a[-1]:.1f} | {t[-1]:.3g} | "
-                  f"{late:.2f} | {late / early:.3f} | {d[-1, 6]:.4f} |")
+                  f"{late:.2f} | {share} | {d[-1, 6]:.4f} |")
 
 
 def plot(runs: dict[tuple[int, float], np.ndarray], path: Path) -> None:
