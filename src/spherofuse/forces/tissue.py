@@ -23,6 +23,8 @@ Numerics (weakly compressible SPH, all in simulation units; γ and η are scaled
   numerical Ohnesorge number Oh (Reynolds number 1/Oh²); ``validation/tissue`` measures how much the sintering
   curve changes when the inertia is halved or doubled.  The step is the smaller of the viscous limit
   0.0625 h² ρ_n / η and the acoustic one 0.25 h / c (h = H/2, c² = K / ρ_n), chosen automatically.
+- Optionally an elastic-viscoplastic extra stress (a Maxwell element, a yield stress: Saramito 2007) per particle,
+  :mod:`.tissue_stress`; the pairwise viscosity then carries the Newtonian part η - G λ.
 """
 
 from __future__ import annotations
@@ -51,11 +53,11 @@ MAX_CURVATURE_SUPPORTS = 3.0
 #: viscous one. The engine's solver.dt = "auto" takes DT_SAFETY = 0.5 of the smallest limit: a resting drop with
 #: this viscosity form and kernel went unstable at the full 0.125 and is stable at 0.0625
 VISCOUS_COURANT = 0.125
+ACOUSTIC_COURANT = 0.5
 #: the numerical shear modulus of a tissue with a yield stress and no shear_modulus, over the bulk modulus K:
 #: it keeps the longitudinal wave speed within sqrt(4/3) of the acoustic one and the elastic strain at yield
 #: τ_y / G within (density_tolerance x 4) x τ_y a0 / (2γ): 2 % at the Bingham number τ_y a0 / γ = 1
 UNYIELDED_MODULUS = 0.25
-ACOUSTIC_COURANT = 0.5
 
 TISSUE_KEYS = {
     "duration": Key("float", 10.0, "τ", "Tissue runs: simulated time in visco-capillary times τ = η a0 / γ of the "
