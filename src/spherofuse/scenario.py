@@ -46,7 +46,8 @@ SOLVER_KEYS = {
     "precision": Key("str", "float32", "", "Floating-point type of the stored frames (computation is float64).",
                      choices=("float32", "float64")),
     "fields": Key("str_list", ["density", "stress_norm", "plastic_strain", "volume_ratio"], "",
-                  "Per-particle fields stored with every frame.",
+                  "Per-particle fields stored with every frame; the terms add theirs: tissue_stress (|tau_d| of a "
+                  "tissue's elastic-viscoplastic element, simulation stress units: x units.stress_pa for Pa).",
                   choices=("density", "stress_norm", "plastic_strain", "volume_ratio")),
     "threads": Key("int", 0, "", "CPU threads of the Numba kernels; 0 = automatic (one below 4,000 particles, "
                    "where thread start-up costs more than it saves, else all cores); more than NUMBA_NUM_THREADS "
@@ -132,15 +133,18 @@ MATERIAL_KEYS = {
                          "elastic-viscoplastic element (Saramito 2007; docs/tissue.md); with relaxation_time a "
                          "viscoelastic (Maxwell) tissue, elastic on times below it. Tissues: of order 1e2-1e3 Pa "
                          "(Guevorkian et al. 2010: E about 700 Pa for S180 aggregates). 0: none, or with a "
-                         "yield_stress a numerical one that keeps the unyielded tissue nearly rigid. At most 1e6 Pa "
+                         "yield_stress a numerical one, K/4 of tissue.density_tolerance's bulk modulus K (the "
+                         "unyielded tissue strains 2 % x tau_y a0 / gamma at yield). At most 1e6 Pa "
                          "(stiffer, the elastic waves would make the step too small).", lo=0.0, hi=1e6),
     "relaxation_time": Key("float", 0.0, "h", "Tissue model only, with shear_modulus: Maxwell relaxation time "
                            "lambda; the element carries G lambda of the viscosity, which stays the tissue's long-time "
                            "viscosity (so G lambda is at most 0.9 of it). 0 with a yield_stress: perfectly plastic at "
                            "yield.", lo=0.0),
     "yield_stress": Key("float", 0.0, "Pa", "Tissue model only, optional: yield stress tau_y (von Mises, "
-                        "sqrt(tau_d:tau_d/2)); below it the tissue is an elastic solid, above it flows with the "
-                        "viscosity: fusion arrests short of a sphere (arrested coalescence, Ongenae et al. 2021). "
+                        "sqrt(tau_d:tau_d/2); not the hydrogel's [medium] yield_stress); below it the tissue is an "
+                        "elastic solid, above it flows with the viscosity: fusion slows and, with a Bingham number "
+                        "tau_y a0 / gamma of about 2, stops short of a sphere (arrested coalescence, Ongenae et al. "
+                        "2021; validation/tissue/results.md). "
                         "0: a liquid. At most 1e9 Pa.", lo=0.0, hi=1e9),
 }
 
