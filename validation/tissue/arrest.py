@@ -40,10 +40,17 @@ def yield_stress_pa(bingham: float, surface_tension=5.0, radius_um=118.0) -> flo
     return bingham * surface_tension * 1e-3 / (radius_um * 1e-6)
 
 
-def run_case(label: str, material: dict, particles: int, tau: float, frames: int, out: Path) -> dict:
-    """Run the pressed doublet with the extra ``material`` keys; write ``<label>.csv`` into ``out``."""
-    res = run_doublet(doublet_scenario(particles=particles, duration=tau, frames=frames, **material),
-                      theta0_deg=THETA0)
+#: the doublet's start: ``pressed`` to 20° (jittered lattice, seed 1), ``settled`` (each half cut from a drop
+#: settled under its own tension: :func:`cases.settled_pressed_half`, free of the lattice's stall) or ``touching``
+#: (two jittered balls, as ``examples/arrested_doublet.toml``); label suffix ``_<start>`` except for ``pressed``
+STARTS = ("pressed", "settled", "touching")
+
+
+def run_case(label: str, material: dict, particles: int, tau: float, frames: int, out: Path,
+             start: str = "pressed", seed: int = 1) -> dict:
+    """Run the doublet from ``start`` with the extra ``material`` keys; write ``<label>.csv`` into ``out``."""
+    res = run_doublet(doublet_scenario(particles=particles, duration=tau, frames=frames, seed=seed, **material),
+                      theta0_deg=None if start == "touching" else THETA0, settled=start == "settled")
     np.savetxt(out / f"{label}.csv", np.column_stack([res[c] for c in COLUMNS]), delimiter=",",
                header=",".join(COLUMNS), comments="")
     print(f"{label} {material}: {res['particles']} particles in all, {res['steps']} steps, wall {res['wall_s']:.0f} s; "
@@ -52,14 +59,17 @@ def run_case(label: str, material: dict, particles: int, tau: float, frames: int
     return res
 
 
-def run(bingham: float, particles: int, tau: float, frames: int, out: Path, modulus: float = 0.0) -> dict:
-    """One pressed doublet at Bingham number ``bingham``; ``modulus`` (Pa) > 0 replaces the numerical G = K/4 of
-    the unyielded tissue (label suffix ``_g<Pa>``: not in the Bi curves)."""
+def run(bingham: float, particles: int, tau: float, frames: int, out: Path, modulus: float = 0.0,
+        start: str = "pressed", seed: int = 1) -> dict:
+    """One doublet at Bingham number ``bingham`` from ``start`` (:data:`STARTS`); ``modulus`` (Pa) > 0 replaces the
+    numerical G = K/4 of the unyielded tissue (label suffix ``_g<Pa>``); other starts than ``pressed`` and other
+    seeds than 1 add ``_<start>`` and ``_s<seed>`` (none of these are in the Bi curves of the plot)."""
     material = {"yield_stress": yield_stress_pa(bingham)} if bingham > 0 else {}
     if modulus > 0:
         material["shear_modulus"] = modulus
-    label = f"arrest_n{particles}_bi{bingham:g}" + (f"_g{modulus:g}" if modulus > 0 else "")
-    return run_case(label, material, particles, tau, frames, out)
+    label = (f"arrest_n{particles}_bi{bingham:g}" + (f"_g{modulus:g}" if modulus > 0 else "")
+             + (f"_{start}" if start != "pressed" else "") + (f"_s{seed}" if seed != 1 else ""))
+    return run_case(label, material, particles, tau, frames, out, start, seed)
 
 
 def rate(t: np.ndarray, angle: np.ndarray, t0: float, t1: float) -> float:
@@ -140,13 +150,19 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=HERE)
     ap.add_argument("--modulus", type=float, default=0.0,
                     help="shear modulus of the unyielded tissue in Pa (default: the numerical K/4)")
+    ap.add_argument("--start", choices=STARTS, default="pressed",
+                    help="pressed to 20 deg (jittered lattice), settled halves, or touching balls")
+    ap.add_argument("--seed", type=int, default=1, help="the sampling's seed (settled: the drops' seeds 2S, 2S+1)")
     ap.add_argument("--plot", action="store_true", help="only summarise and plot the CSV files in --out")
     args = ap.parse_args()
     if not args.plot:
         args.out.mkdir(parents=True, exist_ok=True)
         for b in args.bingham:
-            run(b, args.particles, args.tau, args.frames, args.out, args.modulus)
+            run(b, args.particles, args.tau, args.frames, args.out, args.modulus, args.start, args.seed)
     runs = load(args.out)
+    if not runs:  # only runs with a suffix (another start, seed or modulus): not in the Bi curves
+        print(f"no pressed-start runs (arrest_n<N>_bi<Bi>.csv) in {args.out}: nothing to plot")
+        return
     summarise(runs)
     plot(runs, args.out / "arrest.png")
 
