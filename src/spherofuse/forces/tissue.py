@@ -103,7 +103,7 @@ def tissue_state(vol0, rel_rho, bulk, volume, pressure):
 
 @njit(parallel=True, cache=True, fastmath=True)
 def tissue_forces(x, v, rel_rho, volume, pressure, eta, start, index, big_h, force, drho, grad_c, colour,
-                  virial):
+                  virial, uniform_eta=False):
     """Pressure and viscous forces, the continuity equation and the colour gradient (gather, no atomics).
 
     Parameters
@@ -117,12 +117,14 @@ def tissue_forces(x, v, rel_rho, volume, pressure, eta, start, index, big_h, for
     grad_c : (n, 3) output, ∇c_i = Σ_j V_j ∇_i W_ij, the gradient of the colour (Shepard) field, pointing inward
     colour : (n,) output, c_i = Σ_j V_j W_ij (self included): 1 inside, 1/2 at a sharp flat surface
     virial : (n,) output, the local pressure (1/(6 V_i)) Σ_j r_ij·F_ij of the pressure forces
+    uniform_eta : every particle has the viscosity ``eta[0]`` (the pairs' harmonic mean is skipped: it is that)
     """
     n = x.shape[0]
     eps = 0.01 * big_h * big_h
     h2 = big_h * big_h
     inv_h = 1.0 / big_h
     grad_w = -20.0 * WENDLAND_NORM * inv_h**5  # dW/dr / r = grad_w (1-q)^3
+    w_norm = WENDLAND_NORM * inv_h**3
     for i in prange(n):
         vi = volume[i]
         pi = pressure[i]
@@ -137,7 +139,7 @@ def tissue_forces(x, v, rel_rho, volume, pressure, eta, start, index, big_h, for
         g2 = 0.0
         div = 0.0
         vir = 0.0
-        col = vi * WENDLAND_NORM * inv_h**3
+        col = vi * w_norm
         for k in range(start[i], start[i + 1]):
             j = index[k]
             d0 = xi0 - x[j, 0]
@@ -150,13 +152,13 @@ def tissue_forces(x, v, rel_rho, volume, pressure, eta, start, index, big_h, for
             a = 1.0 - q
             dw = grad_w * a * a * a  # grad_i W = dw * r_ij
             vj = volume[j]
-            col += vj * WENDLAND_NORM * inv_h**3 * a * a * a * a * (1.0 + 4.0 * q)
+            col += vj * w_norm * a * a * a * a * (1.0 + 4.0 * q)
             ur = (wi0 - v[j, 0]) * d0 + (wi1 - v[j, 1]) * d1 + (wi2 - v[j, 2]) * d2
             div += vj * ur * dw
             g0 += vj * dw * d0
             g1 += vj * dw * d1
             g2 += vj * dw * d2
-            eta_ij = 2.0 * ei * eta[j] / (ei + eta[j])
+            eta_ij = ei if uniform_eta else 2.0 * ei * eta[j] / (ei + eta[j])
             conservative = -vi * vj * (pi + pressure[j]) * dw
             scale = conservative + 10.0 * eta_ij * vi * vj * ur / (r2 + eps) * dw
             f0 += scale * d0
@@ -174,13 +176,30 @@ def tissue_forces(x, v, rel_rho, volume, pressure, eta, start, index, big_h, for
         virial[i] = vir / (6.0 * vi)
 
 
+@njit(parallel=True, cache=True)
+def surface_normals(grad_c, threshold, normal):
+    """Outward unit normals n_j = -∇c_j / |∇c_j| into ``normal`` (n, 3), zeros where |∇c_j| < ``threshold`` (no
+    surface there); one root and division per particle, not per pair of :func:`surface_tension_forces`."""
+    for j in prange(grad_c.shape[0]):
+        g = math.sqrt(grad_c[j, 0] ** 2 + grad_c[j, 1] ** 2 + grad_c[j, 2] ** 2)
+        if g < threshold:
+            normal[j, 0] = 0.0
+            normal[j, 1] = 0.0
+            normal[j, 2] = 0.0
+        else:
+            normal[j, 0] = -grad_c[j, 0] / g
+            normal[j, 1] = -grad_c[j, 1] / g
+            normal[j, 2] = -grad_c[j, 2] / g
+
+
 @njit(parallel=True, cache=True, fastmath=True)
-def surface_tension_forces(x, volume, gamma, grad_c, colour, colour_bulk, depth_c, depth_d, start, index, big_h,
-                           force, curvature):
+def surface_tension_forces(x, volume, gamma, grad_c, normal, colour, colour_bulk, depth_c, depth_d, start, index,
+                           big_h, force, curvature):
     """Continuum surface force F_i = 2 γ_i κ_i V_i ∇c_i (Brackbill, Kothe & Zemach 1992) near the free surface.
 
     The outward normal is n_i = -∇c_i / |∇c_i|; the curvature κ_i = ∇_s·n is the surface divergence of the
-    normals over the neighbours that have one (|∇c_j| H >= ``NORMAL_GRADIENT``): the SPH divergence with the
+    normals over the neighbours that have one (|∇c_j| H >= ``NORMAL_GRADIENT``; ``normal`` from
+    :func:`surface_normals`, zero rows for the others): the SPH divergence with the
     separations projected on i's tangent plane, normalised by the same neighbours' tangential moment, so that a
     truncated neighbourhood still gives the divergence of a linear field (the renormalisation of Morris 2000).
     The factor 2: the particles sample only the inner half of the colour field's transition
@@ -198,27 +217,26 @@ def surface_tension_forces(x, volume, gamma, grad_c, colour, colour_bulk, depth_
     h2 = big_h * big_h
     inv_h = 1.0 / big_h
     grad_w = -20.0 * WENDLAND_NORM * inv_h**5
-    threshold = NORMAL_GRADIENT * inv_h
     kmax = MAX_CURVATURE_SUPPORTS * inv_h
     for i in prange(n):
-        gi = math.sqrt(grad_c[i, 0] ** 2 + grad_c[i, 1] ** 2 + grad_c[i, 2] ** 2)
         curvature[i] = 0.0
         force[i, 0] = 0.0
         force[i, 1] = 0.0
         force[i, 2] = 0.0
-        if gi < threshold:
+        n0, n1, n2 = normal[i, 0], normal[i, 1], normal[i, 2]
+        if n0 == 0.0 and n1 == 0.0 and n2 == 0.0:
             continue
-        n0, n1, n2 = -grad_c[i, 0] / gi, -grad_c[i, 1] / gi, -grad_c[i, 2] / gi
         num = 0.0
         den = 0.0
+        xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
         for k in range(start[i], start[i + 1]):
             j = index[k]
-            gj = math.sqrt(grad_c[j, 0] ** 2 + grad_c[j, 1] ** 2 + grad_c[j, 2] ** 2)
-            if gj < threshold:
+            nj0, nj1, nj2 = normal[j, 0], normal[j, 1], normal[j, 2]
+            if nj0 == 0.0 and nj1 == 0.0 and nj2 == 0.0:  # no normal: |∇c_j| below the threshold
                 continue
-            d0 = x[i, 0] - x[j, 0]
-            d1 = x[i, 1] - x[j, 1]
-            d2 = x[i, 2] - x[j, 2]
+            d0 = xi0 - x[j, 0]
+            d1 = xi1 - x[j, 1]
+            d2 = xi2 - x[j, 2]
             r2 = d0 * d0 + d1 * d1 + d2 * d2
             if r2 >= h2:
                 continue
@@ -226,9 +244,9 @@ def surface_tension_forces(x, volume, gamma, grad_c, colour, colour_bulk, depth_
             dw = volume[j] * grad_w * b * b * b
             dn = d0 * n0 + d1 * n1 + d2 * n2  # r_ij projected on the tangent plane of i
             t0, t1, t2 = d0 - dn * n0, d1 - dn * n1, d2 - dn * n2
-            m0 = -grad_c[j, 0] / gj - n0
-            m1 = -grad_c[j, 1] / gj - n1
-            m2 = -grad_c[j, 2] / gj - n2
+            m0 = nj0 - n0
+            m1 = nj1 - n1
+            m2 = nj2 - n2
             num += dw * (m0 * t0 + m1 * t1 + m2 * t2)
             den += dw * (t0 * t0 + t1 * t1 + t2 * t2)
         if den == 0.0:
@@ -255,15 +273,60 @@ def remove_net_force_and_torque(x: np.ndarray, volume: np.ndarray, force: np.nda
     its own net force is F_net (Σ V_i r_i = 0) and its net torque T_net.  One correction over all tissue
     particles: for spheroids not yet touching it conserves the total momenta, not each body's.
     """
-    total = volume.sum()
-    c = (volume[:, None] * x).sum(axis=0) / total
-    r = x - c
-    net = force.sum(axis=0)
-    torque = np.cross(r, force).sum(axis=0)
-    r2 = np.einsum("ij,ij->i", r, r)
-    inertia = np.eye(3) * np.sum(volume * r2) - (volume[:, None] * r).T @ r
+    total, c, net, torque, inertia = _net_force_and_torque(x, volume, force)
     omega = np.linalg.solve(inertia, torque)
-    return force - volume[:, None] * (net / total + np.cross(omega, r))
+    out = np.empty_like(force)
+    _subtract_rigid(x, volume, force, net / total, omega, c, out)
+    return out
+
+
+@njit(cache=True)
+def _net_force_and_torque(x, volume, force):
+    """ΣV, the volume centroid c, the net force, the net torque about c and J (:func:`remove_net_force_and_torque`)
+    in two serial passes (the sums' order, and so their bits, do not depend on the thread count)."""
+    total = 0.0
+    c0 = c1 = c2 = 0.0
+    f0 = f1 = f2 = 0.0
+    for i in range(x.shape[0]):
+        vi = volume[i]
+        total += vi
+        c0 += vi * x[i, 0]
+        c1 += vi * x[i, 1]
+        c2 += vi * x[i, 2]
+        f0 += force[i, 0]
+        f1 += force[i, 1]
+        f2 += force[i, 2]
+    c0 /= total
+    c1 /= total
+    c2 /= total
+    t0 = t1 = t2 = 0.0
+    j00 = j01 = j02 = j11 = j12 = j22 = 0.0
+    for i in range(x.shape[0]):
+        vi = volume[i]
+        r0, r1, r2 = x[i, 0] - c0, x[i, 1] - c1, x[i, 2] - c2
+        t0 += r1 * force[i, 2] - r2 * force[i, 1]
+        t1 += r2 * force[i, 0] - r0 * force[i, 2]
+        t2 += r0 * force[i, 1] - r1 * force[i, 0]
+        rr = r0 * r0 + r1 * r1 + r2 * r2
+        j00 += vi * (rr - r0 * r0)
+        j11 += vi * (rr - r1 * r1)
+        j22 += vi * (rr - r2 * r2)
+        j01 -= vi * r0 * r1
+        j02 -= vi * r0 * r2
+        j12 -= vi * r1 * r2
+    inertia = np.array([[j00, j01, j02], [j01, j11, j12], [j02, j12, j22]])
+    return total, np.array([c0, c1, c2]), np.array([f0, f1, f2]), np.array([t0, t1, t2]), inertia
+
+
+@njit(parallel=True, cache=True)
+def _subtract_rigid(x, volume, force, accel, omega, c, out):
+    """out_i = F_i - V_i (a + ω × (x_i - c))."""
+    for i in prange(x.shape[0]):
+        vi = volume[i]
+        r0, r1, r2 = x[i, 0] - c[0], x[i, 1] - c[1], x[i, 2] - c[2]
+        out[i, 0] = force[i, 0] - vi * (accel[0] + omega[1] * r2 - omega[2] * r1)
+        out[i, 1] = force[i, 1] - vi * (accel[1] + omega[2] * r0 - omega[0] * r2)
+        out[i, 2] = force[i, 2] - vi * (accel[2] + omega[0] * r1 - omega[1] * r0)
 
 
 def flat_colour_profile(big_h: float, n: int = 2001) -> tuple[np.ndarray, np.ndarray]:
@@ -312,6 +375,7 @@ class TissueModel:
         self.eta_newtonian = np.ascontiguousarray(self.eta - modulus * lam, np.float64)
         if np.any(self.eta_newtonian <= 0.0):
             raise ValueError("tissue: shear_modulus x relaxation_time must be below the viscosity")
+        self.uniform_eta = bool(np.all(self.eta_newtonian == self.eta_newtonian[0])) if self.n else True
         self.elastic = bool(np.any(modulus > 0.0))
         # longitudinal waves: the bulk modulus and 4/3 of the shear modulus
         self.sound_speed = math.sqrt((self.bulk + 4.0 / 3.0 * float(modulus.max(initial=0.0))) / self.rho)
@@ -328,6 +392,7 @@ class TissueModel:
         self.force = np.zeros((self.n, 3))
         self.surface_force = np.zeros((self.n, 3))
         self.grad_c = np.zeros((self.n, 3))
+        self.normal = np.zeros((self.n, 3))
         self.curvature = np.zeros(self.n)
         self.colour = np.zeros(self.n)
         self.depth_c, self.depth_d = flat_colour_profile(self.big_h)
@@ -352,15 +417,15 @@ class TissueModel:
         self.pairs.update(x)
         tissue_state(self.vol0, self.rel_rho, self.bulk, self._volume, self._pressure)
         tissue_forces(x, v, self.rel_rho, self._volume, self._pressure, self.eta_newtonian, self.pairs.start,
-                      self.pairs.index, self.big_h, self.force, self.drho, self.grad_c, self.colour, self.virial)
+                      self.pairs.index, self.big_h, self.force, self.drho, self.grad_c, self.colour, self.virial,
+                      self.uniform_eta)
         if self.colour_bulk is None:  # the sampled interior's colour value (the first call: the rest state)
-            tissue_forces(x, v, self.rel_rho, self._volume, self._pressure, self.eta_newtonian, self.pairs.start,
-                          self.pairs.index, self.big_h, self.force, self.drho, self.grad_c, self.colour, self.virial)
             inside = np.sqrt(np.sum(self.grad_c**2, axis=1)) * self.big_h < NORMAL_GRADIENT
             self.colour_bulk = float(np.median(self.colour[inside])) if inside.any() else 1.0
-        surface_tension_forces(x, self._volume, self.gamma, self.grad_c, self.colour, self.colour_bulk, self.depth_c,
-                               self.depth_d,
-                               self.pairs.start, self.pairs.index, self.big_h, self.surface_force, self.curvature)
+        surface_normals(self.grad_c, NORMAL_GRADIENT * (1.0 / self.big_h), self.normal)
+        surface_tension_forces(x, self._volume, self.gamma, self.grad_c, self.normal, self.colour, self.colour_bulk,
+                               self.depth_c, self.depth_d, self.pairs.start, self.pairs.index, self.big_h,
+                               self.surface_force, self.curvature)
         self.force += remove_net_force_and_torque(x, self._volume, self.surface_force)
         if self.elastic:
             velocity_gradients(x, v, self._volume, self.pairs.start, self.pairs.index, self.big_h, self.grad_v,
@@ -489,7 +554,7 @@ class TissueTerm(Term):
 
 
 __all__ = ["TissueTerm", "TissueModel", "tissue_state", "tissue_forces", "surface_tension_forces",
-           "remove_net_force_and_torque",
+           "surface_normals", "remove_net_force_and_torque",
            "flat_colour_profile", "wendland",
            "wendland_grad",
            "TISSUE_KEYS"]
