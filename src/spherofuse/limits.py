@@ -27,6 +27,9 @@ MAX_SPHEROIDS = 10_000
 #: Most output frames of one run, and most integration steps in all (frames x steps_per_frame).
 MAX_FRAMES = 10_000_000
 MAX_STEPS = 10_000_000_000
+#: solver.dt = "auto" takes this fraction of the smallest stable step of the active terms (here, not in the
+#: simulation, because the scenario's checks of a step limit use it too)
+DT_SAFETY = 0.5
 #: Most particle-steps of one run: about four months at 10⁷ particle-steps per second.
 MAX_PARTICLE_STEPS = 10**14
 #: Largest trajectory a run may write (bytes, uncompressed upper bound).

@@ -521,7 +521,7 @@ def _check_tissue_element_steps(out: dict) -> None:
     """Refuse an elastic-viscoplastic tissue element whose step limit η_s / G would need more steps than a run may
     take (limits.MAX_STEPS, MAX_PARTICLE_STEPS): the limit is in simulation units, G / stress_pa against
     (η - G λ) / η_ref, so it depends on the units as well as on the modulus in Pa."""
-    from .limits import MAX_PARTICLE_STEPS, MAX_STEPS
+    from .limits import DT_SAFETY, MAX_PARTICLE_STEPS, MAX_STEPS
     from .tissue_units import SECONDS_PER_HOUR
 
     ref_mat, ref_radius = reference_tissue(out)
@@ -534,7 +534,7 @@ def _check_tissue_element_steps(out: dict) -> None:
         if not modulus:  # no element, or a yield stress on the numerical K/4 (within the equation of state's step)
             continue
         newtonian = (mat["viscosity"] - modulus * mat["relaxation_time"] * SECONDS_PER_HOUR) / ref_mat["viscosity"]
-        step = 0.5 * newtonian / (modulus / units["stress_pa"])  # DT_SAFETY x η_s / G
+        step = DT_SAFETY * newtonian / (modulus / units["stress_pa"])  # the step of "auto" at η_s / G
         steps = duration / step if step > 0 else math.inf
         if steps > MAX_STEPS or n * steps > MAX_PARTICLE_STEPS:
             raise InputError(f"materials.{name}.shear_modulus: {modulus:g} Pa is {modulus / units['stress_pa']:.3g} "

@@ -43,6 +43,7 @@ from .integrate import (
     update_velocities,
 )
 from .io.runfolder import git_commit, run_simulation  # noqa: F401 (git_commit: kept importable from here)
+from .limits import DT_SAFETY
 from .neighbors import VerletList, neighbour_list
 from .plugins import describe_exception
 from .scenario import Scenario
@@ -50,8 +51,6 @@ from .state import initial_state
 
 #: Below this many particles the kernels run on one thread: thread wake-up costs more than it saves.
 PARALLEL_MIN_PARTICLES = 4000
-#: solver.dt = "auto" takes this fraction of the smallest stable step of the active terms
-DT_SAFETY = 0.5
 #: the step of solver.dt = "auto" when no active term limits it (the paper's step, §2.3)
 DT_UNLIMITED = 0.01
 #: the step the damping fraction medium.damping refers to (the paper's, §2.3): the per-step factor is
