@@ -91,6 +91,39 @@ def test_forces_conserve_momentum_and_angular_momentum():
     assert np.abs(np.cross(x, f).sum(axis=0)).max() < 1e-10 * scale * n
 
 
+def test_uniform_viscosity_path_and_surface_normals_match_their_general_forms():
+    """``uniform_eta`` (the harmonic mean skipped) gives the general path's forces to rounding; the normals of
+    :func:`surface_normals` are -grad c / |grad c| above the threshold and zero rows below it."""
+    from spherofuse.neighbors import neighbour_list
+
+    rng = np.random.default_rng(5)
+    n = 300
+    x = rng.uniform(-1, 1, (n, 3))
+    v = rng.normal(size=(n, 3))
+    vol, p = np.zeros(n), np.zeros(n)
+    rel = rng.uniform(0.98, 1.02, n)
+    T.tissue_state(rng.uniform(0.5, 1.5, n) * 0.01, rel, 50.0, vol, p)
+    big_h = 0.5
+    start, index = neighbour_list(x, big_h)
+    eta = np.full(n, 1.7)
+    out = []
+    for uniform in (False, True):
+        f, drho, grad_c, col, vir = np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3)), np.zeros(n), np.zeros(n)
+        T.tissue_forces(x, v, rel, vol, p, eta, start, index, big_h, f, drho, grad_c, col, vir, uniform)
+        out.append((f, drho, grad_c, col, vir))
+    for general, fast in zip(*out, strict=True):
+        assert np.allclose(fast, general, rtol=1e-12, atol=1e-14 * np.abs(general).max())
+    grad_c = out[0][2]
+    threshold = float(np.median(np.linalg.norm(grad_c, axis=1)))  # half the particles have a normal
+    normal = np.full((n, 3), np.nan)
+    T.surface_normals(grad_c, threshold, normal)
+    g = np.linalg.norm(grad_c, axis=1)
+    has = g >= threshold
+    assert 0 < has.sum() < n
+    assert np.allclose(normal[has], -grad_c[has] / g[has, None], rtol=1e-14)
+    assert np.array_equal(normal[~has], np.zeros(((~has).sum(), 3)))
+
+
 def test_short_run_keeps_volume_and_time_h_scales_with_viscosity(tmp_path):
     sc = Scenario.from_dict(tissue_dict(particles=120))
     sim = Simulation(sc)

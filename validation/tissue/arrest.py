@@ -9,12 +9,17 @@ and the final angle falls as the yield stress rises.  Measured: the neck angle a
 angle, and the arrest rate dθ/dt over the last 2 τ against the liquid's (Bi = 0) over its first 2 τ.
 
 Writes ``arrest_n<N>_bi<Bi>.csv`` per run and ``arrest.png`` (the curves with Pokluda's liquid from 20°; the final
-angle against Bi) beside this file, and prints the figures.
+angle against Bi) beside this file (or ``--out``), and prints the figures.  ``--start settled`` cuts the pressed
+halves from drops settled 2 τ alone (with the material's yield stress), ``--start touching`` starts from two
+touching jittered balls (as ``examples/arrested_doublet.toml``); their CSV files gain ``_settled`` /
+``_touching`` (and ``_s<seed>`` for another ``--seed``) and stay out of the pressed-start plot
+(``starts.py`` compares them across resolutions).
 
 Usage::
 
     .venv/bin/python validation/tissue/arrest.py --bingham 0 0.25 0.5 1 2 --particles 500 --tau 10
     .venv/bin/python validation/tissue/arrest.py --plot          # only the plot, from the CSV files
+    .venv/bin/python validation/tissue/arrest.py --bingham 2 --start settled --tau 2 --frames 16 --out /tmp/a
 """
 
 from __future__ import annotations
