@@ -30,6 +30,9 @@ MAX_STEPS = 10_000_000_000
 #: solver.dt = "auto" takes this fraction of the smallest stable step of the active terms (here, not in the
 #: simulation, because the scenario's checks of a step limit use it too)
 DT_SAFETY = 0.5
+#: the step of solver.dt = "auto" when no active term limits it, and the unit of its frame time
+#: steps_per_frame x DT_UNLIMITED (the paper's step, §2.3)
+DT_UNLIMITED = 0.01
 #: Most particle-steps of one run: about four months at 10⁷ particle-steps per second.
 MAX_PARTICLE_STEPS = 10**14
 #: Largest trajectory a run may write (bytes, uncompressed upper bound).

@@ -29,7 +29,7 @@ import numpy as np
 
 from . import registry
 from .errors import InputError, SimulationUnstable, SpherofuseError
-from .forces.base import Term
+from .forces.base import Term, step_cause
 from .forces.density import beyond_contact_planes, other_spheroid_colour, sph_density
 from .governor import ThreadGovernor
 from .integrate import (
@@ -43,7 +43,7 @@ from .integrate import (
     update_velocities,
 )
 from .io.runfolder import git_commit, run_simulation  # noqa: F401 (git_commit: kept importable from here)
-from .limits import DT_SAFETY
+from .limits import DT_SAFETY, DT_UNLIMITED
 from .neighbors import VerletList, neighbour_list
 from .plugins import describe_exception
 from .scenario import Scenario
@@ -51,8 +51,6 @@ from .state import initial_state
 
 #: Below this many particles the kernels run on one thread: thread wake-up costs more than it saves.
 PARALLEL_MIN_PARTICLES = 4000
-#: the step of solver.dt = "auto" when no active term limits it (the paper's step, §2.3)
-DT_UNLIMITED = 0.01
 #: the step the damping fraction medium.damping refers to (the paper's, §2.3): the per-step factor is
 #: (1 - damping)^(dt / DAMPING_STEP), the same damping rate at any dt
 DAMPING_STEP = 0.01
@@ -107,7 +105,7 @@ class Simulation:
         limit, term = self.stable_dt()
         if not self.auto_dt and self.given_dt > limit:
             raise InputError(f"solver.dt: {self.given_dt:g} is above the stable step {limit:.4g} of the "
-                             f"{term.name} term ({type(term).stable_dt_reason}); use a smaller dt or \"auto\"")
+                             f"{term.name} term ({term.stable_dt_cause(st)}); use a smaller dt or \"auto\"")
         self._set_dt()
         self.damping_mode = sc.medium.get("damping_mode", "relative")
         self.force = st.force = np.zeros_like(st.x)
@@ -150,10 +148,11 @@ class Simulation:
         solver.dt = "auto": the largest step at most DT_SAFETY x the smallest stable step that divides the frame
         time into whole steps, so that frames fall at the same times at every resolution.
         """
+        limit, _ = self.stable_dt()
+        self.state.dt_limit, self.state.dt_auto = limit, self.auto_dt
         if not self.auto_dt:
             self.state.dt = self.given_dt
             return self.scenario.solver["steps_per_frame"]
-        limit, _ = self.stable_dt()
         target = DT_SAFETY * limit if math.isfinite(limit) else DT_UNLIMITED
         steps = max(1, math.ceil(self.frame_time / target - 1e-9))
         self.state.dt = self.frame_time / steps
@@ -453,16 +452,14 @@ class Simulation:
     def check_stable(self, frame: int) -> None:
         """Raise :class:`SimulationUnstable` naming the frame and the likely cause."""
         st = self.state
-        dt = st.dt
         if not (np.isfinite(st.x).all() and np.isfinite(st.v).all()):
-            raise SimulationUnstable(f"frame {frame}: positions became NaN/inf; dt = {dt:g} is likely too large "
-                                     "for this stiffness (try a smaller solver.dt or more damping)")
+            raise SimulationUnstable(f"frame {frame}: positions became NaN/inf; {step_cause(st)}")
         for t in self._check:
             self._guard(t, "check", t.check, st, frame)
         ke = kinetic_energy(st.v, st.m)
         if ke > self.max_kinetic_energy:
             raise SimulationUnstable(f"frame {frame}: runaway kinetic energy {ke:.3g} > {self.max_kinetic_energy:.3g};"
-                                     f" dt = {dt:g} is likely too large for this stiffness")
+                                     f" {step_cause(st)}")
 
     def describe(self) -> list[str]:
         """Lines for run.log: the rest spacing, the models, and one line per active term."""

@@ -64,6 +64,10 @@ class State:
     steps_done: int = 0
     frame_time: float | None = None
     damped: Any = None
+    #: the smallest stable step of the active terms when dt was last set, and whether dt is "auto" (the unstable-run
+    #: messages say whether the step can be the cause: :func:`spherofuse.forces.base.step_cause`)
+    dt_limit: float = math.inf
+    dt_auto: bool = False
 
     def __post_init__(self):
         if self.damped is None:

@@ -1,6 +1,8 @@
 """Fluid-based model (paper §2.2, algorithm 2): rest state, conservation, pressure, volume, mixed materials,
 objectivity, angular momentum, plastic flow and the step limits (issue 11)."""
 
+import re
+
 import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
@@ -220,6 +222,18 @@ def test_too_large_fluid_step_is_refused_naming_the_limit(tmp_path):
     with pytest.raises(InputError, match=r"^solver\.dt: 0\.5 is above the stable step [0-9.e-]+ of the \w+ term"):
         Simulation(sc).run(tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("material, limit", [({"stiffness": 400.0, "viscosity": 0.01}, "sound-speed (CFL) limit"),
+                                             ({"viscosity": 50.0}, "explicit viscous limit")])
+def test_a_refused_fluid_step_names_the_fluid_limit_it_breaks(material, limit):
+    # the fluid has two limits (sound speed, viscosity): the refusal names the tighter one, as the unstable-run
+    # messages do
+    sets = {f"materials.{m}.{k}": v for m in ("a", "b") for k, v in material.items()}
+    dt, term = Simulation(doublet(**sets)).stable_dt()
+    assert term.name == "fluid"
+    with pytest.raises(InputError, match=rf"above the stable step .* of the fluid term \({re.escape(limit)}"):
+        Simulation(doublet(**sets, **{"solver.dt": 2.0 * dt}))
 
 
 def test_per_step_neighbourhoods_match_brute_force():

@@ -104,6 +104,12 @@ def silhouette_measures(points: np.ndarray, radius: float, view, pixels: int, th
             "volume": m.volume_of_revolution, "area": m.area_of_revolution}
 
 
+#: two spheroids touch when some particles of the two lie within this many particle radii (half spacings): 2.5,
+#: a quarter spacing above one spacing, because the solid's contact pressure holds the particles of fused
+#: spheroids 1.00-1.03 spacings apart (validation/contact), so a bound at 2.05 radii missed fused pairs
+TOUCHING_GAP = 2.5
+
+
 def _doublet_row(prefix: str, m3: dict, m2: dict | None) -> dict:
     row = {}
     for key, col in DOUBLET_COLUMNS:
@@ -143,7 +149,7 @@ def analyze_frame(points: np.ndarray, labels: np.ndarray, radius: float, opts: A
             for b in range(a + 1, len(ids)):
                 i, j = ids[a], ids[b]
                 pre = f"pair_{i}_{j}_"
-                d, _ = trees[j].query(points[labels == i], k=1, distance_upper_bound=2.05 * radius)
+                d, _ = trees[j].query(points[labels == i], k=1, distance_upper_bound=TOUCHING_GAP * radius)
                 touching = bool(np.isfinite(d).any())
                 row[pre + "touching"] = int(touching)
                 sel = (labels == i) | (labels == j)

@@ -47,7 +47,7 @@ def _finish(fig, ax, out: Path, stem: str, formats, skipped: list | None, fontsi
             skipped.append(stem)
         return []
     if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=fontsize)
+        ax.legend(fontsize=fontsize, framealpha=0.6)  # see-through: where no corner is free the curves show
     written = _save(fig, out, stem, formats)
     plt.close(fig)
     return written
@@ -90,7 +90,8 @@ def time_series(df, out: str | os.PathLike, title: str = "", formats=("png", "sv
 
     fig, ax = plt.subplots(figsize=(6, 4))
     if "mean_density" in df.columns and np.isfinite(df["mean_density"].astype(float)).any():
-        ax.plot(t, df["mean_density"], label="mean particle density")
+        # the SPH kernel sum: below the rest density where the free surface leaves a kernel part empty
+        ax.plot(t, df["mean_density"], label="mean particle density (SPH sum; surface kernels part empty)")
     if "bulk_density" in df.columns and np.isfinite(df["bulk_density"].astype(float)).any():
         ax.plot(t, df["bulk_density"], "--", label="mass / volume")
     ax.set_xlabel(tlabel)
@@ -136,7 +137,9 @@ def time_series(df, out: str | os.PathLike, title: str = "", formats=("png", "sv
     ax1.set_ylabel("fused body volume / start (engine, particle kernels)", color="C0")
     ax2 = ax1.twinx()
     if "overlap_fraction" in df.columns and np.isfinite(df["overlap_fraction"].astype(float)).any():
-        ax2.plot(t, 100.0 * df["overlap_fraction"].astype(float), color="C3", label="inside another spheroid")
+        # drawn over the axis (thick, unclipped): an overlap of 0 in every frame, the usual solid run, lies on it
+        ax2.plot(t, 100.0 * df["overlap_fraction"].astype(float), color="C3", label="inside another spheroid",
+                 lw=2.5, clip_on=False, zorder=5)
         drawn = True
     if "overlap_fraction" in df.columns:
         # a share from 0 (matplotlib's margin would show negative percent); at least 0-2 %, the issue's bound,

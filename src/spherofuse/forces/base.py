@@ -103,6 +103,11 @@ class Term:
         """
         return math.inf
 
+    def stable_dt_cause(self, state: State) -> str:
+        """Which limit bounds :meth:`stable_dt` at ``state``, in words (named when a given solver.dt is refused);
+        the class's :attr:`stable_dt_reason` unless a term with several limits names the tightest."""
+        return type(self).stable_dt_reason
+
     def check(self, state: State, frame: int) -> None:
         """Raise :class:`~spherofuse.errors.SimulationUnstable` naming ``frame`` if this term went unstable."""
 
@@ -123,3 +128,17 @@ class Term:
 HOOKS = ("prepare", "add_forces", "commit", "correct_velocities", "check", "metrics", "fields")
 
 __all__ = ["Term", "HOOKS"]
+
+
+def step_cause(state: State) -> str:
+    """What an unstable-run message says of the time step: whether ``state.dt`` broke the stable step of the
+    active terms (then a smaller step is the cure), or kept within it (then the step is not the cause: forces
+    too strong for the material's stiffness are)."""
+    dt, limit = state.dt, state.dt_limit
+    given = "" if not state.dt_auto else " (auto)"
+    if dt > limit:
+        return (f"dt = {dt:g} is above the stable step {limit:.3g} of the active terms: use a smaller solver.dt or "
+                '"auto"')
+    return (f"dt = {dt:g}{given} is within the stable step {limit:.3g} of every active term, so the step is not the "
+            "cause: the attraction (pull, Lennard-Jones, links) is too strong for the material's stiffness (lower "
+            "it, or raise youngs_modulus / volume_constant)")

@@ -79,7 +79,7 @@ from ..geometry import rest_neighbourhoods
 from ..jit import parallel_kernel
 from ..kernels import poly6
 from .algebra import symmetric_cofactors, symmetric_eigen_extremes
-from .base import Term
+from .base import Term, step_cause
 from .plasticity import deviator, plastic_return
 
 #: stress laws of the solid (``law`` of a material): the paper's, and neo-Hookean in ln J (the default)
@@ -858,7 +858,7 @@ class SolidTerm(Term):
         det = state.fields["volume_ratio"][~self.fluid]
         if det.min() <= 0.0:
             raise SimulationUnstable(f"frame {frame}: inverted elements (det F <= 0 at {int(np.sum(det <= 0))}"
-                                     f" particles); dt = {state.dt:g} too large or the volume constant too small")
+                                     f" particles); {step_cause(state)}")
 
     def describe(self):
         laws = sorted({name for name, code in LAWS.items() if np.any(self.law[~self.fluid] == code)})

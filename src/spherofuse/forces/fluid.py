@@ -722,6 +722,14 @@ class FluidTerm(Term):
         """The largest stable time step of the fluid: the smaller of :meth:`step_limits`."""
         return min(self.step_limits(state).values())
 
+    def stable_dt_cause(self, state) -> str:
+        """The tightest of :meth:`step_limits`, named (e.g. when a given solver.dt above it is refused)."""
+        limits = self.step_limits(state)
+        name = min(limits, key=limits.get)
+        return {"sound": f"sound-speed (CFL) limit {CFL:g} h / (c + |v|max), c = sqrt(stiffness + 4/3 shear "
+                         "modulus / rho0)",
+                "viscous": f"explicit viscous limit {VISCOUS_NUMBER:g} h^2 rho0 / viscosity"}[name]
+
     def _broken_limit(self, state) -> str:
         """What the unstable-run messages name as the cause: the step limit dt breaks, if any."""
         dt = state.dt

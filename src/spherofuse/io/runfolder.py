@@ -73,8 +73,9 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
         f"command {' '.join(sys.argv)}",
         f"scenario {sc['name']}: {sim.n_spheroids} spheroids, {sim.n} particles, seed {sc.seed}",
         (f"frames {frames} x {per_frame} steps" if sim.state.frame_time is None and solver["dt"] != "auto" else
-         f"frames {frames} of time {sim.frame_time:.5g} each (steps_per_frame {per_frame} x 0.01; the steps per "
-         "frame follow the stable step)" if sim.state.frame_time is None else
+         f"frames {frames} of time {sim.frame_time:.5g} each (steps_per_frame {per_frame} x the paper's step 0.01; "
+         f"{round(sim.frame_time / sim.state.dt)} steps per frame at the start, following the stable step)"
+         if sim.state.frame_time is None else
          f"frames {frames} of time {sim.state.frame_time:.5g} each (set by the model)")
         + f", dt {solver['dt']} ({sim.state.dt:.5g} at the start; stable step {sim.stable_dt()[0]:.5g}"
         + ("; auto takes half of it" if solver["dt"] == "auto" else "") + f"), threads {sim.threads}"
