@@ -149,6 +149,13 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write(f"spherofuse {args.verb}: interrupted\n")
         return interrupt.exit_status()
+    except SystemError:
+        # a stop request raised while Numba's dispatcher calls back into Python comes out as SystemError
+        # ("returned a result with an exception set"): still the stop, not a crash
+        if not interrupt.requested():
+            raise
+        sys.stderr.write(f"spherofuse {args.verb}: interrupted\n")
+        return interrupt.exit_status()
     finally:
         from .io.files import record_prepared
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 
+from .errors import InputError
 from .overrides import add_set_option, apply_overrides
 
 
@@ -133,7 +134,11 @@ def _run(scenario, args, inputs=()) -> int:
         from .analysis.summary import run_summary
 
         sys.stderr.write(f"wrote {out}/ (trajectory.h5, metrics.csv, scenario.toml, run.log)\n")
-        sys.stderr.write(run_summary(out) + "\n")
+        try:
+            summary = run_summary(out)
+        except InputError as exc:  # the run wrote its results; only its last frame cannot be measured
+            summary = f"final state: not measured ({exc})"
+        sys.stderr.write(summary + "\n")
     return 0
 
 
@@ -241,13 +246,25 @@ def cmd_check(args) -> int:
 
     _load_plugins(args)
     sc = apply_overrides(Scenario.from_toml(args.scenario), args.overrides)
-    if sc.solver["dt"] != "auto":  # a given step must be below the stable step of the active terms
+    n = sum(s["particles"] for s in sc.spheroids)
+    step = ""
+    # the set-up resolves the step: a given dt must be below the stable step of the active terms, and the
+    # automatic one must not make the run endless (both raise InputError, exit 2, naming solver.dt); beyond
+    # CHECK_SETUP_MAX particles set-up takes long, so only a given dt is checked there (the run checks the rest)
+    if sc.solver["dt"] != "auto" or n <= CHECK_SETUP_MAX:
         from .simulation import Simulation
 
-        Simulation(sc)  # raises InputError (exit 2) naming solver.dt and the limit it breaks
+        sim = Simulation(sc)
+        limit, term = sim.stable_dt()
+        if sim.auto_dt and term is not None:
+            step = (f"; dt auto = {sim.state.dt:.4g} at the start ({round(sim.frame_time / sim.state.dt):,} steps "
+                    f"per frame; at most half the stable step {limit:.4g} of the {term.name} term)")
     if not args.quiet:
         sys.stdout.write(sc.to_toml())
-        n = sum(s["particles"] for s in sc.spheroids)
         sys.stderr.write(f"{args.scenario}: valid; {len(sc.spheroids)} spheroids, {n} particles, "
-                         f"{_frames_text(sc)}\n")
+                         f"{_frames_text(sc)}{step}\n")
     return 0
+
+
+#: most particles for which ``check`` sets the run up to resolve its automatic step (about 10 s at 10^6)
+CHECK_SETUP_MAX = 1_000_000

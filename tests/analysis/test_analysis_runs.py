@@ -189,3 +189,17 @@ def test_add_engine_metrics_maps_the_body_columns_by_frame(tmp_path):
     got = add_engine_metrics(df, tmp_path / "m.csv")
     assert got["body_volume_ratio"].tolist() == pytest.approx([1.0, 0.95])
     assert got["overlap_fraction"].tolist() == pytest.approx([0.0, 0.05])
+
+
+@pytest.mark.parametrize("verb", ["analyze", "mesh", "plot"])
+def test_a_blown_up_frame_is_one_error_not_a_grid_of_the_universe(verb, tmp_path, make_run, capsys):
+    # a run whose velocity guard was switched off flings particles 10^7 lengths away: every verb that grids a
+    # frame refuses it in one line (exit 2) naming the frame, instead of failing to allocate the grid
+    pts, lab = sy.doublet_ball_cloud(1.0, 45.0, 0.1, 0.08)
+    flung = pts.copy()
+    flung[0] = [1e7, 0.0, 0.0]
+    run = make_run(tmp_path / "run", [(pts, lab), (flung, lab)])
+    capsys.readouterr()
+    assert main([verb, str(run), "-q"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "frame 1: its particles span 1e+07 lengths" in err[0] and "blew up" in err[0]

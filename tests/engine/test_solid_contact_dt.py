@@ -59,6 +59,22 @@ def test_solid_stable_step_shrinks_with_spacing():
     assert ratio == pytest.approx(fine_sim.spacing / coarse_sim.spacing)
 
 
+def test_an_automatic_step_that_would_never_end_is_refused_by_check_and_run(tmp_path, capsys):
+    # each parameter within its own bounds, yet a Lennard-Jones sigma of 1e-9 makes the stable step 1e-10:
+    # 5e11 steps; check and run refuse it (exit 2, nothing written) naming solver.dt and the term
+    sc = small_doublet(**{"interactions.lennard_jones.sigma": 1e-9, "solver.frames": 500})
+    with pytest.raises(InputError, match=r'^solver\.dt: "auto" takes [0-9.e-]+, from the stable step .* of the '
+                                         r"lennard_jones term .* allowed at most"):
+        Simulation(sc)
+    toml = tmp_path / "s.toml"
+    toml.write_text(sc.to_toml())
+    capsys.readouterr()
+    assert main(["check", str(toml)]) == 2
+    assert main(["run", str(toml), "--out", str(tmp_path / "run"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 2 and "lennard_jones" in err and not (tmp_path / "run").exists()
+
+
 def test_given_dt_above_the_limit_is_refused_naming_it(tmp_path, capsys):
     sim = Simulation(small_doublet())
     limit, term = sim.stable_dt()

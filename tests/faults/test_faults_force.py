@@ -164,3 +164,29 @@ def test_view_replaces_only_its_own_workspace(verb, tmp_path):
     line = verb.refused(["view", scen, "--out", tmp_path, "--force", "--port", "0", "--seconds", "0", "-q"],
                         watch=[tmp_path])
     assert "not written by" in line or "holds the input" in line
+
+
+def test_force_keeps_the_previous_results_when_the_new_run_fails(verb, tmp_path):
+    """``--force`` over a finished run, then the new run blows up: the finished run is put back unchanged and the
+    failed run's frames are kept beside it in ``<out>.failed`` (nothing lost)."""
+    scen = tmp_path / "s.toml"
+    scen.write_text(TINY_SCENARIO)
+    run = tmp_path / "run"
+    code, _, err = verb(["run", scen, "--out", run, "-q"])
+    assert code == 0, err
+    before = snapshot(run)
+    contents = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
+    # a pull far too strong for the solid: the run fails in its first frames (exit 1, not an input error)
+    code, _, err = verb(["run", scen, "--out", run, "--force", "-q", "--set", "interactions.pull.strength=1e6"])
+    assert code == 1 and err.count("\n") == 1, err
+    assert f"kept in {run}.failed" in err and f"{run} holds its previous results again" in err
+    assert snapshot(run) == before
+    assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == contents
+    failed = Path(f"{run}.failed")
+    assert (failed / "trajectory.h5").is_file() and marker_of(failed) is not None
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "run.failed", "s.toml"]  # no backup left behind
+    # a run that succeeds replaces the results, and leaves no hidden copy of the old ones
+    code, _, err = verb(["run", scen, "--out", run, "--force", "-q", "--set", "solver.frames=2"])
+    assert code == 0, err
+    assert snapshot(run) != before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "run.failed", "s.toml"]

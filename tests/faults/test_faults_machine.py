@@ -180,3 +180,30 @@ def test_kill_9_at_random_moments_keeps_every_flushed_frame(tmp_path):
             for f in range(n):
                 assert np.isfinite(r.positions(f)).all()
         assert _metrics_rows(out) <= n
+
+
+def test_a_stop_that_numba_turns_into_system_error_is_still_a_clean_stop(tmp_path, monkeypatch, capsys):
+    # SIGTERM raised while Numba's dispatcher calls back into Python surfaces as SystemError ("returned a result
+    # with an exception set"): with a stop requested that is the stop (one line, 128 + signal), without one a bug
+    from spherofuse import interrupt
+    from spherofuse.cli import main as cli_main
+    from spherofuse.simulation import Simulation
+
+    scen = tmp_path / "s.toml"
+    scen.write_text(TINY_SCENARIO)
+
+    def stopped(self, *args, **kwargs):
+        interrupt.request(signal.SIGTERM)
+        raise SystemError("CPUDispatcher(<function _kernel_contacts>) returned a result with an exception set")
+
+    monkeypatch.setattr(Simulation, "run", stopped)
+    capsys.readouterr()
+    assert cli_main(["run", str(scen), "--out", str(tmp_path / "r"), "-q"]) == 128 + signal.SIGTERM
+    assert capsys.readouterr().err == "spherofuse run: interrupted\n"
+
+    def crashed(self, *args, **kwargs):
+        raise SystemError("a real bug")
+
+    monkeypatch.setattr(Simulation, "run", crashed)
+    with pytest.raises(SystemError, match="a real bug"):
+        cli_main(["run", str(scen), "--out", str(tmp_path / "r2"), "-q"])

@@ -272,12 +272,16 @@ def refuse_protected(path: str | os.PathLike, force: bool, inputs: Iterable[str 
 
 
 def prepare_output_dir(path: str | os.PathLike, force: bool = False, *,
-                       inputs: Iterable[str | os.PathLike] = (), purpose: str = "") -> Path:
+                       inputs: Iterable[str | os.PathLike] = (), purpose: str = "", set_aside: bool = False) -> Path:
     """Check that ``path`` may receive results, creating it and marking it as spherofuse's.
 
     An existing non-empty folder is refused unless ``force`` is true; ``force`` replaces only a folder that
     spherofuse made (it holds :data:`MARKER`), and never the working folder, its parents, home, the root or
     a folder holding one of ``inputs``.  Call this after validating all input.
+
+    ``set_aside``: the results ``force`` replaces are moved to a hidden sibling instead of deleted, until
+    :func:`settle_output_dir` says whether the new work succeeded (then they are deleted) or not (then they
+    are put back, and the new, failed results move to ``<name>.failed``): a run that fails loses nothing.
 
     Raises
     ------
@@ -288,7 +292,13 @@ def prepare_output_dir(path: str | os.PathLike, force: bool = False, *,
     """
     out, held = check_output_dir(path, force, inputs=inputs)
     try:
-        if held and force:
+        if held and force and set_aside:
+            backup = out.with_name(f".{out.name}.previous-{os.getpid()}")
+            if backup.exists():
+                shutil.rmtree(backup)
+            out.rename(backup)
+            _SET_ASIDE[out] = backup
+        elif held and force:
             shutil.rmtree(out)
         out.mkdir(parents=True, exist_ok=True)
         write_marker(out, purpose)
@@ -298,6 +308,36 @@ def prepare_output_dir(path: str | os.PathLike, force: bool = False, *,
         where = exc.filename or out
         raise InputError(f"out: cannot write into {out} ({where}: {exc.strerror or exc})") from None
     return out
+
+
+#: results :func:`prepare_output_dir` set aside (folder -> its hidden sibling) until :func:`settle_output_dir`
+_SET_ASIDE: dict[Path, Path] = {}
+
+
+def settle_output_dir(out: str | os.PathLike, succeeded: bool) -> Path | None:
+    """End the replacement that ``prepare_output_dir(..., set_aside=True)`` began in ``out``.
+
+    Succeeded: the previous results are deleted.  Failed: the new results move to ``<out>.failed`` (replacing
+    an earlier one spherofuse wrote) and the previous results are put back.  Returns where the failed results
+    went, or None (succeeded, or nothing was set aside: the failed results then stay in ``out``).
+    """
+    out = Path(out)
+    backup = _SET_ASIDE.pop(out, None)
+    if backup is None or not backup.exists():
+        return None
+    if succeeded:
+        shutil.rmtree(backup, ignore_errors=True)
+        return None
+    record_outputs(out)  # the failed run's own entries, before it moves
+    failed = out.with_name(out.name + ".failed")
+    if failed.exists() and marker_of(failed) is None:  # not ours: leave it, take a name of our own
+        failed = out.with_name(f"{out.name}.failed-{os.getpid()}")
+    if failed.exists():
+        shutil.rmtree(failed)
+    out.rename(failed)
+    backup.rename(out)
+    record_outputs(out.parent, [failed.name])
+    return failed
 
 
 def check_output_dir(path: str | os.PathLike, force: bool = False, *,

@@ -22,7 +22,7 @@ import numpy as np
 
 from .. import __version__, interrupt
 from ..errors import SimulationUnstable, SpherofuseError
-from .files import prepare_output_dir
+from .files import prepare_output_dir, settle_output_dir
 from .trajectory import TrajectoryWriter
 
 
@@ -54,11 +54,28 @@ def _physical_columns(row: dict, units: dict) -> dict:
 
 def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path:
     """Write the run folder of ``sim``: scenario.toml, trajectory.h5, metrics.csv, run.log."""
+    term_lines = sim.describe()  # first: a plug-in's describe() that fails does so before anything is written
+    # results that force replaces are set aside until the run ends: a run that fails or is stopped puts them back
+    out = prepare_output_dir(out, force=force, purpose="run", set_aside=True)
+    try:
+        out = _write_run(sim, out, progress, term_lines)
+    except BaseException as exc:
+        failed = settle_output_dir(out, succeeded=False)
+        if failed is not None and isinstance(exc, SpherofuseError):
+            raise type(exc)(str(exc).replace(f"kept in {out}", f"kept in {failed}").replace(
+                "kept there", f"kept in {failed}") + f"; {out} holds its previous results again") from None
+        if failed is not None:
+            sys.stderr.write(f"note: {out} holds its previous results again; this run's frames are in {failed}\n")
+        raise
+    settle_output_dir(out, succeeded=True)
+    return out
+
+
+def _write_run(sim, out: Path, progress: bool, term_lines: list[str]) -> Path:
+    """The body of :func:`run_simulation`, writing into the prepared folder ``out``."""
     from tqdm import tqdm
 
     sc = sim.scenario
-    term_lines = sim.describe()  # first: a plug-in's describe() that fails does so before anything is written
-    out = prepare_output_dir(out, force=force, purpose="run")
     solver = sc.solver
     frames = solver["frames"]
     per_frame = solver["steps_per_frame"]
@@ -114,15 +131,17 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
         for frame in range(frames + 1):
             stop.frame = frame
             interrupt.check()  # a stop request swallowed inside h5py or Numba still ends the run here
-            try:
-                if frame > 0:
-                    sim.advance_frame()
-                sim.check_stable(frame)
-            except SimulationUnstable as exc:
-                failure = exc
-                break
-            fields = sim.fields()
-            row = _physical_columns({"frame": frame, **sim.metrics(fields.get("density"))}, units)
+            # overflow on the way to a blow-up is the guards' to report, in one line, not NumPy's warnings
+            with np.errstate(over="ignore", invalid="ignore"):
+                try:
+                    if frame > 0:
+                        sim.advance_frame()
+                    sim.check_stable(frame)
+                except SimulationUnstable as exc:
+                    failure = exc
+                    break
+                fields = sim.fields()
+                row = _physical_columns({"frame": frame, **sim.metrics(fields.get("density"))}, units)
             try:
                 # room checked first: HDF5 leaves a file it failed to extend unreadable, so the run stops
                 # while the trajectory is still whole
@@ -150,6 +169,11 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
     except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (the command line turns it into KeyboardInterrupt)
         stop.interrupted = True
         raise
+    except SystemError:  # the stop raised inside a call from a Numba kernel's dispatcher: the same stop
+        if not interrupt.requested():
+            raise
+        stop.interrupted = True
+        raise KeyboardInterrupt from None
     finally:
         with _signals_held():  # a second Ctrl-C or SIGTERM must not cut the closing of the outputs short
             _finish_run(stop, bar, writer, handle, partial, out, sim, t0, log_lines, failure)

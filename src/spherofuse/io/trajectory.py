@@ -43,6 +43,11 @@ FORMAT_VERSION = 1
 WHOLE_READ_BYTES = 64 * 2**20
 
 
+#: a frame whose particles span more than this many times the spheroids at the start is a blown-up run's, refused
+#: as damaged: the analyses' grids over it would not fit in memory, and nothing in it is worth measuring
+BLOWN_UP_SPAN = 1000.0
+
+
 @dataclass
 class Trajectory:
     """All (or selected) frames of a trajectory file, as arrays.
@@ -288,7 +293,23 @@ class TrajectoryReader:
         return data
 
     def positions(self, frame: int) -> np.ndarray:
-        return self._frame_data("positions", frame, finite=True)
+        x = self._frame_data("positions", frame, finite=True)
+        ref = self._start_span()
+        span = float(np.ptp(x, axis=0).max()) if len(x) else 0.0
+        if ref > 0.0 and span > BLOWN_UP_SPAN * ref:  # grids over such a frame would not fit any memory
+            raise self._bad(f"frame {frame}: its particles span {span:.3g} lengths, more than {BLOWN_UP_SPAN:g} x "
+                            f"the {ref:.3g} of the spheroids at the start: the run blew up there; measure the "
+                            "frames before it")
+        return x
+
+    def _start_span(self) -> float:
+        """Largest extent of the spheroids as given (centres +- radii), 0 when the file has no radii."""
+        if not hasattr(self, "_span0"):
+            c = np.asarray(self.spheroids["centre"], float).reshape(-1, 3)
+            r = np.asarray(self.spheroids["radius"], float).reshape(-1, 1)
+            self._span0 = float(((c + r).max(axis=0) - (c - r).min(axis=0)).max()) if len(r) and r.max() > 0 \
+                else 0.0
+        return self._span0
 
     def velocities(self, frame: int) -> np.ndarray:
         return self._frame_data("velocities", frame, finite=False)
