@@ -110,7 +110,7 @@ def pair(radius: float, gap: float | str | None = None, radius2: float | None = 
     r2 = radius if radius2 is None else radius2
     if distance is not None:
         if distance < radius + r2:
-            raise InputError(f"distance: centre distance {distance:g} < sum of radii {radius + r2:g}; the "
+            raise InputError(f"layout.distance: centre distance {distance:g} < sum of radii {radius + r2:g}; the "
                              "spheroids would overlap")
         d = float(distance)
     else:

@@ -20,7 +20,7 @@ from typing import Any
 
 from . import registry
 from .errors import InputError
-from .schema import Key, markdown_table, resolve_table
+from .schema import Key, did_you_mean, markdown_table, resolve_table
 from .tissue_units import check_tissue_material, derived_units, reference_tissue
 
 MIN_PARTICLES = 20  # the MLS neighbourhoods need the 15 nearest neighbours (errata 8) and a full-rank moment matrix
@@ -392,7 +392,8 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
                                     "interactions", "layout"]
     for name in raw:
         if name not in top_allowed:
-            raise InputError(f"{name}: unknown key; allowed top-level keys: {', '.join(top_allowed)}")
+            raise InputError(f"{name}: unknown key; {did_you_mean(name, top_allowed)}allowed top-level keys: "
+                             f"{', '.join(top_allowed)}")
     out = resolve_table("", {k: v for k, v in raw.items() if k in TOP_KEYS}, TOP_KEYS)
     out["solver"] = resolve_table("solver", raw.get("solver"), solver_keys())
     for table in top_terms:  # e.g. [medium]; a plug-in's table only when given
@@ -454,6 +455,7 @@ def resolve(raw: dict, base_dir: str | os.PathLike | None = None) -> dict:
         raise InputError("spheroids: give [layout] or [[spheroids]], not both (a resolved scenario holds both "
                          "only while they agree; delete the [[spheroids]] tables to regenerate them)")
     _check_overlap(out["spheroids"])
+    _check_spacings(out["spheroids"])
     if tissue:
         out["units"] = _tissue_units(out)
         _check_tissue_element_steps(out)
@@ -562,6 +564,28 @@ def _check_overlap(spheroids: list[dict]) -> None:
         raise InputError(f"spheroids.{i}.centre: spheroid {i} ({a['name']}) overlaps spheroid {j} "
                          f"({b['name']}) (centre distance "
                          f"{d:g} < sum of radii {a['radius'] + b['radius']:g}); move them apart")
+
+
+#: most ratio of two spheroids' particle spacings: the interactions' "auto" lengths (Lennard-Jones sigma, the
+#: contact kernel, links) come from one spacing, the median; far from it a spheroid's particles sit inside the
+#: others' Lennard-Jones core (a 100x finer spheroid made the forces diverge at the automatic step)
+MAX_SPACING_RATIO = 4.0
+
+
+def _check_spacings(spheroids: list[dict]) -> None:
+    # the spacing of n particles in a ball of radius r scales as r / n^(1/3)
+    spacing = [s["radius"] / s["particles"] ** (1.0 / 3.0) for s in spheroids]
+    fine = min(range(len(spacing)), key=spacing.__getitem__)
+    coarse = max(range(len(spacing)), key=spacing.__getitem__)
+    ratio = spacing[coarse] / spacing[fine]
+    if ratio > MAX_SPACING_RATIO:
+        a, b = spheroids[fine], spheroids[coarse]
+        more = math.ceil(b["particles"] * (ratio / MAX_SPACING_RATIO) ** 3)
+        raise InputError(f"spheroids.{coarse}.particles: spheroid {fine} (radius {a['radius']:g}, {a['particles']} "
+                         f"particles) is sampled {ratio:.3g}x finer than spheroid {coarse} (radius {b['radius']:g}, "
+                         f"{b['particles']} particles); allowed within {MAX_SPACING_RATIO:g}x, as the interactions "
+                         f"take one spacing: give spheroid {coarse} at least {more:,} particles or spheroid {fine} "
+                         "fewer")
 
 
 # ---- TOML writing ---------------------------------------------------------------------------------------

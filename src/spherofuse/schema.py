@@ -131,6 +131,14 @@ class Key:
             bad(f"got {x!r}")
 
 
+def did_you_mean(name: str, allowed) -> str:
+    """``"did you mean 'x'? "`` for the allowed name closest to a mistyped ``name`` (difflib), else ``""``."""
+    import difflib
+
+    close = difflib.get_close_matches(str(name), [str(a) for a in allowed], n=1, cutoff=0.6)
+    return f"did you mean {close[0]!r}? " if close else ""
+
+
 def resolve_table(path: str, given: Any, keys: dict[str, Key]) -> dict:
     """Validate a TOML table against ``keys``, filling defaults; unknown keys are errors naming the valid ones."""
     if given is None:
@@ -139,7 +147,8 @@ def resolve_table(path: str, given: Any, keys: dict[str, Key]) -> dict:
         raise InputError(f"{path}: expected a table; allowed keys: {', '.join(keys)}")
     for name in given:
         if name not in keys:
-            raise InputError(f"{path}.{name}: unknown key; allowed keys: {', '.join(keys)}")
+            raise InputError(f"{path}.{name}: unknown key; {did_you_mean(name, keys)}allowed keys: "
+                             f"{', '.join(keys)}")
     out = {}
     for name, key in keys.items():
         full = f"{path}.{name}" if path else name

@@ -18,7 +18,7 @@ GOOD = TINY_DOUBLET
 
 BAD = [
     ("bogus = 1\n", "bogus: unknown key"),
-    ("[solver]\ndtt = 0.1\n", "solver.dtt: unknown key; allowed keys: dt,"),
+    ("[solver]\ndtt = 0.1\n", "solver.dtt: unknown key; did you mean 'dt'? allowed keys: dt,"),
     ("[solver]\ndt = 0\n", 'solver.dt: got 0.0; allowed: "auto" or a finite number > 0'),
     ("[solver]\ndt = -0.01\n", "solver.dt"),
     ("[solver]\ndt = nan\n", "NaN and infinity are not allowed"),
@@ -216,3 +216,15 @@ def test_threads_above_the_available_are_capped_and_said(tmp_path, capsys):
     assert code == 0, err
     assert f"solver.threads {asked} asked, {numba.config.NUMBA_NUM_THREADS} used" in err
     assert f"({asked} asked; NUMBA_NUM_THREADS" in (out / "run.log").read_text()
+
+
+def test_spheroids_sampled_at_very_different_spacings_are_refused():
+    # the interactions take one spacing (the median): a spheroid sampled 100x finer sat inside the others'
+    # Lennard-Jones core and the forces diverged at the automatic step; within 4x is allowed
+    base = Scenario.default().to_dict()
+    base["spheroids"][1].update(radius=0.01, particles=20, centre=[1.02, 0.0, 0.0])
+    with pytest.raises(InputError, match=r"^spheroids\.0\.particles: spheroid 1 \(radius 0\.01, 20 particles\) is "
+                                         r"sampled 58\.5x finer than spheroid 0 .* within 4x"):
+        Scenario.from_dict(base)
+    base["spheroids"][1].update(radius=0.5, particles=100, centre=[1.6, 0.0, 0.0])  # 2x finer: accepted
+    Scenario.from_dict(base)

@@ -130,6 +130,8 @@ def parse_toml(text: str, source: str) -> dict:
     """Parse TOML text; any fault (syntax, nesting beyond :data:`MAX_TOML_DEPTH`) is one InputError line."""
     import tomllib
 
+    # a UTF-8 byte-order mark (Windows editors write one) is not TOML; it carries no content, so it is dropped
+    text = text.removeprefix("\ufeff")
     # the scan is a Python loop: run it where it is cheap (any real scenario); a larger text that nests too
     # deep still ends in the RecursionError caught below
     brackets = text.count("[") + text.count("{")

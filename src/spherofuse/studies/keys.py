@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 from ..errors import InputError
-from ..schema import Key
+from ..schema import Key, did_you_mean
 
 #: At most this many runs in one study (design points x replicates) or levels on one axis: a resolved point
 #: takes a few kB and a fraction of a millisecond to validate, and a run at least a second of work.
@@ -46,7 +46,8 @@ def check_table(where: str, given: Any, keys: dict[str, Key], free: tuple[str, .
         raise InputError(f"{where}: expected a table; allowed keys: {allowed}")
     for name in given:
         if name not in keys and name not in free:
-            raise InputError(f"{where}.{name}: unknown key; allowed keys: {allowed}")
+            raise InputError(f"{where}.{name}: unknown key; {did_you_mean(name, [*keys, *free])}allowed keys: "
+                             f"{allowed}")
     out = {name: key.coerce(f"{where}.{name}", given[name]) if name in given else key.default
            for name, key in keys.items()}
     out.update({name: given[name] for name in free if name in given})
