@@ -243,9 +243,9 @@ def _check_series_frames(headers, own_scale: bool) -> None:
 def cmd_measure(args) -> int:
     import numpy as np
     import pandas as pd
-    from tqdm import tqdm
 
     from ..io.files import atomic_path, prepare_output_dir
+    from ..progress import progress_bar as tqdm
     from .image import NoDoublet, SegmentOptions, draw_overlay, measure_image
     from .micrograph import (
         collect_images,

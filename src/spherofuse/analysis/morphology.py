@@ -209,9 +209,9 @@ def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, 
         If the folder has no readable trajectory or the trajectory holds no frames.
     """
     import pandas as pd
-    from tqdm import tqdm
 
     from ..io import TrajectoryReader
+    from ..progress import progress_bar as tqdm
 
     opts = opts or AnalyzeOptions()
     run_dir = Path(run_dir)

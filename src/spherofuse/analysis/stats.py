@@ -205,7 +205,7 @@ def in_silico_samples(run_dirs, *, source: str = "silhouette", sample: str = "la
         raise InputError(f"source: {source!r}; allowed silhouette, 3d")
     if sample not in ("last", "all"):
         raise InputError(f"sample: {sample!r}; allowed last, all")
-    from tqdm import tqdm
+    from ..progress import progress_bar as tqdm
 
     rows = []
     bar = tqdm(run_dirs, desc=f"compare ({sample} frame{'' if sample == 'last' else 's'} of each run)",

@@ -73,7 +73,7 @@ def run_simulation(sim, out, force: bool = False, progress: bool = True) -> Path
 
 def _write_run(sim, out: Path, progress: bool, term_lines: list[str]) -> Path:
     """The body of :func:`run_simulation`, writing into the prepared folder ``out``."""
-    from tqdm import tqdm
+    from ..progress import progress_bar as tqdm
 
     sc = sim.scenario
     solver = sc.solver

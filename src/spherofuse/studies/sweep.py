@@ -211,7 +211,7 @@ def execute_points(queue: list[Point], skipped: int, n_rows: int, study_dir: Pat
 
     ``on_done(spec, record)``, if given, is called after each finished point (e.g. to sample memory).
     """
-    from tqdm import tqdm
+    from ..progress import progress_bar as tqdm
 
     done = failed = 0
     window = 2 * executor.slots + 2  # keeps every worker busy without holding the whole study in the scheduler

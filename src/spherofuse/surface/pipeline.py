@@ -338,8 +338,8 @@ def _run(reader, method, sel, last, times, labels, n_sph, present, centres, radi
     from concurrent.futures import ThreadPoolExecutor
 
     import pandas as pd
-    from tqdm import tqdm
 
+    from ..progress import progress_bar as tqdm
     from .writers import write_pvd
 
     timer = _Timer()

@@ -446,9 +446,8 @@ def render_run(
     """
     import time
 
-    from tqdm import tqdm
-
     from ..io.files import atomic_path, prepare_output_dir
+    from ..progress import progress_bar as tqdm
 
     t0 = time.perf_counter()
     opts = opts or RenderOptions()

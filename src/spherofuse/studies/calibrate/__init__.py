@@ -75,8 +75,7 @@ def run_calibration(target_path, out, *, trials: int | None = None, scheduler: s
     All input is checked first (target file, ``trials``, scheduler reachable), so bad input raises
     :class:`~spherofuse.errors.InputError` before anything is written or started.
     """
-    from tqdm import tqdm
-
+    from ...progress import progress_bar as tqdm
     from ..sweep import point_spec, prepare_study_dir
 
     cal = load_calibration(target_path, trials)
