@@ -539,7 +539,7 @@ def expand_layout(table: Any, seed: int = 1, length_um: float | None = None,
         if kind == "pair":
             r2 = _radius(lay, "radius2", "cells2", length_um, fallback=r)
             if lay["distance"] != "auto" and (gap != "auto" or lay["distance_class"]):
-                raise InputError("layout.distance: give one of gap, distance, distance_class")
+                raise InputError("layout.distance: give only one of gap, distance, distance_class")
             if lay["distance_class"] not in ("", "very_close") and gap != "auto":
                 raise InputError(f"layout.gap: the distance class {lay['distance_class']!r} fixes the centre "
                                  "distance; a gap goes only with 'very_close'")

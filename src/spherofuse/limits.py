@@ -33,6 +33,10 @@ DT_SAFETY = 0.5
 #: the step of solver.dt = "auto" when no active term limits it, and the unit of its frame time
 #: steps_per_frame x DT_UNLIMITED (the paper's step, §2.3)
 DT_UNLIMITED = 0.01
+#: Most steps a run with solver.dt = "auto" may resolve to: each step costs about 1.5 ms of Python whatever the
+#: particle count, so 10^8 steps are two days at the least (real runs take 10^3-10^6; a Lennard-Jones sigma of
+#: 1e-9 asked for 10^9-10^12)
+MAX_AUTO_STEPS = 10**8
 #: Most particle-steps of one run: about four months at 10⁷ particle-steps per second.
 MAX_PARTICLE_STEPS = 10**14
 #: Largest trajectory a run may write (bytes, uncompressed upper bound).

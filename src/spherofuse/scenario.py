@@ -584,8 +584,9 @@ def _check_spacings(spheroids: list[dict]) -> None:
         raise InputError(f"spheroids.{coarse}.particles: spheroid {fine} (radius {a['radius']:g}, {a['particles']} "
                          f"particles) is sampled {ratio:.3g}x finer than spheroid {coarse} (radius {b['radius']:g}, "
                          f"{b['particles']} particles); allowed within {MAX_SPACING_RATIO:g}x, as the interactions "
-                         f"take one spacing: give spheroid {coarse} at least {more:,} particles or spheroid {fine} "
-                         "fewer")
+                         f"take one spacing: give spheroid {coarse} at least {more:,} particles"
+                         + (f" or spheroid {fine} fewer" if a["particles"] > MIN_PARTICLES else
+                            f" (spheroid {fine} has the fewest allowed, {MIN_PARTICLES})"))
 
 
 # ---- TOML writing ---------------------------------------------------------------------------------------

@@ -43,7 +43,7 @@ from .integrate import (
     update_velocities,
 )
 from .io.runfolder import git_commit, run_simulation  # noqa: F401 (git_commit: kept importable from here)
-from .limits import DT_SAFETY, DT_UNLIMITED, MAX_PARTICLE_STEPS, MAX_STEPS
+from .limits import DT_SAFETY, DT_UNLIMITED, MAX_AUTO_STEPS, MAX_PARTICLE_STEPS
 from .neighbors import VerletList, neighbour_list
 from .plugins import describe_exception
 from .scenario import Scenario
@@ -108,14 +108,14 @@ class Simulation:
                              f"{term.name} term ({term.stable_dt_cause(st)}); use a smaller dt or \"auto\"")
         per_frame = self._set_dt()
         steps = sc.solver["frames"] * per_frame
-        if self.auto_dt and term is not None and (steps > MAX_STEPS or self.n * steps > MAX_PARTICLE_STEPS):
+        if self.auto_dt and term is not None and (steps > MAX_AUTO_STEPS or self.n * steps > MAX_PARTICLE_STEPS):
             # parameters that pass their own bounds can still make the stable step absurdly small (a tiny
             # Lennard-Jones sigma, a huge volume constant): such a run would never end, so it is refused here
             raise InputError(f"solver.dt: \"auto\" takes {st.dt:.3g}, from the stable step {limit:.3g} of the "
                              f"{term.name} term ({term.stable_dt_cause(st)}): {sc.solver['frames']:,} frames of "
                              f"{per_frame:.3g} steps make {steps:.3g} steps of {self.n:,} particles; allowed at most "
-                             f"{MAX_STEPS:.3g} steps and {MAX_PARTICLE_STEPS:.0e} particle-steps (check that "
-                             f"term's parameters)")
+                             f"{MAX_AUTO_STEPS:.0e} steps (two days at the least) and {MAX_PARTICLE_STEPS:.0e} "
+                             "particle-steps (check that term's parameters)")
         self.damping_mode = sc.medium.get("damping_mode", "relative")
         self.force = st.force = np.zeros_like(st.x)
         total_volume = float(np.sum(st.vol))

@@ -24,3 +24,16 @@ def test_a_bar_on_a_terminal_keeps_tqdms_redraw_rate():
     bar = progress_bar(range(3), file=_Terminal(), desc="run")
     assert bar.mininterval == 0.1
     bar.close()
+
+
+def test_a_run_logged_to_a_file_does_not_redraw_its_bar_every_frame(tmp_path, capsys):
+    # make demo > log: the bar's postfix (time, speed) must not force a redraw per frame
+    from spherofuse.scenario import Scenario
+    from spherofuse.simulation import Simulation
+
+    sc = Scenario.default().with_overrides({"spheroids.0.particles": 30, "spheroids.1.particles": 30,
+                                            "solver.frames": 200, "solver.steps_per_frame": 1})
+    capsys.readouterr()
+    Simulation(sc).run(tmp_path / "run", progress=True)
+    err = capsys.readouterr().err  # pytest's capture is not a terminal
+    assert err.count("\r") <= 5, err[-500:]

@@ -163,9 +163,11 @@ def _write_run(sim, out: Path, progress: bool, term_lines: list[str]) -> Path:
                 break
             if frame > 0:
                 elapsed = _time.perf_counter() - t0
+                # the postfix without a redraw of its own: update() redraws as often as the bar allows (rarely
+                # off a terminal, progress.py)
+                bar.set_postfix_str(f"t={sim.time:.3g}, {sim.n * sim.steps_done / max(elapsed, 1e-9):.3g} "
+                                    "particle-steps/s", refresh=False)
                 bar.update(1)
-                bar.set_postfix_str(f"t={sim.time:.3g} {sim.n * sim.steps_done / max(elapsed, 1e-9):.3g} "
-                                    "particle-steps/s")
     except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (the command line turns it into KeyboardInterrupt)
         stop.interrupted = True
         raise

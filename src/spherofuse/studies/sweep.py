@@ -235,8 +235,8 @@ def execute_points(queue: list[Point], skipped: int, n_rows: int, study_dir: Pat
                       f"{'' if wall is None else f' {wall:.3f} s'}{'' if not rec.get('error') else ': ' + rec['error']}"
                       "\n")
             log.flush()
+            bar.set_postfix_str(f"done {done} failed {failed}", refresh=False)  # shown by update's redraw
             bar.update(1)
-            bar.set_postfix_str(f"done {done} failed {failed}")
             if on_done is not None:
                 on_done(spec, rec)
             if nxt < len(queue):
