@@ -228,15 +228,14 @@ def _frames_text(sc) -> str:
     if any(m["model"] == "tissue" for m in sc.materials.values()):
         return (f"{sc.solver['frames']} frames over {sc.data['tissue']['duration']:g} τ (tissue: the step is "
                 "chosen automatically, half the stable step)")
-    from .limits import DT_UNLIMITED
+    from .limits import DT_UNLIMITED, nominal_frame_time
 
     frames, per_frame = sc.solver["frames"], sc.solver["steps_per_frame"]
+    frame_time = nominal_frame_time(sc.solver)
     if sc.solver["dt"] == "auto":  # the frame time is steps_per_frame x the paper's step; the steps follow dt
-        frame_time = per_frame * DT_UNLIMITED
         how = (f"steps_per_frame {per_frame} x the paper's step {DT_UNLIMITED:g}; dt auto: each frame takes as many "
                "steps as the stable step needs")
     else:  # a given dt: the frame time is steps_per_frame x dt, so changing dt changes the time simulated
-        frame_time = per_frame * float(sc.solver["dt"])
         how = f"{per_frame} steps of dt {float(sc.solver['dt']):g}"
     return f"{frames} frames of time {frame_time:.5g} ({how}), end time {frames * frame_time:.5g}"
 

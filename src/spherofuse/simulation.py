@@ -43,7 +43,7 @@ from .integrate import (
     update_velocities,
 )
 from .io.runfolder import git_commit, run_simulation  # noqa: F401 (git_commit: kept importable from here)
-from .limits import DT_SAFETY, DT_UNLIMITED, MAX_AUTO_STEPS, MAX_PARTICLE_STEPS
+from .limits import DT_SAFETY, DT_UNLIMITED, MAX_AUTO_STEPS, MAX_PARTICLE_STEPS, nominal_frame_time
 from .neighbors import VerletList, neighbour_list
 from .plugins import describe_exception
 from .scenario import Scenario
@@ -106,7 +106,7 @@ class Simulation:
         if not self.auto_dt and self.given_dt > limit:
             raise InputError(f"solver.dt: {self.given_dt:.6g} is above the stable step {limit:.6g} of the "
                              f"{term.name} term ({term.stable_dt_cause(st)}); use a smaller dt or \"auto\"")
-        per_frame = self._set_dt()
+        per_frame = self._set_dt(limit)
         steps = sc.solver["frames"] * per_frame
         if self.auto_dt and term is not None and (steps > MAX_AUTO_STEPS or self.n * steps > MAX_PARTICLE_STEPS):
             # parameters that pass their own bounds can still make the stable step absurdly small (a tiny
@@ -149,15 +149,16 @@ class Simulation:
         frame time a term set (the tissue model spreads its duration in τ over the frames)."""
         if self.state.frame_time is not None:
             return self.state.frame_time
-        return self.scenario.solver["steps_per_frame"] * (DT_UNLIMITED if self.auto_dt else self.given_dt)
+        return nominal_frame_time(self.scenario.solver)
 
-    def _set_dt(self) -> int:
+    def _set_dt(self, limit: float | None = None) -> int:
         """Set the step for the next frame; returns the number of steps the frame takes.
 
         solver.dt = "auto": the largest step at most DT_SAFETY x the smallest stable step that divides the frame
         time into whole steps, so that frames fall at the same times at every resolution.
         """
-        limit, _ = self.stable_dt()
+        if limit is None:  # the caller may pass the stable step it has just computed
+            limit, _ = self.stable_dt()
         self.state.dt_limit, self.state.dt_auto = limit, self.auto_dt
         if not self.auto_dt:
             self.state.dt = self.given_dt
