@@ -85,10 +85,57 @@ def test_forces_conserve_momentum_and_angular_momentum():
     vol, p = np.zeros(n), np.zeros(n)
     T.tissue_state(vol0, rel, 50.0, vol, p)
     f, drho, vir = np.zeros((n, 3)), np.zeros(n), np.zeros(n)
-    T.tissue_forces(x, v, rel, vol, p, eta, start, index, big_h, f, drho, np.zeros((n, 3)), np.zeros(n), vir)
+    T.tissue_forces(x, v, rel, vol, p, eta, start, index, big_h, f, drho, np.zeros((n, 3)), np.zeros(n), vir,
+                    *near_arrays(start, index))
     scale = np.abs(f).max()
     assert np.abs(f.sum(axis=0)).max() < 1e-10 * scale * n
     assert np.abs(np.cross(x, f).sum(axis=0)).max() < 1e-10 * scale * n
+
+
+def near_arrays(start, index):
+    """Empty outputs for the pairs within the support (``near``, ``weight``, ``count``) of a neighbour list."""
+    return np.full(len(index), -1, np.int64), np.full(len(index), np.nan), np.full(len(start) - 1, -1, np.int64)
+
+
+def test_the_pairs_within_the_support_are_the_exact_list_and_the_same_from_both_kernels():
+    """From a list with a skin (pairs within 1.3 H), ``tissue_forces`` and ``near_pairs`` keep exactly the pairs of
+    the list within H (in its order), with the weight V_j W'(r)/r (the two to rounding: their fused multiply-adds
+    may differ); the forces are those of the exact list."""
+    from spherofuse.forces.tissue_stress import near_pairs
+    from spherofuse.neighbors import neighbour_list
+
+    rng = np.random.default_rng(11)
+    n = 400
+    x = rng.uniform(-1, 1, (n, 3))
+    v = rng.normal(size=(n, 3))
+    vol, p = np.zeros(n), np.zeros(n)
+    rel = rng.uniform(0.98, 1.02, n)
+    T.tissue_state(rng.uniform(0.5, 1.5, n) * 0.01, rel, 50.0, vol, p)
+    big_h = 0.4
+    start, index = neighbour_list(x, 1.3 * big_h)
+    exact_start, exact_index = neighbour_list(x, big_h)
+    f, drho, grad_c, col, vir = np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3)), np.zeros(n), np.zeros(n)
+    fused = near_arrays(start, index)
+    T.tissue_forces(x, v, rel, vol, p, np.ones(n), start, index, big_h, f, drho, grad_c, col, vir, *fused, True)
+    alone = near_arrays(start, index)
+    near_pairs(x, vol, start, index, big_h, *alone)
+    near, weight, count = fused
+    assert np.array_equal(count, alone[2]) and count.sum() < 0.7 * len(index)  # the skin holds pairs to skip
+    for i in range(n):
+        row = slice(start[i], start[i] + count[i])
+        assert np.array_equal(near[row], exact_index[exact_start[i]:exact_start[i + 1]])
+        assert np.array_equal(near[row], alone[0][row])
+        # near r = H the weight is a difference 1 - r/H: rounding there is relative to the largest weight
+        assert np.abs(weight[row] - alone[1][row]).max() < 1e-14 * np.abs(weight[row]).max()
+        r = np.linalg.norm(x[i] - x[near[row]], axis=1)
+        q = r / big_h
+        want = vol[near[row]] * -20.0 * (21.0 / (2.0 * math.pi)) / big_h**5 * (1.0 - q) ** 3
+        assert np.abs(weight[row] - want).max() < 1e-12 * np.abs(want).max()
+    # the same forces and colour gradient as from the exact list
+    f2, grad_c2 = np.zeros((n, 3)), np.zeros((n, 3))
+    T.tissue_forces(x, v, rel, vol, p, np.ones(n), exact_start, exact_index, big_h, f2, np.zeros(n), grad_c2,
+                    np.zeros(n), np.zeros(n), *near_arrays(exact_start, exact_index), True)
+    assert np.array_equal(f, f2) and np.array_equal(grad_c, grad_c2)
 
 
 def test_uniform_viscosity_path_and_surface_normals_match_their_general_forms():
@@ -109,7 +156,8 @@ def test_uniform_viscosity_path_and_surface_normals_match_their_general_forms():
     out = []
     for uniform in (False, True):
         f, drho, grad_c, col, vir = np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3)), np.zeros(n), np.zeros(n)
-        T.tissue_forces(x, v, rel, vol, p, eta, start, index, big_h, f, drho, grad_c, col, vir, uniform)
+        T.tissue_forces(x, v, rel, vol, p, eta, start, index, big_h, f, drho, grad_c, col, vir,
+                        *near_arrays(start, index), uniform)
         out.append((f, drho, grad_c, col, vir))
     for general, fast in zip(*out, strict=True):
         assert np.allclose(fast, general, rtol=1e-12, atol=1e-14 * np.abs(general).max())

@@ -22,14 +22,21 @@ def cloud(seed=2, jitter=0.03):
     x = x[np.linalg.norm(x, axis=1) < 0.95]
     x = x + rng.uniform(-jitter, jitter, x.shape)
     vol = np.full(len(x), 0.18**3) * rng.uniform(0.9, 1.1, len(x))
-    start, index = neighbour_list(x, BIG_H)
+    start, index = neighbour_list(x, 1.2 * BIG_H)  # with a skin, as the tissue's Verlet list
     return x, vol, start, index
+
+
+def near(x, vol, start, index):
+    """The pairs of the list within the support and their weights (``near_pairs``)."""
+    out = np.zeros(len(index), np.int64), np.zeros(len(index)), np.zeros(len(x), np.int64)
+    S.near_pairs(x, vol, start, index, BIG_H, *out)
+    return out
 
 
 def gradients(x, v, vol, start, index):
     n = len(x)
     grad_v, corr = np.zeros((n, 9)), np.zeros((n, 6))
-    S.velocity_gradients(x, v, vol, start, index, BIG_H, grad_v, corr)
+    S.velocity_gradients(x, v, start, *near(x, vol, start, index), grad_v, corr)
     return grad_v.reshape(n, 3, 3), corr
 
 
@@ -70,7 +77,7 @@ def test_stress_forces_are_minus_the_stress_power_and_conserve_both_momenta():
     v = rng.normal(size=(n, 3))
     grad, corr = gradients(x, v, vol, start, index)
     force = np.zeros((n, 3))
-    S.stress_forces(x, vol, tau, corr, start, index, BIG_H, force)
+    S.stress_forces(x, vol, tau, corr, start, *near(x, vol, start, index), force)
     power = -np.einsum("i,iab,iab->", vol, _full(tau), grad)
     assert np.einsum("ia,ia->", force, v) == pytest.approx(power, rel=1e-10)
     scale = np.abs(force).max()
@@ -83,7 +90,8 @@ def test_stress_forces_are_minus_the_stress_power_and_conserve_both_momenta():
     vol = np.full(n, 0.18**3)
     corr = gradients(x, np.zeros((n, 3)), vol, start, index)[1]
     force = np.zeros((n, 3))
-    S.stress_forces(x, vol, np.tile([1.0, 1.0, 1.0, 0.0, 0.0, 0.0], (n, 1)), corr, start, index, BIG_H, force)
+    S.stress_forces(x, vol, np.tile([1.0, 1.0, 1.0, 0.0, 0.0, 0.0], (n, 1)), corr, start, *near(x, vol, start, index),
+                    force)
     inner = np.linalg.norm(x, axis=1) < 0.95 - BIG_H - 0.18
     assert inner.sum() > 20 and np.abs(force[inner]).max() < 2e-3 * np.abs(force).max()
     outer = np.linalg.norm(x, axis=1) > 0.8

@@ -39,7 +39,14 @@ from ..neighbors import VerletList
 from ..schema import Key
 from ..tissue_units import reference_tissue
 from .base import Term
-from .tissue_stress import WENDLAND_NORM, deviatoric_norm, stress_forces, update_stress, velocity_gradients
+from .tissue_stress import (
+    PAIR_FASTMATH,
+    WENDLAND_NORM,
+    deviatoric_norm,
+    stress_forces,
+    update_stress,
+    velocity_gradients,
+)
 
 #: support radius of the tissue kernels in particle-volume spacings V^(1/3) ((4/3) π 2.5³ = 65 particle volumes,
 #: a0/H ~ 3 at 2,000 particles)
@@ -101,10 +108,11 @@ def tissue_state(vol0, rel_rho, bulk, volume, pressure):
         pressure[i] = bulk * (rel_rho[i] - 1.0)
 
 
-@njit(parallel=True, cache=True, fastmath=True)
+@njit(parallel=True, cache=True, fastmath=PAIR_FASTMATH)
 def tissue_forces(x, v, rel_rho, volume, pressure, eta, start, index, big_h, force, drho, grad_c, colour,
-                  virial, uniform_eta=False):
-    """Pressure and viscous forces, the continuity equation and the colour gradient (gather, no atomics).
+                  virial, near, weight, count, uniform_eta=False):
+    """Pressure and viscous forces, the continuity equation and the colour gradient (gather, no atomics); also the
+    pairs within the support for the step's later kernels (what :func:`.tissue_stress.near_pairs` writes).
 
     Parameters
     ----------
@@ -117,6 +125,8 @@ def tissue_forces(x, v, rel_rho, volume, pressure, eta, start, index, big_h, for
     grad_c : (n, 3) output, ∇c_i = Σ_j V_j ∇_i W_ij, the gradient of the colour (Shepard) field, pointing inward
     colour : (n,) output, c_i = Σ_j V_j W_ij (self included): 1 inside, 1/2 at a sharp flat surface
     virial : (n,) output, the local pressure (1/(6 V_i)) Σ_j r_ij·F_ij of the pressure forces
+    near, weight, count : outputs, the pairs closer than ``big_h`` and their V_j W'(r)/r
+        (:func:`.tissue_stress.near_pairs`)
     uniform_eta : every particle has the viscosity ``eta[0]`` (the pairs' harmonic mean is skipped: it is that)
     """
     n = x.shape[0]
@@ -139,7 +149,9 @@ def tissue_forces(x, v, rel_rho, volume, pressure, eta, start, index, big_h, for
         g2 = 0.0
         div = 0.0
         vir = 0.0
-        col = vi * w_norm
+        col = 0.0
+        m = start[i]
+        # V_i and the kernels' constants are applied to the sums after the loop, not per pair
         for k in range(start[i], start[i + 1]):
             j = index[k]
             d0 = xi0 - x[j, 0]
@@ -150,30 +162,36 @@ def tissue_forces(x, v, rel_rho, volume, pressure, eta, start, index, big_h, for
                 continue
             q = math.sqrt(r2) * inv_h
             a = 1.0 - q
-            dw = grad_w * a * a * a  # grad_i W = dw * r_ij
+            a3 = a * a * a
             vj = volume[j]
-            col += vj * w_norm * a * a * a * a * (1.0 + 4.0 * q)
+            w = vj * (grad_w * a3)  # V_j ∇_i W_ij = w r_ij
+            near[m] = j
+            weight[m] = w
+            m += 1
+            col += vj * (a3 * a) * (1.0 + 4.0 * q)
             ur = (wi0 - v[j, 0]) * d0 + (wi1 - v[j, 1]) * d1 + (wi2 - v[j, 2]) * d2
-            div += vj * ur * dw
-            g0 += vj * dw * d0
-            g1 += vj * dw * d1
-            g2 += vj * dw * d2
+            div += ur * w
+            g0 += w * d0
+            g1 += w * d1
+            g2 += w * d2
+            # (p_i + p_j) and the viscous term, both times V_j ∇_i W_ij; V_i after the loop
+            conservative = -(pi + pressure[j]) * w
             eta_ij = ei if uniform_eta else 2.0 * ei * eta[j] / (ei + eta[j])
-            conservative = -vi * vj * (pi + pressure[j]) * dw
-            scale = conservative + 10.0 * eta_ij * vi * vj * ur / (r2 + eps) * dw
+            scale = conservative + 10.0 * eta_ij * ur / (r2 + eps) * w
             f0 += scale * d0
             f1 += scale * d1
             f2 += scale * d2
             vir += conservative * r2
-        force[i, 0] = f0
-        force[i, 1] = f1
-        force[i, 2] = f2
+        force[i, 0] = vi * f0
+        force[i, 1] = vi * f1
+        force[i, 2] = vi * f2
         grad_c[i, 0] = g0
         grad_c[i, 1] = g1
         grad_c[i, 2] = g2
-        colour[i] = col
+        colour[i] = w_norm * (vi + col)
         drho[i] = rel_rho[i] * div
-        virial[i] = vir / (6.0 * vi)
+        virial[i] = vir / 6.0  # (1 / (6 V_i)) Σ r_ij·F_ij of the pressure forces, F_ij ∝ V_i
+        count[i] = m - start[i]
 
 
 @njit(parallel=True, cache=True)
@@ -192,9 +210,9 @@ def surface_normals(grad_c, threshold, normal):
             normal[j, 2] = -grad_c[j, 2] / g
 
 
-@njit(parallel=True, cache=True, fastmath=True)
-def surface_tension_forces(x, volume, gamma, grad_c, normal, colour, colour_bulk, depth_c, depth_d, start, index,
-                           big_h, force, curvature):
+@njit(parallel=True, cache=True, fastmath=PAIR_FASTMATH)
+def surface_tension_forces(x, volume, gamma, grad_c, normal, colour, colour_bulk, depth_c, depth_d, start, near,
+                           weight, count, big_h, force, curvature):
     """Continuum surface force F_i = 2 γ_i κ_i V_i ∇c_i (Brackbill, Kothe & Zemach 1992) near the free surface.
 
     The outward normal is n_i = -∇c_i / |∇c_i|; the curvature κ_i = ∇_s·n is the surface divergence of the
@@ -211,12 +229,11 @@ def surface_tension_forces(x, volume, gamma, grad_c, normal, colour, colour_bulk
     Δp = γ κ_s ∫|∇c| dn = γ κ_s whatever the depth; and particle by particle, a uniform pressure p exerts
     -2 p V_i ∇c_i through the symmetric pressure force, which the force 2 γ κ_s V_i ∇c_i balances at p = γ κ_s.
     (An area element (1 - κ_s d/2)² of the surface, tried before, lowered the Laplace pressure to 0.85 of 2γ/R
-    in the EOS pressure at 1,000 particles.)
+    in the EOS pressure at 1,000 particles.)  ``start, near, weight, count``: the pairs within the support ``big_h``
+    and their V_j W'(r)/r (:func:`.tissue_stress.near_pairs`).
     """
     n = x.shape[0]
-    h2 = big_h * big_h
     inv_h = 1.0 / big_h
-    grad_w = -20.0 * WENDLAND_NORM * inv_h**5
     kmax = MAX_CURVATURE_SUPPORTS * inv_h
     for i in prange(n):
         curvature[i] = 0.0
@@ -229,19 +246,15 @@ def surface_tension_forces(x, volume, gamma, grad_c, normal, colour, colour_bulk
         num = 0.0
         den = 0.0
         xi0, xi1, xi2 = x[i, 0], x[i, 1], x[i, 2]
-        for k in range(start[i], start[i + 1]):
-            j = index[k]
+        for k in range(start[i], start[i] + count[i]):
+            j = near[k]
             nj0, nj1, nj2 = normal[j, 0], normal[j, 1], normal[j, 2]
             if nj0 == 0.0 and nj1 == 0.0 and nj2 == 0.0:  # no normal: |∇c_j| below the threshold
                 continue
             d0 = xi0 - x[j, 0]
             d1 = xi1 - x[j, 1]
             d2 = xi2 - x[j, 2]
-            r2 = d0 * d0 + d1 * d1 + d2 * d2
-            if r2 >= h2:
-                continue
-            b = 1.0 - math.sqrt(r2) * inv_h
-            dw = volume[j] * grad_w * b * b * b
+            dw = weight[k]
             dn = d0 * n0 + d1 * n1 + d2 * n2  # r_ij projected on the tangent plane of i
             t0, t1, t2 = d0 - dn * n0, d1 - dn * n1, d2 - dn * n2
             m0 = nj0 - n0
@@ -401,6 +414,10 @@ class TissueModel:
         self._volume = np.zeros(self.n)
         self._pressure = np.zeros(self.n)
         self.pairs = VerletList(self.big_h, 0.15 * self.big_h, np.zeros(self.n, np.int64), cross_only=False)
+        # the step's pairs within the support (tissue_forces writes them for the later kernels), rows as the list's
+        self.near = np.zeros(0, np.int64)
+        self.near_weight = np.zeros(0)
+        self.near_count = np.zeros(self.n, np.int64)
         rows = self.n if self.elastic else 0  # the element's arrays only where one is used
         self.stress = np.zeros((rows, 6))
         self.grad_v = np.zeros((rows, 9))
@@ -415,23 +432,27 @@ class TissueModel:
         x = self._local(x_all)
         v = self._local(v_all)
         self.pairs.update(x)
+        start = self.pairs.start
+        if len(self.near) < len(self.pairs.index):  # the list grew at a rebuild
+            self.near = np.zeros(len(self.pairs.index), np.int64)
+            self.near_weight = np.zeros(len(self.pairs.index))
+        near, weight, count = self.near, self.near_weight, self.near_count
         tissue_state(self.vol0, self.rel_rho, self.bulk, self._volume, self._pressure)
-        tissue_forces(x, v, self.rel_rho, self._volume, self._pressure, self.eta_newtonian, self.pairs.start,
-                      self.pairs.index, self.big_h, self.force, self.drho, self.grad_c, self.colour, self.virial,
+        tissue_forces(x, v, self.rel_rho, self._volume, self._pressure, self.eta_newtonian, start, self.pairs.index,
+                      self.big_h, self.force, self.drho, self.grad_c, self.colour, self.virial, near, weight, count,
                       self.uniform_eta)
         if self.colour_bulk is None:  # the sampled interior's colour value (the first call: the rest state)
             inside = np.sqrt(np.sum(self.grad_c**2, axis=1)) * self.big_h < NORMAL_GRADIENT
             self.colour_bulk = float(np.median(self.colour[inside])) if inside.any() else 1.0
         surface_normals(self.grad_c, NORMAL_GRADIENT * (1.0 / self.big_h), self.normal)
         surface_tension_forces(x, self._volume, self.gamma, self.grad_c, self.normal, self.colour, self.colour_bulk,
-                               self.depth_c, self.depth_d, self.pairs.start, self.pairs.index, self.big_h,
+                               self.depth_c, self.depth_d, start, near, weight, count, self.big_h,
                                self.surface_force, self.curvature)
         self.force += remove_net_force_and_torque(x, self._volume, self.surface_force)
         if self.elastic:
-            velocity_gradients(x, v, self._volume, self.pairs.start, self.pairs.index, self.big_h, self.grad_v,
-                               self.correction)
-            stress_forces(x, self._volume, self.stress, self.correction, self.pairs.start, self.pairs.index,
-                          self.big_h, self.stress_force)
+            velocity_gradients(x, v, start, near, weight, count, self.grad_v, self.correction)
+            stress_forces(x, self._volume, self.stress, self.correction, start, near, weight, count,
+                          self.stress_force)
             self.force += self.stress_force
         return self.force
 

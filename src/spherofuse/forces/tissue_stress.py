@@ -12,7 +12,8 @@ the yield stress and a perfectly plastic one at it, which beside η_s is, up to 
 |τ_d|, the Bingham fluid σ = 2 η_s D + τ_y D/|D| above yield (arrested coalescence).  The
 total stress of the tissue is -p I + 2 η_s D + τ (the pairwise viscosity of :mod:`.tissue` carries 2 η_s D).
 
-Discretisation (all kernels Wendland C2, support H; ∇_i W_ij = W'(r) r_ij / r):
+Discretisation (all kernels Wendland C2, support H; ∇_i W_ij = W'(r) r_ij / r; the pairs closer than H and their
+V_j W'(r)/r from :func:`near_pairs`, or from :func:`.tissue.tissue_forces`, which writes the same):
 
 - the corrected velocity gradient L_i = Σ_j V_j (v_j - v_i) ⊗ B_i ∇_i W_ij with B_i = C_i⁻¹,
   C_i = Σ_j V_j (x_j - x_i) ⊗ ∇_i W_ij (symmetric): exact for every affine velocity field, free surface included
@@ -43,26 +44,35 @@ WENDLAND_NORM = 21.0 / (2.0 * math.pi)
 #: (tr C_i / 3)³ (0.05: an eigenvalue ratio of about 1/20 at worst); B_i is then the isotropic 3 / tr C_i for the
 #: force and the particle measures no velocity gradient (L_i = 0: its stress neither grows nor turns, it relaxes)
 SINGULAR_CORRECTION = 0.05
+#: floating-point licence of the pair loops (here and in :mod:`.tissue`): fused multiply-adds only.  Full
+#: ``fastmath`` lets LLVM reassociate the neighbour sums into SIMD loops of gather instructions, which ran 1.4-1.9x
+#: slower than the scalar loop on the development machine (benchmarks/bench_tissue.py; a 3-load gather loop: 9.6
+#: against 3.9 ns per pair); the scalar loop also keeps each sum in neighbour order
+PAIR_FASTMATH = {"contract"}
 
 
-@njit(parallel=True, cache=True, fastmath=True)
-def velocity_gradients(x, v, volume, start, index, big_h, grad_v, correction):
-    """Corrected velocity gradients L_i = Σ_j V_j (v_j - v_i) ⊗ B_i ∇_i W_ij and the corrections B_i = C_i⁻¹.
+@njit(parallel=True, cache=True, fastmath=PAIR_FASTMATH)
+def near_pairs(x, volume, start, index, big_h, near, weight, count):
+    """The pairs of a neighbour list that lie within the kernel support, with their kernel-gradient weights.
+
+    For particle i, ``near[start[i] : start[i] + count[i]]`` are the j of ``index[start[i] : start[i + 1]]`` with
+    r_ij < H, in the list's order, and ``weight`` beside them V_j W'(r_ij) / r_ij, so that V_j ∇_i W_ij = weight r_ij
+    (Wendland C2: W'(r)/r = -20 (21/2π) H⁻⁵ (1 - r/H)³).  A Verlet list holds the pairs within H plus a skin; the
+    kernels that run after the first pass of a step read these instead, without the distance test and the root.
+    :func:`.tissue.tissue_forces` writes the same arrays in its own pass (the weights to rounding: the two
+    kernels' fused multiply-adds may differ).
 
     Parameters
     ----------
-    x, v : (n, 3) positions and velocities; volume : (n,) particle volumes
-    start, index : neighbour list within at least ``big_h``; big_h : kernel support
-    grad_v : (n, 9) output, L_i row by row (L[a, b] = ∂v_a/∂x_b)
-    correction : (n, 6) output, the symmetric B_i as (xx, yy, zz, xy, xz, yz)
+    x : (n, 3) positions; volume : (n,) particle volumes
+    start, index : neighbour list (CSR) within at least ``big_h``; big_h : kernel support H
+    near : (len(index),) int64 output; weight : (len(index),) output; count : (n,) int64 output
     """
-    n = x.shape[0]
     h2 = big_h * big_h
     inv_h = 1.0 / big_h
     grad_w = -20.0 * WENDLAND_NORM * inv_h**5  # W'(r)/r = grad_w (1-q)^3
-    for i in prange(n):
-        c00 = c11 = c22 = c01 = c02 = c12 = 0.0
-        l00 = l01 = l02 = l10 = l11 = l12 = l20 = l21 = l22 = 0.0
+    for i in prange(x.shape[0]):
+        m = start[i]
         for k in range(start[i], start[i + 1]):
             j = index[k]
             d0 = x[i, 0] - x[j, 0]
@@ -72,7 +82,33 @@ def velocity_gradients(x, v, volume, start, index, big_h, grad_v, correction):
             if r2 >= h2:
                 continue
             a = 1.0 - math.sqrt(r2) * inv_h
-            w = volume[j] * grad_w * a * a * a  # V_j ∇_i W_ij = w r_ij
+            near[m] = j
+            weight[m] = volume[j] * (grad_w * a * a * a)
+            m += 1
+        count[i] = m - start[i]
+
+
+@njit(parallel=True, cache=True, fastmath=PAIR_FASTMATH)
+def velocity_gradients(x, v, start, near, weight, count, grad_v, correction):
+    """Corrected velocity gradients L_i = Σ_j V_j (v_j - v_i) ⊗ B_i ∇_i W_ij and the corrections B_i = C_i⁻¹.
+
+    Parameters
+    ----------
+    x, v : (n, 3) positions and velocities
+    start, near, weight, count : the pairs within the support and their V_j W'(r)/r (:func:`near_pairs`)
+    grad_v : (n, 9) output, L_i row by row (L[a, b] = ∂v_a/∂x_b)
+    correction : (n, 6) output, the symmetric B_i as (xx, yy, zz, xy, xz, yz)
+    """
+    n = x.shape[0]
+    for i in prange(n):
+        c00 = c11 = c22 = c01 = c02 = c12 = 0.0
+        l00 = l01 = l02 = l10 = l11 = l12 = l20 = l21 = l22 = 0.0
+        for k in range(start[i], start[i] + count[i]):
+            j = near[k]
+            d0 = x[i, 0] - x[j, 0]
+            d1 = x[i, 1] - x[j, 1]
+            d2 = x[i, 2] - x[j, 2]
+            w = weight[k]  # V_j ∇_i W_ij = w r_ij
             g0, g1, g2 = w * d0, w * d1, w * d2
             # (x_j - x_i) ⊗ V_j ∇_i W_ij = -r_ij ⊗ w r_ij
             c00 -= d0 * g0
@@ -210,21 +246,18 @@ def update_stress(stress, grad_v, dt, modulus, relax_rate, yield_stress):
         stress[i, 5] = s * t12
 
 
-@njit(parallel=True, cache=True, fastmath=True)
-def stress_forces(x, volume, stress, correction, start, index, big_h, force):
+@njit(parallel=True, cache=True, fastmath=PAIR_FASTMATH)
+def stress_forces(x, volume, stress, correction, start, near, weight, count, force):
     """Forces of the extra stresses, F_i = Σ_j V_i V_j (τ_i B_i + τ_j B_j) ∇_i W_ij (gather, no atomics).
 
     Parameters
     ----------
     x : (n, 3) positions; volume : (n,) particle volumes
     stress : (n, 6) extra stresses; correction : (n, 6) the B_i of :func:`velocity_gradients` (same order)
-    start, index : neighbour list within at least ``big_h``; big_h : kernel support
+    start, near, weight, count : the pairs within the support and their V_j W'(r)/r (:func:`near_pairs`)
     force : (n, 3) output
     """
     n = x.shape[0]
-    h2 = big_h * big_h
-    inv_h = 1.0 / big_h
-    grad_w = -20.0 * WENDLAND_NORM * inv_h**5
     for i in prange(n):
         # M_i = τ_i B_i (not symmetric), row by row
         s00, s11, s22, s01, s02, s12 = stress[i, 0], stress[i, 1], stress[i, 2], stress[i, 3], stress[i, 4], \
@@ -242,16 +275,12 @@ def stress_forces(x, volume, stress, correction, start, index, big_h, force):
         m22 = s02 * b02 + s12 * b12 + s22 * b22
         vi = volume[i]
         f0 = f1 = f2 = 0.0
-        for k in range(start[i], start[i + 1]):
-            j = index[k]
+        for k in range(start[i], start[i] + count[i]):
+            j = near[k]
             d0 = x[i, 0] - x[j, 0]
             d1 = x[i, 1] - x[j, 1]
             d2 = x[i, 2] - x[j, 2]
-            r2 = d0 * d0 + d1 * d1 + d2 * d2
-            if r2 >= h2:
-                continue
-            a = 1.0 - math.sqrt(r2) * inv_h
-            w = vi * volume[j] * grad_w * a * a * a
+            w = vi * weight[k]
             t00, t11, t22, t01, t02, t12 = stress[j, 0], stress[j, 1], stress[j, 2], stress[j, 3], stress[j, 4], \
                 stress[j, 5]
             c00, c11, c22, c01, c02, c12 = correction[j, 0], correction[j, 1], correction[j, 2], correction[j, 3], \
@@ -275,5 +304,5 @@ def deviatoric_norm(stress):
     return (0.5 * (dev**2).sum(axis=1) + (stress[:, 3:] ** 2).sum(axis=1)) ** 0.5
 
 
-__all__ = ["SINGULAR_CORRECTION", "WENDLAND_NORM", "deviatoric_norm", "stress_forces", "update_stress",
-           "velocity_gradients"]
+__all__ = ["SINGULAR_CORRECTION", "WENDLAND_NORM", "PAIR_FASTMATH", "deviatoric_norm", "near_pairs", "stress_forces",
+           "update_stress", "velocity_gradients"]
