@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -139,7 +140,8 @@ def cmd_analyze(args) -> int:
     out = Path(args.out) if args.out else run_dir
     final = out / "morphology.csv"
     replaceable_file(final, args.force, signature=MORPHOLOGY_SIGNATURE)  # only our own table is replaced
-    df = analyze_run(run_dir, opts, progress=not args.quiet)
+    # frames are measured on two threads where there are two cores (the second core is idle otherwise)
+    df = analyze_run(run_dir, opts, progress=not args.quiet, workers=max(1, min(2, os.cpu_count() or 1)))
     writable_folder(out)
     with atomic_path(final) as tmp:
         df.to_csv(tmp, index=False, float_format="%.6g")

@@ -187,7 +187,7 @@ def _erode_cross(mask: np.ndarray, k: int) -> np.ndarray:
     return ndi.distance_transform_cdt(np.pad(mask, 1), metric="taxicab")[1:-1, 1:-1] > k
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _uniform_histogram(a, first, last, edges):
     """Counts of ``a`` in the bins ``edges`` (uniform from ``first`` to ``last``), binned exactly as
     ``np.histogram(a, len(edges) - 1, (first, last))`` bins them: the scaled index, then its one-ulp corrections
@@ -209,7 +209,7 @@ def _uniform_histogram(a, first, last, edges):
     return counts
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _finite_range(a):
     """Smallest and largest finite value of ``a`` (1D) and how many values are finite."""
     lo = np.inf

@@ -12,7 +12,9 @@ areas in µm² (``_um2``), volumes in µm³ (``_um3``) and time in hours (``time
 
 from __future__ import annotations
 
+import collections
 import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -197,11 +199,13 @@ def add_physical_columns(df, units: dict):
 
 
 def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, progress: bool = False,
-                frames=None):
+                frames=None, workers: int = 1):
     """Morphology table (pandas DataFrame, one row per analysed frame) of a run folder.
 
     ``frames`` (indices; negative ones count from the end) analyses just those frames instead of every
-    ``opts.every``-th one, e.g. ``[-1]`` for the last frame only.
+    ``opts.every``-th one, e.g. ``[-1]`` for the last frame only.  With ``workers`` > 1 the frames are measured
+    on that many threads (the trajectory is read on this one; much of the measuring releases the GIL): the same
+    table, in frame order (``spherofuse analyze`` uses up to two; study workers, one each).
 
     Raises
     ------
@@ -239,17 +243,39 @@ def analyze_run(run_dir: str | os.PathLike, opts: AnalyzeOptions | None = None, 
         else:
             frames = sorted({int(f) % traj.n_frames for f in frames})
         rows = []
-        for f in tqdm(frames, disable=not progress, desc="analyze", unit="frame", file=None):
-            interrupt.check()  # a Ctrl-C/SIGTERM swallowed inside h5py still stops here
-            x = traj.positions(f)
-            dens = traj.field("density", f) if has_density else None
-            mesh = run_dir / "surfaces" / f"construct_{f:05d}.ply"
-            if not mesh.exists():
-                mesh = mesh.with_suffix(".obj")
+
+        def measure(f, x, dens, mesh):
             row = {"frame": f, "time": float(time[f])}
             row.update(analyze_frame(x, labels, radius, opts, spacing, vpp, traj.mass, dens, mesh,
                                      layer_spacing=layer_spacing))
-            rows.append(row)
+            return row
+
+        bar = tqdm(total=len(frames), disable=not progress, desc="analyze", unit="frame", file=None)
+        pool = ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
+        pending = collections.deque()
+        try:
+            for f in frames:
+                interrupt.check()  # a Ctrl-C/SIGTERM swallowed inside h5py still stops here
+                x = traj.positions(f)
+                dens = traj.field("density", f) if has_density else None
+                mesh = run_dir / "surfaces" / f"construct_{f:05d}.ply"
+                if not mesh.exists():
+                    mesh = mesh.with_suffix(".obj")
+                if pool is None:
+                    rows.append(measure(f, x, dens, mesh))
+                    bar.update()
+                    continue
+                pending.append(pool.submit(measure, f, x, dens, mesh))
+                while len(pending) >= 2 * workers or (pending and pending[0].done()):
+                    rows.append(pending.popleft().result())
+                    bar.update()
+            while pending:
+                rows.append(pending.popleft().result())
+                bar.update()
+        finally:
+            if pool is not None:
+                pool.shutdown(wait=True, cancel_futures=True)
+            bar.close()
         units = dict(traj.units)
         if opts.radius_um is not None or opts.hours_per_time is not None:
             r_sim = float(np.mean(radii)) if np.all(radii > 0) else 0.0

@@ -74,7 +74,7 @@ def polygon_moments(polys: list[np.ndarray]) -> tuple[float, np.ndarray, np.ndar
     return area, c, cov
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _edge_crossings(sq, s0, t0, s1, t1):
     """Lowest and highest ``t`` where the polygon edges cross each sorted query line ``s = sq[k]``."""
     n = sq.shape[0]

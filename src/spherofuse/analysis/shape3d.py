@@ -32,7 +32,7 @@ from ..kernels import poly6_sq
 from .profile import DEFAULT_THRESHOLDS, derived_measures, find_neck
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _section_diameters(s_sorted, y, z, radius, queries, cosd, sind):
     """Cross-section diameter of the union of balls at each query ``s`` (points sorted by ``s``)."""
     n = s_sorted.shape[0]
@@ -203,7 +203,7 @@ def mesh_volume_area(path) -> tuple[float, float]:
     return abs(vol), area
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _scatter_poly6(points, lo, voxel, shape0, shape1, shape2, h):
     """Sum of poly6 kernels of support ``h`` centred on ``points``, on a regular grid (paper eq. 10)."""
     phi = np.zeros((shape0, shape1, shape2))
