@@ -342,6 +342,15 @@ def _subtract_rigid(x, volume, force, accel, omega, c, out):
         out[i, 2] = force[i, 2] - vi * (accel[2] + omega[0] * r1 - omega[1] * r0)
 
 
+@njit(parallel=True, cache=True)
+def _add_scaled(force, idx, f, scale):
+    """force[idx[i]] += scale[i] f[i] (``idx`` distinct; NumPy's fancy-index add took 100 ns a particle)."""
+    for i in prange(idx.shape[0]):
+        k = idx[i]
+        for c in range(3):
+            force[k, c] += scale[i] * f[i, c]
+
+
 def flat_colour_profile(big_h: float, n: int = 2001) -> tuple[np.ndarray, np.ndarray]:
     """The colour value c(d) = 1/2 + ∫_0^d W_1D(z) dz at depth d inside a sharp flat surface (Wendland C2),
     as increasing arrays (c, d) for interpolation; W_1D(z) = 2π ∫_|z|^H W(r) r dr."""
@@ -538,8 +547,7 @@ class TissueTerm(Term):
 
     def add_forces(self, state, force):
         model = self.model
-        f = model.compute(state.x, state.v)
-        force[model.idx] += f * self.force_scale[:, None]
+        _add_scaled(force, model.idx, model.compute(state.x, state.v), self.force_scale)
 
     def commit(self, state):
         model = self.model
