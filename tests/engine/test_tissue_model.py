@@ -92,6 +92,17 @@ def test_forces_conserve_momentum_and_angular_momentum():
     assert np.abs(np.cross(x, f).sum(axis=0)).max() < 1e-10 * scale * n
 
 
+def random_particles(seed, n):
+    """Random positions in a cube, velocities, and the volumes and pressures of densities within 2 % of rest."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-1, 1, (n, 3))
+    v = rng.normal(size=(n, 3))
+    vol, p = np.zeros(n), np.zeros(n)
+    rel = rng.uniform(0.98, 1.02, n)
+    T.tissue_state(rng.uniform(0.5, 1.5, n) * 0.01, rel, 50.0, vol, p)
+    return x, v, vol, p, rel
+
+
 def near_arrays(start, index):
     """Empty outputs for the pairs within the support (``near``, ``weight``, ``count``) of a neighbour list."""
     return np.full(len(index), -1, np.int64), np.full(len(index), np.nan), np.full(len(start) - 1, -1, np.int64)
@@ -104,13 +115,8 @@ def test_the_pairs_within_the_support_are_the_exact_list_and_the_same_from_both_
     from spherofuse.forces.tissue_stress import near_pairs
     from spherofuse.neighbors import neighbour_list
 
-    rng = np.random.default_rng(11)
     n = 400
-    x = rng.uniform(-1, 1, (n, 3))
-    v = rng.normal(size=(n, 3))
-    vol, p = np.zeros(n), np.zeros(n)
-    rel = rng.uniform(0.98, 1.02, n)
-    T.tissue_state(rng.uniform(0.5, 1.5, n) * 0.01, rel, 50.0, vol, p)
+    x, v, vol, p, rel = random_particles(11, n)
     big_h = 0.4
     start, index = neighbour_list(x, 1.3 * big_h)
     exact_start, exact_index = neighbour_list(x, big_h)
@@ -143,13 +149,8 @@ def test_uniform_viscosity_path_and_surface_normals_match_their_general_forms():
     :func:`surface_normals` are -grad c / |grad c| above the threshold and zero rows below it."""
     from spherofuse.neighbors import neighbour_list
 
-    rng = np.random.default_rng(5)
     n = 300
-    x = rng.uniform(-1, 1, (n, 3))
-    v = rng.normal(size=(n, 3))
-    vol, p = np.zeros(n), np.zeros(n)
-    rel = rng.uniform(0.98, 1.02, n)
-    T.tissue_state(rng.uniform(0.5, 1.5, n) * 0.01, rel, 50.0, vol, p)
+    x, v, vol, p, rel = random_particles(5, n)
     big_h = 0.5
     start, index = neighbour_list(x, big_h)
     eta = np.full(n, 1.7)
