@@ -203,3 +203,23 @@ def test_a_blown_up_frame_is_one_error_not_a_grid_of_the_universe(verb, tmp_path
     assert main([verb, str(run), "-q"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "frame 1: its particles span 1e+07 lengths" in err[0] and "blew up" in err[0]
+
+
+def test_analyze_on_threads_gives_the_same_table_in_frame_order(tmp_path, make_run, monkeypatch):
+    """``analyze_run(workers=2)`` measures frames on two threads: the same table, row for row, as one; an error
+    in one frame's measurement reaches the caller."""
+    from spherofuse.analysis import morphology
+    from spherofuse.analysis.morphology import analyze_run
+
+    frames = [sy.doublet_ball_cloud(1.0, th, 0.1, 0.05) for th in (15.0, 25.0, 35.0, 45.0, 55.0, 65.0, 75.0)]
+    run = make_run(tmp_path / "run", frames)
+    one, two = analyze_run(run), analyze_run(run, workers=2)
+    assert list(two["frame"]) == list(range(7))
+    assert one.equals(two)
+
+    def broken(points, *args, **kwargs):
+        raise RuntimeError("frame measure failed")
+
+    monkeypatch.setattr(morphology, "analyze_frame", broken)
+    with pytest.raises(RuntimeError, match="frame measure failed"):
+        analyze_run(run, workers=2)

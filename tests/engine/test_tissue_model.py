@@ -144,6 +144,37 @@ def test_the_pairs_within_the_support_are_the_exact_list_and_the_same_from_both_
     assert np.array_equal(f, f2) and np.array_equal(grad_c, grad_c2)
 
 
+def test_the_models_pairs_within_the_support_follow_its_verlet_list_as_it_grows_and_shrinks():
+    """TissueModel keeps its pairs within the support right across rebuilds of its Verlet list, the list growing
+    (compressed) and shrinking (stretched: the arrays keep their capacity): the rows equal ``near_pairs``' of the
+    list of the moment, and the forces those of a model built at that state; too short arrays are refused."""
+    from spherofuse.forces.tissue_stress import near_pairs
+
+    sim = Simulation(Scenario.from_dict(tissue_dict(particles=150)))
+    model = sim.term("tissue").model
+    x0, v = model._local(sim.state.x).copy(), np.random.default_rng(3).normal(size=(model.n, 3))
+    sizes = []
+    for scale in (0.95, 1.3, 1.0):
+        x = x0 * scale
+        force = model.compute(x, v).copy()
+        start, index = model.pairs.start, model.pairs.index
+        sizes.append(len(index))
+        assert len(model.near) >= len(index)
+        want = np.zeros(len(index), np.int64), np.zeros(len(index)), np.zeros(model.n, np.int64)
+        near_pairs(x, model._volume, start, index, model.big_h, *want)
+        assert np.array_equal(model.near_count, want[2])
+        for i in range(model.n):
+            row = slice(start[i], start[i] + want[2][i])
+            assert np.array_equal(model.near[row], want[0][row])
+        fresh = Simulation(Scenario.from_dict(tissue_dict(particles=150))).term("tissue").model
+        fresh.colour_bulk = model.colour_bulk  # set by a model's first call, from its rest state
+        assert np.array_equal(fresh.compute(x, v), force)
+    assert sizes[0] > sizes[1] < sizes[2] and len(model.near) == max(sizes)
+    with pytest.raises(ValueError, match="len\\(index\\)"):
+        near_pairs(x0, model._volume, model.pairs.start, model.pairs.index, model.big_h, np.zeros(1, np.int64),
+                   np.zeros(1), np.zeros(model.n, np.int64))
+
+
 def test_uniform_viscosity_path_and_surface_normals_match_their_general_forms():
     """``uniform_eta`` (the harmonic mean skipped) gives the general path's forces to rounding; the normals of
     :func:`surface_normals` are -grad c / |grad c| above the threshold and zero rows below it."""

@@ -130,6 +130,8 @@ def tissue_forces(x, v, rel_rho, volume, pressure, eta, start, index, big_h, for
     uniform_eta : every particle has the viscosity ``eta[0]`` (the pairs' harmonic mean is skipped: it is that)
     """
     n = x.shape[0]
+    if near.shape[0] < index.shape[0] or weight.shape[0] < index.shape[0] or count.shape[0] < n:
+        raise ValueError("tissue_forces: near and weight need len(index) entries, count one a particle")
     eps = 0.01 * big_h * big_h
     h2 = big_h * big_h
     inv_h = 1.0 / big_h

@@ -68,6 +68,8 @@ def near_pairs(x, volume, start, index, big_h, near, weight, count):
     start, index : neighbour list (CSR) within at least ``big_h``; big_h : kernel support H
     near : (len(index),) int64 output; weight : (len(index),) output; count : (n,) int64 output
     """
+    if near.shape[0] < index.shape[0] or weight.shape[0] < index.shape[0] or count.shape[0] < x.shape[0]:
+        raise ValueError("near_pairs: near and weight need len(index) entries, count one a particle")
     h2 = big_h * big_h
     inv_h = 1.0 / big_h
     grad_w = -20.0 * WENDLAND_NORM * inv_h**5  # W'(r)/r = grad_w (1-q)^3
