@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
+from ..cores import usable_cores
 from ..errors import InputError
 from .micrograph import PAGES, PIXEL_SIZE_RANGE_UM, PROJECTIONS, plausible_pixel_size
 
@@ -141,7 +141,7 @@ def cmd_analyze(args) -> int:
     final = out / "morphology.csv"
     replaceable_file(final, args.force, signature=MORPHOLOGY_SIGNATURE)  # only our own table is replaced
     # frames are measured on two threads where there are two cores (the second core is idle otherwise)
-    df = analyze_run(run_dir, opts, progress=not args.quiet, workers=max(1, min(2, os.cpu_count() or 1)))
+    df = analyze_run(run_dir, opts, progress=not args.quiet, workers=min(2, usable_cores()))
     writable_folder(out)
     with atomic_path(final) as tmp:
         df.to_csv(tmp, index=False, float_format="%.6g")

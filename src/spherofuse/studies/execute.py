@@ -12,12 +12,12 @@ from __future__ import annotations
 import asyncio
 import collections
 import logging
-import os
 import socket
 import time
 from pathlib import Path
 from urllib.parse import urlparse
 
+from ..cores import usable_cores
 from .keys import ArgumentError
 from .worker import POINT_FILE, WorkerSettings, run_point, warm_up, write_json_atomic
 
@@ -129,7 +129,7 @@ class Executor:
         from distributed import Client, LocalCluster
 
         if not self.scheduler:
-            cores = os.cpu_count() or 1
+            cores = usable_cores()
             n = self.workers or cores
             env = {"NUMBA_NUM_THREADS": str(max(1, cores // n)), "OMP_NUM_THREADS": "1"}
             import dask

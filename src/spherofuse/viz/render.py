@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import interrupt
+from ..cores import usable_cores
 from ..errors import InputError, SpherofuseError
 from . import raster
 from .scene import (
@@ -468,7 +469,7 @@ def render_run(
         png_tmp = out / ".frames.partial"
         if png:
             png_tmp.mkdir()
-        workers = max(1, min(2, os.cpu_count() or 1)) if threads is None else max(1, int(threads))
+        workers = min(2, usable_cores()) if threads is None else max(1, int(threads))
         pool = ThreadPoolExecutor(max_workers=workers)
         writer = None
         video_path = out / video_name
