@@ -184,6 +184,8 @@ def damp_relative_motion(x, v, m, first, last, keep, chunks=None):
     momentum are unchanged: only deformation is damped, rigid translation and rotation are left alone.
     ``chunks``: as for :func:`rigid_motions`.
     """
+    if len(first) == 0:  # no damped group (tissue runs: their dissipation is the viscosity): four parallel
+        return           # launches a step for nothing
     chunks = group_chunks(first, last) if chunks is None else chunks
     c, vel, w = rigid_motions(x, v, m, first, last, chunks)
     _damp_towards(x, v, *chunks, c, vel, w, keep)

@@ -39,6 +39,8 @@ def nominal_frame_time(solver: dict) -> float:
     """Simulated time between two output frames of a resolved ``[solver]`` table: steps_per_frame x dt, with the
     paper's step :data:`DT_UNLIMITED` for dt = "auto" (a term may set another, e.g. the tissue model)."""
     return solver["steps_per_frame"] * (DT_UNLIMITED if solver["dt"] == "auto" else float(solver["dt"]))
+
+
 #: Most steps a run with solver.dt = "auto" may resolve to: each step costs about 1.5 ms of Python whatever the
 #: particle count, so 10^8 steps are two days at the least (real runs take 10^3-10^6; a Lennard-Jones sigma of
 #: 1e-9 asked for 10^9-10^12)

@@ -295,8 +295,6 @@ class Simulation:
         dt = st.dt
         keep = (1.0 - self.scenario.medium["damping"]) ** (dt / DAMPING_STEP)
         relative = self.damping_mode == "relative"
-        if not np.any(st.damped):  # no spheroid is damped (tissue runs: their dissipation is the viscosity)
-            keep = 1.0
         all_damped = bool(np.all(st.damped))
         damped_first, damped_last = st.group_first[st.damped], st.group_last[st.damped]
         damped_chunks = group_chunks(damped_first, damped_last)  # the work items of the per-spheroid sums
